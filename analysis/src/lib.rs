@@ -1,0 +1,1 @@
+//! Statistics and reports for Mien (issues 3 and 4).

@@ -1,0 +1,125 @@
+//! Errors that point at a place in a file: `path:line:column: message`, with a hint.
+
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+/// One problem found in an input file, located by line and column (both 1-based).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Diagnostic {
+    pub path: PathBuf,
+    pub line: usize,
+    pub column: usize,
+    pub message: String,
+    /// What to do about it, when we can say.
+    pub help: Option<String>,
+}
+
+impl fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}:{}:{}: {}",
+            self.path.display(),
+            self.line,
+            self.column,
+            self.message
+        )?;
+        if let Some(help) = &self.help {
+            write!(f, "\n  help: {help}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Maps byte offsets of one source text to 1-based line and column (columns count characters).
+#[derive(Debug)]
+pub struct SourceMap<'a> {
+    path: &'a Path,
+    text: &'a str,
+}
+
+impl<'a> SourceMap<'a> {
+    pub fn new(path: &'a Path, text: &'a str) -> Self {
+        Self { path, text }
+    }
+
+    pub fn line_column(&self, offset: usize) -> (usize, usize) {
+        let offset = offset.min(self.text.len());
+        // A span may start inside a multi-byte character only if the parser says so; step back
+        // to a character boundary rather than panic on slicing.
+        let mut boundary = offset;
+        while !self.text.is_char_boundary(boundary) {
+            boundary -= 1;
+        }
+        let before = &self.text[..boundary];
+        let line = before.matches('\n').count() + 1;
+        let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+        let column = before[line_start..].chars().count() + 1;
+        (line, column)
+    }
+
+    pub fn diagnostic(
+        &self,
+        span: Range<usize>,
+        message: impl Into<String>,
+        help: Option<String>,
+    ) -> Diagnostic {
+        let (line, column) = self.line_column(span.start);
+        Diagnostic {
+            path: self.path.to_path_buf(),
+            line,
+            column,
+            message: message.into(),
+            help,
+        }
+    }
+}
+
+/// The closest candidate to `word` by normalized Damerau-Levenshtein similarity, if it is close
+/// enough to be a plausible typo.
+pub fn did_you_mean<'c>(
+    word: &str,
+    candidates: impl IntoIterator<Item = &'c str>,
+) -> Option<&'c str> {
+    candidates
+        .into_iter()
+        .map(|c| (strsim::normalized_damerau_levenshtein(word, c), c))
+        .filter(|(score, _)| *score >= 0.6)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c)
+}
+
+/// A help line that suggests the nearest candidate and lists the rest.
+pub fn suggestion_help(word: &str, candidates: &[&str]) -> String {
+    match did_you_mean(word, candidates.iter().copied()) {
+        Some(best) => format!(
+            "did you mean `{best}`? expected one of: {}",
+            candidates.join(", ")
+        ),
+        None => format!("expected one of: {}", candidates.join(", ")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_and_column_are_one_based_and_count_characters() {
+        let text = "a = 1\nbé = \"x\"\n";
+        let map = SourceMap::new(Path::new("p.toml"), text);
+        assert_eq!(map.line_column(0), (1, 1));
+        assert_eq!(map.line_column(6), (2, 1));
+        // `=` on line 2 comes after the two-byte `é`.
+        let eq = text.rfind('=').unwrap();
+        assert_eq!(map.line_column(eq), (2, 4));
+        assert_eq!(map.line_column(10_000), (3, 1));
+    }
+
+    #[test]
+    fn did_you_mean_finds_typos_and_ignores_strangers() {
+        assert_eq!(did_you_mean("levles", ["name", "levels"]), Some("levels"));
+        assert_eq!(did_you_mean("zzz", ["name", "levels"]), None);
+    }
+}

@@ -1,0 +1,1164 @@
+//! Reading a protocol file: TOML parsing, then validation of every name and reference.
+//!
+//! All problems found are reported together, each with `file:line:column`, what is wrong and
+//! what is expected. Nothing here panics on any input.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+use std::ops::Range;
+use std::path::{Component, Path, PathBuf};
+
+use sha2::{Digest, Sha256};
+use toml::Spanned;
+
+use crate::design::phase_trials;
+use crate::diagnostic::{Diagnostic, SourceMap, did_you_mean, suggestion_help};
+use crate::format::{
+    RawBetween, RawFactor, RawPhase, RawProtocol, RawQuestion, RawRandomization, RawStimulusSet,
+    Str, StrMap,
+};
+use crate::model::{
+    Assignment, Between, Breaks, CharacterRole, Factor, Level, Order, Phase, Protocol, Question,
+    QuestionKind, Randomization, STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE, StimulusKind,
+    StimulusSet, Study, Template,
+};
+
+/// The protocol format version this build reads.
+pub const FORMAT_VERSION: i64 = 1;
+/// The study seed when a protocol names none.
+pub const DEFAULT_SEED: u64 = 1;
+/// Backtracking budget for constrained shuffles when a protocol names none.
+pub const DEFAULT_MAX_ATTEMPTS: usize = 100_000;
+
+/// Results-CSV columns a question may write to, by question kind.
+pub const CHOICE_COLUMNS: &[&str] = &["response_emotion"];
+pub const SCALE_COLUMNS: &[&str] = &["rating_intensity", "rating_appeal"];
+
+/// Why a protocol could not be loaded.
+#[derive(Debug)]
+pub enum LoadError {
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    Invalid(Vec<Diagnostic>),
+}
+
+impl fmt::Display for LoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Read { path, source } => write!(
+                f,
+                "{}: cannot read the protocol file: {source}\n  help: check the path; the reference study is protocols/miencap/protocol.toml",
+                path.display()
+            ),
+            Self::Invalid(diagnostics) => {
+                for (i, d) in diagnostics.iter().enumerate() {
+                    if i > 0 {
+                        writeln!(f)?;
+                    }
+                    write!(f, "{d}")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl std::error::Error for LoadError {}
+
+impl LoadError {
+    pub fn diagnostics(&self) -> &[Diagnostic] {
+        match self {
+            Self::Read { .. } => &[],
+            Self::Invalid(d) => d,
+        }
+    }
+}
+
+/// Reads and validates the protocol file at `path`.
+pub fn load(path: &Path) -> Result<Protocol, LoadError> {
+    let bytes = std::fs::read(path).map_err(|source| LoadError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_bytes(path, &bytes)
+}
+
+/// Validates protocol file contents; `path` is used only in messages.
+pub fn parse_bytes(path: &Path, bytes: &[u8]) -> Result<Protocol, LoadError> {
+    let text = match std::str::from_utf8(bytes) {
+        Ok(text) => text,
+        Err(e) => {
+            let valid = &bytes[..e.valid_up_to()];
+            let valid_text = std::str::from_utf8(valid).unwrap_or_default();
+            let map = SourceMap::new(path, valid_text);
+            return Err(LoadError::Invalid(vec![map.diagnostic(
+                valid_text.len()..valid_text.len(),
+                format!(
+                    "the file is not UTF-8 text (invalid byte 0x{:02x})",
+                    bytes[e.valid_up_to()]
+                ),
+                Some("save the protocol as UTF-8".to_owned()),
+            )]));
+        }
+    };
+    parse_str(path, text, bytes)
+}
+
+fn parse_str(path: &Path, text: &str, bytes: &[u8]) -> Result<Protocol, LoadError> {
+    // Many editors save UTF-8 with a byte-order mark, which TOML does not allow; accept it.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let map = SourceMap::new(path, text);
+    let raw: RawProtocol = match toml::from_str(text) {
+        Ok(raw) => raw,
+        Err(e) => {
+            let span = e.span().unwrap_or(0..0);
+            let (message, help) = explain_toml_error(e.message());
+            return Err(LoadError::Invalid(vec![
+                map.diagnostic(span, message, help),
+            ]));
+        }
+    };
+    let mut validator = Validator {
+        map: &map,
+        diagnostics: Vec::new(),
+    };
+    let protocol = validator.protocol(raw, hex_sha256(bytes));
+    match protocol {
+        Some(p) if validator.diagnostics.is_empty() => Ok(p),
+        _ => Err(LoadError::Invalid(validator.diagnostics)),
+    }
+}
+
+pub(crate) fn hex_sha256(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Rewords serde's messages for unknown and missing keys, adding a did-you-mean.
+fn explain_toml_error(message: &str) -> (String, Option<String>) {
+    let message = message.trim();
+    if let Some(rest) = message.strip_prefix("unknown field `")
+        && let Some((field, tail)) = rest.split_once('`')
+    {
+        let expected: Vec<&str> = tail.split('`').skip(1).step_by(2).collect();
+        let help = if expected.is_empty() {
+            None
+        } else {
+            Some(suggestion_help(field, &expected))
+        };
+        return (format!("unknown key `{field}`"), help);
+    }
+    if let Some(rest) = message.strip_prefix("missing field `")
+        && let Some((field, _)) = rest.split_once('`')
+    {
+        return (
+            format!("missing key `{field}`"),
+            Some(format!(
+                "add `{field} = ...` to this table (see protocols/miencap/protocol.toml)"
+            )),
+        );
+    }
+    if message.starts_with("invalid type") {
+        return (
+            message.to_owned(),
+            Some("check the value's type: strings need quotes, lists use [ ]".to_owned()),
+        );
+    }
+    (message.to_owned(), None)
+}
+
+struct Validator<'a> {
+    map: &'a SourceMap<'a>,
+    diagnostics: Vec<Diagnostic>,
+}
+
+/// Names usable in file paths, CSV cells and template placeholders.
+fn is_identifier(s: &str) -> bool {
+    !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
+impl Validator<'_> {
+    fn error(&mut self, span: Range<usize>, message: impl Into<String>, help: Option<String>) {
+        self.diagnostics
+            .push(self.map.diagnostic(span, message, help));
+    }
+
+    fn line_of(&self, span: &Range<usize>) -> usize {
+        self.map.line_column(span.start).0
+    }
+
+    fn identifier(&mut self, value: &Str, what: &str) -> bool {
+        if is_identifier(value.get_ref()) {
+            return true;
+        }
+        self.error(
+            value.span(),
+            format!("{what} `{}` is not a valid name", value.get_ref()),
+            Some(
+                "use letters, digits, `_` and `-` only (names become CSV values and file names)"
+                    .to_owned(),
+            ),
+        );
+        false
+    }
+
+    fn positive(&mut self, value: &Spanned<i64>, what: &str) -> Option<usize> {
+        match usize::try_from(*value.get_ref()) {
+            Ok(v) if v > 0 => Some(v),
+            _ => {
+                self.error(
+                    value.span(),
+                    format!(
+                        "{what} must be a positive integer, found {}",
+                        value.get_ref()
+                    ),
+                    None,
+                );
+                None
+            }
+        }
+    }
+
+    /// Declared levels: at least `min_count`, each a valid name, no duplicates.
+    fn levels(
+        &mut self,
+        owner: &str,
+        levels: &Spanned<Vec<Str>>,
+        labels: Option<&StrMap>,
+        min_count: usize,
+    ) -> Vec<Level> {
+        let errors_before = self.diagnostics.len();
+        if levels.get_ref().len() < min_count {
+            let message = if levels.get_ref().is_empty() {
+                format!("`{owner}` has an empty level list")
+            } else {
+                format!(
+                    "`{owner}` has {} level, it needs at least {min_count}",
+                    levels.get_ref().len()
+                )
+            };
+            self.error(
+                levels.span(),
+                message,
+                Some("list the levels in order, e.g. levels = [\"a\", \"b\"]".to_owned()),
+            );
+        }
+        let mut seen: BTreeMap<&str, Range<usize>> = BTreeMap::new();
+        let mut out = Vec::new();
+        for level in levels.get_ref() {
+            if !self.identifier(level, "level") {
+                continue;
+            }
+            if let Some(first) = seen.get(level.get_ref().as_str()) {
+                let line = self.line_of(first);
+                self.error(
+                    level.span(),
+                    format!("duplicate level `{}` in `{owner}`", level.get_ref()),
+                    Some(format!(
+                        "it is already declared on line {line}; each level once"
+                    )),
+                );
+                continue;
+            }
+            seen.insert(level.get_ref(), level.span());
+            out.push(Level {
+                name: level.get_ref().clone(),
+                label: level.get_ref().clone(),
+            });
+        }
+        let levels_ok = self.diagnostics.len() == errors_before;
+        if let Some(labels) = labels.filter(|_| levels_ok) {
+            let names: Vec<String> = out.iter().map(|l| l.name.clone()).collect();
+            let names: Vec<&str> = names.iter().map(String::as_str).collect();
+            for (key, value) in labels.get_ref() {
+                match out.iter_mut().find(|l| &l.name == key.get_ref()) {
+                    Some(level) => level.label = value.get_ref().clone(),
+                    None => self.undeclared(key, "level", owner, &names),
+                }
+            }
+        }
+        out
+    }
+
+    fn undeclared(&mut self, name: &Str, what: &str, owner: &str, declared: &[&str]) {
+        self.error(
+            name.span(),
+            format!("{what} `{}` is not declared in `{owner}`", name.get_ref()),
+            Some(suggestion_help(name.get_ref(), declared)),
+        );
+    }
+
+    fn protocol(&mut self, raw: RawProtocol, sha256: String) -> Option<Protocol> {
+        if *raw.format_version.get_ref() != FORMAT_VERSION {
+            self.error(
+                raw.format_version.span(),
+                format!(
+                    "unsupported format_version {}; this version of Mien reads format_version {FORMAT_VERSION}",
+                    raw.format_version.get_ref()
+                ),
+                None,
+            );
+        }
+        self.identifier(&raw.study.id, "study id");
+        if raw.study.version.get_ref().trim().is_empty() {
+            self.error(
+                raw.study.version.span(),
+                "study version is empty",
+                Some("e.g. version = \"1.0.0\"".to_owned()),
+            );
+        }
+        let study = Study {
+            id: raw.study.id.get_ref().clone(),
+            version: raw.study.version.get_ref().clone(),
+            title: raw.study.title.clone(),
+            description: raw.study.description.clone(),
+        };
+
+        // Stages: each later stage refers to what the earlier ones declare, so it runs only
+        // when those are clean; one mistake gives one message, not a cascade.
+        let factors = self.factors(&raw.factors);
+        let between = raw.between.as_ref().and_then(|b| self.between(b, &factors));
+        let questions = self.questions(&raw.questions, &factors);
+        let randomization = self.randomization(raw.randomization.as_ref(), &factors);
+        if !self.diagnostics.is_empty() {
+            return None;
+        }
+        let stimulus_sets = self.stimulus_sets(&raw.stimulus_sets, &factors, between.as_ref());
+        if !self.diagnostics.is_empty() {
+            return None;
+        }
+        let practice = match &raw.practice {
+            Some(p) => self.phase("practice", p, &stimulus_sets),
+            None => Some(Phase {
+                sets: Vec::new(),
+                repeat: 1,
+            }),
+        };
+        let main = self.phase("main", &raw.main, &stimulus_sets);
+        if !self.diagnostics.is_empty() {
+            return None;
+        }
+
+        let (practice, main, randomization) = (practice?, main?, randomization?);
+        let mut protocol = Protocol {
+            study,
+            factors,
+            between,
+            stimulus_sets,
+            practice,
+            main,
+            questions,
+            breaks: None,
+            randomization,
+            sha256,
+        };
+        self.trial_counts(&raw, &protocol);
+        if let Some(breaks) = &raw.breaks {
+            let main_count = phase_trials(&protocol, &protocol.main).len();
+            if let Some(every) = self.positive(&breaks.every, "breaks.every") {
+                if every >= main_count {
+                    self.error(
+                        breaks.every.span(),
+                        format!("breaks.every = {every} but the main phase has {main_count} trials, so no break would ever be offered"),
+                        Some(format!("use a number below {main_count}, or remove the [breaks] table")),
+                    );
+                }
+                protocol.breaks = Some(Breaks {
+                    every,
+                    message: breaks.message.clone(),
+                });
+            }
+        }
+        Some(protocol)
+    }
+
+    fn factors(&mut self, raw: &Spanned<Vec<RawFactor>>) -> Vec<Factor> {
+        if raw.get_ref().is_empty() {
+            self.error(
+                raw.span(),
+                "the protocol declares no factors",
+                Some("add at least one [[factors]] table with a name and levels".to_owned()),
+            );
+        }
+        let mut factors: Vec<Factor> = Vec::new();
+        let mut role_factor: Option<Range<usize>> = None;
+        for f in raw.get_ref() {
+            if !self.identifier(&f.name, "factor name") {
+                continue;
+            }
+            if [STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE].contains(&f.name.get_ref().as_str())
+            {
+                self.error(
+                    f.name.span(),
+                    format!(
+                        "`{}` is reserved for the trial's stimulus and cannot name a factor",
+                        f.name.get_ref()
+                    ),
+                    None,
+                );
+                continue;
+            }
+            if factors.iter().any(|g| &g.name == f.name.get_ref()) {
+                self.error(
+                    f.name.span(),
+                    format!("duplicate factor `{}`", f.name.get_ref()),
+                    Some("each factor is declared once".to_owned()),
+                );
+                continue;
+            }
+            let levels = self.levels(f.name.get_ref(), &f.levels, f.labels.as_ref(), 1);
+            let roles = match &f.roles {
+                None => None,
+                Some(roles) => {
+                    if let Some(first) = &role_factor {
+                        let line = self.line_of(first);
+                        self.error(
+                            roles.span(),
+                            "only one factor may declare character roles",
+                            Some(format!("roles are already declared on line {line}")),
+                        );
+                    }
+                    role_factor = Some(roles.span());
+                    self.roles(f.name.get_ref(), roles, &levels)
+                }
+            };
+            factors.push(Factor {
+                name: f.name.get_ref().clone(),
+                description: f.description.clone(),
+                levels,
+                roles,
+            });
+        }
+        factors
+    }
+
+    fn roles(
+        &mut self,
+        owner: &str,
+        roles: &StrMap,
+        levels: &[Level],
+    ) -> Option<Vec<CharacterRole>> {
+        let names: Vec<&str> = levels.iter().map(|l| l.name.as_str()).collect();
+        let mut by_level: BTreeMap<&str, CharacterRole> = BTreeMap::new();
+        for (level, role) in roles.get_ref() {
+            if !names.contains(&level.get_ref().as_str()) {
+                self.undeclared(level, "level", owner, &names);
+                continue;
+            }
+            let parsed = match role.get_ref().as_str() {
+                "primary" => CharacterRole::Primary,
+                "secondary" => CharacterRole::Secondary,
+                other => {
+                    self.error(
+                        role.span(),
+                        format!("unknown character role `{other}`"),
+                        Some(suggestion_help(other, &["primary", "secondary"])),
+                    );
+                    continue;
+                }
+            };
+            by_level.insert(level.get_ref(), parsed);
+        }
+        if by_level.len() < roles.get_ref().len() {
+            return None; // Already reported above.
+        }
+        let missing: Vec<&str> = names
+            .iter()
+            .copied()
+            .filter(|n| !by_level.contains_key(n))
+            .collect();
+        if !missing.is_empty() {
+            self.error(
+                roles.span(),
+                format!("levels without a role in `{owner}`: {}", missing.join(", ")),
+                Some("give every level `primary` or `secondary`".to_owned()),
+            );
+            return None;
+        }
+        if !by_level.values().any(|r| *r == CharacterRole::Primary) {
+            self.error(
+                roles.span(),
+                format!("`{owner}` has no primary character"),
+                Some(
+                    "mark exactly the character the capture methods target as `primary`".to_owned(),
+                ),
+            );
+        }
+        Some(names.iter().map(|n| by_level[n]).collect())
+    }
+
+    fn between(&mut self, raw: &RawBetween, factors: &[Factor]) -> Option<Between> {
+        if !self.identifier(&raw.name, "between factor name") {
+            return None;
+        }
+        if factors.iter().any(|f| &f.name == raw.name.get_ref()) {
+            self.error(
+                raw.name.span(),
+                format!(
+                    "`{}` is declared both as a within factor and as the between factor",
+                    raw.name.get_ref()
+                ),
+                None,
+            );
+        }
+        let levels = self.levels(raw.name.get_ref(), &raw.levels, raw.labels.as_ref(), 2);
+        let assignment = match raw.assignment.get_ref().as_str() {
+            "permuted_blocks" => {
+                let block_size = match &raw.block_size {
+                    None => levels.len().max(1),
+                    Some(size) => {
+                        let size_value = self.positive(size, "block_size")?;
+                        if levels.is_empty() || size_value % levels.len() != 0 {
+                            self.error(size.span(), format!("block_size {size_value} is not a multiple of the {} levels of `{}`", levels.len(), raw.name.get_ref()), Some("each block must hold every condition equally often".to_owned()));
+                        }
+                        size_value
+                    }
+                };
+                Assignment::PermutedBlocks { block_size }
+            }
+            "alternating" => {
+                if let Some(size) = &raw.block_size {
+                    self.error(
+                        size.span(),
+                        "block_size applies only to assignment = \"permuted_blocks\"",
+                        None,
+                    );
+                }
+                Assignment::Alternating
+            }
+            other => {
+                self.error(
+                    raw.assignment.span(),
+                    format!("unknown assignment scheme `{other}`"),
+                    Some(suggestion_help(other, &["permuted_blocks", "alternating"])),
+                );
+                return None;
+            }
+        };
+        Some(Between {
+            name: raw.name.get_ref().clone(),
+            description: raw.description.clone(),
+            levels,
+            assignment,
+        })
+    }
+
+    fn factor_ref<'f>(
+        &mut self,
+        name: &Str,
+        factors: &'f [Factor],
+        context: &str,
+    ) -> Option<&'f Factor> {
+        let found = factors.iter().find(|f| &f.name == name.get_ref());
+        if found.is_none() {
+            let names: Vec<&str> = factors.iter().map(|f| f.name.as_str()).collect();
+            self.error(
+                name.span(),
+                format!(
+                    "{context} names factor `{}`, which is not declared",
+                    name.get_ref()
+                ),
+                Some(suggestion_help(name.get_ref(), &names)),
+            );
+        }
+        found
+    }
+
+    fn stimulus_sets(
+        &mut self,
+        raw: &Spanned<Vec<RawStimulusSet>>,
+        factors: &[Factor],
+        between: Option<&Between>,
+    ) -> Vec<StimulusSet> {
+        if raw.get_ref().is_empty() {
+            self.error(
+                raw.span(),
+                "the protocol declares no stimulus sets",
+                Some("add a [[stimulus_sets]] table".to_owned()),
+            );
+        }
+        let mut sets: Vec<StimulusSet> = Vec::new();
+        for s in raw.get_ref() {
+            if !self.identifier(&s.id, "stimulus set id") {
+                continue;
+            }
+            if sets.iter().any(|t| &t.id == s.id.get_ref()) {
+                self.error(
+                    s.id.span(),
+                    format!("duplicate stimulus set `{}`", s.id.get_ref()),
+                    None,
+                );
+                continue;
+            }
+            if let Some(set) = self.stimulus_set(s, factors, between) {
+                sets.push(set);
+            }
+        }
+        sets
+    }
+
+    fn stimulus_set(
+        &mut self,
+        s: &RawStimulusSet,
+        factors: &[Factor],
+        between: Option<&Between>,
+    ) -> Option<StimulusSet> {
+        let context = format!("stimulus set `{}`", s.id.get_ref());
+        let errors_before = self.diagnostics.len();
+        let kind = match s.kind.get_ref().as_str() {
+            "human" => StimulusKind::Human,
+            "character" => StimulusKind::Character,
+            other => {
+                self.error(
+                    s.kind.span(),
+                    format!("unknown stimulus kind `{other}`"),
+                    Some(suggestion_help(other, &["human", "character"])),
+                );
+                return None;
+            }
+        };
+        let mut cross = Vec::new();
+        for name in s.cross.iter().flat_map(|c| c.get_ref()) {
+            if self.factor_ref(name, factors, &context).is_some() {
+                if cross.contains(name.get_ref()) {
+                    self.error(
+                        name.span(),
+                        format!("factor `{}` is crossed twice", name.get_ref()),
+                        None,
+                    );
+                } else {
+                    cross.push(name.get_ref().clone());
+                }
+            }
+        }
+        let mut fixed = BTreeMap::new();
+        if let Some(raw_fixed) = &s.fixed {
+            for (name, level) in raw_fixed.get_ref() {
+                let Some(factor) = self.factor_ref(name, factors, &context) else {
+                    continue;
+                };
+                if cross.contains(name.get_ref()) {
+                    self.error(
+                        name.span(),
+                        format!(
+                            "factor `{}` is both crossed and fixed in {context}",
+                            name.get_ref()
+                        ),
+                        None,
+                    );
+                    continue;
+                }
+                let names: Vec<&str> = factor.level_names().collect();
+                if !names.contains(&level.get_ref().as_str()) {
+                    self.undeclared(level, "level", &factor.name, &names);
+                    continue;
+                }
+                fixed.insert(name.get_ref().clone(), level.get_ref().clone());
+            }
+        }
+        if self.diagnostics.len() > errors_before {
+            return None; // Templates would only repeat the complaint about a factor.
+        }
+        let attributes: BTreeSet<&str> = cross
+            .iter()
+            .chain(fixed.keys())
+            .map(String::as_str)
+            .collect();
+        let stimulus_id = self.template(&s.stimulus_id, &attributes, &context, "stimulus_id");
+        if let Some(template) = &stimulus_id {
+            let used: BTreeSet<&str> = template
+                .placeholders()
+                .unwrap_or_default()
+                .into_iter()
+                .collect();
+            let missing: Vec<&str> = cross
+                .iter()
+                .map(String::as_str)
+                .filter(|c| !used.contains(c))
+                .collect();
+            if !missing.is_empty() {
+                self.error(s.stimulus_id.span(), format!("the stimulus_id template of {context} does not use the crossed factor(s) {}, so several trials would share one stimulus id", missing.join(", ")), Some(format!("include {} in the template", missing.iter().map(|m| format!("{{{m}}}")).collect::<Vec<_>>().join(" and "))));
+            }
+        }
+        let mut file_attributes = attributes.clone();
+        file_attributes.insert(STIMULUS_ID_ATTRIBUTE);
+        if let Some(b) = between {
+            file_attributes.insert(b.name.as_str());
+        }
+        let mut files = BTreeMap::new();
+        let condition_names: Vec<&str> = between
+            .map(|b| b.levels.iter().map(|l| l.name.as_str()).collect())
+            .unwrap_or_default();
+        let mut allowed_keys = condition_names.clone();
+        allowed_keys.push("default");
+        let errors_before_files = self.diagnostics.len();
+        for (key, value) in s.files.get_ref() {
+            if !allowed_keys.contains(&key.get_ref().as_str()) {
+                let owner = between.map_or("the between factor".to_owned(), |b| b.name.clone());
+                self.error(
+                    key.span(),
+                    format!(
+                        "files key `{}` is neither a level of `{owner}` nor `default`",
+                        key.get_ref()
+                    ),
+                    Some(suggestion_help(key.get_ref(), &allowed_keys)),
+                );
+                continue;
+            }
+            if let Some(template) = self.template(value, &file_attributes, &context, "file") {
+                if !self.relative_path(value) {
+                    continue;
+                }
+                files.insert(key.get_ref().clone(), template);
+            }
+        }
+        if !files.contains_key("default") && self.diagnostics.len() == errors_before_files {
+            let missing: Vec<&str> = condition_names
+                .iter()
+                .copied()
+                .filter(|c| !files.contains_key(*c))
+                .collect();
+            if !missing.is_empty() || s.files.get_ref().is_empty() {
+                self.error(
+                    s.files.span(),
+                    format!(
+                        "{context} has no stimulus file for: {}",
+                        if missing.is_empty() {
+                            "any condition".to_owned()
+                        } else {
+                            missing.join(", ")
+                        }
+                    ),
+                    Some("add a file template per condition, or `default`".to_owned()),
+                );
+            }
+        }
+        Some(StimulusSet {
+            id: s.id.get_ref().clone(),
+            kind,
+            description: s.description.clone(),
+            cross,
+            fixed,
+            stimulus_id: stimulus_id?,
+            files,
+        })
+    }
+
+    /// A stimulus path must stay inside the stimulus folder.
+    fn relative_path(&mut self, value: &Str) -> bool {
+        let path = Path::new(value.get_ref());
+        let escapes = path.is_absolute()
+            || value.get_ref().starts_with('\\')
+            || path
+                .components()
+                .any(|c| !matches!(c, Component::Normal(_) | Component::CurDir));
+        if escapes {
+            self.error(
+                value.span(),
+                format!(
+                    "stimulus path `{}` leaves the stimulus folder",
+                    value.get_ref()
+                ),
+                Some(
+                    "use a relative path without `..`, e.g. \"images/{stimulus_id}.png\""
+                        .to_owned(),
+                ),
+            );
+        }
+        !escapes
+    }
+
+    fn template(
+        &mut self,
+        value: &Str,
+        allowed: &BTreeSet<&str>,
+        context: &str,
+        what: &str,
+    ) -> Option<Template> {
+        let template = Template(value.get_ref().clone());
+        match template.placeholders() {
+            Err(offset) => {
+                let at = value.span().start + 1 + offset;
+                self.error(
+                    at..at + 1,
+                    format!("unclosed `{{` in the {what} template of {context}"),
+                    Some("placeholders look like {emotion}".to_owned()),
+                );
+                None
+            }
+            Ok(names) => {
+                let mut ok = true;
+                for name in names {
+                    if !allowed.contains(name) {
+                        let candidates: Vec<&str> = allowed.iter().copied().collect();
+                        self.error(value.span(), format!("the {what} template of {context} uses `{{{name}}}`, which this set does not define"), Some(suggestion_help(name, &candidates)));
+                        ok = false;
+                    }
+                }
+                if template.0.trim().is_empty() {
+                    self.error(
+                        value.span(),
+                        format!("the {what} template of {context} is empty"),
+                        None,
+                    );
+                    ok = false;
+                }
+                ok.then_some(template)
+            }
+        }
+    }
+
+    fn phase(&mut self, name: &str, raw: &RawPhase, sets: &[StimulusSet]) -> Option<Phase> {
+        if name == "main" && raw.sets.get_ref().is_empty() {
+            self.error(
+                raw.sets.span(),
+                "the main phase names no stimulus sets",
+                Some("e.g. sets = [\"human\", \"characters\"]".to_owned()),
+            );
+        }
+        let ids: Vec<&str> = sets.iter().map(|s| s.id.as_str()).collect();
+        let mut out = Vec::new();
+        for set in raw.sets.get_ref() {
+            if ids.contains(&set.get_ref().as_str()) {
+                out.push(set.get_ref().clone());
+            } else {
+                self.error(
+                    set.span(),
+                    format!(
+                        "{name} phase names stimulus set `{}`, which is not declared",
+                        set.get_ref()
+                    ),
+                    Some(suggestion_help(set.get_ref(), &ids)),
+                );
+            }
+        }
+        let repeat = match &raw.repeat {
+            None => 1,
+            Some(r) => self.positive(r, "repeat")?,
+        };
+        Some(Phase { sets: out, repeat })
+    }
+
+    fn trial_counts(&mut self, raw_protocol: &RawProtocol, protocol: &Protocol) {
+        let phases = [
+            ("main", Some(&raw_protocol.main), &protocol.main),
+            (
+                "practice",
+                raw_protocol.practice.as_ref(),
+                &protocol.practice,
+            ),
+        ];
+        for (name, raw, phase) in phases {
+            let Some(raw) = raw else { continue };
+            let trials = phase_trials(protocol, phase);
+            if let Some(expected) = &raw.expected_trials
+                && usize::try_from(*expected.get_ref()).ok() != Some(trials.len())
+            {
+                let per_set: Vec<String> = phase
+                    .sets
+                    .iter()
+                    .filter_map(|id| protocol.stimulus_set(id))
+                    .map(|s| format!("{} {}", crate::design::set_trials(protocol, s).len(), s.id))
+                    .collect();
+                self.error(
+                    expected.span(),
+                    format!(
+                        "the {name} phase yields {} trials ({}{}), but expected_trials = {}",
+                        trials.len(),
+                        per_set.join(" + "),
+                        if phase.repeat > 1 {
+                            format!(", × {} repeats", phase.repeat)
+                        } else {
+                            String::new()
+                        },
+                        expected.get_ref()
+                    ),
+                    Some("fix the design (sets, levels, repeat) or expected_trials".to_owned()),
+                );
+            }
+        }
+        let mut seen: BTreeMap<String, String> = BTreeMap::new();
+        for set in &protocol.stimulus_sets {
+            for trial in crate::design::set_trials(protocol, set) {
+                if let Some(other) = seen.insert(trial.stimulus_id.clone(), set.id.clone())
+                    && other != set.id
+                {
+                    let span = raw_protocol
+                        .stimulus_sets
+                        .get_ref()
+                        .iter()
+                        .find(|r| r.id.get_ref() == &set.id)
+                        .map_or(0..0, |r| r.stimulus_id.span());
+                    self.error(
+                        span,
+                        format!(
+                            "stimulus id `{}` is produced by both stimulus sets `{other}` and `{}`",
+                            trial.stimulus_id, set.id
+                        ),
+                        Some(
+                            "make the stimulus_id templates distinct, e.g. with a prefix"
+                                .to_owned(),
+                        ),
+                    );
+                }
+            }
+        }
+    }
+
+    fn questions(&mut self, raw: &Spanned<Vec<RawQuestion>>, factors: &[Factor]) -> Vec<Question> {
+        if raw.get_ref().is_empty() {
+            self.error(
+                raw.span(),
+                "the protocol asks no questions",
+                Some("add [[questions]] tables".to_owned()),
+            );
+        }
+        let mut out: Vec<Question> = Vec::new();
+        for q in raw.get_ref() {
+            if !self.identifier(&q.id, "question id") {
+                continue;
+            }
+            if out.iter().any(|o| &o.id == q.id.get_ref()) {
+                self.error(
+                    q.id.span(),
+                    format!("duplicate question `{}`", q.id.get_ref()),
+                    None,
+                );
+                continue;
+            }
+            if out.iter().any(|o| &o.column == q.column.get_ref()) {
+                self.error(
+                    q.column.span(),
+                    format!(
+                        "column `{}` is written by two questions",
+                        q.column.get_ref()
+                    ),
+                    None,
+                );
+                continue;
+            }
+            if let Some(question) = self.question(q, factors) {
+                out.push(question);
+            }
+        }
+        out
+    }
+
+    fn forbid<T>(&mut self, field: &Option<Spanned<T>>, name: &str, kind: &str) {
+        if let Some(v) = field {
+            self.error(
+                v.span(),
+                format!("`{name}` does not apply to a {kind} question"),
+                None,
+            );
+        }
+    }
+
+    fn question(&mut self, q: &RawQuestion, factors: &[Factor]) -> Option<Question> {
+        let context = format!("question `{}`", q.id.get_ref());
+        let columns = match q.kind.get_ref().as_str() {
+            "choice" => CHOICE_COLUMNS,
+            "scale" => SCALE_COLUMNS,
+            other => {
+                self.error(
+                    q.kind.span(),
+                    format!("unknown question kind `{other}`"),
+                    Some(suggestion_help(other, &["choice", "scale"])),
+                );
+                return None;
+            }
+        };
+        if !columns.contains(&q.column.get_ref().as_str()) {
+            self.error(
+                q.column.span(),
+                format!(
+                    "a {} question cannot write to column `{}`",
+                    q.kind.get_ref(),
+                    q.column.get_ref()
+                ),
+                Some(suggestion_help(q.column.get_ref(), columns)),
+            );
+        }
+        let kind = if q.kind.get_ref() == "choice" {
+            self.forbid(&q.min, "min", "choice");
+            self.forbid(&q.max, "max", "choice");
+            self.forbid(&q.min_label, "min_label", "choice");
+            self.forbid(&q.max_label, "max_label", "choice");
+            let Some(options) = &q.options else {
+                self.error(
+                    q.kind.span(),
+                    format!("{context} is a choice but has no `options`"),
+                    Some("e.g. options = [\"neutral\", \"anger\", \"other\"]".to_owned()),
+                );
+                return None;
+            };
+            let options_levels = self.levels(q.id.get_ref(), options, q.labels.as_ref(), 2);
+            let correct_factor = match &q.correct_factor {
+                None => None,
+                Some(name) => {
+                    let factor = self.factor_ref(name, factors, &context)?;
+                    let missing: Vec<&str> = factor
+                        .level_names()
+                        .filter(|l| !options_levels.iter().any(|o| o.name == *l))
+                        .collect();
+                    if !missing.is_empty() {
+                        self.error(options.span(), format!("{context} is scored against `{}`, but its options lack the level(s) {}", factor.name, missing.join(", ")), Some("every level of the scored factor must be an option".to_owned()));
+                    }
+                    Some(factor.name.clone())
+                }
+            };
+            QuestionKind::Choice {
+                options: options_levels,
+                correct_factor,
+            }
+        } else {
+            self.forbid(&q.options, "options", "scale");
+            self.forbid(&q.correct_factor, "correct_factor", "scale");
+            self.forbid(&q.labels, "labels", "scale");
+            let (Some(min), Some(max)) = (&q.min, &q.max) else {
+                self.error(
+                    q.kind.span(),
+                    format!("{context} is a scale and needs both `min` and `max`"),
+                    Some("e.g. min = 1, max = 7".to_owned()),
+                );
+                return None;
+            };
+            if min.get_ref() >= max.get_ref() {
+                self.error(
+                    min.span(),
+                    format!(
+                        "scale min ({}) must be less than max ({})",
+                        min.get_ref(),
+                        max.get_ref()
+                    ),
+                    Some("e.g. min = 1, max = 7".to_owned()),
+                );
+            }
+            let label = |l: &Option<Str>| l.as_ref().map(|s| s.get_ref().clone());
+            let (Some(min_label), Some(max_label)) = (label(&q.min_label), label(&q.max_label))
+            else {
+                self.error(
+                    q.kind.span(),
+                    format!("{context} needs anchor labels `min_label` and `max_label`"),
+                    Some("e.g. min_label = \"Not at all\", max_label = \"Extremely\"".to_owned()),
+                );
+                return None;
+            };
+            QuestionKind::Scale {
+                min: *min.get_ref(),
+                max: *max.get_ref(),
+                min_label,
+                max_label,
+            }
+        };
+        Some(Question {
+            id: q.id.get_ref().clone(),
+            prompt: q.prompt.get_ref().clone(),
+            column: q.column.get_ref().clone(),
+            kind,
+        })
+    }
+
+    fn randomization(
+        &mut self,
+        raw: Option<&RawRandomization>,
+        factors: &[Factor],
+    ) -> Option<Randomization> {
+        let Some(raw) = raw else {
+            return Some(Randomization {
+                seed: DEFAULT_SEED,
+                order: Order::Shuffle,
+                max_run: BTreeMap::new(),
+                max_attempts: DEFAULT_MAX_ATTEMPTS,
+            });
+        };
+        let seed = match &raw.seed {
+            None => DEFAULT_SEED,
+            Some(s) => match u64::try_from(*s.get_ref()) {
+                Ok(v) => v,
+                Err(_) => {
+                    self.error(
+                        s.span(),
+                        format!("seed must be a non-negative integer, found {}", s.get_ref()),
+                        None,
+                    );
+                    return None;
+                }
+            },
+        };
+        let order = match raw.order.as_ref().map(|o| (o.get_ref().as_str(), o.span())) {
+            None | Some(("shuffle", _)) => Order::Shuffle,
+            Some(("fixed", _)) => Order::Fixed,
+            Some((other, span)) => {
+                self.error(
+                    span,
+                    format!("unknown order `{other}`"),
+                    Some(suggestion_help(other, &["shuffle", "fixed"])),
+                );
+                return None;
+            }
+        };
+        let mut attributes: Vec<&str> = factors.iter().map(|f| f.name.as_str()).collect();
+        attributes.extend([STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE]);
+        let mut max_run = BTreeMap::new();
+        let check_attribute = |this: &mut Self, name: &Str| -> bool {
+            if attributes.contains(&name.get_ref().as_str()) {
+                return true;
+            }
+            let help = match did_you_mean(name.get_ref(), attributes.iter().copied()) {
+                Some(best) => format!(
+                    "did you mean `{best}`? constraints apply to factors, `stimulus_id` and `stimulus_set`"
+                ),
+                None => format!("constraints apply to: {}", attributes.join(", ")),
+            };
+            this.error(
+                name.span(),
+                format!(
+                    "constraint on `{}`, which is neither a factor nor a trial attribute",
+                    name.get_ref()
+                ),
+                Some(help),
+            );
+            false
+        };
+        for name in raw.no_repeat.iter().flat_map(|n| n.get_ref()) {
+            if check_attribute(self, name) {
+                max_run.insert(name.get_ref().clone(), 1);
+            }
+        }
+        if let Some(runs) = &raw.max_run {
+            for (name, length) in runs.get_ref() {
+                if check_attribute(self, name)
+                    && let Some(length) = self.positive(length, "max_run length")
+                {
+                    let entry = max_run.entry(name.get_ref().clone()).or_insert(length);
+                    *entry = (*entry).min(length);
+                }
+            }
+        }
+        if order == Order::Fixed && !max_run.is_empty() {
+            let span = raw.order.as_ref().map_or(0..0, Spanned::span);
+            self.error(
+                span,
+                "order = \"fixed\" cannot satisfy run constraints",
+                Some("use order = \"shuffle\" or remove no_repeat/max_run".to_owned()),
+            );
+        }
+        let max_attempts = match &raw.max_attempts {
+            None => DEFAULT_MAX_ATTEMPTS,
+            Some(m) => self.positive(m, "max_attempts")?,
+        };
+        Some(Randomization {
+            seed,
+            order,
+            max_run,
+            max_attempts,
+        })
+    }
+}

@@ -1,0 +1,268 @@
+//! The validated study protocol: plain data, every reference checked.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+/// Attribute names a trial has besides its factors; usable in randomization constraints and
+/// templates.
+pub const STIMULUS_ID_ATTRIBUTE: &str = "stimulus_id";
+pub const STIMULUS_SET_ATTRIBUTE: &str = "stimulus_set";
+
+/// A study design, loaded from a protocol file and validated.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Protocol {
+    pub study: Study,
+    pub factors: Vec<Factor>,
+    pub between: Option<Between>,
+    pub stimulus_sets: Vec<StimulusSet>,
+    /// Practice trials, always presented first in their declared order.
+    pub practice: Phase,
+    pub main: Phase,
+    pub questions: Vec<Question>,
+    /// Offer a break after every this many main trials; `None` for no breaks.
+    pub breaks: Option<Breaks>,
+    pub randomization: Randomization,
+    /// SHA-256 (hex) of the protocol file's bytes, recorded with every session.
+    pub sha256: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Study {
+    pub id: String,
+    pub version: String,
+    pub title: String,
+    pub description: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Level {
+    pub name: String,
+    pub label: String,
+}
+
+/// The role a character level plays in the design.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CharacterRole {
+    Primary,
+    Secondary,
+}
+
+impl CharacterRole {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Primary => "primary",
+            Self::Secondary => "secondary",
+        }
+    }
+}
+
+/// A within-participants factor with its levels in declared order.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Factor {
+    pub name: String,
+    pub description: String,
+    pub levels: Vec<Level>,
+    /// Present only for a character factor; one role per level, same order as `levels`.
+    pub roles: Option<Vec<CharacterRole>>,
+}
+
+impl Factor {
+    pub fn level_names(&self) -> impl Iterator<Item = &str> {
+        self.levels.iter().map(|l| l.name.as_str())
+    }
+
+    pub fn role_of(&self, level: &str) -> Option<CharacterRole> {
+        let roles = self.roles.as_ref()?;
+        let index = self.levels.iter().position(|l| l.name == level)?;
+        roles.get(index).copied()
+    }
+}
+
+/// How participants are assigned to the between-participants conditions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "scheme")]
+pub enum Assignment {
+    /// Permuted blocks of `block_size` (a multiple of the number of levels): each block holds
+    /// every level equally often, in a seeded random order.
+    PermutedBlocks { block_size: usize },
+    /// Participant i gets level i mod L.
+    Alternating,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Between {
+    pub name: String,
+    pub description: String,
+    pub levels: Vec<Level>,
+    pub assignment: Assignment,
+}
+
+/// What a stimulus set's stimuli show.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StimulusKind {
+    /// The human performance itself.
+    Human,
+    /// A rendered character driven by a capture method.
+    Character,
+}
+
+impl StimulusKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Human => "human",
+            Self::Character => "character",
+        }
+    }
+}
+
+/// A family of stimuli: the crossing of some factors, with others held fixed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StimulusSet {
+    pub id: String,
+    pub kind: StimulusKind,
+    pub description: String,
+    /// Crossed factor names, in declared order (the first varies slowest).
+    pub cross: Vec<String>,
+    /// Factor name → level, for every trial of the set.
+    pub fixed: BTreeMap<String, String>,
+    pub stimulus_id: Template,
+    /// Between level (or `default`) → file template.
+    pub files: BTreeMap<String, Template>,
+}
+
+/// A string with `{name}` placeholders, checked at load time to name only known attributes.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(transparent)]
+pub struct Template(pub String);
+
+impl Template {
+    /// The placeholders in order of appearance; `Err` with the byte offset of an unclosed `{`.
+    pub fn placeholders(&self) -> Result<Vec<&str>, usize> {
+        let mut names = Vec::new();
+        let mut rest = self.0.as_str();
+        let mut consumed = 0;
+        while let Some(open) = rest.find('{') {
+            let after = &rest[open + 1..];
+            let close = after.find('}').ok_or(consumed + open)?;
+            names.push(&after[..close]);
+            consumed += open + 1 + close + 1;
+            rest = &after[close + 1..];
+        }
+        Ok(names)
+    }
+
+    /// Fills every placeholder from `values`; unknown placeholders were refused at load time,
+    /// so a missing value renders as `n/a` rather than failing.
+    pub fn render(&self, values: &BTreeMap<String, String>) -> String {
+        let mut out = String::with_capacity(self.0.len());
+        let mut rest = self.0.as_str();
+        while let Some(open) = rest.find('{') {
+            out.push_str(&rest[..open]);
+            let after = &rest[open + 1..];
+            match after.find('}') {
+                Some(close) => {
+                    let key = &after[..close];
+                    out.push_str(values.get(key).map_or("n/a", String::as_str));
+                    rest = &after[close + 1..];
+                }
+                None => {
+                    out.push_str(&rest[open..]);
+                    rest = "";
+                }
+            }
+        }
+        out.push_str(rest);
+        out
+    }
+}
+
+/// The sets a phase draws its trials from; each set contributes each of its stimuli `repeat`
+/// times.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Phase {
+    pub sets: Vec<String>,
+    pub repeat: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum QuestionKind {
+    /// Forced choice among options; `correct_factor` names the factor whose level is correct.
+    Choice {
+        options: Vec<Level>,
+        correct_factor: Option<String>,
+    },
+    /// An integer rating scale with labelled ends.
+    Scale {
+        min: i64,
+        max: i64,
+        min_label: String,
+        max_label: String,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Question {
+    pub id: String,
+    pub prompt: String,
+    /// The results-CSV column the answer is written to.
+    pub column: String,
+    #[serde(flatten)]
+    pub kind: QuestionKind,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Breaks {
+    pub every: usize,
+    pub message: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Order {
+    /// Seeded shuffle of the main trials, subject to the constraints.
+    Shuffle,
+    /// The main trials in design order (sets in order, factors crossed in order).
+    Fixed,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Randomization {
+    /// The study seed used when none is given on the command line.
+    pub seed: u64,
+    pub order: Order,
+    /// Attribute → longest allowed run of consecutive main trials sharing its value.
+    /// `no_repeat` entries in the file become runs of 1.
+    pub max_run: BTreeMap<String, usize>,
+    /// Search budget (backtracking steps) before a constrained order is declared unsatisfiable.
+    pub max_attempts: usize,
+}
+
+impl Protocol {
+    pub fn factor(&self, name: &str) -> Option<&Factor> {
+        self.factors.iter().find(|f| f.name == name)
+    }
+
+    pub fn stimulus_set(&self, id: &str) -> Option<&StimulusSet> {
+        self.stimulus_sets.iter().find(|s| s.id == id)
+    }
+
+    /// The factor that carries character roles, if any.
+    pub fn character_factor(&self) -> Option<&Factor> {
+        self.factors.iter().find(|f| f.roles.is_some())
+    }
+
+    /// The choice question scored against a factor (the expression question), if any.
+    pub fn scored_choice(&self) -> Option<(&Question, &str)> {
+        self.questions.iter().find_map(|q| match &q.kind {
+            QuestionKind::Choice {
+                correct_factor: Some(factor),
+                ..
+            } => Some((q, factor.as_str())),
+            _ => None,
+        })
+    }
+}

@@ -1,0 +1,305 @@
+//! Malformed protocols: each gives its own message, located by file:line:column, never a panic.
+//!
+//! Each case edits the reference protocol in one place. The expected location is found by
+//! searching the edited text for a marker, so the test states *where* the error must point
+//! without hand-counting lines.
+
+use std::path::Path;
+
+use protocols::{LoadError, MIENCAP_PROTOCOL_TOML, parse_bytes};
+
+struct Case {
+    name: &'static str,
+    find: &'static str,
+    replace: &'static str,
+    /// The error must point at the first occurrence of this text in the edited file.
+    at: &'static str,
+    /// Substrings the message (with its help line) must contain.
+    says: &'static [&'static str],
+}
+
+const CASES: &[Case] = &[
+    Case {
+        name: "unknown key with a did-you-mean",
+        find: "levels = [\"neutral\"",
+        replace: "levles = [\"neutral\"",
+        at: "levles",
+        says: &["unknown key `levles`", "did you mean `levels`?"],
+    },
+    Case {
+        name: "wrong type",
+        find: "expected_trials = 91",
+        replace: "expected_trials = \"91\"",
+        at: "\"91\"",
+        says: &["invalid type", "expected i64"],
+    },
+    Case {
+        name: "empty level list",
+        find: "levels = [\"blendshape\", \"nrt\", \"rt\"]",
+        replace: "levels = []",
+        at: "[]",
+        says: &["`method` has an empty level list"],
+    },
+    Case {
+        name: "duplicate level",
+        find: "\"happiness\", \"surprise\"]\nlabels = { neutral",
+        replace: "\"happiness\", \"surprise\", \"anger\"]\nlabels = { neutral",
+        at: "\"anger\"]",
+        says: &[
+            "duplicate level `anger` in `emotion`",
+            "already declared on line",
+        ],
+    },
+    Case {
+        name: "level referenced but not declared",
+        find: "fixed = { character = \"mira\"",
+        replace: "fixed = { character = \"mirra\"",
+        at: "\"mirra\"",
+        says: &[
+            "level `mirra` is not declared in `character`",
+            "did you mean `mira`?",
+        ],
+    },
+    Case {
+        name: "factor referenced but not declared",
+        find: "cross = [\"character\", \"emotion\", \"method\"]",
+        replace: "cross = [\"character\", \"emotion\", \"methd\"]",
+        at: "\"methd\"",
+        says: &[
+            "names factor `methd`, which is not declared",
+            "did you mean `method`?",
+        ],
+    },
+    Case {
+        name: "scale min not below max",
+        find: "min = 1\nmax = 7\nmin_label = \"Not at all\"\nmax_label = \"Extremely\"\n\n[[questions]]\nid = \"appeal\"",
+        replace: "min = 7\nmax = 1\nmin_label = \"Not at all\"\nmax_label = \"Extremely\"\n\n[[questions]]\nid = \"appeal\"",
+        at: "7\nmax = 1",
+        says: &["scale min (7) must be less than max (1)"],
+    },
+    Case {
+        name: "trial count does not match the design",
+        find: "expected_trials = 91",
+        replace: "expected_trials = 90",
+        at: "90",
+        says: &[
+            "the main phase yields 91 trials (7 human + 84 characters), but expected_trials = 90",
+        ],
+    },
+    Case {
+        name: "role that does not exist",
+        find: "juno = \"secondary\", rafe",
+        replace: "juno = \"secundary\", rafe",
+        at: "\"secundary\"",
+        says: &[
+            "unknown character role `secundary`",
+            "did you mean `secondary`?",
+        ],
+    },
+    Case {
+        name: "unknown stimulus set in a phase",
+        find: "sets = [\"human\", \"characters\"]",
+        replace: "sets = [\"human\", \"character\"]",
+        at: "\"character\"]",
+        says: &[
+            "main phase names stimulus set `character`, which is not declared",
+            "did you mean `characters`?",
+        ],
+    },
+    Case {
+        name: "template placeholder the set does not define",
+        find: "stimulus_id = \"human_{emotion}\"",
+        replace: "stimulus_id = \"human_{emotion}_{method}\"",
+        at: "\"human_{emotion}_{method}\"",
+        says: &["uses `{method}`, which this set does not define"],
+    },
+    Case {
+        name: "stimulus path escaping the stimulus folder",
+        find: "files = { image = \"images/{stimulus_id}.png\", video = \"clips/{stimulus_id}.mp4\" }\n\n# Every",
+        replace: "files = { image = \"../../etc/{stimulus_id}.png\", video = \"clips/{stimulus_id}.mp4\" }\n\n# Every",
+        at: "\"../../etc",
+        says: &["leaves the stimulus folder"],
+    },
+    Case {
+        name: "block size not a multiple of the conditions",
+        find: "block_size = 2",
+        replace: "block_size = 3",
+        at: "3\n",
+        says: &["block_size 3 is not a multiple of the 2 levels of `media`"],
+    },
+    Case {
+        name: "constraint on an unknown attribute",
+        find: "order = \"shuffle\"",
+        replace: "order = \"shuffle\"\nno_repeat = [\"charcter\"]",
+        at: "\"charcter\"",
+        says: &["constraint on `charcter`", "did you mean `character`?"],
+    },
+    Case {
+        name: "scored choice lacking a level",
+        find: "\"happiness\", \"surprise\", \"other\"]\nlabels = { neutral = \"Neutral\", anger = \"Anger\", sadness = \"Sadness\", fear = \"Fear\", disgust = \"Disgust\", happiness = \"Happiness\", surprise = \"Surprise\", other",
+        replace: "\"happiness\", \"other\"]\nlabels = { neutral = \"Neutral\", anger = \"Anger\", sadness = \"Sadness\", fear = \"Fear\", disgust = \"Disgust\", happiness = \"Happiness\", other",
+        at: "[\"neutral\", \"anger\", \"sadness\", \"fear\", \"disgust\", \"happiness\", \"other\"]",
+        says: &["options lack the level(s) surprise"],
+    },
+    Case {
+        name: "missing required key",
+        find: "id = \"miencap\"\n",
+        replace: "",
+        at: "[study]",
+        says: &["missing key `id`"],
+    },
+    Case {
+        name: "unsupported format version",
+        find: "format_version = 1",
+        replace: "format_version = 2",
+        at: "2\n\n[study]",
+        says: &["unsupported format_version 2"],
+    },
+    Case {
+        name: "TOML syntax error",
+        find: "[between]",
+        replace: "[between",
+        at: "\nname = \"media\"",
+        says: &["unclosed table, expected `]`"],
+    },
+    Case {
+        name: "unknown assignment scheme",
+        find: "assignment = \"permuted_blocks\"",
+        replace: "assignment = \"permuted_block\"",
+        at: "\"permuted_block\"",
+        says: &[
+            "unknown assignment scheme `permuted_block`",
+            "did you mean `permuted_blocks`?",
+        ],
+    },
+    Case {
+        name: "question writing to an unknown column",
+        find: "column = \"rating_appeal\"",
+        replace: "column = \"rating_apeal\"",
+        at: "\"rating_apeal\"",
+        says: &[
+            "cannot write to column `rating_apeal`",
+            "did you mean `rating_appeal`?",
+        ],
+    },
+];
+
+fn line_column(text: &str, marker: &str) -> (usize, usize) {
+    let offset = text
+        .find(marker)
+        .unwrap_or_else(|| panic!("marker {marker:?} not in the edited text"));
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let column = before[before.rfind('\n').map_or(0, |i| i + 1)..]
+        .chars()
+        .count()
+        + 1;
+    (line, column)
+}
+
+#[test]
+fn each_malformed_protocol_gets_its_own_located_message() {
+    assert!(CASES.len() >= 12);
+    let mut failures = Vec::new();
+    for case in CASES {
+        assert!(
+            MIENCAP_PROTOCOL_TOML.contains(case.find),
+            "{}: find text not in the reference",
+            case.name
+        );
+        let text = MIENCAP_PROTOCOL_TOML.replacen(case.find, case.replace, 1);
+        let path = Path::new("bad/protocol.toml");
+        let result = std::panic::catch_unwind(|| parse_bytes(path, text.as_bytes()));
+        let Ok(result) = result else {
+            failures.push(format!("{}: panicked", case.name));
+            continue;
+        };
+        let Err(error) = result else {
+            failures.push(format!("{}: loaded without error", case.name));
+            continue;
+        };
+        let message = error.to_string();
+        let (line, column) = line_column(&text, case.at);
+        let location = format!("bad/protocol.toml:{line}:{column}: ");
+        if !message.contains(&location) {
+            failures.push(format!(
+                "{}: expected location {location} in:\n{message}",
+                case.name
+            ));
+        }
+        for says in case.says {
+            if !message.contains(says) {
+                failures.push(format!("{}: expected {says:?} in:\n{message}", case.name));
+            }
+        }
+        // One edit, one complaint: no cascade of follow-on errors.
+        if error.diagnostics().len() > 1 {
+            failures.push(format!(
+                "{}: {} diagnostics for one edit:\n{message}",
+                case.name,
+                error.diagnostics().len()
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+#[test]
+fn non_utf8_bytes_are_located() {
+    let mut bytes = MIENCAP_PROTOCOL_TOML.as_bytes().to_vec();
+    let at = MIENCAP_PROTOCOL_TOML.find("Faceware-style linear").unwrap();
+    bytes[at] = 0xff;
+    let error = parse_bytes(Path::new("p.toml"), &bytes).unwrap_err();
+    let (line, column) = line_column(MIENCAP_PROTOCOL_TOML, "Faceware-style linear");
+    assert!(
+        error
+            .to_string()
+            .starts_with(&format!("p.toml:{line}:{column}: the file is not UTF-8")),
+        "{error}"
+    );
+}
+
+#[test]
+fn a_byte_order_mark_is_accepted() {
+    let text = format!("\u{feff}{MIENCAP_PROTOCOL_TOML}");
+    parse_bytes(Path::new("bom.toml"), text.as_bytes()).unwrap();
+}
+
+#[test]
+fn a_missing_file_says_which_and_what_to_do() {
+    let error = protocols::load(Path::new("no/such/protocol.toml")).unwrap_err();
+    assert!(matches!(error, LoadError::Read { .. }));
+    let message = error.to_string();
+    assert!(
+        message.starts_with("no/such/protocol.toml: cannot read the protocol file"),
+        "{message}"
+    );
+    assert!(message.contains("help:"));
+}
+
+#[test]
+fn several_problems_are_reported_together() {
+    let text = MIENCAP_PROTOCOL_TOML
+        .replacen("block_size = 2", "block_size = 3", 1)
+        .replacen("max = 7\nmin_label", "max = 0\nmin_label", 1);
+    let error = parse_bytes(Path::new("p.toml"), text.as_bytes()).unwrap_err();
+    assert_eq!(error.diagnostics().len(), 2, "{error}");
+}
+
+mod fuzzish {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        /// Truncating or corrupting the reference protocol anywhere never panics.
+        #[test]
+        fn arbitrary_edits_never_panic(cut in 0usize..8000, byte in any::<u8>(), at in 0usize..8000) {
+            let mut bytes = MIENCAP_PROTOCOL_TOML.as_bytes().to_vec();
+            let at = at % bytes.len();
+            bytes[at] = byte;
+            bytes.truncate(cut % (bytes.len() + 1));
+            let _ = parse_bytes(Path::new("p.toml"), &bytes);
+        }
+    }
+}

@@ -1,0 +1,165 @@
+//! `study-app`: runs a Mien protocol with participants.
+//!
+//! Today it validates protocols and plans sessions (each participant's condition and trial
+//! order); the session window itself is issue 7.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use protocols::{Protocol, load, schedule};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "study-app",
+    version,
+    about = "Run a Mien perceptual study protocol",
+    after_help = "Examples:\n  \
+        study-app                                   # check the reference study and plan its 24 participants\n  \
+        study-app check --protocol protocols/miencap/protocol.toml\n  \
+        study-app plan --participants 24 --seed 7   # conditions and trial orders, one line each\n  \
+        study-app plan --participants 2 --json      # full schedules as JSON"
+)]
+struct Cli {
+    /// Protocol file; defaults to the built-in reference study (MienCap).
+    #[arg(long, global = true)]
+    protocol: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Validate a protocol and summarise its design.
+    Check,
+    /// Print each participant's condition and trial order.
+    Plan {
+        /// Number of participants to plan.
+        #[arg(long, default_value_t = 24)]
+        participants: u32,
+        /// Study seed; defaults to the protocol's `randomization.seed`.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Print the full schedules as a JSON array.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), String> {
+    let protocol = match &cli.protocol {
+        Some(path) => load(path),
+        None => protocols::miencap(),
+    }
+    .map_err(|e| e.to_string())?;
+    match cli.command {
+        Some(Command::Check) => {
+            print!("{}", summary(&protocol));
+            Ok(())
+        }
+        Some(Command::Plan {
+            participants,
+            seed,
+            json,
+        }) => plan(&protocol, participants, seed, json),
+        None => {
+            print!("{}", summary(&protocol));
+            println!();
+            plan(&protocol, 24, None, false)?;
+            println!(
+                "\nThe session window (consent, trials, ratings, write-through storage) is not built yet."
+            );
+            Ok(())
+        }
+    }
+}
+
+fn summary(protocol: &Protocol) -> String {
+    let main = protocols::design::phase_trials(protocol, &protocol.main);
+    let practice = protocols::design::phase_trials(protocol, &protocol.practice);
+    let mut out = format!(
+        "{} v{} — {}\nprotocol sha256 {}\n",
+        protocol.study.id, protocol.study.version, protocol.study.title, protocol.sha256
+    );
+    for factor in &protocol.factors {
+        let levels: Vec<String> = factor
+            .levels
+            .iter()
+            .map(|l| match factor.role_of(&l.name) {
+                Some(role) => format!("{} ({})", l.name, role.as_str()),
+                None => l.name.clone(),
+            })
+            .collect();
+        out += &format!("within  {:<10} {}\n", factor.name, levels.join(", "));
+    }
+    if let Some(between) = &protocol.between {
+        let levels: Vec<&str> = between.levels.iter().map(|l| l.name.as_str()).collect();
+        let scheme = match between.assignment {
+            protocols::model::Assignment::PermutedBlocks { block_size } => {
+                format!("permuted blocks of {block_size}")
+            }
+            protocols::model::Assignment::Alternating => "alternating".to_owned(),
+        };
+        out += &format!(
+            "between {:<10} {} ({scheme})\n",
+            between.name,
+            levels.join(", ")
+        );
+    }
+    out += &format!(
+        "trials  {} practice + {} main per participant\n",
+        practice.len(),
+        main.len()
+    );
+    out
+}
+
+fn plan(
+    protocol: &Protocol,
+    participants: u32,
+    seed: Option<u64>,
+    json: bool,
+) -> Result<(), String> {
+    let seed = seed.unwrap_or(protocol.randomization.seed);
+    let schedules = (0..participants)
+        .map(|i| schedule(protocol, seed, i))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
+    if json {
+        let text = serde_json::to_string_pretty(&schedules).map_err(|e| e.to_string())?;
+        println!("{text}");
+        return Ok(());
+    }
+    println!(
+        "seed {seed} ({} v{})",
+        protocols::rng::GENERATOR,
+        protocols::rng::ALGORITHM_VERSION
+    );
+    for s in &schedules {
+        let first: Vec<&str> = s
+            .trials
+            .iter()
+            .take(4)
+            .map(|t| t.stimulus_id.as_str())
+            .collect();
+        println!(
+            "participant {:>3}  {:<6} {} trials: {} …",
+            s.participant_index + 1,
+            s.condition,
+            s.trials.len(),
+            first.join(", ")
+        );
+    }
+    Ok(())
+}
