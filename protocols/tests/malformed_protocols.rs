@@ -3,6 +3,7 @@
 //! Each case edits the reference protocol in one place. The expected location is found by
 //! searching the edited text for a marker, so the test states *where* the error must point
 //! without hand-counting lines.
+#![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
 
 use std::path::Path;
 

@@ -1,4 +1,5 @@
 //! The reference protocol (MienCap) and the schedules it yields.
+#![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -1,4 +1,5 @@
 //! The `study-app` binary as a user runs it.
+#![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
 
 use std::process::Command;
 

@@ -1,5 +1,6 @@
 //! The contract between the tools: a schedule becomes results rows that any CSV reader parses
 //! back into the same records, with the protocol's design on every row.
+#![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
 
 use protocols::record::{COLUMNS, TrialRecord, TrialStatus, csv_header};
 

@@ -1,0 +1,534 @@
+//! Long-format CSV → [`CellMeans`], with polars: filters, missing values, aggregation to one
+//! value per participant × cell, listwise deletion reported by participant.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use nalgebra::DMatrix;
+use polars::prelude::*;
+use serde::Serialize;
+
+use crate::design::{BetweenFactor, CellMeans, WithinFactor};
+
+/// Text read as a missing value in any column: R (`NA`), BIDS/Mien (`n/a`), SPSS (`.`), empty.
+pub const MISSING_VALUES: &[&str] = &["NA", "n/a", "N/A", "NaN", "."];
+
+/// Which columns play which role, and which rows to keep.
+#[derive(Debug, Clone, Default)]
+pub struct Spec {
+    pub subject: String,
+    pub within: Vec<String>,
+    pub dv: String,
+    pub between: Option<String>,
+    /// `column = value` filters, all of which a row must pass.
+    pub filters: Vec<(String, String)>,
+    /// Level order per factor; factors not listed keep first-appearance order.
+    pub level_order: BTreeMap<String, Vec<String>>,
+}
+
+/// A participant left out of the analysis, and why.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Excluded {
+    pub participant: String,
+    pub reason: String,
+}
+
+/// The aggregated data and an account of everything that was left out.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    pub data: CellMeans,
+    pub excluded: Vec<Excluded>,
+    /// Rows after the filters.
+    pub rows_used: usize,
+    /// Rows dropped because the dependent variable or a design column was missing.
+    pub rows_missing: usize,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    #[error("{path}: cannot read: {message}")]
+    Read { path: PathBuf, message: String },
+    #[error("{path}: no column `{column}` (needed as {role}){}\n  help: the file's columns are: {available}", did_you_mean(.suggestion))]
+    MissingColumn {
+        path: PathBuf,
+        column: String,
+        role: String,
+        suggestion: Option<String>,
+        available: String,
+    },
+    #[error("{path}:{line}:{column_number}: column `{column}` holds `{value}`, which is not a number{}\n  help: the dependent variable must be numeric; missing values may be written as empty, NA, n/a or .", more_text(*.more))]
+    NotNumeric {
+        path: PathBuf,
+        line: usize,
+        column: String,
+        column_number: usize,
+        value: String,
+        more: usize,
+    },
+    #[error("{path}: within factor `{factor}` has only one level (`{level}`){}\n  help: a repeated-measures factor needs at least two levels", filter_hint(.filtered))]
+    OneLevel {
+        path: PathBuf,
+        factor: String,
+        level: String,
+        filtered: bool,
+    },
+    #[error(
+        "{path}: participant `{participant}` appears in more than one level of `{between}` ({levels})\n  help: a between-participants factor must be constant within each participant"
+    )]
+    BetweenVaries {
+        path: PathBuf,
+        participant: String,
+        between: String,
+        levels: String,
+    },
+    #[error("{path}: {found} participant(s) with complete data, at least {needed} are needed{}", excluded_text(.excluded))]
+    TooFewParticipants {
+        path: PathBuf,
+        found: usize,
+        needed: usize,
+        excluded: usize,
+    },
+    #[error("{path}: no rows left{}", filter_hint(.filtered))]
+    Empty { path: PathBuf, filtered: bool },
+    #[error(
+        "{path}: --levels for `{factor}` lists `{level}`, which is not in the data\n  help: the data's levels are: {available}"
+    )]
+    UnknownLevel {
+        path: PathBuf,
+        factor: String,
+        level: String,
+        available: String,
+    },
+    #[error("{path}: column `{column}` is given two roles ({roles})")]
+    DuplicateRole {
+        path: PathBuf,
+        column: String,
+        roles: String,
+    },
+}
+
+fn did_you_mean(suggestion: &Option<String>) -> String {
+    suggestion
+        .as_ref()
+        .map_or(String::new(), |s| format!("; did you mean `{s}`?"))
+}
+
+fn more_text(more: usize) -> String {
+    if more > 0 {
+        format!(" ({more} more such rows)")
+    } else {
+        String::new()
+    }
+}
+
+fn filter_hint(filtered: &bool) -> &'static str {
+    if *filtered {
+        " after the --where filters"
+    } else {
+        ""
+    }
+}
+
+fn excluded_text(excluded: &usize) -> String {
+    if *excluded > 0 {
+        format!(" ({excluded} excluded for missing cells)")
+    } else {
+        String::new()
+    }
+}
+
+const ROW: &str = "__mien_row";
+const VALUE: &str = "__mien_value";
+
+fn polars_error(path: &Path, e: PolarsError) -> LoadError {
+    LoadError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// Reads a long-format CSV and aggregates it to one value per participant × within cell.
+pub fn load_csv(path: &Path, spec: &Spec) -> Result<Loaded, LoadError> {
+    let err = |e| polars_error(path, e);
+    std::fs::metadata(path).map_err(|e| LoadError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let path_text = path.to_string_lossy().into_owned();
+    let reader = LazyCsvReader::new(PlRefPath::new(path_text.as_str()))
+        .with_glob(false)
+        .with_has_header(true)
+        // Every column as text: numbers are parsed below, where a bad value can be located.
+        .with_infer_schema_length(Some(0))
+        .with_null_values(Some(NullValues::AllColumns(
+            MISSING_VALUES.iter().map(|s| (*s).into()).collect(),
+        )))
+        .with_missing_is_null(true)
+        .with_row_index(Some(RowIndex {
+            name: ROW.into(),
+            offset: 0,
+        }));
+    let mut frame = reader.finish().map_err(err)?;
+    let schema = frame.collect_schema().map_err(err)?;
+    let mut columns: Vec<String> = schema
+        .iter_names()
+        .map(|n| n.to_string())
+        .filter(|n| n != ROW)
+        .collect();
+    // A UTF-8 byte-order mark sticks to the first header name.
+    if let Some(first) = columns.first_mut().filter(|c| c.starts_with('\u{feff}')) {
+        let clean = first.trim_start_matches('\u{feff}').to_owned();
+        frame = frame.rename([first.as_str()], [clean.as_str()], true);
+        *first = clean;
+    }
+    check_columns(path, spec, &columns)?;
+
+    for (column, value) in &spec.filters {
+        frame = frame.filter(col(column.as_str()).eq(lit(value.as_str())));
+    }
+    let mut design: Vec<&str> = vec![spec.subject.as_str()];
+    design.extend(spec.between.iter().map(String::as_str));
+    design.extend(spec.within.iter().map(String::as_str));
+    let mut selected: Vec<Expr> = design.iter().map(|c| col(*c)).collect();
+    selected.push(col(spec.dv.as_str()));
+    selected.push(col(spec.dv.as_str()).cast(DataType::Float64).alias(VALUE));
+    selected.push(col(ROW));
+    let frame = frame.select(selected).collect().map_err(err)?;
+    let rows_used = frame.height();
+    if rows_used == 0 {
+        return Err(LoadError::Empty {
+            path: path.to_path_buf(),
+            filtered: !spec.filters.is_empty(),
+        });
+    }
+
+    // A DV cell with text that did not parse as a number is an error, not a missing value.
+    let bad = frame
+        .clone()
+        .lazy()
+        .filter(
+            col(spec.dv.as_str())
+                .is_not_null()
+                .and(col(VALUE).is_null()),
+        )
+        .select([col(ROW), col(spec.dv.as_str())])
+        .collect()
+        .map_err(err)?;
+    if bad.height() > 0 {
+        let row = bad
+            .column(ROW)
+            .map_err(err)?
+            .u32()
+            .map_err(err)?
+            .get(0)
+            .unwrap_or(0) as usize;
+        let value = bad
+            .column(spec.dv.as_str())
+            .map_err(err)?
+            .str()
+            .map_err(err)?
+            .get(0)
+            .unwrap_or("")
+            .to_owned();
+        let column_number = columns
+            .iter()
+            .position(|c| c == &spec.dv)
+            .map_or(0, |i| i + 1);
+        return Err(LoadError::NotNumeric {
+            path: path.to_path_buf(),
+            line: row + 2,
+            column: spec.dv.clone(),
+            column_number,
+            value,
+            more: bad.height() - 1,
+        });
+    }
+
+    let mut complete = col(VALUE).is_not_null();
+    for c in &design {
+        complete = complete.and(col(*c).is_not_null());
+    }
+    let kept = frame.lazy().filter(complete).collect().map_err(err)?;
+    let rows_missing = rows_used - kept.height();
+
+    // Level order: declared (--levels), else first appearance in the file.
+    let mut factors = Vec::new();
+    for name in &spec.within {
+        let seen = first_appearance(&kept, name).map_err(err)?;
+        let levels = match spec.level_order.get(name) {
+            None => seen,
+            Some(order) => {
+                if let Some(unknown) = order.iter().find(|l| !seen.contains(l)) {
+                    return Err(LoadError::UnknownLevel {
+                        path: path.to_path_buf(),
+                        factor: name.clone(),
+                        level: unknown.clone(),
+                        available: seen.join(", "),
+                    });
+                }
+                let mut levels = order.clone();
+                levels.extend(seen.into_iter().filter(|l| !order.contains(l)));
+                levels
+            }
+        };
+        if levels.len() < 2 {
+            return Err(LoadError::OneLevel {
+                path: path.to_path_buf(),
+                factor: name.clone(),
+                level: levels.join(""),
+                filtered: !spec.filters.is_empty(),
+            });
+        }
+        factors.push(WithinFactor {
+            name: name.clone(),
+            levels,
+        });
+    }
+
+    let group_keys: Vec<Expr> = design.iter().map(|c| col(*c)).collect();
+    let aggregated = kept
+        .lazy()
+        .group_by(group_keys)
+        .agg([col(VALUE).mean().alias(VALUE), col(ROW).min().alias(ROW)])
+        .sort([ROW], SortMultipleOptions::default())
+        .collect()
+        .map_err(err)?;
+    assemble(path, spec, factors, &aggregated, rows_used, rows_missing).map_err(|e| match e {
+        Assembly::Polars(p) => err(p),
+        Assembly::Load(l) => l,
+    })
+}
+
+fn check_columns(path: &Path, spec: &Spec, columns: &[String]) -> Result<(), LoadError> {
+    let mut roles: Vec<(&str, String)> = vec![
+        (spec.subject.as_str(), "--subject".into()),
+        (spec.dv.as_str(), "--dv".into()),
+    ];
+    roles.extend(
+        spec.within
+            .iter()
+            .map(|w| (w.as_str(), "--within".to_owned())),
+    );
+    roles.extend(
+        spec.between
+            .iter()
+            .map(|b| (b.as_str(), "--between".to_owned())),
+    );
+    let mut seen: HashMap<&str, &str> = HashMap::new();
+    for (column, role) in &roles {
+        if let Some(previous) = seen.insert(column, role) {
+            return Err(LoadError::DuplicateRole {
+                path: path.to_path_buf(),
+                column: (*column).to_owned(),
+                roles: format!("{previous} and {role}"),
+            });
+        }
+    }
+    roles.extend(
+        spec.filters
+            .iter()
+            .map(|(c, _)| (c.as_str(), "--where".to_owned())),
+    );
+    for (column, role) in roles {
+        if !columns.iter().any(|c| c == column) {
+            let suggestion = columns
+                .iter()
+                .map(|c| {
+                    (
+                        strsim::normalized_damerau_levenshtein(
+                            &c.to_lowercase(),
+                            &column.to_lowercase(),
+                        ),
+                        c,
+                    )
+                })
+                .filter(|(score, _)| *score >= 0.5)
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(_, c)| c.clone());
+            let available = columns.join(", ");
+            return Err(LoadError::MissingColumn {
+                path: path.to_path_buf(),
+                column: column.to_owned(),
+                role,
+                suggestion,
+                available,
+            });
+        }
+    }
+    Ok(())
+}
+
+fn first_appearance(frame: &DataFrame, column: &str) -> PolarsResult<Vec<String>> {
+    let levels = frame
+        .clone()
+        .lazy()
+        .group_by([col(column)])
+        .agg([col(ROW).min()])
+        .sort([ROW], SortMultipleOptions::default())
+        .collect()?;
+    Ok(levels
+        .column(column)?
+        .str()?
+        .iter()
+        .flatten()
+        .map(str::to_owned)
+        .collect())
+}
+
+enum Assembly {
+    Polars(PolarsError),
+    Load(LoadError),
+}
+
+impl From<PolarsError> for Assembly {
+    fn from(e: PolarsError) -> Self {
+        Self::Polars(e)
+    }
+}
+
+/// Aggregated rows → the participant × cell matrix, dropping incomplete participants.
+fn assemble(
+    path: &Path,
+    spec: &Spec,
+    factors: Vec<WithinFactor>,
+    aggregated: &DataFrame,
+    rows_used: usize,
+    rows_missing: usize,
+) -> Result<Loaded, Assembly> {
+    let level_index: Vec<HashMap<&str, usize>> = factors
+        .iter()
+        .map(|f| {
+            f.levels
+                .iter()
+                .enumerate()
+                .map(|(i, l)| (l.as_str(), i))
+                .collect()
+        })
+        .collect();
+    let cells: usize = factors.iter().map(|f| f.levels.len()).product();
+    let subjects = aggregated.column(spec.subject.as_str())?.str()?;
+    let values = aggregated.column(VALUE)?.f64()?;
+    let within: Vec<&StringChunked> = spec
+        .within
+        .iter()
+        .map(|w| aggregated.column(w.as_str()).and_then(|c| c.str()))
+        .collect::<PolarsResult<_>>()?;
+    let between = match &spec.between {
+        Some(b) => Some(aggregated.column(b.as_str())?.str()?),
+        None => None,
+    };
+
+    // Participants in order of first appearance.
+    let mut order: Vec<String> = Vec::new();
+    let mut rows: HashMap<String, (Vec<Option<f64>>, Option<String>)> = HashMap::new();
+    for r in 0..aggregated.height() {
+        let subject = subjects.get(r).unwrap_or_default().to_owned();
+        let entry = rows.entry(subject.clone()).or_insert_with(|| {
+            order.push(subject.clone());
+            (vec![None; cells], None)
+        });
+        let mut cell = 0;
+        for (f, column) in within.iter().enumerate() {
+            let level = column.get(r).unwrap_or_default();
+            cell = cell * factors[f].levels.len() + level_index[f][level];
+        }
+        entry.0[cell] = values.get(r);
+        if let (Some(column), Some(name)) = (between, &spec.between) {
+            let level = column.get(r).unwrap_or_default().to_owned();
+            match &entry.1 {
+                Some(existing) if existing != &level => {
+                    return Err(Assembly::Load(LoadError::BetweenVaries {
+                        path: path.to_path_buf(),
+                        participant: subject,
+                        between: name.clone(),
+                        levels: format!("{existing}, {level}"),
+                    }));
+                }
+                _ => entry.1 = Some(level),
+            }
+        }
+    }
+
+    let mut excluded = Vec::new();
+    let mut complete: Vec<(String, Vec<f64>, Option<String>)> = Vec::new();
+    for subject in order {
+        let (cell_values, group) = rows.remove(&subject).unwrap_or_default();
+        let missing: Vec<usize> = (0..cells).filter(|&c| cell_values[c].is_none()).collect();
+        if missing.is_empty() {
+            complete.push((subject, cell_values.into_iter().flatten().collect(), group));
+        } else {
+            let mut rest = missing[0];
+            let mut labels = Vec::new();
+            for f in factors.iter().rev() {
+                labels.push(format!("{}={}", f.name, f.levels[rest % f.levels.len()]));
+                rest /= f.levels.len();
+            }
+            labels.reverse();
+            let others = missing.len() - 1;
+            let reason = format!(
+                "no data in cell {}{}",
+                labels.join(", "),
+                if others > 0 {
+                    format!(" and {others} more cell(s)")
+                } else {
+                    String::new()
+                }
+            );
+            excluded.push(Excluded {
+                participant: subject,
+                reason,
+            });
+        }
+    }
+
+    let between_factor = spec.between.as_ref().map(|name| {
+        let mut levels: Vec<String> = Vec::new();
+        for (_, _, g) in &complete {
+            if let Some(g) = g
+                && !levels.contains(g)
+            {
+                levels.push(g.clone());
+            }
+        }
+        if let Some(order) = spec.level_order.get(name) {
+            levels.sort_by_key(|l| order.iter().position(|o| o == l).unwrap_or(usize::MAX));
+        }
+        let group_of = complete
+            .iter()
+            .map(|(_, _, g)| {
+                g.as_ref()
+                    .and_then(|g| levels.iter().position(|l| l == g))
+                    .unwrap_or(0)
+            })
+            .collect();
+        BetweenFactor {
+            name: name.clone(),
+            levels,
+            group_of,
+        }
+    });
+    let needed = 2 + between_factor
+        .as_ref()
+        .map_or(0, |b| b.levels.len().saturating_sub(1));
+    if complete.len() < needed {
+        return Err(Assembly::Load(LoadError::TooFewParticipants {
+            path: path.to_path_buf(),
+            found: complete.len(),
+            needed,
+            excluded: excluded.len(),
+        }));
+    }
+    let n = complete.len();
+    let matrix = DMatrix::from_fn(n, cells, |i, c| complete[i].1[c]);
+    Ok(Loaded {
+        data: CellMeans {
+            subjects: complete.into_iter().map(|c| c.0).collect(),
+            factors,
+            between: between_factor,
+            values: matrix,
+        },
+        excluded,
+        rows_used,
+        rows_missing,
+    })
+}

@@ -1,0 +1,123 @@
+//! `analysis`: statistics on long-format trial CSVs.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use analysis::{Adjustment, AnalysisOptions, Spec, analyze, load_csv, table};
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "analysis",
+    version,
+    about = "Repeated-measures ANOVA, post-hoc tests and assumption checks for Mien (or any long-format) CSVs",
+    after_help = "Example (the reference study's intensity ratings, image condition):\n  \
+        analysis anova results.csv --subject participant_id --within character,emotion,method \\\n    \
+        --dv rating_intensity --where condition=image --where is_practice=false\n\
+        Mixed design with media between participants, as JSON:\n  \
+        analysis anova results.csv --subject participant_id --within character,emotion,method \\\n    \
+        --dv rating_intensity --between condition --where is_practice=false --json"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Repeated-measures (or mixed) ANOVA with Mauchly's test, GG/HF/LB corrections,
+    /// pairwise comparisons, Shapiro-Wilk and boxplot outliers.
+    Anova(AnovaArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct AnovaArgs {
+    /// Long-format CSV: one row per trial (rows of a cell are averaged per participant).
+    file: PathBuf,
+    /// Column identifying the participant.
+    #[arg(long)]
+    subject: String,
+    /// Within-participants factor columns, comma-separated, in the order effects are named.
+    #[arg(long, value_delimiter = ',', required = true)]
+    within: Vec<String>,
+    /// The dependent-variable column (numeric; NA, n/a, . or empty are missing).
+    #[arg(long)]
+    dv: String,
+    /// Between-participants factor column (mixed design).
+    #[arg(long)]
+    between: Option<String>,
+    /// Keep only rows where COLUMN equals VALUE; repeatable.
+    #[arg(long = "where", value_name = "COLUMN=VALUE", value_parser = parse_pair)]
+    filters: Vec<(String, String)>,
+    /// Level order of a factor, e.g. `method=blendshape,nrt,rt`; repeatable.
+    #[arg(long = "levels", value_name = "FACTOR=L1,L2,…", value_parser = parse_pair)]
+    levels: Vec<(String, String)>,
+    /// Simple-effects comparisons of FACTOR within each level of BY, e.g. `method:character`.
+    #[arg(long, value_name = "FACTOR:BY", value_parser = parse_simple)]
+    simple: Vec<(String, String)>,
+    /// Which adjusted p-value the table shows (both are in --json).
+    #[arg(long, value_enum, default_value_t = Adjustment::Bonferroni)]
+    padjust: Adjustment,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_pair(text: &str) -> Result<(String, String), String> {
+    text.split_once('=')
+        .map(|(k, v)| (k.trim().to_owned(), v.trim().to_owned()))
+        .filter(|(k, _)| !k.is_empty())
+        .ok_or_else(|| format!("expected NAME=VALUE, got `{text}`"))
+}
+
+fn parse_simple(text: &str) -> Result<(String, String), String> {
+    text.split_once(':')
+        .map(|(k, v)| (k.trim().to_owned(), v.trim().to_owned()))
+        .ok_or_else(|| format!("expected FACTOR:BY, got `{text}`"))
+}
+
+fn main() -> ExitCode {
+    let Command::Anova(args) = Cli::parse().command;
+    match anova(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn anova(args: AnovaArgs) -> Result<(), String> {
+    let level_order: BTreeMap<String, Vec<String>> = args
+        .levels
+        .iter()
+        .map(|(factor, levels)| {
+            (
+                factor.clone(),
+                levels.split(',').map(|l| l.trim().to_owned()).collect(),
+            )
+        })
+        .collect();
+    let spec = Spec {
+        subject: args.subject,
+        within: args.within,
+        dv: args.dv,
+        between: args.between,
+        filters: args.filters,
+        level_order,
+    };
+    let loaded = load_csv(&args.file, &spec).map_err(|e| e.to_string())?;
+    let options = AnalysisOptions {
+        simple: args.simple,
+    };
+    let report =
+        analyze(&loaded, &spec, &options).map_err(|e| format!("{}: {e}", args.file.display()))?;
+    if args.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+        println!("{text}");
+    } else {
+        print!("{}", table::render(&report, args.padjust));
+    }
+    Ok(())
+}

@@ -1,0 +1,332 @@
+//! `analysis anova` as a user runs it: files from other tools, and clear errors on bad input.
+#![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn analysis(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_analysis"))
+        .args(args)
+        .output()
+        .expect("analysis runs")
+}
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("mien-analysis-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        Self(dir)
+    }
+    fn file(&self, name: &str, contents: &[u8]) -> String {
+        let path = self.0.join(name);
+        std::fs::write(&path, contents).unwrap();
+        path.to_string_lossy().into_owned()
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn fixture(name: &str) -> String {
+    format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn json_output_has_the_documented_schema() {
+    let out = analysis(&[
+        "anova",
+        &fixture("twoway.csv"),
+        "--subject",
+        "participant",
+        "--within",
+        "a,b",
+        "--dv",
+        "score",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let effect = &json["effects"][2];
+    assert_eq!(effect["effect"], "a:b");
+    for key in [
+        "df1",
+        "df2",
+        "ss_effect",
+        "ss_error",
+        "F",
+        "p",
+        "partial_eta_sq",
+        "generalized_eta_sq",
+        "mauchly",
+        "epsilon",
+        "corrected",
+    ] {
+        assert!(effect.get(key).is_some(), "effects[].{key}");
+    }
+    for key in ["W", "chi2", "df", "p"] {
+        assert!(effect["mauchly"].get(key).is_some(), "mauchly.{key}");
+    }
+    for key in ["gg", "hf", "hf_raw", "lower_bound"] {
+        assert!(effect["epsilon"].get(key).is_some(), "epsilon.{key}");
+    }
+    for kind in ["gg", "hf", "lower_bound"] {
+        for key in ["df1", "df2", "p"] {
+            assert!(
+                effect["corrected"][kind].get(key).is_some(),
+                "corrected.{kind}.{key}"
+            );
+        }
+    }
+    for key in [
+        "factor",
+        "a",
+        "b",
+        "mean_diff",
+        "se",
+        "t",
+        "df",
+        "p_unc",
+        "p_bonf",
+    ] {
+        assert!(json["pairwise"][0].get(key).is_some(), "pairwise[].{key}");
+    }
+    assert_eq!(json["n"], 12);
+    assert!(json["excluded"].as_array().unwrap().is_empty());
+    assert!(json["shapiro_wilk"].as_array().unwrap().len() == 9);
+}
+
+#[test]
+fn the_table_marks_greenhouse_geisser_effects() {
+    let out = analysis(&[
+        "anova",
+        &fixture("threeway_n12.csv"),
+        "--subject",
+        "participant",
+        "--within",
+        "character,emotion,method",
+        "--dv",
+        "score",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("character:emotion:method "))
+        .unwrap();
+    assert!(line.ends_with('*'), "{line}");
+    assert!(text.contains("Mauchly undefined: the covariance matrix is singular because n − 1 = 11 < effect df = 36"), "{text}");
+}
+
+#[test]
+fn bom_crlf_quotes_and_missing_values_from_other_tools() {
+    let dir = TempDir::new("bom");
+    let mut text = String::from("\u{feff}\"subject_nr\",cond,\"rt\"\r\n");
+    let values = [
+        [1.0, 2.5, 3.1],
+        [2.0, 2.9, 4.2],
+        [1.5, 2.0, 3.9],
+        [1.2, 3.3, 3.0],
+    ];
+    for (s, row) in values.iter().enumerate() {
+        for (c, v) in row.iter().enumerate() {
+            text += &format!("\"s{s}\",\"c{c}\",{v}\r\n");
+        }
+        // Trials with a missing response in every style a tool writes them.
+        for missing in ["NA", "", "n/a", "."] {
+            text += &format!("s{s},c0,{missing}\r\n");
+        }
+    }
+    let path = dir.file("psychopy.csv", text.as_bytes());
+    let out = analysis(&[
+        "anova",
+        &path,
+        "--subject",
+        "subject_nr",
+        "--within",
+        "cond",
+        "--dv",
+        "rt",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["n"], 4);
+    assert_eq!(json["rows_missing"], 16);
+    assert_eq!(json["effects"][0]["df1"], 2);
+}
+
+#[test]
+fn where_filters_select_one_condition() {
+    let out = analysis(&[
+        "anova",
+        &fixture("mixed.csv"),
+        "--subject",
+        "participant",
+        "--within",
+        "time",
+        "--dv",
+        "score",
+        "--where",
+        "group=g1",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["n"], 9);
+}
+
+fn fails_with(args: &[&str], says: &[&str]) {
+    let out = analysis(args);
+    assert!(!out.status.success(), "expected failure for {args:?}");
+    assert!(out.stdout.is_empty(), "no partial output on failure");
+    let message = stderr(&out);
+    assert!(!message.contains("panicked"), "{message}");
+    for s in says {
+        assert!(message.contains(s), "expected {s:?} in {message}");
+    }
+}
+
+#[test]
+fn a_missing_column_is_named_with_a_suggestion() {
+    let f = fixture("twoway.csv");
+    fails_with(
+        &[
+            "anova",
+            &f,
+            "--subject",
+            "participnt",
+            "--within",
+            "a,b",
+            "--dv",
+            "score",
+        ],
+        &[
+            "twoway.csv",
+            "no column `participnt`",
+            "did you mean `participant`?",
+            "the file's columns are: participant, a, b, score",
+        ],
+    );
+}
+
+#[test]
+fn a_non_numeric_dv_is_located() {
+    let dir = TempDir::new("text");
+    let path = dir.file(
+        "bad.csv",
+        b"participant,cond,score\np1,a,1\np1,b,2\np2,a,3\np2,b,lots\n",
+    );
+    fails_with(
+        &[
+            "anova",
+            &path,
+            "--subject",
+            "participant",
+            "--within",
+            "cond",
+            "--dv",
+            "score",
+        ],
+        &["bad.csv:5:3: column `score` holds `lots`, which is not a number"],
+    );
+}
+
+#[test]
+fn a_factor_with_one_level_is_refused() {
+    fails_with(
+        &[
+            "anova",
+            &fixture("mixed.csv"),
+            "--subject",
+            "participant",
+            "--within",
+            "group",
+            "--dv",
+            "score",
+            "--where",
+            "group=g1",
+        ],
+        &["within factor `group` has only one level (`g1`) after the --where filters"],
+    );
+}
+
+#[test]
+fn fewer_than_two_participants_is_refused() {
+    let dir = TempDir::new("one");
+    let path = dir.file("one.csv", b"participant,cond,score\np1,a,1\np1,b,2\n");
+    fails_with(
+        &[
+            "anova",
+            &path,
+            "--subject",
+            "participant",
+            "--within",
+            "cond",
+            "--dv",
+            "score",
+        ],
+        &["1 participant(s) with complete data, at least 2 are needed"],
+    );
+}
+
+#[test]
+fn a_missing_file_and_an_empty_file_are_reported() {
+    fails_with(
+        &[
+            "anova",
+            "no/such.csv",
+            "--subject",
+            "p",
+            "--within",
+            "c",
+            "--dv",
+            "y",
+        ],
+        &["no/such.csv: cannot read"],
+    );
+    let dir = TempDir::new("empty");
+    let path = dir.file("empty.csv", b"");
+    fails_with(
+        &[
+            "anova",
+            &path,
+            "--subject",
+            "p",
+            "--within",
+            "c",
+            "--dv",
+            "y",
+        ],
+        &["empty.csv"],
+    );
+}
+
+#[test]
+fn a_between_factor_that_varies_within_a_participant_is_refused() {
+    let dir = TempDir::new("between");
+    let path = dir.file("b.csv", b"participant,cond,media,score\np1,a,image,1\np1,b,video,2\np2,a,image,3\np2,b,image,4\np3,a,video,1\np3,b,video,5\n");
+    fails_with(
+        &[
+            "anova",
+            &path,
+            "--subject",
+            "participant",
+            "--within",
+            "cond",
+            "--between",
+            "media",
+            "--dv",
+            "score",
+        ],
+        &["participant `p1` appears in more than one level of `media`"],
+    );
+}
