@@ -55,6 +55,171 @@ impl CellMeans {
     }
 }
 
+/// One observation: a participant's value in one cell (several per cell are averaged).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    pub subject: String,
+    /// The participant's between-participants level, when the design has one.
+    pub group: Option<String>,
+    /// Level index of each within factor, in factor order.
+    pub levels: Vec<usize>,
+    pub value: f64,
+}
+
+/// A participant left out of the analysis, and why.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct Excluded {
+    pub participant: String,
+    pub reason: String,
+}
+
+/// Why observations do not make a design.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DesignError {
+    #[error(
+        "participant `{participant}` appears in more than one level of `{between}` ({levels})\n  help: a between-participants factor must be constant within each participant"
+    )]
+    BetweenVaries {
+        participant: String,
+        between: String,
+        levels: String,
+    },
+    #[error("{found} participant(s) with complete data, at least {needed} are needed{}", if *.excluded > 0 { format!(" ({} excluded for missing cells)", .excluded) } else { String::new() })]
+    TooFewParticipants {
+        found: usize,
+        needed: usize,
+        excluded: usize,
+    },
+}
+
+impl CellMeans {
+    /// Averages observations per participant × cell and drops, listwise, every participant
+    /// missing a cell (returned with the first missing cell named). Participants keep their
+    /// order of first appearance; between levels follow `between_order`, then first
+    /// appearance.
+    pub fn from_observations(
+        factors: Vec<WithinFactor>,
+        between: Option<(&str, &[String])>,
+        observations: &[Observation],
+    ) -> Result<(Self, Vec<Excluded>), DesignError> {
+        let cells: usize = factors.iter().map(|f| f.levels.len()).product();
+        let mut order: Vec<&str> = Vec::new();
+        let mut sums: std::collections::HashMap<&str, (Vec<f64>, Vec<u32>, Option<&str>)> =
+            std::collections::HashMap::new();
+        for o in observations {
+            let entry = sums.entry(o.subject.as_str()).or_insert_with(|| {
+                order.push(o.subject.as_str());
+                (vec![0.0; cells], vec![0; cells], None)
+            });
+            let cell = o
+                .levels
+                .iter()
+                .zip(&factors)
+                .fold(0, |acc, (&l, f)| acc * f.levels.len() + l);
+            entry.0[cell] += o.value;
+            entry.1[cell] += 1;
+            if let (Some((name, _)), Some(group)) = (between, o.group.as_deref()) {
+                match entry.2 {
+                    Some(existing) if existing != group => {
+                        return Err(DesignError::BetweenVaries {
+                            participant: o.subject.clone(),
+                            between: name.to_owned(),
+                            levels: format!("{existing}, {group}"),
+                        });
+                    }
+                    _ => entry.2 = Some(group),
+                }
+            }
+        }
+        let mut excluded = Vec::new();
+        let mut complete: Vec<(&str, Vec<f64>, Option<&str>)> = Vec::new();
+        for subject in order {
+            let (total, count, group) = &sums[subject];
+            match (0..cells).find(|&c| count[c] == 0) {
+                None => complete.push((
+                    subject,
+                    total
+                        .iter()
+                        .zip(count)
+                        .map(|(t, &c)| t / f64::from(c))
+                        .collect(),
+                    *group,
+                )),
+                Some(first) => {
+                    let missing = count.iter().filter(|&&c| c == 0).count();
+                    let probe = Self {
+                        subjects: vec![],
+                        factors: factors.clone(),
+                        between: None,
+                        values: DMatrix::zeros(0, cells),
+                    };
+                    let label: Vec<String> = probe
+                        .cell_label(first)
+                        .into_iter()
+                        .map(|(f, l)| format!("{f}={l}"))
+                        .collect();
+                    let more = if missing > 1 {
+                        format!(" and {} more cell(s)", missing - 1)
+                    } else {
+                        String::new()
+                    };
+                    excluded.push(Excluded {
+                        participant: subject.to_owned(),
+                        reason: format!("no data in cell {}{more}", label.join(", ")),
+                    });
+                }
+            }
+        }
+        let between_factor = between.map(|(name, declared)| {
+            let mut levels: Vec<String> = declared
+                .iter()
+                .filter(|l| complete.iter().any(|c| c.2 == Some(l.as_str())))
+                .cloned()
+                .collect();
+            for (_, _, group) in &complete {
+                if let Some(g) = group
+                    && !levels.iter().any(|l| l == g)
+                {
+                    levels.push((*g).to_owned());
+                }
+            }
+            let group_of = complete
+                .iter()
+                .map(|c| {
+                    c.2.and_then(|g| levels.iter().position(|l| l == g))
+                        .unwrap_or(0)
+                })
+                .collect();
+            BetweenFactor {
+                name: name.to_owned(),
+                levels,
+                group_of,
+            }
+        });
+        let needed = 2 + between_factor
+            .as_ref()
+            .map_or(0, |b| b.levels.len().saturating_sub(1));
+        if complete.len() < needed {
+            return Err(DesignError::TooFewParticipants {
+                found: complete.len(),
+                needed,
+                excluded: excluded.len(),
+            });
+        }
+        let values = DMatrix::from_fn(complete.len(), cells, |i, c| complete[i].1[c]);
+        let subjects = complete.iter().map(|c| c.0.to_owned()).collect();
+        Ok((
+            Self {
+                subjects,
+                factors,
+                between: between_factor,
+                values,
+            },
+            excluded,
+        ))
+    }
+}
+
 /// A main effect or interaction: the indices of its within factors, ascending.
 pub type Effect = Vec<usize>;
 

@@ -4,11 +4,10 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use nalgebra::DMatrix;
 use polars::prelude::*;
-use serde::Serialize;
 
-use crate::design::{BetweenFactor, CellMeans, WithinFactor};
+pub use crate::design::Excluded;
+use crate::design::{CellMeans, DesignError, Observation, WithinFactor};
 
 /// Text read as a missing value in any column: R (`NA`), BIDS/Mien (`n/a`), SPSS (`.`), empty.
 pub const MISSING_VALUES: &[&str] = &["NA", "n/a", "N/A", "NaN", "."];
@@ -24,13 +23,6 @@ pub struct Spec {
     pub filters: Vec<(String, String)>,
     /// Level order per factor; factors not listed keep first-appearance order.
     pub level_order: BTreeMap<String, Vec<String>>,
-}
-
-/// A participant left out of the analysis, and why.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct Excluded {
-    pub participant: String,
-    pub reason: String,
 }
 
 /// The aggregated data and an account of everything that was left out.
@@ -72,21 +64,11 @@ pub enum LoadError {
         level: String,
         filtered: bool,
     },
-    #[error(
-        "{path}: participant `{participant}` appears in more than one level of `{between}` ({levels})\n  help: a between-participants factor must be constant within each participant"
-    )]
-    BetweenVaries {
+    #[error("{path}: {source}")]
+    Design {
         path: PathBuf,
-        participant: String,
-        between: String,
-        levels: String,
-    },
-    #[error("{path}: {found} participant(s) with complete data, at least {needed} are needed{}", excluded_text(.excluded))]
-    TooFewParticipants {
-        path: PathBuf,
-        found: usize,
-        needed: usize,
-        excluded: usize,
+        #[source]
+        source: DesignError,
     },
     #[error("{path}: no rows left{}", filter_hint(.filtered))]
     Empty { path: PathBuf, filtered: bool },
@@ -126,14 +108,6 @@ fn filter_hint(filtered: &bool) -> &'static str {
         " after the --where filters"
     } else {
         ""
-    }
-}
-
-fn excluded_text(excluded: &usize) -> String {
-    if *excluded > 0 {
-        format!(" ({excluded} excluded for missing cells)")
-    } else {
-        String::new()
     }
 }
 
@@ -293,9 +267,18 @@ pub fn load_csv(path: &Path, spec: &Spec) -> Result<Loaded, LoadError> {
         .sort([ROW], SortMultipleOptions::default())
         .collect()
         .map_err(err)?;
-    assemble(path, spec, factors, &aggregated, rows_used, rows_missing).map_err(|e| match e {
-        Assembly::Polars(p) => err(p),
-        Assembly::Load(l) => l,
+    let (data, excluded) =
+        assemble(spec, factors, &aggregated)
+            .map_err(err)?
+            .map_err(|source| LoadError::Design {
+                path: path.to_path_buf(),
+                source,
+            })?;
+    Ok(Loaded {
+        data,
+        excluded,
+        rows_used,
+        rows_missing,
     })
 }
 
@@ -375,26 +358,12 @@ fn first_appearance(frame: &DataFrame, column: &str) -> PolarsResult<Vec<String>
         .collect())
 }
 
-enum Assembly {
-    Polars(PolarsError),
-    Load(LoadError),
-}
-
-impl From<PolarsError> for Assembly {
-    fn from(e: PolarsError) -> Self {
-        Self::Polars(e)
-    }
-}
-
-/// Aggregated rows → the participant × cell matrix, dropping incomplete participants.
+/// Aggregated rows → observations → the participant × cell matrix.
 fn assemble(
-    path: &Path,
     spec: &Spec,
     factors: Vec<WithinFactor>,
     aggregated: &DataFrame,
-    rows_used: usize,
-    rows_missing: usize,
-) -> Result<Loaded, Assembly> {
+) -> PolarsResult<Result<(CellMeans, Vec<Excluded>), DesignError>> {
     let level_index: Vec<HashMap<&str, usize>> = factors
         .iter()
         .map(|f| {
@@ -405,7 +374,6 @@ fn assemble(
                 .collect()
         })
         .collect();
-    let cells: usize = factors.iter().map(|f| f.levels.len()).product();
     let subjects = aggregated.column(spec.subject.as_str())?.str()?;
     let values = aggregated.column(VALUE)?.f64()?;
     let within: Vec<&StringChunked> = spec
@@ -417,118 +385,27 @@ fn assemble(
         Some(b) => Some(aggregated.column(b.as_str())?.str()?),
         None => None,
     };
-
-    // Participants in order of first appearance.
-    let mut order: Vec<String> = Vec::new();
-    let mut rows: HashMap<String, (Vec<Option<f64>>, Option<String>)> = HashMap::new();
-    for r in 0..aggregated.height() {
-        let subject = subjects.get(r).unwrap_or_default().to_owned();
-        let entry = rows.entry(subject.clone()).or_insert_with(|| {
-            order.push(subject.clone());
-            (vec![None; cells], None)
-        });
-        let mut cell = 0;
-        for (f, column) in within.iter().enumerate() {
-            let level = column.get(r).unwrap_or_default();
-            cell = cell * factors[f].levels.len() + level_index[f][level];
-        }
-        entry.0[cell] = values.get(r);
-        if let (Some(column), Some(name)) = (between, &spec.between) {
-            let level = column.get(r).unwrap_or_default().to_owned();
-            match &entry.1 {
-                Some(existing) if existing != &level => {
-                    return Err(Assembly::Load(LoadError::BetweenVaries {
-                        path: path.to_path_buf(),
-                        participant: subject,
-                        between: name.clone(),
-                        levels: format!("{existing}, {level}"),
-                    }));
-                }
-                _ => entry.1 = Some(level),
-            }
-        }
-    }
-
-    let mut excluded = Vec::new();
-    let mut complete: Vec<(String, Vec<f64>, Option<String>)> = Vec::new();
-    for subject in order {
-        let (cell_values, group) = rows.remove(&subject).unwrap_or_default();
-        let missing: Vec<usize> = (0..cells).filter(|&c| cell_values[c].is_none()).collect();
-        if missing.is_empty() {
-            complete.push((subject, cell_values.into_iter().flatten().collect(), group));
-        } else {
-            let mut rest = missing[0];
-            let mut labels = Vec::new();
-            for f in factors.iter().rev() {
-                labels.push(format!("{}={}", f.name, f.levels[rest % f.levels.len()]));
-                rest /= f.levels.len();
-            }
-            labels.reverse();
-            let others = missing.len() - 1;
-            let reason = format!(
-                "no data in cell {}{}",
-                labels.join(", "),
-                if others > 0 {
-                    format!(" and {others} more cell(s)")
-                } else {
-                    String::new()
-                }
-            );
-            excluded.push(Excluded {
-                participant: subject,
-                reason,
-            });
-        }
-    }
-
-    let between_factor = spec.between.as_ref().map(|name| {
-        let mut levels: Vec<String> = Vec::new();
-        for (_, _, g) in &complete {
-            if let Some(g) = g
-                && !levels.contains(g)
-            {
-                levels.push(g.clone());
-            }
-        }
-        if let Some(order) = spec.level_order.get(name) {
-            levels.sort_by_key(|l| order.iter().position(|o| o == l).unwrap_or(usize::MAX));
-        }
-        let group_of = complete
-            .iter()
-            .map(|(_, _, g)| {
-                g.as_ref()
-                    .and_then(|g| levels.iter().position(|l| l == g))
-                    .unwrap_or(0)
-            })
-            .collect();
-        BetweenFactor {
-            name: name.clone(),
-            levels,
-            group_of,
-        }
-    });
-    let needed = 2 + between_factor
+    let observations: Vec<Observation> = (0..aggregated.height())
+        .map(|r| Observation {
+            subject: subjects.get(r).unwrap_or_default().to_owned(),
+            group: between.and_then(|b| b.get(r)).map(str::to_owned),
+            levels: within
+                .iter()
+                .zip(&level_index)
+                .map(|(column, index)| index[column.get(r).unwrap_or_default()])
+                .collect(),
+            value: values.get(r).unwrap_or(f64::NAN),
+        })
+        .collect();
+    let order = spec
+        .between
         .as_ref()
-        .map_or(0, |b| b.levels.len().saturating_sub(1));
-    if complete.len() < needed {
-        return Err(Assembly::Load(LoadError::TooFewParticipants {
-            path: path.to_path_buf(),
-            found: complete.len(),
-            needed,
-            excluded: excluded.len(),
-        }));
-    }
-    let n = complete.len();
-    let matrix = DMatrix::from_fn(n, cells, |i, c| complete[i].1[c]);
-    Ok(Loaded {
-        data: CellMeans {
-            subjects: complete.into_iter().map(|c| c.0).collect(),
-            factors,
-            between: between_factor,
-            values: matrix,
-        },
-        excluded,
-        rows_used,
-        rows_missing,
-    })
+        .and_then(|b| spec.level_order.get(b))
+        .cloned()
+        .unwrap_or_default();
+    Ok(CellMeans::from_observations(
+        factors,
+        spec.between.as_deref().map(|b| (b, order.as_slice())),
+        &observations,
+    ))
 }
