@@ -55,6 +55,30 @@ impl CellMeans {
     }
 }
 
+impl CellMeans {
+    /// Participants × combinations of the `keep` factors (row-major in `keep` order), each the
+    /// mean over the other factors' cells.
+    pub fn marginal(&self, keep: &[usize]) -> DMatrix<f64> {
+        let combos: usize = keep.iter().map(|&f| self.factors[f].levels.len()).product();
+        let mut sums = DMatrix::zeros(self.values.nrows(), combos);
+        let mut counts = vec![0usize; combos];
+        for cell in 0..self.n_cells() {
+            let levels = self.cell_levels(cell);
+            let combo = keep
+                .iter()
+                .fold(0, |acc, &f| acc * self.factors[f].levels.len() + levels[f]);
+            counts[combo] += 1;
+            let mut column = sums.column_mut(combo);
+            column += self.values.column(cell);
+        }
+        for (combo, &count) in counts.iter().enumerate() {
+            let mut column = sums.column_mut(combo);
+            column /= count.max(1) as f64;
+        }
+        sums
+    }
+}
+
 /// One observation: a participant's value in one cell (several per cell are averaged).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observation {
@@ -104,22 +128,31 @@ impl CellMeans {
     ) -> Result<(Self, Vec<Excluded>), DesignError> {
         let cells: usize = factors.iter().map(|f| f.levels.len()).product();
         let mut order: Vec<&str> = Vec::new();
-        let mut sums: std::collections::HashMap<&str, (Vec<f64>, Vec<u32>, Option<&str>)> =
-            std::collections::HashMap::new();
+        /// Running sums of one participant's cells.
+        struct Cells<'a> {
+            total: Vec<f64>,
+            count: Vec<u32>,
+            group: Option<&'a str>,
+        }
+        let mut sums: std::collections::HashMap<&str, Cells> = std::collections::HashMap::new();
         for o in observations {
             let entry = sums.entry(o.subject.as_str()).or_insert_with(|| {
                 order.push(o.subject.as_str());
-                (vec![0.0; cells], vec![0; cells], None)
+                Cells {
+                    total: vec![0.0; cells],
+                    count: vec![0; cells],
+                    group: None,
+                }
             });
             let cell = o
                 .levels
                 .iter()
                 .zip(&factors)
                 .fold(0, |acc, (&l, f)| acc * f.levels.len() + l);
-            entry.0[cell] += o.value;
-            entry.1[cell] += 1;
+            entry.total[cell] += o.value;
+            entry.count[cell] += 1;
             if let (Some((name, _)), Some(group)) = (between, o.group.as_deref()) {
-                match entry.2 {
+                match entry.group {
                     Some(existing) if existing != group => {
                         return Err(DesignError::BetweenVaries {
                             participant: o.subject.clone(),
@@ -127,14 +160,18 @@ impl CellMeans {
                             levels: format!("{existing}, {group}"),
                         });
                     }
-                    _ => entry.2 = Some(group),
+                    _ => entry.group = Some(group),
                 }
             }
         }
         let mut excluded = Vec::new();
         let mut complete: Vec<(&str, Vec<f64>, Option<&str>)> = Vec::new();
         for subject in order {
-            let (total, count, group) = &sums[subject];
+            let Cells {
+                total,
+                count,
+                group,
+            } = &sums[subject];
             match (0..cells).find(|&c| count[c] == 0) {
                 None => complete.push((
                     subject,

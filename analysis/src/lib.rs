@@ -9,6 +9,7 @@ pub mod design;
 pub mod load;
 pub mod normality;
 pub mod posthoc;
+pub mod report;
 pub mod table;
 
 use std::collections::BTreeMap;
@@ -17,7 +18,8 @@ use serde::Serialize;
 
 pub use anova::{AnovaError, EffectResult, rm_anova};
 pub use design::CellMeans;
-pub use load::{Excluded, Loaded, Spec, load_csv};
+pub use design::Excluded;
+pub use load::{Loaded, Spec, load_csv};
 pub use posthoc::{Adjustment, Pairwise};
 
 /// What the analysis was asked to do, echoed in its output.

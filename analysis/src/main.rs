@@ -17,7 +17,9 @@ use clap::{Parser, Subcommand};
         --dv rating_intensity --where condition=image --where is_practice=false\n\
         Mixed design with media between participants, as JSON:\n  \
         analysis anova results.csv --subject participant_id --within character,emotion,method \\\n    \
-        --dv rating_intensity --between condition --where is_practice=false --json"
+        --dv rating_intensity --between condition --where is_practice=false --json\n\
+        The whole study report from a results folder:\n  \
+        analysis report results/miencap --out report/"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -29,6 +31,35 @@ enum Command {
     /// Repeated-measures (or mixed) ANOVA with Mauchly's test, GG/HF/LB corrections,
     /// pairwise comparisons, Shapiro-Wilk and boxplot outliers.
     Anova(AnovaArgs),
+    /// The study report from session CSVs: ANOVAs per media and measure, mixed ANOVAs,
+    /// post-hoc tests, confusion matrices and heatmaps, bar charts, APA text; Markdown, HTML,
+    /// JSON and CSV tables.
+    Report(ReportArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ReportArgs {
+    /// Results folders (searched for *_trials.csv) or trial CSV files.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// The protocol the data were collected with; defaults to the built-in reference study.
+    #[arg(long)]
+    protocol: Option<PathBuf>,
+    /// Output folder (created; files in it are replaced).
+    #[arg(long, default_value = "report")]
+    out: PathBuf,
+    /// Column mapping for other tools' files: OURS=THEIRS, e.g. participant_id=subject_nr.
+    #[arg(long = "map", value_name = "OURS=THEIRS", value_parser = parse_pair)]
+    map: Vec<(String, String)>,
+    /// Level mapping applied to every design column: THEIRS=OURS, e.g. happy=happiness.
+    #[arg(long = "recode", value_name = "THEIRS=OURS", value_parser = parse_pair)]
+    recode: Vec<(String, String)>,
+    /// Also draw a confusion-matrix figure per character.
+    #[arg(long)]
+    per_character: bool,
+    /// No progress line on stderr.
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -78,8 +109,11 @@ fn parse_simple(text: &str) -> Result<(String, String), String> {
 }
 
 fn main() -> ExitCode {
-    let Command::Anova(args) = Cli::parse().command;
-    match anova(args) {
+    let result = match Cli::parse().command {
+        Command::Anova(args) => anova(args),
+        Command::Report(args) => report(args),
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             eprintln!("error: {message}");
@@ -119,5 +153,34 @@ fn anova(args: AnovaArgs) -> Result<(), String> {
     } else {
         print!("{}", table::render(&report, args.padjust));
     }
+    Ok(())
+}
+
+fn report(args: ReportArgs) -> Result<(), String> {
+    let protocol = match &args.protocol {
+        Some(path) => protocols::load(path),
+        None => protocols::miencap(),
+    }
+    .map_err(|e| e.to_string())?;
+    let options = analysis::report::ReportOptions {
+        out: args.out.clone(),
+        mapping: analysis::report::trials::Mapping {
+            columns: args.map.into_iter().collect(),
+            levels: args.recode.into_iter().collect(),
+        },
+        per_character: args.per_character,
+        progress: !args.quiet,
+    };
+    let started = std::time::Instant::now();
+    let report =
+        analysis::report::run(&protocol, &args.inputs, &options).map_err(|e| e.to_string())?;
+    eprintln!(
+        "report: {} participants, {} analyses, {} confusion matrices → {} ({:.2} s)",
+        report.participants,
+        report.analyses.len(),
+        report.confusion.len(),
+        args.out.join("report.html").display(),
+        started.elapsed().as_secs_f64()
+    );
     Ok(())
 }
