@@ -15,7 +15,9 @@
 
 use nalgebra::DMatrix;
 use serde::Serialize;
-use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
+use statrs::distribution::{ChiSquared, FisherSnedecor};
+
+use crate::tails::upper;
 
 use crate::design::{CellMeans, Effect, all_effects, effect_contrasts};
 
@@ -42,7 +44,7 @@ pub struct Mauchly {
 pub struct Epsilon {
     /// Greenhouse & Geisser (1959): tr(S)² / (k tr(S²)).
     pub gg: f64,
-    /// Huynh-Feldt capped at 1, used for the corrected test.
+    /// Huynh-Feldt capped at 1 (and floored at 1/k), used for the corrected test.
     pub hf: f64,
     /// Huynh & Feldt (1976), as SPSS: (N k ε_GG − 2) / (k (N − g − k ε_GG)).
     pub hf_raw: f64,
@@ -205,14 +207,11 @@ fn decompose(t: &DMatrix<f64>, groups: &Groups) -> Decomposition {
 }
 
 fn f_sf(f: f64, df1: f64, df2: f64) -> f64 {
-    if !f.is_finite() {
-        return if f.is_nan() { f64::NAN } else { 0.0 };
-    }
-    FisherSnedecor::new(df1, df2).map_or(f64::NAN, |d| d.sf(f))
+    FisherSnedecor::new(df1, df2).map_or(f64::NAN, |d| upper(&d, f))
 }
 
 fn chi2_sf(x: f64, df: f64) -> f64 {
-    ChiSquared::new(df).map_or(f64::NAN, |d| d.sf(x))
+    ChiSquared::new(df).map_or(f64::NAN, |d| upper(&d, x))
 }
 
 /// Mauchly's W from the pooled covariance, or the reason it is undefined.

@@ -11,6 +11,7 @@ pub mod normality;
 pub mod posthoc;
 pub mod report;
 pub mod table;
+mod tails;
 
 use std::collections::BTreeMap;
 

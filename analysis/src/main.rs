@@ -54,6 +54,9 @@ struct ReportArgs {
     /// Level mapping applied to every design column: THEIRS=OURS, e.g. happy=happiness.
     #[arg(long = "recode", value_name = "THEIRS=OURS", value_parser = parse_pair)]
     recode: Vec<(String, String)>,
+    /// Keep only rows where the file's COLUMN equals VALUE (e.g. jsPsych trial_type); repeatable.
+    #[arg(long = "where", value_name = "COLUMN=VALUE", value_parser = parse_pair)]
+    filters: Vec<(String, String)>,
     /// Also draw a confusion-matrix figure per character.
     #[arg(long)]
     per_character: bool,
@@ -167,6 +170,7 @@ fn report(args: ReportArgs) -> Result<(), String> {
         mapping: analysis::report::trials::Mapping {
             columns: args.map.into_iter().collect(),
             levels: args.recode.into_iter().collect(),
+            filters: args.filters,
         },
         per_character: args.per_character,
         progress: !args.quiet,

@@ -142,7 +142,7 @@ fn p_value(n: usize, w: f64, w1: f64) -> f64 {
         let xx = an.ln();
         (poly(&C5, xx), poly(&C6, xx).exp())
     };
-    standard_normal().sf((y - mean) / sd)
+    crate::tails::upper(&standard_normal(), (y - mean) / sd)
 }
 
 /// Shapiro-Wilk for one cell (one group's cell in a mixed design).

@@ -11,6 +11,8 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 use statrs::distribution::{ContinuousCDF, StudentsT};
 
+use crate::tails::upper;
+
 use crate::design::CellMeans;
 
 /// Familywise error rate for the adjusted confidence intervals.
@@ -108,7 +110,7 @@ fn paired_tests(
             let t = mean_diff / se;
             let p_unc = dist
                 .as_ref()
-                .map_or(f64::NAN, |dist| (2.0 * dist.sf(t.abs())).min(1.0));
+                .map_or(f64::NAN, |dist| (2.0 * upper(dist, t.abs())).min(1.0));
             out.push(Pairwise {
                 factor: data.factors[factor].name.clone(),
                 within_level_of: within.clone(),

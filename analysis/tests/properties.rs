@@ -103,3 +103,24 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// Degenerate data (few distinct values, constant participants) never panics anywhere.
+    #[test]
+    fn degenerate_data_never_panics(n in 2usize..6, pick in prop::collection::vec(0u8..3, 2 * 6 * 3)) {
+        let shape = [2usize, 3];
+        let cells = 6;
+        let values: Vec<f64> = (0..n * cells).map(|i| f64::from(pick[i % pick.len()])).collect();
+        let data = design(n, &shape, values);
+        let _ = rm_anova(&data);
+        for f in 0..2 {
+            let _ = analysis::posthoc::pairwise(&data, f);
+        }
+        let _ = analysis::normality::shapiro_by_cell(&data);
+        let constant = design(n, &shape, vec![1.0; n * cells]);
+        let _ = rm_anova(&constant);
+        let _ = analysis::posthoc::pairwise(&constant, 0);
+    }
+}

@@ -2,6 +2,7 @@
 //! whole simulated study with planted effects.
 #![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use analysis::report::{ReportOptions, run, trials::Mapping};
@@ -65,4 +66,373 @@ fn confusion_matrices_equal_scikit_learn() {
         }
     }
     std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// One synthetic study (8 participants, 4 per media, every trial), as rows of named values.
+fn study_rows() -> Vec<BTreeMap<&'static str, String>> {
+    let emotions = [
+        "neutral",
+        "anger",
+        "sadness",
+        "fear",
+        "disgust",
+        "happiness",
+        "surprise",
+    ];
+    let mut rows = Vec::new();
+    for p in 0..8usize {
+        let media = if p % 2 == 0 { "image" } else { "video" };
+        let mut trials: Vec<(Option<&str>, Option<&str>, &str)> =
+            emotions.iter().map(|e| (None, None, *e)).collect();
+        for c in ["mira", "juno", "rafe", "milo"] {
+            for e in emotions {
+                for m in ["blendshape", "nrt", "rt"] {
+                    trials.push((Some(c), Some(m), e));
+                }
+            }
+        }
+        for (i, (character, method, emotion)) in trials.into_iter().enumerate() {
+            let response = if (p + i) % 3 == 0 {
+                "other"
+            } else if (p + i) % 5 == 0 {
+                "fear"
+            } else {
+                emotion
+            };
+            rows.push(BTreeMap::from([
+                ("participant", format!("S{p}")),
+                ("media", media.to_owned()),
+                ("character", character.unwrap_or("").to_owned()),
+                ("method", method.unwrap_or("").to_owned()),
+                ("emotion", emotion.to_owned()),
+                ("response", response.to_owned()),
+                ("intensity", ((p + i) % 7 + 1).to_string()),
+                ("appeal", ((p * 3 + i) % 7 + 1).to_string()),
+            ]));
+        }
+    }
+    rows
+}
+
+fn write(dir: &Path, name: &str, header: &str, lines: impl Iterator<Item = String>) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join(name);
+    let mut text = format!("{header}\n");
+    for line in lines {
+        text += &line;
+        text.push('\n');
+    }
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn report_of(file: &Path, mapping: Mapping, out: &str) -> analysis::report::Report {
+    let out = temp_out(out);
+    let options = ReportOptions {
+        out: out.clone(),
+        mapping,
+        per_character: false,
+        progress: false,
+    };
+    let report = run(
+        &protocols::miencap().unwrap(),
+        &[file.to_path_buf()],
+        &options,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    std::fs::remove_dir_all(&out).unwrap();
+    report
+}
+
+fn mapping(columns: &[(&str, &str)], levels: &[(&str, &str)], filters: &[(&str, &str)]) -> Mapping {
+    let own = |pairs: &[(&str, &str)]| {
+        pairs
+            .iter()
+            .map(|(a, b)| ((*a).to_owned(), (*b).to_owned()))
+            .collect::<Vec<_>>()
+    };
+    Mapping {
+        columns: own(columns).into_iter().collect(),
+        levels: own(levels).into_iter().collect(),
+        filters: own(filters),
+    }
+}
+
+/// The same study in Mien's own columns: the reference every other format must reproduce.
+fn mien_format(dir: &Path) -> PathBuf {
+    let rows = study_rows();
+    write(
+        dir,
+        "mien_trials.csv",
+        "participant_id,condition,is_practice,stimulus_kind,character,method,target_emotion,response_emotion,rating_intensity,rating_appeal",
+        rows.iter().map(|r| {
+            let kind = if r["character"].is_empty() {
+                "human"
+            } else {
+                "character"
+            };
+            let na = |v: &str| {
+                if v.is_empty() {
+                    "n/a".to_owned()
+                } else {
+                    v.to_owned()
+                }
+            };
+            format!(
+                "{},{},false,{kind},{},{},{},{},{},{}",
+                r["participant"],
+                r["media"],
+                na(&r["character"]),
+                na(&r["method"]),
+                r["emotion"],
+                r["response"],
+                r["intensity"],
+                r["appeal"]
+            )
+        }),
+    )
+}
+
+fn assert_same_report(a: &analysis::report::Report, b: &analysis::report::Report) {
+    assert_eq!(a.participants, b.participants);
+    assert_eq!(a.main_rows, b.main_rows);
+    assert_eq!(a.confusion, b.confusion);
+    for (x, y) in a.analyses.iter().zip(&b.analyses) {
+        // Debug text, so that an undefined (NaN) statistic compares equal to itself.
+        assert!(
+            format!("{:?}", x.effects) == format!("{:?}", y.effects),
+            "{} {} differ",
+            x.media,
+            x.measure.name()
+        );
+    }
+}
+
+#[test]
+fn psychopy_export_with_column_and_level_mapping() {
+    let dir = temp_out("psychopy-in");
+    let reference = report_of(&mien_format(&dir), Mapping::default(), "psychopy-ref");
+    // PsychoPy: one row per loop iteration, dotted component columns, button labels as typed.
+    let rows = study_rows();
+    let header = "participant,session,date,expName,media,stim_character,stim_method,emotion,key_resp.keys,key_resp.rt,slider_intensity.response,slider_appeal.response,trials.thisN";
+    let file = write(
+        &dir,
+        "P_miencap_2026.csv",
+        header,
+        rows.iter().enumerate().map(|(n, r)| {
+            let label = |v: &str| match v {
+                "happiness" => "happy".to_owned(),
+                "blendshape" => "Faceware".to_owned(),
+                other => other.to_owned(),
+            };
+            format!(
+                "{},001,2026-12-14_10h00,miencap,{},{},{},{},{},1.234,{},{},{n}",
+                r["participant"],
+                r["media"],
+                r["character"],
+                label(&r["method"]),
+                label(&r["emotion"]),
+                label(&r["response"]),
+                r["intensity"],
+                r["appeal"]
+            )
+        }),
+    );
+    let map = mapping(
+        &[
+            ("participant_id", "participant"),
+            ("condition", "media"),
+            ("character", "stim_character"),
+            ("method", "stim_method"),
+            ("target_emotion", "emotion"),
+            ("response_emotion", "key_resp.keys"),
+            ("rating_intensity", "slider_intensity.response"),
+            ("rating_appeal", "slider_appeal.response"),
+        ],
+        &[("happy", "happiness"), ("Faceware", "blendshape")],
+        &[],
+    );
+    assert_same_report(&reference, &report_of(&file, map, "psychopy"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn jspsych_export_with_a_trial_type_filter() {
+    let dir = temp_out("jspsych-in");
+    let reference = report_of(&mien_format(&dir), Mapping::default(), "jspsych-ref");
+    // jsPsych: every plugin's rows in one file; instructions rows have no emotion.
+    let rows = study_rows();
+    let mut lines = vec!["S0,instructions,0,5012,,,,,,,,".to_owned()];
+    lines.extend(rows.iter().enumerate().map(|(i, r)| {
+        format!(
+            "{},mien-rating,{},2345,\"<img src='{}.png'>\",{},{},{},{},{},{},{}",
+            r["participant"],
+            i + 1,
+            r["emotion"],
+            r["response"],
+            r["emotion"],
+            r["character"],
+            r["method"],
+            r["media"],
+            r["intensity"],
+            r["appeal"]
+        )
+    }));
+    let file = write(
+        &dir,
+        "jspsych-data.csv",
+        "subject,trial_type,trial_index,rt,stimulus,response,emotion,character,method,media,intensity,appeal",
+        lines.into_iter(),
+    );
+    let map = mapping(
+        &[
+            ("participant_id", "subject"),
+            ("condition", "media"),
+            ("target_emotion", "emotion"),
+            ("response_emotion", "response"),
+            ("rating_intensity", "intensity"),
+            ("rating_appeal", "appeal"),
+        ],
+        &[],
+        &[("trial_type", "mien-rating")],
+    );
+    assert_same_report(&reference, &report_of(&file, map, "jspsych"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn spreadsheet_export_with_practice_flags() {
+    let dir = temp_out("sheet-in");
+    let reference = report_of(&mien_format(&dir), Mapping::default(), "sheet-ref");
+    // A spreadsheet: capitalised headers and levels, a practice column of 1/0, practice rows.
+    let rows = study_rows();
+    let capital = |v: &str| {
+        let mut c = v.chars();
+        c.next().map_or(String::new(), |f| {
+            f.to_uppercase().collect::<String>() + c.as_str()
+        })
+    };
+    let mut lines: Vec<String> = (0..8)
+        .map(|p| {
+            format!(
+                "S{p},{},Mira,NRT,Surprise,Fear,4,4,1",
+                if p % 2 == 0 { "Image" } else { "Video" }
+            )
+        })
+        .collect();
+    lines.extend(rows.iter().map(|r| {
+        format!(
+            "{},{},{},{},{},{},{},{},0",
+            r["participant"],
+            capital(&r["media"]),
+            capital(&r["character"]),
+            r["method"].to_uppercase(),
+            capital(&r["emotion"]),
+            capital(&r["response"]),
+            r["intensity"],
+            r["appeal"]
+        )
+    }));
+    let file = write(
+        &dir,
+        "ratings.csv",
+        "Subject,Media,Character,Method,Emotion,Answer,Intensity,Appeal,Practice",
+        lines.into_iter(),
+    );
+    let mut levels: Vec<(String, String)> = [
+        "neutral",
+        "anger",
+        "sadness",
+        "fear",
+        "disgust",
+        "happiness",
+        "surprise",
+        "other",
+        "image",
+        "video",
+        "mira",
+        "juno",
+        "rafe",
+        "milo",
+    ]
+    .iter()
+    .map(|l| (capital(l), (*l).to_owned()))
+    .collect();
+    levels.extend(
+        ["blendshape", "nrt", "rt"]
+            .iter()
+            .map(|m| (m.to_uppercase(), (*m).to_owned())),
+    );
+    let map = Mapping {
+        columns: [
+            ("participant_id", "Subject"),
+            ("condition", "Media"),
+            ("character", "Character"),
+            ("method", "Method"),
+            ("target_emotion", "Emotion"),
+            ("response_emotion", "Answer"),
+            ("rating_intensity", "Intensity"),
+            ("rating_appeal", "Appeal"),
+            ("is_practice", "Practice"),
+        ]
+        .iter()
+        .map(|(a, b)| ((*a).to_owned(), (*b).to_owned()))
+        .collect(),
+        levels: levels.into_iter().collect(),
+        filters: vec![],
+    };
+    let report = report_of(&file, map, "sheet");
+    assert_eq!(report.practice_rows_excluded, 8);
+    assert_same_report(&reference, &report);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn an_unknown_level_is_refused_with_the_fix() {
+    let dir = temp_out("unknown-in");
+    let rows = study_rows();
+    let file = write(
+        &dir,
+        "x_trials.csv",
+        "participant_id,condition,character,method,target_emotion,response_emotion",
+        rows.iter().map(|r| {
+            let method = if r["method"] == "rt" {
+                "realtime".to_owned()
+            } else {
+                r["method"].clone()
+            };
+            let na = |v: &str| {
+                if v.is_empty() {
+                    "n/a".to_owned()
+                } else {
+                    v.to_owned()
+                }
+            };
+            format!(
+                "{},{},{},{},{},{}",
+                r["participant"],
+                r["media"],
+                na(&r["character"]),
+                na(&method),
+                r["emotion"],
+                r["response"]
+            )
+        }),
+    );
+    let out = temp_out("unknown");
+    let options = ReportOptions {
+        out: out.clone(),
+        mapping: Mapping::default(),
+        per_character: false,
+        progress: false,
+    };
+    let error = run(&protocols::miencap().unwrap(), &[file], &options)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("method `realtime`") && error.contains("--recode realtime=LEVEL"),
+        "{error}"
+    );
+    assert!(!out.exists(), "no partial report");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -33,6 +33,9 @@ pub struct Mapping {
     /// The file's level → Mien's level, applied to every design column, e.g. `happy` →
     /// `happiness`.
     pub levels: BTreeMap<String, String>,
+    /// Keep only rows whose (file) column equals the value, e.g. jsPsych's
+    /// `trial_type=html-button-response`; applied before anything else.
+    pub filters: Vec<(String, String)>,
 }
 
 /// One presented trial.
@@ -126,13 +129,13 @@ pub fn find_trial_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, TrialsError>
 
 const ROW: &str = "__mien_row";
 
-fn read_frame(path: &Path) -> Result<DataFrame, TrialsError> {
+fn read_frame(path: &Path, filters: &[(String, String)]) -> Result<DataFrame, TrialsError> {
     let err = |e: PolarsError| TrialsError::Read {
         path: path.to_path_buf(),
         message: e.to_string(),
     };
     let text = path.to_string_lossy().into_owned();
-    LazyCsvReader::new(PlRefPath::new(text.as_str()))
+    let mut frame = LazyCsvReader::new(PlRefPath::new(text.as_str()))
         .with_glob(false)
         .with_infer_schema_length(Some(0))
         .with_null_values(Some(NullValues::AllColumns(
@@ -143,8 +146,26 @@ fn read_frame(path: &Path) -> Result<DataFrame, TrialsError> {
             offset: 0,
         }))
         .finish()
-        .and_then(LazyFrame::collect)
-        .map_err(err)
+        .map_err(err)?;
+    let columns: Vec<String> = frame
+        .collect_schema()
+        .map_err(err)?
+        .iter_names()
+        .map(|n| n.to_string())
+        .filter(|n| n != ROW)
+        .collect();
+    for (column, value) in filters {
+        if !columns.contains(column) {
+            return Err(TrialsError::MissingColumn {
+                path: path.to_path_buf(),
+                column: column.clone(),
+                suggestion: None,
+                available: columns.join(", "),
+            });
+        }
+        frame = frame.filter(col(column.as_str()).eq(lit(value.as_str())));
+    }
+    frame.collect().map_err(err)
 }
 
 /// Reads every file's trials (practice rows included; `is_practice` marks them).
@@ -157,7 +178,7 @@ pub fn read_trials(files: &[PathBuf], mapping: &Mapping) -> Result<Vec<Trial>, T
 }
 
 fn read_file(path: &Path, mapping: &Mapping, out: &mut Vec<Trial>) -> Result<(), TrialsError> {
-    let frame = read_frame(path)?;
+    let frame = read_frame(path, &mapping.filters)?;
     let err = |e: PolarsError| TrialsError::Read {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -236,7 +257,13 @@ fn read_file(path: &Path, mapping: &Mapping, out: &mut Vec<Trial>) -> Result<(),
     };
     let bad = |name: &str, row: usize, expected: &'static str| TrialsError::BadValue {
         path: path.to_path_buf(),
-        line: row + 2,
+        line: frame
+            .column(ROW)
+            .ok()
+            .and_then(|c| c.u32().ok())
+            .and_then(|c| c.get(row))
+            .map_or(row, |r| r as usize)
+            + 2,
         column: mapping
             .columns
             .get(name)
