@@ -23,6 +23,9 @@ pub struct Spec {
     pub filters: Vec<(String, String)>,
     /// Level order per factor; factors not listed keep first-appearance order.
     pub level_order: BTreeMap<String, Vec<String>>,
+    /// Wide layout (SPSS style): one row per participant and one column per cell, named by
+    /// the cell's levels joined with this separator (e.g. `mira_anger_nrt` with `_`).
+    pub wide_separator: Option<String>,
 }
 
 /// The aggregated data and an account of everything that was left out.
@@ -123,6 +126,9 @@ fn polars_error(path: &Path, e: PolarsError) -> LoadError {
 
 /// Reads a long-format CSV and aggregates it to one value per participant × within cell.
 pub fn load_csv(path: &Path, spec: &Spec) -> Result<Loaded, LoadError> {
+    if let Some(separator) = &spec.wide_separator {
+        return load_wide_csv(path, spec, separator);
+    }
     let err = |e| polars_error(path, e);
     std::fs::metadata(path).map_err(|e| LoadError::Read {
         path: path.to_path_buf(),
@@ -312,6 +318,15 @@ fn check_columns(path: &Path, spec: &Spec, columns: &[String]) -> Result<(), Loa
             .iter()
             .map(|(c, _)| (c.as_str(), "--where".to_owned())),
     );
+    require_columns(path, roles, columns)
+}
+
+/// Every (column, role) must be in the file; the error suggests the nearest name.
+fn require_columns(
+    path: &Path,
+    roles: Vec<(&str, String)>,
+    columns: &[String],
+) -> Result<(), LoadError> {
     for (column, role) in roles {
         if !columns.iter().any(|c| c == column) {
             let suggestion = columns
@@ -408,4 +423,168 @@ fn assemble(
         spec.between.as_deref().map(|b| (b, order.as_slice())),
         &observations,
     ))
+}
+
+/// Reads a wide CSV: `spec.subject` (and `spec.between`) columns, and one column per cell
+/// whose name splits by `separator` into one level per within factor. Other columns (age,
+/// notes …) are left alone. `spec.dv` only names the measure.
+fn load_wide_csv(path: &Path, spec: &Spec, separator: &str) -> Result<Loaded, LoadError> {
+    let err = |e| polars_error(path, e);
+    std::fs::metadata(path).map_err(|e| LoadError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let path_text = path.to_string_lossy().into_owned();
+    let mut frame = LazyCsvReader::new(PlRefPath::new(path_text.as_str()))
+        .with_glob(false)
+        .with_infer_schema_length(Some(0))
+        .with_null_values(Some(NullValues::AllColumns(
+            MISSING_VALUES.iter().map(|s| (*s).into()).collect(),
+        )))
+        .with_row_index(Some(RowIndex {
+            name: ROW.into(),
+            offset: 0,
+        }))
+        .finish()
+        .map_err(err)?;
+    let mut columns: Vec<String> = frame
+        .collect_schema()
+        .map_err(err)?
+        .iter_names()
+        .map(|n| n.to_string())
+        .filter(|n| n != ROW)
+        .collect();
+    if let Some(first) = columns.first_mut().filter(|c| c.starts_with('\u{feff}')) {
+        let clean = first.trim_start_matches('\u{feff}').to_owned();
+        frame = frame.rename([first.as_str()], [clean.as_str()], true);
+        *first = clean;
+    }
+    let mut needed: Vec<(&str, String)> = vec![(spec.subject.as_str(), "--subject".into())];
+    needed.extend(
+        spec.between
+            .iter()
+            .map(|b| (b.as_str(), "--between".to_owned())),
+    );
+    needed.extend(
+        spec.filters
+            .iter()
+            .map(|(c, _)| (c.as_str(), "--where".to_owned())),
+    );
+    require_columns(path, needed, &columns)?;
+    for (column, value) in &spec.filters {
+        frame = frame.filter(col(column.as_str()).eq(lit(value.as_str())));
+    }
+    let frame = frame.collect().map_err(err)?;
+    let rows_used = frame.height();
+    if rows_used == 0 {
+        return Err(LoadError::Empty {
+            path: path.to_path_buf(),
+            filtered: !spec.filters.is_empty(),
+        });
+    }
+    // Cell columns and their levels, in file order.
+    let cell_columns: Vec<(usize, &String, Vec<&str>)> = columns
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| {
+            **c != spec.subject
+                && Some(*c) != spec.between.as_ref()
+                && !spec.filters.iter().any(|f| &f.0 == *c)
+        })
+        .map(|(i, c)| (i, c, c.split(separator).collect::<Vec<_>>()))
+        .filter(|(_, _, parts)| parts.len() == spec.within.len())
+        .collect();
+    if cell_columns.is_empty() {
+        return Err(LoadError::MissingColumn {
+            path: path.to_path_buf(),
+            column: format!("{}…", spec.within.join(separator)),
+            role: format!(
+                "cell columns named LEVEL{separator}LEVEL… for --within {}",
+                spec.within.join(",")
+            ),
+            suggestion: None,
+            available: columns.join(", "),
+        });
+    }
+    let mut factors: Vec<WithinFactor> = spec
+        .within
+        .iter()
+        .map(|name| WithinFactor {
+            name: name.clone(),
+            levels: spec.level_order.get(name).cloned().unwrap_or_default(),
+        })
+        .collect();
+    for (_, _, parts) in &cell_columns {
+        for (factor, part) in factors.iter_mut().zip(parts) {
+            if !factor.levels.iter().any(|l| l == part) {
+                factor.levels.push((*part).to_owned());
+            }
+        }
+    }
+    if let Some(factor) = factors.iter().find(|f| f.levels.len() < 2) {
+        return Err(LoadError::OneLevel {
+            path: path.to_path_buf(),
+            factor: factor.name.clone(),
+            level: factor.levels.join(""),
+            filtered: false,
+        });
+    }
+    let text_column = |name: &str| frame.column(name).and_then(|c| c.str()).map_err(err);
+    let subjects = text_column(&spec.subject)?;
+    let between = spec.between.as_deref().map(text_column).transpose()?;
+    let rows = frame.column(ROW).map_err(err)?.u32().map_err(err)?;
+    let mut observations = Vec::new();
+    let mut rows_missing = 0;
+    for (index, name, parts) in &cell_columns {
+        let values = text_column(name)?;
+        let levels: Vec<usize> = factors
+            .iter()
+            .zip(parts)
+            .map(|(f, p)| f.levels.iter().position(|l| l == p).unwrap_or(0))
+            .collect();
+        for r in 0..frame.height() {
+            let Some(text) = values.get(r) else {
+                rows_missing += 1;
+                continue;
+            };
+            let value = text
+                .trim()
+                .parse::<f64>()
+                .map_err(|_| LoadError::NotNumeric {
+                    path: path.to_path_buf(),
+                    line: rows.get(r).unwrap_or(0) as usize + 2,
+                    column: (*name).clone(),
+                    column_number: index + 1,
+                    value: text.to_owned(),
+                    more: 0,
+                })?;
+            observations.push(Observation {
+                subject: subjects.get(r).unwrap_or_default().to_owned(),
+                group: between.and_then(|b| b.get(r)).map(str::to_owned),
+                levels: levels.clone(),
+                value,
+            });
+        }
+    }
+    let order = spec
+        .between
+        .as_ref()
+        .and_then(|b| spec.level_order.get(b))
+        .cloned()
+        .unwrap_or_default();
+    let (data, excluded) = CellMeans::from_observations(
+        factors,
+        spec.between.as_deref().map(|b| (b, order.as_slice())),
+        &observations,
+    )
+    .map_err(|source| LoadError::Design {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(Loaded {
+        data,
+        excluded,
+        rows_used,
+        rows_missing,
+    })
 }

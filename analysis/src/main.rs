@@ -90,6 +90,10 @@ struct AnovaArgs {
     /// Simple-effects comparisons of FACTOR within each level of BY, e.g. `method:character`.
     #[arg(long, value_name = "FACTOR:BY", value_parser = parse_simple)]
     simple: Vec<(String, String)>,
+    /// Wide file (SPSS style): one row per participant, one column per cell named by its
+    /// levels joined with SEP (default `_`), e.g. `mira_anger_nrt`.
+    #[arg(long, value_name = "SEP", num_args = 0..=1, default_missing_value = "_")]
+    wide: Option<String>,
     /// Which adjusted p-value the table shows (both are in --json).
     #[arg(long, value_enum, default_value_t = Adjustment::Bonferroni)]
     padjust: Adjustment,
@@ -143,6 +147,7 @@ fn anova(args: AnovaArgs) -> Result<(), String> {
         between: args.between,
         filters: args.filters,
         level_order,
+        wide_separator: args.wide,
     };
     let loaded = load_csv(&args.file, &spec).map_err(|e| e.to_string())?;
     let options = AnalysisOptions {

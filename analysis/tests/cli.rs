@@ -330,3 +330,57 @@ fn a_between_factor_that_varies_within_a_participant_is_refused() {
         &["participant `p1` appears in more than one level of `media`"],
     );
 }
+
+#[test]
+fn a_wide_spss_style_file_gives_the_same_anova_as_long_format() {
+    // Pivot the long fixture to one row per participant, one `a1_b1`-style column per cell,
+    // with an unrelated column on the side, as SPSS users keep them.
+    let long = std::fs::read_to_string(fixture("twoway.csv")).unwrap();
+    let mut cells: Vec<String> = Vec::new();
+    let mut rows: Vec<(String, Vec<String>)> = Vec::new();
+    for line in long.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let cell = format!("{}_{}", f[1], f[2]);
+        if !cells.contains(&cell) {
+            cells.push(cell.clone());
+        }
+        match rows.iter_mut().find(|r| r.0 == f[0]) {
+            Some(row) => row.1.push(f[3].to_owned()),
+            None => rows.push((f[0].to_owned(), vec![f[3].to_owned()])),
+        }
+    }
+    let mut wide = format!("participant,age,{}\n", cells.join(","));
+    for (p, values) in &rows {
+        wide += &format!("{p},23,{}\n", values.join(","));
+    }
+    let dir = TempDir::new("wide");
+    let path = dir.file("wide.csv", wide.as_bytes());
+    let args = |file: &str, wide: bool| {
+        let mut a = vec![
+            "anova".to_owned(),
+            file.to_owned(),
+            "--subject".into(),
+            "participant".into(),
+            "--within".into(),
+            "a,b".into(),
+            "--dv".into(),
+            "score".into(),
+            "--json".into(),
+        ];
+        if wide {
+            a.push("--wide".into());
+        }
+        a
+    };
+    let run = |a: Vec<String>| {
+        let refs: Vec<&str> = a.iter().map(String::as_str).collect();
+        let out = analysis(&refs);
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let from_long = run(args(&fixture("twoway.csv"), false));
+    let from_wide = run(args(&path, true));
+    assert_eq!(from_long["effects"], from_wide["effects"]);
+    assert_eq!(from_long["pairwise"], from_wide["pairwise"]);
+    assert_eq!(from_wide["n"], 12);
+}
