@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use analysis::report::{Measure, ReportOptions, run, trials::Mapping};
 use mien_tests::write_sessions;
