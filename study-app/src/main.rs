@@ -18,7 +18,8 @@ use protocols::{Protocol, load, schedule};
         study-app                                   # check the reference study and plan its 24 participants\n  \
         study-app check --protocol protocols/miencap/protocol.toml\n  \
         study-app plan --participants 24 --seed 7   # conditions and trial orders, one line each\n  \
-        study-app plan --participants 2 --json      # full schedules as JSON"
+        study-app plan --participants 2 --json      # full schedules as JSON\n  \
+        study-app simulate --participants 24 --seed 7 --out results   # simulated sessions"
 )]
 struct Cli {
     /// Protocol file; defaults to the built-in reference study (MienCap).
@@ -43,6 +44,18 @@ enum Command {
         /// Print the full schedules as a JSON array.
         #[arg(long)]
         json: bool,
+    },
+    /// Simulated participants with planted effects (blendshape recognised less often, fear and
+    /// surprise confused), through the real session code and storage.
+    Simulate {
+        #[arg(long, default_value_t = 24)]
+        participants: u32,
+        /// Study seed; defaults to the protocol's `randomization.seed`.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Results folder (sessions go to <out>/<study>/sub-<id>/).
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
     },
 }
 
@@ -73,12 +86,28 @@ fn run(cli: Cli) -> Result<(), String> {
             seed,
             json,
         }) => plan(&protocol, participants, seed, json),
+        Some(Command::Simulate {
+            participants,
+            seed,
+            out,
+        }) => {
+            let seed = seed.unwrap_or(protocol.randomization.seed);
+            let plan = study_app::simulate::Plan::default();
+            let ids = study_app::simulate::simulate(&protocol, &out, participants, seed, &plan)
+                .map_err(|e| e.to_string())?;
+            println!(
+                "simulated {} participants into {}",
+                ids.len(),
+                out.join(&protocol.study.id).display()
+            );
+            Ok(())
+        }
         None => {
             print!("{}", summary(&protocol));
             println!();
             plan(&protocol, 24, None, false)?;
             println!(
-                "\nThe session window (consent, trials, ratings, write-through storage) is not built yet."
+                "\nThe session window is not built yet; `study-app simulate` runs simulated participants through the session code."
             );
             Ok(())
         }

@@ -1,13 +1,13 @@
-//! A whole study, end to end at the file level: 24 simulated participants' session CSVs
-//! (written with the `protocols` record type, in the results layout), with planted effects,
-//! through `analysis report`; the report must find what was planted.
+//! A whole study end to end: 24 simulated participants through the real session code and
+//! storage (`study-app simulate`, planted effects: blendshape recognised less often, fear and
+//! surprise confused), then `analysis report`; the report must find what was planted.
 #![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use analysis::report::{Measure, ReportOptions, run, trials::Mapping};
-use mien_tests::write_sessions;
+use protocols::record::TrialRecord;
 
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("mien-e2e-{name}-{}", std::process::id()));
@@ -19,7 +19,44 @@ fn temp(name: &str) -> PathBuf {
 fn the_report_finds_the_planted_effects_and_writes_every_file() {
     let results = temp("results");
     let out = temp("report");
-    let log = write_sessions(&results);
+    let protocol = protocols::miencap().unwrap();
+    let plan = study_app::simulate::Plan::default();
+    study_app::simulate::simulate(&protocol, &results, 24, 7, &plan).unwrap();
+    // Every main trial's (media, source, target, response), read here with the csv crate,
+    // independently of the report's reader.
+    let mut log = Vec::new();
+    for participant in 1..=24 {
+        let path = results.join(format!(
+            "miencap/sub-S{participant:02}/sub-S{participant:02}_ses-1_trials.csv"
+        ));
+        for row in csv::Reader::from_path(&path)
+            .unwrap()
+            .deserialize::<TrialRecord>()
+        {
+            let r = row.unwrap();
+            if !r.is_practice {
+                log.push((
+                    r.condition,
+                    r.method.unwrap_or_else(|| "human".into()),
+                    r.target_emotion.unwrap(),
+                    r.response_emotion.unwrap(),
+                ));
+            }
+        }
+    }
+    assert_eq!(log.len(), 24 * 91);
+    // Same seeds, same bytes.
+    let again = temp("results-again");
+    study_app::simulate::simulate(&protocol, &again, 24, 7, &plan).unwrap();
+    for participant in 1..=24 {
+        let file = format!("miencap/sub-S{participant:02}/sub-S{participant:02}_ses-1_trials.csv");
+        assert_eq!(
+            std::fs::read(results.join(&file)).unwrap(),
+            std::fs::read(again.join(&file)).unwrap(),
+            "{file}"
+        );
+    }
+    std::fs::remove_dir_all(&again).unwrap();
     let options = ReportOptions {
         out: out.clone(),
         mapping: Mapping::default(),

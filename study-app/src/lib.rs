@@ -1,0 +1,9 @@
+//! The study app's core: the session state machine, write-through storage with resume, and
+//! simulated participants. The GUI (issue 7) is a thin egui shell over these.
+
+pub mod session;
+pub mod simulate;
+pub mod storage;
+
+/// Recorded in every row and session file.
+pub const APP_VERSION: &str = env!("CARGO_PKG_VERSION");
