@@ -124,3 +124,42 @@ proptest! {
         let _ = analysis::posthoc::pairwise(&constant, 0);
     }
 }
+
+mod loaders {
+    use super::*;
+    use analysis::report::{ReportOptions, trials::Mapping};
+    use analysis::{Spec, load_csv};
+
+    fn spec() -> Spec {
+        Spec {
+            subject: "participant".into(),
+            within: vec!["a".into(), "b".into()],
+            dv: "score".into(),
+            ..Spec::default()
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+
+        /// Arbitrary bytes after a plausible header, or mangled versions of a real file: the
+        /// loaders return an error or data, never panic.
+        #[test]
+        fn csv_loaders_never_panic(body in prop::collection::vec(any::<u8>(), 0..400), cut in 0usize..2000, flip in 0usize..2000, byte in any::<u8>()) {
+            let dir = std::env::temp_dir().join(format!("mien-fuzzish-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = dir.join("x_trials.csv");
+            let mut real = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/twoway.csv")).unwrap();
+            let at = flip % real.len();
+            real[at] = byte;
+            real.truncate(cut % (real.len() + 1));
+            for bytes in [[b"participant,a,b,score\n".as_slice(), &body].concat(), real] {
+                std::fs::write(&path, &bytes).unwrap();
+                let _ = load_csv(&path, &spec());
+                let _ = load_csv(&path, &Spec { wide_separator: Some("_".into()), ..spec() });
+                let options = ReportOptions { out: dir.join("out"), mapping: Mapping::default(), per_character: false, progress: false };
+                let _ = analysis::report::run(&protocols::miencap().unwrap(), std::slice::from_ref(&path), &options);
+            }
+        }
+    }
+}

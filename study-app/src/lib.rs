@@ -1,6 +1,7 @@
 //! The study app's core: the session state machine, write-through storage with resume, and
 //! simulated participants. The GUI (issue 7) is a thin egui shell over these.
 
+pub mod gui;
 pub mod session;
 pub mod simulate;
 pub mod storage;

@@ -45,6 +45,21 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Open the session window (full screen): experimenter setup, consent, trials, ratings.
+    Run {
+        /// Study seed; defaults to the protocol's `randomization.seed`.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Where sessions are written.
+        #[arg(long, default_value = "results")]
+        results: PathBuf,
+        /// The stimulus folder (stim_file paths are relative to it).
+        #[arg(long)]
+        stimuli: Option<PathBuf>,
+        /// A window instead of full screen.
+        #[arg(long)]
+        windowed: bool,
+    },
     /// Simulated participants with planted effects (blendshape recognised less often, fear and
     /// surprise confused), through the real session code and storage.
     Simulate {
@@ -86,6 +101,28 @@ fn run(cli: Cli) -> Result<(), String> {
             seed,
             json,
         }) => plan(&protocol, participants, seed, json),
+        Some(Command::Run {
+            seed,
+            results,
+            stimuli,
+            windowed,
+        }) => {
+            let seed = seed.unwrap_or(protocol.randomization.seed);
+            let stimuli =
+                stimuli.unwrap_or_else(|| PathBuf::from("stimuli").join(&protocol.study.id));
+            let app = study_app::gui::StudyApp::new(protocol, seed, results, stimuli);
+            let viewport = egui::ViewportBuilder::default()
+                .with_title("Mien study")
+                .with_fullscreen(!windowed)
+                .with_inner_size([1024.0, 768.0]);
+            let options = eframe::NativeOptions {
+                viewport,
+                renderer: eframe::Renderer::Wgpu,
+                ..Default::default()
+            };
+            eframe::run_native("Mien study", options, Box::new(|_| Ok(Box::new(app))))
+                .map_err(|e| format!("cannot open the window: {e}"))
+        }
         Some(Command::Simulate {
             participants,
             seed,

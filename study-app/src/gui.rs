@@ -1,0 +1,504 @@
+//! The egui shell over [`Session`] and [`storage`]: an experimenter screen, then the
+//! participant's screens. All decisions live in the session; this file only draws it and
+//! turns clicks and keys into its events.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use egui::{Align, Color32, Key, Layout, RichText, TextureHandle, TextureOptions};
+use protocols::Protocol;
+use protocols::model::QuestionKind;
+
+use crate::session::{Answer, Screen, Session, SessionInfo};
+use crate::storage::{self, SessionFile, Store, valid_id};
+
+/// What the experimenter fills in before the participant sits down.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    pub participant_id: String,
+    pub session_id: String,
+    /// 1-based participant number: the position in the balanced assignment sequence.
+    pub participant_number: u32,
+    /// `None` keeps the assigned condition.
+    pub override_condition: Option<String>,
+    pub override_reason: String,
+    pub message: Option<String>,
+}
+
+enum Stage {
+    Setup(Setup),
+    Running(Box<Running>),
+    /// The experimenter ended the session early or it finished; data are on disk.
+    Closed(String),
+}
+
+struct Running {
+    session: Session,
+    store: Store,
+    textures: Vec<Option<TextureHandle>>,
+}
+
+/// The whole app state; [`StudyApp::show`] draws it into any `Ui` (a window or a test).
+pub struct StudyApp {
+    protocol: Protocol,
+    seed: u64,
+    results: PathBuf,
+    stimuli: PathBuf,
+    clock: Instant,
+    stage: Stage,
+}
+
+impl std::fmt::Debug for StudyApp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StudyApp")
+            .field("study", &self.protocol.study.id)
+            .finish_non_exhaustive()
+    }
+}
+
+fn utc_now() -> String {
+    time::OffsetDateTime::now_utc()
+        .format(&time::format_description::well_known::Rfc3339)
+        .unwrap_or_default()
+}
+
+impl StudyApp {
+    pub fn new(protocol: Protocol, seed: u64, results: PathBuf, stimuli: PathBuf) -> Self {
+        let next = next_participant_number(&results.join(&protocol.study.id));
+        let setup = Setup {
+            participant_id: String::new(),
+            session_id: "1".into(),
+            participant_number: next,
+            override_condition: None,
+            override_reason: String::new(),
+            message: None,
+        };
+        Self {
+            protocol,
+            seed,
+            results,
+            stimuli,
+            clock: Instant::now(),
+            stage: Stage::Setup(setup),
+        }
+    }
+
+    fn now(&self) -> f64 {
+        self.clock.elapsed().as_secs_f64()
+    }
+
+    /// The current screen, for tests and the window title.
+    pub fn screen(&self) -> Option<&Screen> {
+        match &self.stage {
+            Stage::Running(r) => Some(r.session.screen()),
+            _ => None,
+        }
+    }
+
+    pub fn show(&mut self, ui: &mut egui::Ui) {
+        egui::CentralPanel::default().show(ui, |ui| match &mut self.stage {
+            Stage::Setup(_) => self.setup_view(ui),
+            Stage::Running(_) => self.running_view(ui),
+            Stage::Closed(message) => {
+                ui.vertical_centered(|ui| {
+                    ui.add_space(80.0);
+                    ui.heading(message.as_str());
+                });
+            }
+        });
+    }
+
+    fn setup_view(&mut self, ui: &mut egui::Ui) {
+        let Stage::Setup(setup) = &mut self.stage else {
+            return;
+        };
+        ui.heading(format!(
+            "{} v{} — experimenter",
+            self.protocol.study.title, self.protocol.study.version
+        ));
+        ui.add_space(8.0);
+        egui::Grid::new("setup")
+            .num_columns(2)
+            .spacing([12.0, 8.0])
+            .show(ui, |ui| {
+                let label = ui.label("Participant id");
+                ui.add(egui::TextEdit::singleline(&mut setup.participant_id).hint_text("e.g. P07"))
+                    .labelled_by(label.id);
+                ui.end_row();
+                let label = ui.label("Session");
+                ui.text_edit_singleline(&mut setup.session_id)
+                    .labelled_by(label.id);
+                ui.end_row();
+                let label = ui.label("Participant number");
+                ui.add(egui::DragValue::new(&mut setup.participant_number).range(1..=100_000))
+                    .labelled_by(label.id);
+                ui.end_row();
+            });
+        let (assigned, _) = protocols::assign_condition(
+            &self.protocol,
+            self.seed,
+            setup.participant_number.saturating_sub(1),
+        );
+        ui.label(format!(
+            "Condition assigned by the protocol's balanced scheme: {assigned}"
+        ));
+        if let Some(between) = &self.protocol.between {
+            ui.horizontal(|ui| {
+                ui.label("Override:");
+                ui.radio_value(&mut setup.override_condition, None, "keep assigned");
+                for level in &between.levels {
+                    ui.radio_value(
+                        &mut setup.override_condition,
+                        Some(level.name.clone()),
+                        level.label.as_str(),
+                    );
+                }
+            });
+            if setup.override_condition.is_some() {
+                ui.horizontal(|ui| {
+                    let label = ui.label("Reason (logged)");
+                    ui.text_edit_singleline(&mut setup.override_reason)
+                        .labelled_by(label.id);
+                });
+            }
+        }
+        let id_ok = valid_id(&setup.participant_id) && valid_id(&setup.session_id);
+        if !setup.participant_id.is_empty() && !valid_id(&setup.participant_id) {
+            ui.colored_label(
+                Color32::RED,
+                "Participant ids use letters, digits, - and _ only.",
+            );
+        }
+        let reason_ok =
+            setup.override_condition.is_none() || !setup.override_reason.trim().is_empty();
+        if let Some(message) = &setup.message {
+            ui.colored_label(Color32::RED, message.as_str());
+        }
+        if ui
+            .add_enabled(id_ok && reason_ok, egui::Button::new("Start session"))
+            .clicked()
+        {
+            let setup = setup.clone();
+            match self.start(&setup, ui.ctx()) {
+                Ok(running) => self.stage = Stage::Running(Box::new(running)),
+                Err(message) => {
+                    if let Stage::Setup(s) = &mut self.stage {
+                        s.message = Some(message);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Opens (or resumes) the session and preloads every stimulus it will show.
+    fn start(&self, setup: &Setup, ctx: &egui::Context) -> Result<Running, String> {
+        let index = setup.participant_number.saturating_sub(1);
+        let mut schedule =
+            protocols::schedule(&self.protocol, self.seed, index).map_err(|e| e.to_string())?;
+        if let Some(condition) = &setup.override_condition {
+            schedule.condition = condition.clone();
+            for trial in &mut schedule.trials {
+                let spec = protocols::TrialSpec {
+                    stimulus_set: trial.stimulus_set.clone(),
+                    kind: if trial.kind == "human" {
+                        protocols::model::StimulusKind::Human
+                    } else {
+                        protocols::model::StimulusKind::Character
+                    },
+                    levels: trial.levels.clone(),
+                    stimulus_id: trial.stimulus_id.clone(),
+                };
+                trial.stim_file = spec
+                    .stimulus_file(&self.protocol, condition)
+                    .unwrap_or_else(|| trial.stim_file.clone());
+            }
+        }
+        let missing: Vec<String> = schedule
+            .trials
+            .iter()
+            .filter(|t| !self.stimuli.join(&t.stim_file).is_file())
+            .map(|t| t.stim_file.clone())
+            .collect();
+        if !missing.is_empty() {
+            return Err(format!(
+                "{} of {} stimulus files are missing under {} (first: {}). Render the stimuli first, or pass --stimuli with the folder that holds them.",
+                missing.len(),
+                schedule.trials.len(),
+                self.stimuli.display(),
+                missing[0]
+            ));
+        }
+        let file = SessionFile {
+            study_id: self.protocol.study.id.clone(),
+            protocol_sha256: self.protocol.sha256.clone(),
+            app_version: crate::APP_VERSION.into(),
+            participant_id: setup.participant_id.clone(),
+            session_id: setup.session_id.clone(),
+            created_utc: utc_now(),
+            condition_override: setup
+                .override_condition
+                .as_ref()
+                .map(|c| format!("{c}: {}", setup.override_reason.trim())),
+            schedule,
+        };
+        let store =
+            storage::open(&self.results, &self.protocol, file).map_err(|e| e.to_string())?;
+        let info = SessionInfo {
+            app_version: crate::APP_VERSION.into(),
+            participant_id: setup.participant_id.clone(),
+            session_id: setup.session_id.clone(),
+        };
+        let session = Session::new(
+            &self.protocol,
+            store.session.schedule.clone(),
+            info,
+            store.next_trial(),
+        );
+        let mut textures = Vec::new();
+        for trial in &store.session.schedule.trials {
+            let path = self.stimuli.join(&trial.stim_file);
+            let texture = if trial.stim_file.ends_with(".png") {
+                let image = image::open(&path)
+                    .map_err(|e| format!("{}: {e}", path.display()))?
+                    .to_rgba8();
+                let size = [image.width() as usize, image.height() as usize];
+                Some(ctx.load_texture(
+                    trial.stimulus_id.clone(),
+                    egui::ColorImage::from_rgba_unmultiplied(size, image.as_raw()),
+                    TextureOptions::LINEAR,
+                ))
+            } else {
+                None
+            };
+            textures.push(texture);
+        }
+        Ok(Running {
+            session,
+            store,
+            textures,
+        })
+    }
+
+    fn running_view(&mut self, ui: &mut egui::Ui) {
+        let now = self.now();
+        let protocol = self.protocol.clone();
+        let Stage::Running(running) = &mut self.stage else {
+            return;
+        };
+        let running = running.as_mut();
+        if ui.input(|i| i.key_pressed(Key::Escape)) {
+            running.session.request_pause();
+        }
+        if running.session.pause_requested() {
+            let mut end = false;
+            ui.vertical_centered(|ui| {
+                ui.add_space(60.0);
+                ui.heading("Paused");
+                ui.label("Everything answered so far is saved.");
+                if ui.button("Resume").clicked() {
+                    running.session.resume();
+                }
+                end = ui.button("End session (experimenter)").clicked();
+            });
+            if end {
+                let done = running.store.next_trial();
+                self.stage = Stage::Closed(format!(
+                    "Session ended by the experimenter after {done} trials; it can be resumed later."
+                ));
+            }
+            return;
+        }
+        match running.session.screen().clone() {
+            Screen::Consent => {
+                ui.heading("Consent");
+                ui.label(protocol.study.description.trim());
+                ui.label("Your answers are stored under a code, never your name. You may stop at any time.");
+                if ui.button("I agree to take part").clicked() {
+                    running.session.accept_consent();
+                }
+            }
+            Screen::Instructions => {
+                ui.heading("Instructions");
+                ui.label("You will see faces. For each one, choose the expression it shows, then rate how intense it is and how attractive the character is.");
+                ui.label("Use the mouse, or the number keys for the first unanswered question; Enter continues.");
+                if ui.button("Begin").clicked() {
+                    running.session.begin();
+                }
+            }
+            Screen::Break { after_main, .. } => {
+                ui.heading(format!("Break — {after_main} trials done"));
+                ui.label(protocol.breaks.as_ref().map_or("", |b| b.message.as_str()));
+                if ui.button("Continue").clicked() {
+                    running.session.end_break();
+                }
+            }
+            Screen::End => {
+                ui.vertical_centered(|ui| {
+                    ui.add_space(80.0);
+                    ui.heading("Thank you — the session is complete.");
+                });
+            }
+            Screen::Trial { index } => trial_view(ui, &protocol, running, index, now),
+        }
+    }
+}
+
+fn trial_view(
+    ui: &mut egui::Ui,
+    protocol: &Protocol,
+    running: &mut Running,
+    index: usize,
+    now: f64,
+) {
+    let Some(trial) = running.session.current_trial().cloned() else {
+        return;
+    };
+    if trial.is_practice {
+        ui.label(RichText::new("Practice trial").italics());
+    }
+    ui.with_layout(Layout::top_down(Align::Center), |ui| {
+        match running.textures.get(index).and_then(Option::as_ref) {
+            Some(texture) => {
+                ui.add(egui::Image::new(texture).max_size(egui::vec2(420.0, 420.0)));
+            }
+            None => {
+                ui.label(format!(
+                    "(video stimulus {} — playback is not built yet)",
+                    trial.stim_file
+                ));
+            }
+        }
+    });
+    let _ = running.session.stimulus_onset(now, &utc_now());
+    for question in &protocol.questions {
+        ui.add_space(6.0);
+        ui.label(RichText::new(question.prompt.as_str()).strong().size(18.0));
+        match &question.kind {
+            QuestionKind::Choice { options, .. } => {
+                let chosen = running
+                    .session
+                    .answers()
+                    .expression
+                    .as_ref()
+                    .map(|a| a.value.clone());
+                ui.horizontal_wrapped(|ui| {
+                    for (i, option) in options.iter().enumerate() {
+                        let selected = chosen.as_deref() == Some(option.name.as_str());
+                        if ui
+                            .selectable_label(
+                                selected,
+                                RichText::new(format!("{} {}", i + 1, option.label)).size(17.0),
+                            )
+                            .clicked()
+                        {
+                            let _ = running
+                                .session
+                                .answer(Answer::Expression(option.name.clone()), now);
+                        }
+                    }
+                });
+            }
+            QuestionKind::Scale {
+                min,
+                max,
+                min_label,
+                max_label,
+            } => {
+                let is_intensity = question.column == "rating_intensity";
+                let answers = running.session.answers();
+                let current = if is_intensity {
+                    answers.intensity.map(|a| a.value)
+                } else {
+                    answers.appeal.map(|a| a.value)
+                };
+                ui.horizontal(|ui| {
+                    ui.label(min_label.as_str());
+                    for v in *min..=*max {
+                        if ui
+                            .selectable_label(
+                                current == Some(v),
+                                RichText::new(v.to_string()).size(17.0),
+                            )
+                            .clicked()
+                        {
+                            let answer = if is_intensity {
+                                Answer::Intensity(v)
+                            } else {
+                                Answer::Appeal(v)
+                            };
+                            let _ = running.session.answer(answer, now);
+                        }
+                    }
+                    ui.label(max_label.as_str());
+                });
+            }
+        }
+    }
+    // Number keys answer the first unanswered question.
+    let digit = ui.input(|i| {
+        (1..=9).find(|d| i.key_pressed(Key::from_name(&d.to_string()).unwrap_or(Key::Num0)))
+    });
+    if let Some(d) = digit {
+        let answers = running.session.answers().clone();
+        let options: Vec<String> = protocol
+            .questions
+            .iter()
+            .find_map(|q| match &q.kind {
+                QuestionKind::Choice { options, .. } => {
+                    Some(options.iter().map(|o| o.name.clone()).collect())
+                }
+                _ => None,
+            })
+            .unwrap_or_default();
+        let answer = if answers.expression.is_none() {
+            options
+                .get(d as usize - 1)
+                .map(|o| Answer::Expression(o.clone()))
+        } else if answers.intensity.is_none() {
+            Some(Answer::Intensity(i64::from(d)))
+        } else {
+            Some(Answer::Appeal(i64::from(d)))
+        };
+        if let Some(answer) = answer {
+            let _ = running.session.answer(answer, now);
+        }
+    }
+    ui.add_space(10.0);
+    if let Some(error) = running.session.write_error() {
+        ui.colored_label(Color32::RED, format!("Could not save this answer: {error}. Nothing is lost; fix the problem and press Continue again."));
+    }
+    let enter = ui.input(|i| i.key_pressed(Key::Enter));
+    let clicked = ui
+        .add_enabled(
+            running.session.can_continue(),
+            egui::Button::new(RichText::new("Continue").size(18.0)),
+        )
+        .clicked();
+    if (clicked || enter)
+        && running.session.can_continue()
+        && let Ok(record) = running.session.finish_trial()
+    {
+        match running.store.append(&record) {
+            Ok(()) => running.session.stored(),
+            Err(e) => running.session.store_failed(e.to_string()),
+        }
+    }
+}
+
+/// One more than the number of participant folders already in the study's results.
+fn next_participant_number(study_results: &std::path::Path) -> u32 {
+    let count = std::fs::read_dir(study_results)
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .filter(|e| e.file_name().to_string_lossy().starts_with("sub-"))
+                .count()
+        })
+        .unwrap_or(0);
+    u32::try_from(count).unwrap_or(0) + 1
+}
+
+impl eframe::App for StudyApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.show(ui);
+    }
+}

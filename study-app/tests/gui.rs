@@ -1,0 +1,151 @@
+//! The session window driven like a participant would (egui_kittest: no display needed):
+//! experimenter setup, consent, instructions, every trial by keyboard, rows on disk.
+#![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
+
+use std::path::PathBuf;
+
+use egui::Key;
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use study_app::gui::StudyApp;
+use study_app::session::Screen;
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("mien-gui-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// Small stand-in PNGs for every image stimulus of the protocol (the test needs files to
+/// preload, not faces).
+fn write_stimuli(dir: &std::path::Path, protocol: &protocols::Protocol) {
+    let schedule = protocols::schedule(protocol, protocol.randomization.seed, 0).unwrap();
+    for trial in &schedule.trials {
+        let path = dir.join(&trial.stim_file);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        image::RgbaImage::from_pixel(16, 16, image::Rgba([200, 180, 160, 255]))
+            .save(&path)
+            .unwrap();
+    }
+}
+
+fn harness(app: StudyApp) -> Harness<'static, StudyApp> {
+    Harness::builder()
+        .with_size(egui::vec2(1024.0, 900.0))
+        .build_ui_state(|ui, app: &mut StudyApp| app.show(ui), app)
+}
+
+#[test]
+fn a_whole_session_by_keyboard_writes_every_row() {
+    let protocol = protocols::miencap().unwrap();
+    let (results, stimuli) = (temp("results"), temp("stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    let mut h = harness(StudyApp::new(
+        protocol.clone(),
+        protocol.randomization.seed,
+        results.clone(),
+        stimuli.clone(),
+    ));
+    h.run();
+    assert!(
+        h.query_by_label_contains("assigned by the protocol's balanced scheme: image")
+            .is_some()
+    );
+    h.get_by_label("Participant id").click();
+    h.run();
+    h.get_by_label("Participant id").type_text("P01");
+    h.run();
+    h.get_by_label("Start session").click();
+    h.run();
+    h.get_by_label("I agree to take part").click();
+    h.run();
+    h.get_by_label("Begin").click();
+    h.run();
+    assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 0 }));
+    assert!(h.query_by_label("Practice trial").is_some());
+    // Enter does nothing until all three questions are answered.
+    h.key_press(Key::Enter);
+    h.run();
+    assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 0 }));
+    for index in 0..92 {
+        assert_eq!(
+            h.state().screen(),
+            Some(&Screen::Trial { index }),
+            "trial {index}"
+        );
+        for key in [Key::Num6, Key::Num4, Key::Num5, Key::Enter] {
+            h.key_press(key);
+            h.run();
+        }
+    }
+    assert_eq!(h.state().screen(), Some(&Screen::End));
+    let csv = results.join("miencap/sub-P01/sub-P01_ses-1_trials.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 93, "header + 92 rows");
+    let rows: Vec<protocols::TrialRecord> = csv::Reader::from_path(&csv)
+        .unwrap()
+        .deserialize()
+        .map(Result::unwrap)
+        .collect();
+    assert!(
+        rows.iter()
+            .all(|r| r.response_emotion.as_deref() == Some("happiness")
+                && r.rating_intensity == Some(4)
+                && r.rating_appeal == Some(5))
+    );
+    assert!(rows[0].is_practice && rows.iter().skip(1).all(|r| !r.is_practice));
+    assert!(rows.iter().all(|r| r.rt_choice_s.is_some_and(|t| t >= 0.0)));
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
+
+#[test]
+fn missing_stimuli_stop_the_start_with_a_clear_message() {
+    let protocol = protocols::miencap().unwrap();
+    let results = temp("nostim");
+    let mut h = harness(StudyApp::new(
+        protocol.clone(),
+        1,
+        results.clone(),
+        temp("no-stimuli"),
+    ));
+    h.run();
+    h.get_by_label("Participant id").click();
+    h.run();
+    h.get_by_label("Participant id").type_text("P02");
+    h.run();
+    h.get_by_label("Start session").click();
+    h.run();
+    assert!(
+        h.query_by_label_contains("92 of 92 stimulus files are missing")
+            .is_some()
+    );
+    assert_eq!(h.state().screen(), None, "still on the experimenter screen");
+    assert!(
+        !results.join("miencap/sub-P02").exists(),
+        "no session files for a session that did not start"
+    );
+}
+
+#[test]
+fn an_invalid_participant_id_cannot_start() {
+    let protocol = protocols::miencap().unwrap();
+    let mut h = harness(StudyApp::new(
+        protocol,
+        1,
+        temp("badid"),
+        temp("badid-stimuli"),
+    ));
+    h.run();
+    h.get_by_label("Participant id").click();
+    h.run();
+    h.get_by_label("Participant id").type_text("../P1");
+    h.run();
+    assert!(
+        h.query_by_label_contains("letters, digits, - and _ only")
+            .is_some()
+    );
+    h.get_by_label("Start session").click();
+    h.run();
+    assert_eq!(h.state().screen(), None);
+}
