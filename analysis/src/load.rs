@@ -114,7 +114,8 @@ fn filter_hint(filtered: &bool) -> &'static str {
     }
 }
 
-const ROW: &str = "__mien_row";
+/// The row-number column every scan adds (0-based data row; file line = row + 2).
+pub(crate) const ROW: &str = "__mien_row";
 const VALUE: &str = "__mien_value";
 
 fn polars_error(path: &Path, e: PolarsError) -> LoadError {
@@ -130,37 +131,13 @@ pub fn load_csv(path: &Path, spec: &Spec) -> Result<Loaded, LoadError> {
         return load_wide_csv(path, spec, separator);
     }
     let err = |e| polars_error(path, e);
-    std::fs::metadata(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
+    let (mut frame, columns) = scan_text_csv(path).map_err(|e| match e {
+        ScanError::Io(message) => LoadError::Read {
+            path: path.to_path_buf(),
+            message,
+        },
+        ScanError::Polars(p) => err(p),
     })?;
-    let path_text = path.to_string_lossy().into_owned();
-    let reader = LazyCsvReader::new(PlRefPath::new(path_text.as_str()))
-        .with_glob(false)
-        .with_has_header(true)
-        // Every column as text: numbers are parsed below, where a bad value can be located.
-        .with_infer_schema_length(Some(0))
-        .with_null_values(Some(NullValues::AllColumns(
-            MISSING_VALUES.iter().map(|s| (*s).into()).collect(),
-        )))
-        .with_missing_is_null(true)
-        .with_row_index(Some(RowIndex {
-            name: ROW.into(),
-            offset: 0,
-        }));
-    let mut frame = reader.finish().map_err(err)?;
-    let schema = frame.collect_schema().map_err(err)?;
-    let mut columns: Vec<String> = schema
-        .iter_names()
-        .map(|n| n.to_string())
-        .filter(|n| n != ROW)
-        .collect();
-    // A UTF-8 byte-order mark sticks to the first header name.
-    if let Some(first) = columns.first_mut().filter(|c| c.starts_with('\u{feff}')) {
-        let clean = first.trim_start_matches('\u{feff}').to_owned();
-        frame = frame.rename([first.as_str()], [clean.as_str()], true);
-        *first = clean;
-    }
     check_columns(path, spec, &columns)?;
 
     for (column, value) in &spec.filters {
@@ -430,35 +407,13 @@ fn assemble(
 /// notes …) are left alone. `spec.dv` only names the measure.
 fn load_wide_csv(path: &Path, spec: &Spec, separator: &str) -> Result<Loaded, LoadError> {
     let err = |e| polars_error(path, e);
-    std::fs::metadata(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
+    let (mut frame, columns) = scan_text_csv(path).map_err(|e| match e {
+        ScanError::Io(message) => LoadError::Read {
+            path: path.to_path_buf(),
+            message,
+        },
+        ScanError::Polars(p) => err(p),
     })?;
-    let path_text = path.to_string_lossy().into_owned();
-    let mut frame = LazyCsvReader::new(PlRefPath::new(path_text.as_str()))
-        .with_glob(false)
-        .with_infer_schema_length(Some(0))
-        .with_null_values(Some(NullValues::AllColumns(
-            MISSING_VALUES.iter().map(|s| (*s).into()).collect(),
-        )))
-        .with_row_index(Some(RowIndex {
-            name: ROW.into(),
-            offset: 0,
-        }))
-        .finish()
-        .map_err(err)?;
-    let mut columns: Vec<String> = frame
-        .collect_schema()
-        .map_err(err)?
-        .iter_names()
-        .map(|n| n.to_string())
-        .filter(|n| n != ROW)
-        .collect();
-    if let Some(first) = columns.first_mut().filter(|c| c.starts_with('\u{feff}')) {
-        let clean = first.trim_start_matches('\u{feff}').to_owned();
-        frame = frame.rename([first.as_str()], [clean.as_str()], true);
-        *first = clean;
-    }
     let mut needed: Vec<(&str, String)> = vec![(spec.subject.as_str(), "--subject".into())];
     needed.extend(
         spec.between
@@ -587,4 +542,45 @@ fn load_wide_csv(path: &Path, spec: &Spec, separator: &str) -> Result<Loaded, Lo
         rows_used,
         rows_missing,
     })
+}
+
+/// Why a CSV could not be scanned.
+pub(crate) enum ScanError {
+    Io(String),
+    Polars(PolarsError),
+}
+
+/// A lazy scan of a CSV with every column as text (numbers are parsed where a bad value can
+/// be located), Mien's missing-value spellings as null, a row-number column, and a UTF-8 BOM
+/// removed from the first header. Returns the frame and the file's column names.
+pub(crate) fn scan_text_csv(path: &Path) -> Result<(LazyFrame, Vec<String>), ScanError> {
+    std::fs::metadata(path).map_err(|e| ScanError::Io(e.to_string()))?;
+    let path_text = path.to_string_lossy().into_owned();
+    let mut frame = LazyCsvReader::new(PlRefPath::new(path_text.as_str()))
+        .with_glob(false)
+        .with_has_header(true)
+        .with_infer_schema_length(Some(0))
+        .with_null_values(Some(NullValues::AllColumns(
+            MISSING_VALUES.iter().map(|s| (*s).into()).collect(),
+        )))
+        .with_missing_is_null(true)
+        .with_row_index(Some(RowIndex {
+            name: ROW.into(),
+            offset: 0,
+        }))
+        .finish()
+        .map_err(ScanError::Polars)?;
+    let mut columns: Vec<String> = frame
+        .collect_schema()
+        .map_err(ScanError::Polars)?
+        .iter_names()
+        .map(|n| n.to_string())
+        .filter(|n| n != ROW)
+        .collect();
+    if let Some(first) = columns.first_mut().filter(|c| c.starts_with('\u{feff}')) {
+        let clean = first.trim_start_matches('\u{feff}').to_owned();
+        frame = frame.rename([first.as_str()], [clean.as_str()], true);
+        *first = clean;
+    }
+    Ok((frame, columns))
 }

@@ -255,6 +255,25 @@ impl Protocol {
         self.factors.iter().find(|f| f.roles.is_some())
     }
 
+    /// The options of the first choice question (the expression question), in declared order.
+    pub fn choice_options(&self) -> &[Level] {
+        self.questions
+            .iter()
+            .find_map(|q| match &q.kind {
+                QuestionKind::Choice { options, .. } => Some(options.as_slice()),
+                QuestionKind::Scale { .. } => None,
+            })
+            .unwrap_or_default()
+    }
+
+    /// The option names of [`Protocol::choice_options`].
+    pub fn choice_names(&self) -> Vec<String> {
+        self.choice_options()
+            .iter()
+            .map(|o| o.name.clone())
+            .collect()
+    }
+
     /// The choice question scored against a factor (the expression question), if any.
     pub fn scored_choice(&self) -> Option<(&Question, &str)> {
         self.questions.iter().find_map(|q| match &q.kind {

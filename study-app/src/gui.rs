@@ -440,16 +440,7 @@ fn trial_view(
     });
     if let Some(d) = digit {
         let answers = running.session.answers().clone();
-        let options: Vec<String> = protocol
-            .questions
-            .iter()
-            .find_map(|q| match &q.kind {
-                QuestionKind::Choice { options, .. } => {
-                    Some(options.iter().map(|o| o.name.clone()).collect())
-                }
-                _ => None,
-            })
-            .unwrap_or_default();
+        let options: Vec<String> = protocol.choice_names();
         let answer = if answers.expression.is_none() {
             options
                 .get(d as usize - 1)

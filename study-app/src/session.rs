@@ -97,16 +97,7 @@ impl Session {
         info: SessionInfo,
         resume_at: usize,
     ) -> Self {
-        let options = protocol
-            .questions
-            .iter()
-            .find_map(|q| match &q.kind {
-                QuestionKind::Choice { options, .. } => {
-                    Some(options.iter().map(|o| o.name.clone()).collect())
-                }
-                _ => None,
-            })
-            .unwrap_or_default();
+        let options = protocol.choice_names();
         let scale = protocol
             .questions
             .iter()

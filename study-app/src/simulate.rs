@@ -80,16 +80,7 @@ pub fn simulate(
     seed: u64,
     plan: &Plan,
 ) -> Result<Vec<String>, SimulateError> {
-    let options: Vec<String> = protocol
-        .questions
-        .iter()
-        .find_map(|q| match &q.kind {
-            protocols::model::QuestionKind::Choice { options, .. } => {
-                Some(options.iter().map(|o| o.name.clone()).collect())
-            }
-            _ => None,
-        })
-        .unwrap_or_default();
+    let options: Vec<String> = protocol.choice_names();
     let mut ids = Vec::new();
     for index in 0..participants {
         let participant_id = format!("S{:02}", index + 1);

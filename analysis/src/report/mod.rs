@@ -181,15 +181,8 @@ impl<'p> Design<'p> {
                 .ok_or(ReportError::MissingFactor(name))
         };
         let emotion = factor("emotion")?;
-        let responses = protocol
-            .questions
-            .iter()
-            .find_map(|q| match &q.kind {
-                protocols::model::QuestionKind::Choice { options, .. } => {
-                    Some(options.iter().map(|o| o.name.clone()).collect())
-                }
-                _ => None,
-            })
+        let responses = Some(protocol.choice_names())
+            .filter(|o| !o.is_empty())
             .unwrap_or_else(|| names(emotion));
         Ok(Self {
             character: factor("character")?,

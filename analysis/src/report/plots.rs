@@ -61,16 +61,10 @@ fn label_of<'a>(protocol: &'a Protocol, factor: &str, level: &'a str) -> &'a str
 
 fn response_label<'a>(protocol: &'a Protocol, level: &'a str) -> &'a str {
     protocol
-        .questions
+        .choice_options()
         .iter()
-        .find_map(|q| match &q.kind {
-            protocols::model::QuestionKind::Choice { options, .. } => options
-                .iter()
-                .find(|o| o.name == level)
-                .map(|o| o.label.as_str()),
-            _ => None,
-        })
-        .unwrap_or(level)
+        .find(|o| o.name == level)
+        .map_or(level, |o| o.label.as_str())
 }
 
 const CELL_W: i32 = 62;

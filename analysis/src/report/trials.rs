@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
 
-use crate::load::MISSING_VALUES;
+use crate::load::{ROW, ScanError, scan_text_csv};
 
 /// The columns the report reads, by their Mien (`protocols::record`) names.
 pub const REQUIRED: &[&str] = &[
@@ -127,33 +127,18 @@ pub fn find_trial_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, TrialsError>
     Ok(files)
 }
 
-const ROW: &str = "__mien_row";
-
 fn read_frame(path: &Path, filters: &[(String, String)]) -> Result<DataFrame, TrialsError> {
     let err = |e: PolarsError| TrialsError::Read {
         path: path.to_path_buf(),
         message: e.to_string(),
     };
-    let text = path.to_string_lossy().into_owned();
-    let mut frame = LazyCsvReader::new(PlRefPath::new(text.as_str()))
-        .with_glob(false)
-        .with_infer_schema_length(Some(0))
-        .with_null_values(Some(NullValues::AllColumns(
-            MISSING_VALUES.iter().map(|s| (*s).into()).collect(),
-        )))
-        .with_row_index(Some(RowIndex {
-            name: ROW.into(),
-            offset: 0,
-        }))
-        .finish()
-        .map_err(err)?;
-    let columns: Vec<String> = frame
-        .collect_schema()
-        .map_err(err)?
-        .iter_names()
-        .map(|n| n.to_string())
-        .filter(|n| n != ROW)
-        .collect();
+    let (mut frame, columns) = scan_text_csv(path).map_err(|e| match e {
+        ScanError::Io(message) => TrialsError::Read {
+            path: path.to_path_buf(),
+            message,
+        },
+        ScanError::Polars(p) => err(p),
+    })?;
     for (column, value) in filters {
         if !columns.contains(column) {
             return Err(TrialsError::MissingColumn {
@@ -186,12 +171,6 @@ fn read_file(path: &Path, mapping: &Mapping, out: &mut Vec<Trial>) -> Result<(),
     let names: Vec<String> = frame
         .get_column_names()
         .iter()
-        .map(|n| n.trim_start_matches('\u{feff}').to_owned())
-        .filter(|n| n != ROW)
-        .collect();
-    let raw_names: Vec<String> = frame
-        .get_column_names()
-        .iter()
         .map(|n| n.to_string())
         .filter(|n| n != ROW)
         .collect();
@@ -200,7 +179,7 @@ fn read_file(path: &Path, mapping: &Mapping, out: &mut Vec<Trial>) -> Result<(),
         names
             .iter()
             .position(|n| n == theirs)
-            .map(|i| (i, raw_names[i].clone()))
+            .map(|i| (i, names[i].clone()))
     };
     let mut columns: BTreeMap<&str, (usize, Vec<Option<String>>)> = BTreeMap::new();
     for &name in REQUIRED.iter().chain(OPTIONAL) {
