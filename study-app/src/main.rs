@@ -144,7 +144,7 @@ fn run(cli: Cli) -> Result<(), String> {
             println!();
             plan(&protocol, 24, None, false)?;
             println!(
-                "\nThe session window is not built yet; `study-app simulate` runs simulated participants through the session code."
+                "\nThe session window: `study-app run --stimuli DIR` (it needs the rendered stimuli). Simulated participants: `study-app simulate`."
             );
             Ok(())
         }
