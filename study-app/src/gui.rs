@@ -23,6 +23,8 @@ pub struct Setup {
     pub override_condition: Option<String>,
     pub override_reason: String,
     pub message: Option<String>,
+    /// (participant id, session id) → rows already recorded for that session, if it exists.
+    existing: Option<((String, String), Option<usize>)>,
 }
 
 enum Stage {
@@ -72,6 +74,7 @@ impl StudyApp {
             override_condition: None,
             override_reason: String::new(),
             message: None,
+            existing: None,
         };
         Self {
             protocol,
@@ -171,6 +174,32 @@ impl StudyApp {
         }
         let reason_ok =
             setup.override_condition.is_none() || !setup.override_reason.trim().is_empty();
+        // Looked up when the ids change, not on every frame.
+        let key = (setup.participant_id.clone(), setup.session_id.clone());
+        if setup.existing.as_ref().map(|e| &e.0) != Some(&key) {
+            let rows = if id_ok {
+                storage::recorded_rows(&self.results, &self.protocol.study.id, &key.0, &key.1)
+            } else {
+                None
+            };
+            setup.existing = Some((key, rows));
+        }
+        if let Some((_, Some(rows))) = setup.existing.clone() {
+            let total = protocols::design::phase_trials(&self.protocol, &self.protocol.practice)
+                .len()
+                + protocols::design::phase_trials(&self.protocol, &self.protocol.main).len();
+            let text = if rows >= total {
+                format!(
+                    "This session is complete ({rows} trials recorded); it will not be overwritten. Use another session id."
+                )
+            } else {
+                format!(
+                    "An incomplete session exists ({rows} trials recorded). Start will resume it at trial {}, in the same order.",
+                    rows + 1
+                )
+            };
+            ui.colored_label(Color32::from_rgb(230, 160, 40), text);
+        }
         if let Some(message) = &setup.message {
             ui.colored_label(Color32::RED, message.as_str());
         }
@@ -190,8 +219,9 @@ impl StudyApp {
         }
     }
 
-    /// Opens (or resumes) the session and preloads every stimulus it will show.
-    fn start(&self, setup: &Setup, ctx: &egui::Context) -> Result<Running, String> {
+    /// The schedule of a new session: the participant number's order and assigned condition,
+    /// or the overriding condition's stimulus files.
+    fn new_schedule(&self, setup: &Setup) -> Result<protocols::Schedule, String> {
         let index = setup.participant_number.saturating_sub(1);
         let mut schedule =
             protocols::schedule(&self.protocol, self.seed, index).map_err(|e| e.to_string())?;
@@ -213,6 +243,22 @@ impl StudyApp {
                     .unwrap_or_else(|| trial.stim_file.clone());
             }
         }
+        Ok(schedule)
+    }
+
+    /// Opens (or resumes) the session and preloads every stimulus it will show.
+    fn start(&self, setup: &Setup, ctx: &egui::Context) -> Result<Running, String> {
+        // An existing session resumes with its own schedule, whatever the number field says.
+        let existing = storage::existing_session(
+            &self.results,
+            &self.protocol.study.id,
+            &setup.participant_id,
+            &setup.session_id,
+        );
+        let schedule = match &existing {
+            Some(file) => file.schedule.clone(),
+            None => self.new_schedule(setup)?,
+        };
         let missing: Vec<String> = schedule
             .trials
             .iter()

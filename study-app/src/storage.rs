@@ -105,6 +105,35 @@ impl SessionPaths {
     }
 }
 
+/// How many trial rows an existing session has on disk (complete lines after the header),
+/// or `None` when there is no such session.
+pub fn recorded_rows(
+    results: &Path,
+    study: &str,
+    participant: &str,
+    session: &str,
+) -> Option<usize> {
+    let paths = SessionPaths::new(results, study, participant, session).ok()?;
+    let text = std::fs::read(&paths.trials).ok()?;
+    Some(
+        text.iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            .saturating_sub(1),
+    )
+}
+
+/// The session file of an existing session, if there is one and it parses.
+pub fn existing_session(
+    results: &Path,
+    study: &str,
+    participant: &str,
+    session: &str,
+) -> Option<SessionFile> {
+    let paths = SessionPaths::new(results, study, participant, session).ok()?;
+    serde_json::from_str(&std::fs::read_to_string(paths.session).ok()?).ok()
+}
+
 /// An open session: rows already on disk, and an append handle for the rest.
 #[derive(Debug)]
 pub struct Store {

@@ -149,3 +149,71 @@ fn an_invalid_participant_id_cannot_start() {
     h.run();
     assert_eq!(h.state().screen(), None);
 }
+
+#[test]
+fn an_incomplete_session_is_offered_and_resumed_in_the_same_order() {
+    let protocol = protocols::miencap().unwrap();
+    let (results, stimuli) = (temp("resume"), temp("resume-stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    // Three trials of participant number 1 were recorded before the app was closed.
+    let schedule = protocols::schedule(&protocol, protocol.randomization.seed, 0).unwrap();
+    let file = study_app::storage::SessionFile {
+        study_id: "miencap".into(),
+        protocol_sha256: protocol.sha256.clone(),
+        app_version: study_app::APP_VERSION.into(),
+        participant_id: "P03".into(),
+        session_id: "1".into(),
+        created_utc: "2026-12-14T09:00:00Z".into(),
+        condition_override: None,
+        schedule: schedule.clone(),
+    };
+    let mut store = study_app::storage::open(&results, &protocol, file).unwrap();
+    let info = study_app::session::SessionInfo {
+        app_version: study_app::APP_VERSION.into(),
+        participant_id: "P03".into(),
+        session_id: "1".into(),
+    };
+    let mut session = study_app::session::Session::new(&protocol, schedule.clone(), info, 0);
+    session.accept_consent();
+    session.begin();
+    for i in 0..3 {
+        session.stimulus_onset(f64::from(i), "t").unwrap();
+        for answer in [
+            study_app::session::Answer::Expression("fear".into()),
+            study_app::session::Answer::Intensity(3),
+            study_app::session::Answer::Appeal(3),
+        ] {
+            session.answer(answer, f64::from(i) + 1.0).unwrap();
+        }
+        store.append(&session.finish_trial().unwrap()).unwrap();
+        session.stored();
+    }
+    drop(store);
+
+    let mut h = harness(StudyApp::new(
+        protocol.clone(),
+        protocol.randomization.seed,
+        results.clone(),
+        stimuli.clone(),
+    ));
+    h.run();
+    h.get_by_label("Participant id").click();
+    h.run();
+    h.get_by_label("Participant id").type_text("P03");
+    h.run();
+    assert!(
+        h.query_by_label_contains(
+            "An incomplete session exists (3 trials recorded). Start will resume it at trial 4"
+        )
+        .is_some()
+    );
+    h.get_by_label("Start session").click();
+    h.run();
+    assert_eq!(
+        h.state().screen(),
+        Some(&Screen::Trial { index: 3 }),
+        "no consent again, straight to the first unanswered trial"
+    );
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
