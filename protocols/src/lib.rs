@@ -15,6 +15,7 @@ pub mod design;
 pub mod diagnostic;
 mod format;
 pub mod load;
+pub mod manifest;
 pub mod model;
 pub mod record;
 pub mod rng;

@@ -259,21 +259,7 @@ impl StudyApp {
             Some(file) => file.schedule.clone(),
             None => self.new_schedule(setup)?,
         };
-        let missing: Vec<String> = schedule
-            .trials
-            .iter()
-            .filter(|t| !self.stimuli.join(&t.stim_file).is_file())
-            .map(|t| t.stim_file.clone())
-            .collect();
-        if !missing.is_empty() {
-            return Err(format!(
-                "{} of {} stimulus files are missing under {} (first: {}). Render the stimuli first, or pass --stimuli with the folder that holds them.",
-                missing.len(),
-                schedule.trials.len(),
-                self.stimuli.display(),
-                missing[0]
-            ));
-        }
+        let hashes = crate::stimuli::verify(&self.stimuli, &schedule)?;
         let file = SessionFile {
             study_id: self.protocol.study.id.clone(),
             protocol_sha256: self.protocol.sha256.clone(),
@@ -299,7 +285,8 @@ impl StudyApp {
             store.session.schedule.clone(),
             info,
             store.next_trial(),
-        );
+        )
+        .with_stimulus_hashes(hashes);
         let mut textures = Vec::new();
         for trial in &store.session.schedule.trials {
             let path = self.stimuli.join(&trial.stim_file);

@@ -4,6 +4,7 @@
 pub mod gui;
 pub mod session;
 pub mod simulate;
+pub mod stimuli;
 pub mod storage;
 
 /// Recorded in every row and session file.

@@ -86,6 +86,8 @@ pub struct Session {
     pause_requested: bool,
     /// Set when storing a record failed: the session waits, the answer is kept.
     write_error: Option<String>,
+    /// stim_file → SHA-256 as verified against the manifest at start.
+    stimulus_hashes: std::collections::BTreeMap<String, String>,
 }
 
 impl Session {
@@ -139,7 +141,17 @@ impl Session {
             frames_presented: None,
             pause_requested: false,
             write_error: None,
+            stimulus_hashes: std::collections::BTreeMap::new(),
         }
+    }
+
+    /// The verified hashes of the stimulus files, recorded in every row.
+    pub fn with_stimulus_hashes(
+        mut self,
+        hashes: std::collections::BTreeMap<String, String>,
+    ) -> Self {
+        self.stimulus_hashes = hashes;
+        self
     }
 
     pub fn screen(&self) -> &Screen {
@@ -276,8 +288,11 @@ impl Session {
             stimulus_kind: trial.kind.clone(),
             stimulus_id: trial.stimulus_id.clone(),
             stim_file: trial.stim_file.clone(),
-            // Filled from the stimuli manifest once stimuli exist (issue 5).
-            stim_sha256: protocols::record::MISSING.to_owned(),
+            stim_sha256: self
+                .stimulus_hashes
+                .get(&trial.stim_file)
+                .cloned()
+                .unwrap_or_else(|| protocols::record::MISSING.to_owned()),
             character_role: character.as_ref().and_then(|c| {
                 self.character_roles
                     .iter()

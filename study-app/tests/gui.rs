@@ -16,17 +16,39 @@ fn temp(name: &str) -> PathBuf {
     dir
 }
 
-/// Small stand-in PNGs for every image stimulus of the protocol (the test needs files to
-/// preload, not faces).
+/// Small stand-in PNGs for every image stimulus of participant 1's schedule (the test needs
+/// files to verify and preload, not faces), and their manifest.
 fn write_stimuli(dir: &std::path::Path, protocol: &protocols::Protocol) {
     let schedule = protocols::schedule(protocol, protocol.randomization.seed, 0).unwrap();
+    let mut stimuli = Vec::new();
     for trial in &schedule.trials {
         let path = dir.join(&trial.stim_file);
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         image::RgbaImage::from_pixel(16, 16, image::Rgba([200, 180, 160, 255]))
             .save(&path)
             .unwrap();
+        stimuli.push(protocols::manifest::StimulusEntry {
+            stimulus_id: trial.stimulus_id.clone(),
+            labels: trial.levels.clone(),
+            file: trial.stim_file.clone(),
+            sha256: study_app::stimuli::sha256_file(&path).unwrap(),
+            frames: 1,
+            fps: None,
+            duration_s: None,
+            apex_frame: None,
+        });
     }
+    let manifest = protocols::manifest::Manifest {
+        format_version: 1,
+        study_id: "miencap".into(),
+        protocol_sha256: protocol.sha256.clone(),
+        stimuli,
+    };
+    std::fs::write(
+        dir.join("manifest.json"),
+        serde_json::to_string_pretty(&manifest).unwrap(),
+    )
+    .unwrap();
 }
 
 fn harness(app: StudyApp) -> Harness<'static, StudyApp> {
@@ -95,6 +117,13 @@ fn a_whole_session_by_keyboard_writes_every_row() {
     );
     assert!(rows[0].is_practice && rows.iter().skip(1).all(|r| !r.is_practice));
     assert!(rows.iter().all(|r| r.rt_choice_s.is_some_and(|t| t >= 0.0)));
+    // Each row carries the verified hash of the file it showed.
+    for r in &rows {
+        assert_eq!(
+            r.stim_sha256,
+            study_app::stimuli::sha256_file(&stimuli.join(&r.stim_file)).unwrap()
+        );
+    }
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
@@ -117,7 +146,7 @@ fn missing_stimuli_stop_the_start_with_a_clear_message() {
     h.get_by_label("Start session").click();
     h.run();
     assert!(
-        h.query_by_label_contains("92 of 92 stimulus files are missing")
+        h.query_by_label_contains("cannot read the stimuli manifest")
             .is_some()
     );
     assert_eq!(h.state().screen(), None, "still on the experimenter screen");
@@ -215,5 +244,35 @@ fn an_incomplete_session_is_offered_and_resumed_in_the_same_order() {
         "no consent again, straight to the first unanswered trial"
     );
     std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
+
+#[test]
+fn a_changed_stimulus_stops_the_start() {
+    let protocol = protocols::miencap().unwrap();
+    let (results, stimuli) = (temp("changed"), temp("changed-stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    let schedule = protocols::schedule(&protocol, protocol.randomization.seed, 0).unwrap();
+    image::RgbaImage::from_pixel(16, 16, image::Rgba([0, 0, 0, 255]))
+        .save(stimuli.join(&schedule.trials[5].stim_file))
+        .unwrap();
+    let mut h = harness(StudyApp::new(
+        protocol.clone(),
+        protocol.randomization.seed,
+        results.clone(),
+        stimuli.clone(),
+    ));
+    h.run();
+    h.get_by_label("Participant id").click();
+    h.run();
+    h.get_by_label("Participant id").type_text("P04");
+    h.run();
+    h.get_by_label("Start session").click();
+    h.run();
+    assert!(
+        h.query_by_label_contains("differ from the manifest's SHA-256")
+            .is_some()
+    );
+    assert_eq!(h.state().screen(), None);
     std::fs::remove_dir_all(&stimuli).unwrap();
 }

@@ -1,0 +1,64 @@
+//! Checking a session's stimuli against the manifest before it starts: every file the
+//! schedule shows must be listed, present and unchanged (SHA-256).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use protocols::Schedule;
+use protocols::manifest::Manifest;
+use sha2::{Digest, Sha256};
+
+/// The manifest's name inside a stimulus folder.
+pub const MANIFEST: &str = "manifest.json";
+
+/// SHA-256 of a file, as lowercase hex.
+pub fn sha256_file(path: &Path) -> std::io::Result<String> {
+    let bytes = std::fs::read(path)?;
+    Ok(Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
+}
+
+/// stim_file → SHA-256 for every trial of `schedule`, or a message saying what is wrong and
+/// what to do.
+pub fn verify(stimuli: &Path, schedule: &Schedule) -> Result<BTreeMap<String, String>, String> {
+    let manifest_path = stimuli.join(MANIFEST);
+    let text = std::fs::read_to_string(&manifest_path).map_err(|e| {
+        format!("{}: cannot read the stimuli manifest ({e}). Render the stimuli with stimuli-gen, or pass --stimuli with the folder that holds them.", manifest_path.display())
+    })?;
+    let manifest = Manifest::parse(&manifest_path, &text).map_err(|d| d.to_string())?;
+    let mut hashes = BTreeMap::new();
+    let mut missing = Vec::new();
+    let mut changed = Vec::new();
+    for trial in &schedule.trials {
+        let Some(entry) = manifest.entry_for_file(&trial.stim_file) else {
+            missing.push(format!("{} (not in the manifest)", trial.stim_file));
+            continue;
+        };
+        match sha256_file(&stimuli.join(&entry.file)) {
+            Err(e) => missing.push(format!("{} ({e})", entry.file)),
+            Ok(hash) if hash != entry.sha256 => changed.push(entry.file.clone()),
+            Ok(hash) => {
+                hashes.insert(trial.stim_file.clone(), hash);
+            }
+        }
+    }
+    if !missing.is_empty() {
+        return Err(format!(
+            "{} of {} stimulus files are missing under {} (first: {}).",
+            missing.len(),
+            schedule.trials.len(),
+            stimuli.display(),
+            missing[0]
+        ));
+    }
+    if !changed.is_empty() {
+        return Err(format!(
+            "{} stimulus file(s) differ from the manifest's SHA-256 (first: {}); the stimuli were changed after rendering. Re-render them, or restore the originals.",
+            changed.len(),
+            changed[0]
+        ));
+    }
+    Ok(hashes)
+}
