@@ -99,6 +99,21 @@ impl StudyApp {
     }
 
     pub fn show(&mut self, ui: &mut egui::Ui) {
+        if matches!(self.stage, Stage::Running(_)) {
+            // Participant screens: larger, calmer type than the experimenter's form.
+            let style = ui.style_mut();
+            for (text_style, size) in [
+                (egui::TextStyle::Body, 19.0),
+                (egui::TextStyle::Button, 19.0),
+                (egui::TextStyle::Heading, 30.0),
+            ] {
+                if let Some(font) = style.text_styles.get_mut(&text_style) {
+                    font.size = size;
+                }
+            }
+            style.spacing.item_spacing = egui::vec2(10.0, 10.0);
+            style.spacing.button_padding = egui::vec2(10.0, 6.0);
+        }
         egui::CentralPanel::default().show(ui, |ui| match &mut self.stage {
             Stage::Setup(_) => self.setup_view(ui),
             Stage::Running(_) => self.running_view(ui),
@@ -405,7 +420,7 @@ fn trial_view(
     let _ = running.session.stimulus_onset(now, &utc_now());
     for question in &protocol.questions {
         ui.add_space(6.0);
-        ui.label(RichText::new(question.prompt.as_str()).strong().size(18.0));
+        ui.label(RichText::new(question.prompt.as_str()).strong());
         match &question.kind {
             QuestionKind::Choice { options, .. } => {
                 let chosen = running
@@ -418,10 +433,7 @@ fn trial_view(
                     for (i, option) in options.iter().enumerate() {
                         let selected = chosen.as_deref() == Some(option.name.as_str());
                         if ui
-                            .selectable_label(
-                                selected,
-                                RichText::new(format!("{} {}", i + 1, option.label)).size(17.0),
-                            )
+                            .selectable_label(selected, format!("{} {}", i + 1, option.label))
                             .clicked()
                         {
                             let _ = running
@@ -448,10 +460,7 @@ fn trial_view(
                     ui.label(min_label.as_str());
                     for v in *min..=*max {
                         if ui
-                            .selectable_label(
-                                current == Some(v),
-                                RichText::new(v.to_string()).size(17.0),
-                            )
+                            .selectable_label(current == Some(v), v.to_string())
                             .clicked()
                         {
                             let answer = if is_intensity {
@@ -495,7 +504,7 @@ fn trial_view(
     let clicked = ui
         .add_enabled(
             running.session.can_continue(),
-            egui::Button::new(RichText::new("Continue").size(18.0)),
+            egui::Button::new("Continue"),
         )
         .clicked();
     if (clicked || enter)
