@@ -274,6 +274,17 @@ impl StudyApp {
             Some(file) => file.schedule.clone(),
             None => self.new_schedule(setup)?,
         };
+        if let Some(clip) = schedule
+            .trials
+            .iter()
+            .find(|t| !t.stim_file.ends_with(".png"))
+        {
+            // Never record ratings of a stimulus the participant could not see.
+            return Err(format!(
+                "{}: this version presents images only; clip playback is not built yet, so the {} condition cannot run. Override the condition to an image one (with a reason), or wait for clip playback.",
+                clip.stim_file, schedule.condition
+            ));
+        }
         let hashes = crate::stimuli::verify(&self.stimuli, &schedule)?;
         let file = SessionFile {
             study_id: self.protocol.study.id.clone(),
@@ -405,16 +416,9 @@ fn trial_view(
         ui.label(RichText::new("Practice trial").italics());
     }
     ui.with_layout(Layout::top_down(Align::Center), |ui| {
-        match running.textures.get(index).and_then(Option::as_ref) {
-            Some(texture) => {
-                ui.add(egui::Image::new(texture).max_size(egui::vec2(420.0, 420.0)));
-            }
-            None => {
-                ui.label(format!(
-                    "(video stimulus {} — playback is not built yet)",
-                    trial.stim_file
-                ));
-            }
+        // Sessions with non-image stimuli are refused at start, so every trial has a texture.
+        if let Some(texture) = running.textures.get(index).and_then(Option::as_ref) {
+            ui.add(egui::Image::new(texture).max_size(egui::vec2(420.0, 420.0)));
         }
     });
     let _ = running.session.stimulus_onset(now, &utc_now());

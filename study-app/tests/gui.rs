@@ -276,3 +276,38 @@ fn a_changed_stimulus_stops_the_start() {
     assert_eq!(h.state().screen(), None);
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
+
+#[test]
+fn a_clip_condition_is_refused_rather_than_rated_unseen() {
+    let protocol = protocols::miencap().unwrap();
+    let (results, stimuli) = (temp("clips"), temp("clips-stimuli"));
+    let mut h = harness(StudyApp::new(
+        protocol.clone(),
+        protocol.randomization.seed,
+        results.clone(),
+        stimuli,
+    ));
+    h.run();
+    h.get_by_label("Participant id").click();
+    h.run();
+    h.get_by_label("Participant id").type_text("P05");
+    h.run();
+    // Override to video (with the reason the override requires).
+    h.get_by_label("Video").click();
+    h.run();
+    h.get_by_label("Reason (logged)").click();
+    h.run();
+    h.get_by_label("Reason (logged)")
+        .type_text("test of the clip condition");
+    h.run();
+    h.get_by_label("Start session").click();
+    h.run();
+    assert!(
+        h.query_by_label_contains(
+            "clip playback is not built yet, so the video condition cannot run"
+        )
+        .is_some()
+    );
+    assert_eq!(h.state().screen(), None);
+    assert!(!results.join("miencap/sub-P05").exists());
+}
