@@ -4,6 +4,7 @@
 
 use std::fmt::Write;
 
+use crate::report::apa::decimal as num;
 use crate::{Adjustment, AnovaReport};
 
 fn p_text(p: f64) -> String {
@@ -13,14 +14,6 @@ fn p_text(p: f64) -> String {
         "<.001".into()
     } else {
         format!("{p:.3}").trim_start_matches('0').to_owned()
-    }
-}
-
-fn num(x: f64, digits: usize) -> String {
-    if x.is_finite() {
-        format!("{x:.digits$}")
-    } else {
-        "n/a".into()
     }
 }
 

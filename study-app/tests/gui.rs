@@ -51,6 +51,14 @@ fn write_stimuli(dir: &std::path::Path, protocol: &protocols::Protocol) {
     .unwrap();
 }
 
+/// Types a participant id into the experimenter form, as the experimenter would.
+fn enter_participant(h: &mut Harness<'static, StudyApp>, id: &str) {
+    h.get_by_label("Participant id").click();
+    h.run();
+    h.get_by_label("Participant id").type_text(id);
+    h.run();
+}
+
 fn harness(app: StudyApp) -> Harness<'static, StudyApp> {
     Harness::builder()
         .with_size(egui::vec2(1024.0, 900.0))
@@ -73,10 +81,7 @@ fn a_whole_session_by_keyboard_writes_every_row() {
         h.query_by_label_contains("assigned by the protocol's balanced scheme: image")
             .is_some()
     );
-    h.get_by_label("Participant id").click();
-    h.run();
-    h.get_by_label("Participant id").type_text("P01");
-    h.run();
+    enter_participant(&mut h, "P01");
     h.get_by_label("Start session").click();
     h.run();
     h.get_by_label("I agree to take part").click();
@@ -139,10 +144,7 @@ fn missing_stimuli_stop_the_start_with_a_clear_message() {
         temp("no-stimuli"),
     ));
     h.run();
-    h.get_by_label("Participant id").click();
-    h.run();
-    h.get_by_label("Participant id").type_text("P02");
-    h.run();
+    enter_participant(&mut h, "P02");
     h.get_by_label("Start session").click();
     h.run();
     assert!(
@@ -166,10 +168,7 @@ fn an_invalid_participant_id_cannot_start() {
         temp("badid-stimuli"),
     ));
     h.run();
-    h.get_by_label("Participant id").click();
-    h.run();
-    h.get_by_label("Participant id").type_text("../P1");
-    h.run();
+    enter_participant(&mut h, "../P1");
     assert!(
         h.query_by_label_contains("letters, digits, - and _ only")
             .is_some()
@@ -226,10 +225,7 @@ fn an_incomplete_session_is_offered_and_resumed_in_the_same_order() {
         stimuli.clone(),
     ));
     h.run();
-    h.get_by_label("Participant id").click();
-    h.run();
-    h.get_by_label("Participant id").type_text("P03");
-    h.run();
+    enter_participant(&mut h, "P03");
     assert!(
         h.query_by_label_contains(
             "An incomplete session exists (3 trials recorded). Start will resume it at trial 4"
@@ -263,10 +259,7 @@ fn a_changed_stimulus_stops_the_start() {
         stimuli.clone(),
     ));
     h.run();
-    h.get_by_label("Participant id").click();
-    h.run();
-    h.get_by_label("Participant id").type_text("P04");
-    h.run();
+    enter_participant(&mut h, "P04");
     h.get_by_label("Start session").click();
     h.run();
     assert!(
@@ -288,10 +281,7 @@ fn a_clip_condition_is_refused_rather_than_rated_unseen() {
         stimuli,
     ));
     h.run();
-    h.get_by_label("Participant id").click();
-    h.run();
-    h.get_by_label("Participant id").type_text("P05");
-    h.run();
+    enter_participant(&mut h, "P05");
     // Override to video (with the reason the override requires).
     h.get_by_label("Video").click();
     h.run();
