@@ -32,6 +32,8 @@ impl fmt::Display for Diagnostic {
     }
 }
 
+impl std::error::Error for Diagnostic {}
+
 /// Maps byte offsets of one source text to 1-based line and column (columns count characters).
 #[derive(Debug)]
 pub struct SourceMap<'a> {

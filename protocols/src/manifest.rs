@@ -19,7 +19,25 @@ pub struct Manifest {
     pub study_id: String,
     /// SHA-256 of the protocol file the stimuli were made for.
     pub protocol_sha256: String,
+    /// What made the stimuli, for the methods section; absent for hand-made manifests.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator: Option<Generator>,
     pub stimuli: Vec<StimulusEntry>,
+}
+
+/// The generator that rendered the stimuli and the settings that make the run reproducible.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Generator {
+    pub name: String,
+    pub version: String,
+    /// Seed of the synthetic performances.
+    pub seed: u64,
+    /// Image side in pixels.
+    pub size: u32,
+    pub fps: f64,
+    /// The graphics adapter, backend and driver (output is byte-identical only on the same one).
+    pub renderer: String,
 }
 
 /// One stimulus file.

@@ -1,3 +1,17 @@
-//! Stimulus generation for Mien (issues 5 and 6): characters and rigs, human performances, the
-//! three capture methods, offscreen wgpu rendering, landmarks, PNG/MP4 encoding and the
-//! SHA-256 manifest. Not built yet; this crate holds its place in the workspace.
+//! Mien's stimulus generator: characters and their rigs, human performances, the capture
+//! methods that map one onto the other, offscreen wgpu rendering, landmarks, PNG/MP4 encoding
+//! and the manifest `study-app` checks before a session.
+//!
+//! Pure cores ([`face`], [`rig`], [`performance`], [`landmarks`]) are plain functions over plain
+//! data; [`render`], [`video`] and [`generate`] are the GPU and disk shells.
+
+pub mod arkit;
+pub mod character;
+pub mod contact_sheet;
+pub mod face;
+pub mod generate;
+pub mod landmarks;
+pub mod performance;
+pub mod render;
+pub mod rig;
+pub mod video;

@@ -39,6 +39,7 @@ fn write_stimuli(dir: &std::path::Path, protocol: &protocols::Protocol) {
         });
     }
     let manifest = protocols::manifest::Manifest {
+        generator: None,
         format_version: 1,
         study_id: "miencap".into(),
         protocol_sha256: protocol.sha256.clone(),

@@ -1,0 +1,380 @@
+//! The render pipeline: protocol → performances → capture method → frames → files + manifest.
+//!
+//! Layout of the output folder (the protocol's file templates decide the stimulus paths):
+//! `images/*.png` (apex frame), `clips/*.mp4` (H.264), `tracks/<id>_landmarks.csv` and
+//! `tracks/<id>_controllers.csv` (per frame), `performances/*.csv` (the human performances
+//! used), `manifest.json`, `contact-sheet.png`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use protocols::manifest::{Generator, MANIFEST_VERSION, Manifest, StimulusEntry};
+use protocols::model::StimulusKind;
+use protocols::{Protocol, TrialSpec};
+use sha2::{Digest, Sha256};
+
+use crate::character;
+use crate::contact_sheet;
+use crate::landmarks::{self, FEATURE_NAMES};
+use crate::performance::{self, Actor, Intensity, Performance};
+use crate::render::{self, Renderer};
+use crate::rig::{self, Rig};
+use crate::video;
+
+/// Capture methods this build implements. `nrt` and `rt` are the learned methods (issue 6).
+pub const IMPLEMENTED_METHODS: [&str; 1] = ["blendshape"];
+
+#[derive(Debug, Clone)]
+pub struct RenderOptions {
+    pub out: PathBuf,
+    pub size: u32,
+    pub fps: f64,
+    /// Frames per clip (84 = 3.5 s at 24 fps).
+    pub frames: usize,
+    pub seed: u64,
+    /// `attribute=value[,value…]` filters, all of which a stimulus must pass.
+    pub only: Vec<String>,
+    pub character_dirs: Vec<PathBuf>,
+    /// A folder of `<emotion>.csv` performances (Mien or Live Link Face CSV) instead of the
+    /// built-in synthetic actor.
+    pub performances: Option<PathBuf>,
+    /// Built-in actor for the main stimuli, and a different one for practice.
+    pub actor: u32,
+    pub practice_actor: u32,
+    /// Render what this build can and list the rest, instead of refusing.
+    pub skip_unavailable: bool,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            out: PathBuf::from("stimuli/miencap"),
+            size: 512,
+            fps: 24.0,
+            frames: 84,
+            seed: 20240501,
+            only: vec![],
+            character_dirs: vec![],
+            performances: None,
+            actor: 2,
+            practice_actor: 1,
+            skip_unavailable: false,
+        }
+    }
+}
+
+/// What a render did.
+#[derive(Debug, Clone)]
+pub struct RenderSummary {
+    pub stimuli: usize,
+    pub files: usize,
+    pub frames_rendered: usize,
+    pub render_seconds: f64,
+    pub total_seconds: f64,
+    pub renderer: String,
+    pub skipped: Vec<String>,
+}
+
+/// One stimulus to make: its trial spec and the files the protocol wants for it.
+#[derive(Debug, Clone)]
+struct Job {
+    trial: TrialSpec,
+    /// (media condition, relative file)
+    files: Vec<(String, String)>,
+}
+
+fn jobs(protocol: &Protocol, only: &[String]) -> anyhow::Result<Vec<Job>> {
+    let mut filters = vec![];
+    for f in only {
+        let (key, values) = f
+            .split_once('=')
+            .with_context(|| format!("--only {f}: expected ATTRIBUTE=VALUE[,VALUE…], e.g. method=blendshape"))?;
+        filters.push((key.to_string(), values.split(',').map(str::to_string).collect::<Vec<_>>()));
+    }
+    let conditions: Vec<String> = match &protocol.between {
+        Some(b) => b.levels.iter().map(|l| l.name.clone()).collect(),
+        None => vec!["default".into()],
+    };
+    let mut seen = BTreeMap::new();
+    let mut out = vec![];
+    for set in &protocol.stimulus_sets {
+        for trial in protocols::design::set_trials(protocol, set) {
+            let pass = filters.iter().all(|(key, values)| {
+                trial.attribute(key).is_some_and(|v| values.iter().any(|w| w == v))
+            });
+            if !pass || seen.insert(trial.stimulus_id.clone(), ()).is_some() {
+                continue;
+            }
+            let files = conditions
+                .iter()
+                .filter_map(|c| trial.stimulus_file(protocol, c).map(|f| (c.clone(), f)))
+                .collect();
+            out.push(Job { trial, files });
+        }
+    }
+    if out.is_empty() {
+        bail!("no stimulus of the protocol passes --only {}", only.join(" --only "));
+    }
+    Ok(out)
+}
+
+/// The performance behind each (emotion, practice?) pair.
+fn performance_for(
+    options: &RenderOptions,
+    emotion: &str,
+    practice: bool,
+    cache: &mut BTreeMap<(String, bool), Performance>,
+) -> anyhow::Result<Performance> {
+    let key = (emotion.to_string(), practice);
+    if let Some(p) = cache.get(&key) {
+        return Ok(p.clone());
+    }
+    let performance = match &options.performances {
+        Some(dir) => {
+            let name = if practice { format!("practice_{emotion}.csv") } else { format!("{emotion}.csv") };
+            let path = dir.join(&name);
+            let path = if practice && !path.exists() { dir.join(format!("{emotion}.csv")) } else { path };
+            let mut p = performance::load(&path, options.fps)?;
+            p.frames.truncate(options.frames.max(1));
+            p.apex_frame = p.apex_frame.min(p.frames.len() - 1);
+            p
+        }
+        None => {
+            let actor = Actor::built_in(if practice { options.practice_actor } else { options.actor }, options.seed);
+            performance::synthesize(&actor, emotion, Intensity::Strong, options.seed, options.fps, options.frames)
+                .with_context(|| format!("no built-in performance for emotion `{emotion}`; known: {}", performance::EMOTIONS.join(", ")))?
+        }
+    };
+    cache.insert(key, performance.clone());
+    Ok(performance)
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Writes a file, creating its folder; returns its SHA-256.
+fn write(out: &Path, relative: &str, bytes: &[u8]) -> anyhow::Result<String> {
+    let path = out.join(relative);
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    }
+    std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
+    Ok(sha256_hex(bytes))
+}
+
+fn png(rgb: &[u8], size: u32) -> anyhow::Result<Vec<u8>> {
+    use image::ImageEncoder;
+    let mut bytes = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut bytes).write_image(rgb, size, size, image::ExtendedColorType::Rgb8)?;
+    Ok(bytes)
+}
+
+/// Per-frame rig weights of a stimulus: what the capture method makes of the performance.
+fn method_weights(method: &str, performance: &Performance) -> anyhow::Result<Vec<Vec<f32>>> {
+    match method {
+        // Faceware-style linear retarget: tracker weights onto like-named blendshapes, 1:1.
+        "blendshape" | "human" => Ok(performance.frames.iter().map(|f| rig::from_arkit(&f.weights)).collect()),
+        other => bail!(
+            "capture method `{other}` is not implemented in this build (the learned NRT and RT methods are issue 6); \
+             render the others with --only method=blendshape, or pass --skip-unavailable"
+        ),
+    }
+}
+
+/// Renders every stimulus of `protocol` that passes the filters into `options.out`.
+pub fn render_protocol(
+    protocol: &Protocol,
+    options: &RenderOptions,
+    progress: &indicatif::ProgressBar,
+) -> anyhow::Result<RenderSummary> {
+    let started = Instant::now();
+    if options.fps <= 0.0 || options.frames == 0 {
+        bail!("--fps and the clip length must be positive");
+    }
+    let all = jobs(protocol, &options.only)?;
+    let (jobs, unavailable): (Vec<Job>, Vec<Job>) = all.into_iter().partition(|j| {
+        j.trial.kind == StimulusKind::Human
+            || j.trial.levels.get("method").is_none_or(|m| IMPLEMENTED_METHODS.contains(&m.as_str()))
+    });
+    let skipped: Vec<String> = unavailable.iter().map(|j| j.trial.stimulus_id.clone()).collect();
+    if !skipped.is_empty() && !options.skip_unavailable {
+        let methods: std::collections::BTreeSet<&str> =
+            unavailable.iter().filter_map(|j| j.trial.levels.get("method").map(String::as_str)).collect();
+        bail!(
+            "{} stimuli use capture methods this build does not implement ({}): the learned NRT and RT \
+             methods are issue 6.\n  help: render the rest with --only method=blendshape (and the human set), \
+             or pass --skip-unavailable to render what can be and list the rest",
+            skipped.len(),
+            methods.into_iter().collect::<Vec<_>>().join(", ")
+        );
+    }
+    std::fs::create_dir_all(&options.out).with_context(|| format!("creating {}", options.out.display()))?;
+
+    let mut renderer = Renderer::new(options.size)?;
+    let camera = renderer.camera;
+    let mut rigs: BTreeMap<String, (Rig, Vec<u32>)> = BTreeMap::new();
+    let mut performances = BTreeMap::new();
+    let mut entries = vec![];
+    let mut sheet = vec![];
+    let mut frames_rendered = 0usize;
+    let mut render_seconds = 0.0;
+    let needs_clip = |job: &Job| job.files.iter().any(|(_, f)| f.ends_with(".mp4"));
+    let total_frames: usize = jobs.iter().map(|j| if needs_clip(j) { options.frames } else { 1 }).sum();
+    progress.set_length(total_frames as u64);
+
+    for job in &jobs {
+        let t = &job.trial;
+        let emotion = t.levels.get("emotion").context("a stimulus without an emotion level")?;
+        let practice = t.stimulus_set == "practice" || protocol.practice.sets.contains(&t.stimulus_set);
+        let performance = performance_for(options, emotion, practice, &mut performances)?;
+        let (character_name, method) = match t.kind {
+            StimulusKind::Human => ("performer".to_string(), "human".to_string()),
+            StimulusKind::Character => (
+                t.levels.get("character").context("a character stimulus without a character level")?.clone(),
+                t.levels.get("method").cloned().unwrap_or_else(|| "blendshape".into()),
+            ),
+        };
+        if !rigs.contains_key(&character_name) {
+            let file = character::find(&character_name, &options.character_dirs)?;
+            let rig = Rig::procedural(&file.spec);
+            let weld = render::weld_map(&rig.rest.positions);
+            rigs.insert(character_name.clone(), (rig, weld));
+        }
+        let (rig, weld) = &rigs[&character_name];
+        renderer.set_indices(&rig.rest.indices);
+        let weights = method_weights(&method, &performance)?;
+        let clip = needs_clip(job);
+        let frame_range: Vec<usize> = if clip { (0..weights.len()).collect() } else { vec![performance.apex_frame] };
+
+        let mut rgb_frames = Vec::with_capacity(frame_range.len());
+        let mut landmark_rows = String::from("frame,time_s");
+        for k in 0..68 {
+            landmark_rows.push_str(&format!(",x{k},y{k}"));
+        }
+        for name in FEATURE_NAMES {
+            landmark_rows.push(',');
+            landmark_rows.push_str(name);
+        }
+        landmark_rows.push('\n');
+        let mut controller_rows = String::from("frame,time_s");
+        for c in &rig.controllers {
+            controller_rows.push(',');
+            controller_rows.push_str(&c.name);
+        }
+        controller_rows.push('\n');
+        let mut apex_rgb = None;
+        for &f in &frame_range {
+            let frame = &performance.frames[f];
+            let model = render::head_pose_matrix(frame.head[0], frame.head[1], frame.head[2]);
+            let positions = rig.evaluate(&weights[f]);
+            let normals = render::vertex_normals(&positions, &rig.rest.indices, weld);
+            let begun = Instant::now();
+            let rgb = renderer.render(&positions, &normals, &rig.rest.colors, &model)?;
+            render_seconds += begun.elapsed().as_secs_f64();
+            frames_rendered += 1;
+            progress.inc(1);
+            let marks = landmarks::project(&positions, &rig.landmarks, &model, &camera, options.size);
+            let time = f as f64 / options.fps;
+            landmark_rows.push_str(&format!("{f},{time:.6}"));
+            for p in &marks {
+                landmark_rows.push_str(&format!(",{:.3},{:.3}", p[0], p[1]));
+            }
+            for v in landmarks::features(&marks) {
+                landmark_rows.push_str(&format!(",{v:.5}"));
+            }
+            landmark_rows.push('\n');
+            controller_rows.push_str(&format!("{f},{time:.6}"));
+            for v in rig.controllers_from_weights(&weights[f]) {
+                controller_rows.push_str(&format!(",{v:.5}"));
+            }
+            controller_rows.push('\n');
+            if f == performance.apex_frame {
+                apex_rgb = Some(rgb.clone());
+            }
+            if clip {
+                rgb_frames.push(rgb);
+            }
+        }
+        let apex_rgb = apex_rgb.context("the apex frame was not rendered")?;
+        let id = &t.stimulus_id;
+        write(&options.out, &format!("tracks/{id}_landmarks.csv"), landmark_rows.as_bytes())?;
+        write(&options.out, &format!("tracks/{id}_controllers.csv"), controller_rows.as_bytes())?;
+        let mut labels: BTreeMap<String, String> = t.levels.clone();
+        labels.insert("stimulus_set".into(), t.stimulus_set.clone());
+        labels.insert("kind".into(), t.kind.as_str().into());
+        for (condition, file) in &job.files {
+            let mut labels = labels.clone();
+            if let Some(between) = &protocol.between {
+                labels.insert(between.name.clone(), condition.clone());
+            }
+            let (bytes, frames, fps, duration) = if file.ends_with(".png") {
+                (png(&apex_rgb, options.size)?, 1, None, None)
+            } else if file.ends_with(".mp4") {
+                let n = rgb_frames.len();
+                (
+                    video::encode_mp4(&rgb_frames, options.size, options.fps)?,
+                    n as u32,
+                    Some(options.fps),
+                    Some(n as f64 / options.fps),
+                )
+            } else {
+                bail!("stimulus file `{file}`: stimuli-gen writes .png images and .mp4 clips");
+            };
+            let sha256 = write(&options.out, file, &bytes)?;
+            entries.push(StimulusEntry {
+                stimulus_id: id.clone(),
+                labels,
+                file: file.clone(),
+                sha256,
+                frames,
+                fps,
+                duration_s: duration,
+                apex_frame: Some(performance.apex_frame as u32),
+            });
+        }
+        sheet.push(contact_sheet::Tile {
+            row: if t.kind == StimulusKind::Human { "human".into() } else { format!("{character_name} · {method}") },
+            column: emotion.clone(),
+            rgb: apex_rgb,
+        });
+    }
+    for ((emotion, practice), p) in &performances {
+        let name = if *practice { format!("practice_{emotion}") } else { emotion.clone() };
+        write(&options.out, &format!("performances/{name}.csv"), performance::to_csv(p).as_bytes())?;
+    }
+    let manifest = Manifest {
+        format_version: MANIFEST_VERSION,
+        study_id: protocol.study.id.clone(),
+        protocol_sha256: protocol.sha256.clone(),
+        generator: Some(Generator {
+            name: "stimuli-gen".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            seed: options.seed,
+            size: options.size,
+            fps: options.fps,
+            renderer: renderer.adapter().to_string(),
+        }),
+        stimuli: entries,
+    };
+    let files = manifest.stimuli.len();
+    write(&options.out, "manifest.json", format!("{}\n", serde_json::to_string_pretty(&manifest)?).as_bytes())?;
+    let emotions: Vec<String> = protocol
+        .factor("emotion")
+        .map(|f| f.levels.iter().map(|l| l.name.clone()).collect())
+        .unwrap_or_default();
+    let sheet_png = contact_sheet::compose(&sheet, &emotions, options.size)?;
+    write(&options.out, "contact-sheet.png", &sheet_png)?;
+    progress.finish_and_clear();
+    Ok(RenderSummary {
+        stimuli: jobs.len(),
+        files,
+        frames_rendered,
+        render_seconds,
+        total_seconds: started.elapsed().as_secs_f64(),
+        renderer: renderer.adapter().to_string(),
+        skipped,
+    })
+}

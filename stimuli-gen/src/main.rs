@@ -1,0 +1,206 @@
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use stimuli_gen::generate::{self, RenderOptions};
+use stimuli_gen::performance::{self, Actor, Intensity};
+use stimuli_gen::{arkit, character, render, rig};
+
+#[derive(Parser)]
+#[command(name = "stimuli-gen", version, about = "Renders the stimuli of a Mien protocol")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Renders every stimulus of a protocol: images, clips, tracks, manifest, contact sheet.
+    ///
+    /// Example: stimuli-gen render --protocol protocols/miencap/protocol.toml --out stimuli/miencap --only method=blendshape
+    Render {
+        /// The protocol file (default: the built-in MienCap reference study).
+        #[arg(long)]
+        protocol: Option<PathBuf>,
+        /// Output folder (default: stimuli/<study id>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Image side in pixels (even).
+        #[arg(long, default_value_t = 512)]
+        size: u32,
+        #[arg(long, default_value_t = 24.0)]
+        fps: f64,
+        /// Clip length in seconds.
+        #[arg(long, default_value_t = 3.5)]
+        duration: f64,
+        /// Seed of the synthetic performances (default: the protocol's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Render only stimuli with ATTRIBUTE=VALUE[,VALUE…] (factor levels, stimulus_id, stimulus_set); repeatable.
+        #[arg(long)]
+        only: Vec<String>,
+        /// Folders with character files, searched before the built-ins.
+        #[arg(long)]
+        characters: Vec<PathBuf>,
+        /// A folder of <emotion>.csv performances (Mien or Live Link Face CSV) to use instead of the built-in actor.
+        #[arg(long)]
+        performances: Option<PathBuf>,
+        /// Built-in actor (1–24; odd male, even female) for the main stimuli.
+        #[arg(long, default_value_t = 2)]
+        actor: u32,
+        /// Render what this build can and list the stimuli of unimplemented methods instead of refusing.
+        #[arg(long)]
+        skip_unavailable: bool,
+    },
+    /// Writes a built-in synthetic performance as CSV (Mien format or Live Link Face).
+    Performance {
+        #[arg(long)]
+        emotion: String,
+        #[arg(long, default_value_t = 2)]
+        actor: u32,
+        #[arg(long, default_value_t = 20240501)]
+        seed: u64,
+        /// normal | strong
+        #[arg(long, default_value = "strong")]
+        intensity: String,
+        #[arg(long, default_value_t = false)]
+        live_link: bool,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Lists the built-in characters.
+    Characters,
+    /// Renders one character in one pose, e.g. `stimuli-gen pose --character mira --set jawOpen=0.6 --out pose.png`.
+    Pose {
+        #[arg(long, default_value = "mira")]
+        character: String,
+        /// Folders with character files, searched before the built-ins.
+        #[arg(long)]
+        characters: Vec<PathBuf>,
+        /// ARKit blendshape weights, NAME=VALUE.
+        #[arg(long = "set")]
+        set: Vec<String>,
+        #[arg(long, default_value_t = 512)]
+        size: u32,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Render {
+            protocol,
+            out,
+            size,
+            fps,
+            duration,
+            seed,
+            only,
+            characters,
+            performances,
+            actor,
+            skip_unavailable,
+        } => {
+            let protocol = match &protocol {
+                Some(path) => protocols::load(path)?,
+                None => protocols::miencap()?,
+            };
+            let options = RenderOptions {
+                out: out.unwrap_or_else(|| PathBuf::from("stimuli").join(&protocol.study.id)),
+                size,
+                fps,
+                frames: (duration * fps).round().max(1.0) as usize,
+                seed: seed.unwrap_or(protocol.randomization.seed),
+                only,
+                character_dirs: characters,
+                performances,
+                actor,
+                practice_actor: if actor == 1 { 3 } else { 1 },
+                skip_unavailable,
+            };
+            let bar = indicatif::ProgressBar::new(0).with_style(
+                indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames {per_sec} eta {eta}")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            let summary = generate::render_protocol(&protocol, &options, &bar)?;
+            println!(
+                "rendered {} stimuli ({} files) into {}: {} frames in {:.1} s total, {:.1} s on the GPU path ({:.1} frames/s) on {}",
+                summary.stimuli,
+                summary.files,
+                options.out.display(),
+                summary.frames_rendered,
+                summary.total_seconds,
+                summary.render_seconds,
+                summary.frames_rendered as f64 / summary.render_seconds.max(1e-9),
+                summary.renderer
+            );
+            if !summary.skipped.is_empty() {
+                println!(
+                    "NOT rendered ({} stimuli, capture method not implemented in this build): {}",
+                    summary.skipped.len(),
+                    summary.skipped.join(", ")
+                );
+            }
+            Ok(())
+        }
+        Command::Performance { emotion, actor, seed, intensity, live_link, out } => {
+            let intensity = match intensity.as_str() {
+                "normal" => Intensity::Normal,
+                "strong" => Intensity::Strong,
+                other => anyhow::bail!("--intensity {other}: expected normal or strong"),
+            };
+            let p = performance::synthesize(&Actor::built_in(actor, seed), &emotion, intensity, seed, 24.0, 84)
+                .ok_or_else(|| anyhow::anyhow!("unknown emotion `{emotion}`; known: {}", performance::EMOTIONS.join(", ")))?;
+            let text = if live_link { performance::to_live_link_csv(&p) } else { performance::to_csv(&p) };
+            std::fs::write(&out, text)?;
+            eprintln!("wrote {} ({} frames, apex at frame {})", out.display(), p.frames.len(), p.apex_frame);
+            Ok(())
+        }
+        Command::Characters => {
+            for (name, _) in character::BUILT_IN {
+                if let Some(file) = character::built_in(name) {
+                    println!("{name:<10} {:<12} {}", format!("{:?}", file.spec.sex).to_lowercase(), file.spec.description);
+                }
+            }
+            Ok(())
+        }
+        Command::Pose { character, characters, set, size, out } => {
+            let file = character::find(&character, &characters)?;
+            let rig = rig::Rig::procedural(&file.spec);
+            let mut weights = vec![0.0f32; rig::SHAPE_NAMES.len()];
+            for item in &set {
+                let (name, value) = item
+                    .split_once('=')
+                    .ok_or_else(|| anyhow::anyhow!("--set {item}: expected NAME=VALUE"))?;
+                let index = rig::shape_index(name).ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "--set {item}: unknown blendshape `{name}`{}",
+                        arkit::closest(name).map(|n| format!("; did you mean `{n}`?")).unwrap_or_default()
+                    )
+                })?;
+                weights[index] = value.parse()?;
+            }
+            let mut renderer = render::Renderer::new(size)?;
+            renderer.set_indices(&rig.rest.indices);
+            let positions = rig.evaluate(&weights);
+            let weld = render::weld_map(&rig.rest.positions);
+            let normals = render::vertex_normals(&positions, &rig.rest.indices, &weld);
+            let rgb = renderer.render(&positions, &normals, &rig.rest.colors, &render::head_pose_matrix(0.0, 0.0, 0.0))?;
+            image::save_buffer(&out, &rgb, size, size, image::ExtendedColorType::Rgb8)?;
+            eprintln!("wrote {} ({})", out.display(), renderer.adapter());
+            Ok(())
+        }
+    }
+}

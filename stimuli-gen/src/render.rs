@@ -1,0 +1,502 @@
+//! Offscreen rendering with wgpu: a fixed camera, two lights, 4× MSAA, read back as RGB8.
+//! Works on any adapter wgpu finds, including Mesa's lavapipe/llvmpipe on a machine without a
+//! GPU; the output is byte-identical run to run on the same backend.
+
+use nalgebra::{Matrix4, Point3, Vector3, Vector4};
+use wgpu::util::DeviceExt;
+
+/// The camera every stimulus is rendered with, so framing is the same across conditions.
+#[derive(Debug, Clone, Copy)]
+pub struct Camera {
+    pub eye: [f32; 3],
+    pub target: [f32; 3],
+    pub fov_y_degrees: f32,
+}
+
+impl Default for Camera {
+    fn default() -> Self {
+        Self {
+            eye: [0.0, 0.0, 7.0],
+            target: [0.0, 0.0, 0.0],
+            fov_y_degrees: 14.0,
+        }
+    }
+}
+
+impl Camera {
+    /// Right-handed view-projection with wgpu's 0..1 depth range.
+    pub fn view_projection(&self) -> Matrix4<f32> {
+        let view = Matrix4::look_at_rh(
+            &Point3::from(self.eye),
+            &Point3::from(self.target),
+            &Vector3::y(),
+        );
+        let (near, far) = (1.0f32, 20.0f32);
+        let f = 1.0 / (self.fov_y_degrees.to_radians() / 2.0).tan();
+        #[rustfmt::skip]
+        let projection = Matrix4::new(
+            f, 0.0, 0.0, 0.0,
+            0.0, f, 0.0, 0.0,
+            0.0, 0.0, far / (near - far), near * far / (near - far),
+            0.0, 0.0, -1.0, 0.0,
+        );
+        projection * view
+    }
+
+    /// Pixel coordinates (x right, y down) of a world point in a `size`² image.
+    pub fn project(&self, view_projection: &Matrix4<f32>, p: [f32; 3], size: u32) -> [f32; 2] {
+        let clip = view_projection * Vector4::new(p[0], p[1], p[2], 1.0);
+        let (x, y) = (clip.x / clip.w, clip.y / clip.w);
+        [(x + 1.0) * 0.5 * size as f32, (1.0 - y) * 0.5 * size as f32]
+    }
+}
+
+/// Head pose as a model matrix: yaw (about y), pitch (about x), roll (about z), in radians,
+/// about a pivot at the top of the neck.
+pub fn head_pose_matrix(yaw: f32, pitch: f32, roll: f32) -> Matrix4<f32> {
+    let pivot = Vector3::new(0.0, -0.55, -0.1);
+    let rotation = Matrix4::from_axis_angle(&Vector3::y_axis(), yaw)
+        * Matrix4::from_axis_angle(&Vector3::x_axis(), -pitch)
+        * Matrix4::from_axis_angle(&Vector3::z_axis(), roll);
+    Matrix4::new_translation(&pivot) * rotation * Matrix4::new_translation(&-pivot)
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Vertex {
+    position: [f32; 3],
+    normal: [f32; 3],
+    color: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Uniforms {
+    view_projection: [f32; 16],
+    model: [f32; 16],
+    eye: [f32; 4],
+}
+
+const SHADER: &str = r#"
+struct Uniforms { view_projection: mat4x4<f32>, model: mat4x4<f32>, eye: vec4<f32> };
+@group(0) @binding(0) var<uniform> u: Uniforms;
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) color: vec4<f32>,
+};
+
+@vertex
+fn vs(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>, @location(2) color: vec4<f32>) -> VertexOut {
+    var out: VertexOut;
+    let world = u.model * vec4<f32>(position, 1.0);
+    out.clip = u.view_projection * world;
+    out.world = world.xyz;
+    out.normal = (u.model * vec4<f32>(normal, 0.0)).xyz;
+    out.color = color;
+    return out;
+}
+
+@fragment
+fn fs(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    let to_eye = normalize(u.eye.xyz - in.world);
+    var n = normalize(in.normal);
+    // Meshes are two-sided: light the side that faces the camera.
+    if (dot(n, to_eye) < 0.0) { n = -n; }
+    let key = normalize(vec3<f32>(-0.45, 0.55, 0.75));
+    let fill = normalize(vec3<f32>(0.7, 0.05, 0.6));
+    let sky = 0.5 + 0.5 * n.y;
+    let ambient = mix(vec3<f32>(0.16, 0.15, 0.15), vec3<f32>(0.26, 0.27, 0.30), sky);
+    let diffuse = vec3<f32>(1.0, 0.96, 0.9) * 0.85 * max(dot(n, key), 0.0)
+                + vec3<f32>(0.75, 0.82, 1.0) * 0.28 * max(dot(n, fill), 0.0);
+    let h = normalize(key + to_eye);
+    let specular = in.color.a * pow(max(dot(n, h), 0.0), 48.0);
+    let rgb = in.color.rgb * (ambient + diffuse) + vec3<f32>(specular);
+    return vec4<f32>(rgb, 1.0);
+}
+"#;
+
+/// Errors from setting up or running the GPU.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error(
+        "no graphics adapter: {0}\n  help: on a machine without a GPU install Mesa's software Vulkan driver \
+         (apt-get install mesa-vulkan-drivers) or use the GL backend (WGPU_BACKEND=gl)"
+    )]
+    NoAdapter(String),
+    #[error("the GPU device could not be created: {0}")]
+    Device(String),
+    #[error("reading the rendered frame back failed: {0}")]
+    Readback(String),
+    #[error("image size {0} must be an even number from 16 to 4096")]
+    Size(u32),
+}
+
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const SAMPLES: u32 = 4;
+
+/// An offscreen renderer of `size`² images.
+#[derive(Debug)]
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::RenderPipeline,
+    uniforms: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    msaa: wgpu::TextureView,
+    depth: wgpu::TextureView,
+    resolve: wgpu::Texture,
+    resolve_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+    size: u32,
+    indices: Option<(wgpu::Buffer, u32)>,
+    adapter: String,
+    pub camera: Camera,
+    /// Background colour (linear RGB).
+    pub background: [f64; 3],
+}
+
+impl Renderer {
+    pub fn new(size: u32) -> Result<Self, RenderError> {
+        if !(16..=4096).contains(&size) || size % 2 == 1 {
+            return Err(RenderError::Size(size));
+        }
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        }))
+        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        let adapter_name = format!("{} ({:?}, {})", info.name, info.backend, info.driver_info);
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("stimuli-gen"),
+            required_features: wgpu::Features::empty(),
+            required_limits: wgpu::Limits::downlevel_defaults(),
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::Device(e.to_string()))?;
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("face"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("uniforms"),
+            size: std::mem::size_of::<Uniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("uniforms"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("uniforms"),
+            layout: &layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniforms.as_entire_binding(),
+            }],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("face"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4];
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("face"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<Vertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &attributes,
+                })],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: SAMPLES,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: COLOR_FORMAT,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let extent = wgpu::Extent3d {
+            width: size,
+            height: size,
+            depth_or_array_layers: 1,
+        };
+        let texture = |label, format, samples, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: extent,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let msaa = texture("msaa", COLOR_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT)
+            .create_view(&Default::default());
+        let depth = texture("depth", DEPTH_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT)
+            .create_view(&Default::default());
+        let resolve = texture(
+            "resolve",
+            COLOR_FORMAT,
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let resolve_view = resolve.create_view(&Default::default());
+        let padded_row = (size * 4).div_ceil(256) * 256;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: (padded_row * size) as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        Ok(Self {
+            device,
+            queue,
+            pipeline,
+            uniforms,
+            bind_group,
+            msaa,
+            depth,
+            resolve,
+            resolve_view,
+            readback,
+            padded_row,
+            size,
+            indices: None,
+            adapter: adapter_name,
+            camera: Camera::default(),
+            background: [0.32, 0.33, 0.35],
+        })
+    }
+
+    /// The adapter in words (name, backend, driver).
+    pub fn adapter(&self) -> &str {
+        &self.adapter
+    }
+
+    pub fn size(&self) -> u32 {
+        self.size
+    }
+
+    /// Sets the triangle list used by the following [`Renderer::render`] calls.
+    pub fn set_indices(&mut self, indices: &[u32]) {
+        let buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("indices"),
+            contents: bytemuck::cast_slice(indices),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        self.indices = Some((buffer, indices.len() as u32));
+    }
+
+    /// Renders one frame and returns it as tightly packed RGB8, top row first.
+    pub fn render(
+        &mut self,
+        positions: &[[f32; 3]],
+        normals: &[[f32; 3]],
+        colors: &[[f32; 4]],
+        model: &Matrix4<f32>,
+    ) -> Result<Vec<u8>, RenderError> {
+        let vertices: Vec<Vertex> = positions
+            .iter()
+            .zip(normals)
+            .zip(colors)
+            .map(|((p, n), c)| Vertex {
+                position: *p,
+                normal: *n,
+                color: *c,
+            })
+            .collect();
+        let vertex_buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vertices"),
+            contents: bytemuck::cast_slice(&vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let uniforms = Uniforms {
+            view_projection: column_major(&self.camera.view_projection()),
+            model: column_major(model),
+            eye: [self.camera.eye[0], self.camera.eye[1], self.camera.eye[2], 1.0],
+        };
+        self.queue.write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&uniforms));
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        {
+            let [r, g, b] = self.background;
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("face"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.msaa,
+                    depth_slice: None,
+                    resolve_target: Some(&self.resolve_view),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
+                        store: wgpu::StoreOp::Discard,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            if let Some((indices, count)) = &self.indices {
+                pass.set_pipeline(&self.pipeline);
+                pass.set_bind_group(0, &self.bind_group, &[]);
+                pass.set_vertex_buffer(0, vertex_buffer.slice(..));
+                pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..*count, 0, 0..1);
+            }
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.resolve,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(self.size),
+                },
+            },
+            wgpu::Extent3d {
+                width: self.size,
+                height: self.size,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([encoder.finish()]);
+        let slice = self.readback.slice(..);
+        let (sender, receiver) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |result| {
+            let _ = sender.send(result);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        receiver
+            .recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let mut rgb = Vec::with_capacity((self.size * self.size * 3) as usize);
+        {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
+            for row in view.chunks(self.padded_row as usize) {
+                for px in row[..(self.size * 4) as usize].chunks(4) {
+                    rgb.extend_from_slice(&px[..3]);
+                }
+            }
+        }
+        self.readback.unmap();
+        Ok(rgb)
+    }
+}
+
+fn column_major(m: &Matrix4<f32>) -> [f32; 16] {
+    let mut out = [0.0; 16];
+    out.copy_from_slice(m.as_slice());
+    out
+}
+
+/// Smooth vertex normals of a deformed mesh: area-weighted face normals, summed over every
+/// vertex that shares a rest position (`weld[v]` is the group's first vertex), so seams of
+/// duplicated vertices (colour edges, sphere poles) shade smoothly.
+pub fn vertex_normals(positions: &[[f32; 3]], indices: &[u32], weld: &[u32]) -> Vec<[f32; 3]> {
+    let mut sums = vec![[0.0f32; 3]; positions.len()];
+    for tri in indices.chunks_exact(3) {
+        let [a, b, c] = [tri[0], tri[1], tri[2]].map(|i| positions[i as usize]);
+        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+        let n = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        for &i in tri {
+            let s = &mut sums[weld[i as usize] as usize];
+            s[0] += n[0];
+            s[1] += n[1];
+            s[2] += n[2];
+        }
+    }
+    (0..positions.len())
+        .map(|i| {
+            let s = sums[weld[i] as usize];
+            let len = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+            if len > 0.0 {
+                [s[0] / len, s[1] / len, s[2] / len]
+            } else {
+                [0.0, 0.0, 1.0]
+            }
+        })
+        .collect()
+}
+
+/// Groups vertices by rest position (to 1e-5), mapping each to its group's first vertex.
+pub fn weld_map(positions: &[[f32; 3]]) -> Vec<u32> {
+    let mut first = std::collections::HashMap::new();
+    positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let key = p.map(|v| (v * 1e5).round() as i64);
+            *first.entry(key).or_insert(i as u32)
+        })
+        .collect()
+}

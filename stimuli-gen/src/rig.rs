@@ -1,0 +1,310 @@
+//! A character's rig: its rest mesh, one morph target (vertex deltas) per blendshape, and its
+//! controllers. Evaluating a pose is linear: `positions = rest + Σ weight_i · delta_i`.
+//!
+//! Blendshapes are the ARKit-52 set plus per-side halves of the bilateral `browInnerUp`
+//! (`browInnerUpLeft`/`Right`), which a rig needs for its per-side inner-brow controllers.
+//! Controllers are sliders in `[0, 1]`; each drives blendshapes with the gains its character
+//! file gives, so two rigs can answer the same controller differently.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::arkit;
+use crate::character::CharacterSpec;
+use crate::face::{self, FacePose, LEFT, Mesh, RIGHT};
+
+/// ARKit-52 followed by the two rig-only halves of `browInnerUp`.
+pub const SHAPE_NAMES: [&str; 54] = {
+    let mut names = [""; 54];
+    let mut i = 0;
+    while i < arkit::COUNT {
+        names[i] = arkit::NAMES[i];
+        i += 1;
+    }
+    names[52] = "browInnerUpLeft";
+    names[53] = "browInnerUpRight";
+    names
+};
+
+/// Index of a blendshape in [`SHAPE_NAMES`].
+pub fn shape_index(name: &str) -> Option<usize> {
+    SHAPE_NAMES.iter().position(|n| *n == name)
+}
+
+/// What a blendshape at weight 1 does to the face, before the character's expressiveness.
+/// These follow the FACS action each ARKit shape stands for (shared/notes/face-domain.md §2.3).
+pub fn shape_pose(name: &str) -> FacePose {
+    let mut p = FacePose::default();
+    let side = |suffix: &str| if name.ends_with(suffix) { Some(()) } else { None };
+    let s = if side("Left").is_some() { LEFT } else { RIGHT };
+    let base = name.trim_end_matches("Left").trim_end_matches("Right");
+    let inward = if s == LEFT { -1.0 } else { 1.0 };
+    match base {
+        "eyeBlink" => {
+            p.upper_lid[s] = 1.0;
+            p.lower_lid[s] = 0.1;
+        }
+        "eyeWide" => p.upper_lid[s] = -0.4,
+        "eyeSquint" => {
+            p.lower_lid[s] = 0.6;
+            p.upper_lid[s] = 0.12;
+        }
+        "eyeLookUp" => {
+            p.eye_pitch[s] = 0.35;
+            p.upper_lid[s] = -0.1;
+        }
+        "eyeLookDown" => {
+            p.eye_pitch[s] = -0.35;
+            p.upper_lid[s] = 0.2;
+        }
+        "eyeLookIn" => p.eye_yaw[s] = 0.4 * inward,
+        "eyeLookOut" => p.eye_yaw[s] = -0.4 * inward,
+        "jawOpen" => p.jaw_open = 1.0,
+        "jawForward" => p.jaw_forward = 1.0,
+        "jaw" if name == "jawLeft" => p.jaw_side = 1.0,
+        "jaw" if name == "jawRight" => p.jaw_side = -1.0,
+        "mouthClose" => p.close = 1.0,
+        "mouthFunnel" => p.funnel = 1.0,
+        "mouthPucker" => p.pucker = 1.0,
+        "mouth" if name == "mouthLeft" => p.mouth_side = 1.0,
+        "mouth" if name == "mouthRight" => p.mouth_side = -1.0,
+        "mouthSmile" => {
+            p.corner_dy[s] = 0.12;
+            p.corner_dx[s] = 0.06;
+            p.crease_nasolabial[s] = 0.7;
+            p.cheek_raise[s] = 0.25;
+        }
+        "mouthFrown" => {
+            p.corner_dy[s] = -0.075;
+            p.corner_dx[s] = -0.005;
+        }
+        "mouthDimple" => {
+            p.corner_dx[s] = 0.035;
+            p.corner_dy[s] = 0.01;
+        }
+        "mouthStretch" => {
+            p.corner_dx[s] = 0.07;
+            p.corner_dy[s] = -0.025;
+            p.lower_drop[s] = 0.012;
+        }
+        "mouthRollLower" => p.roll_lower = 1.0,
+        "mouthRollUpper" => p.roll_upper = 1.0,
+        "mouthShrugLower" => p.chin_raise = 1.0,
+        "mouthShrugUpper" => p.upper_raise = [0.012, 0.012],
+        "mouthPress" => p.press[s] = 1.0,
+        "mouthLowerDown" => p.lower_drop[s] = 0.05,
+        "mouthUpperUp" => p.upper_raise[s] = 0.07,
+        "browDown" => {
+            p.brow_inner[s] = -0.1;
+            p.brow_mid[s] = -0.05;
+            p.brow_outer[s] = -0.015;
+            p.brow_knit[s] = 0.05;
+            p.upper_lid[s] = 0.15;
+            p.crease_glabella = 0.5;
+        }
+        "browInnerUp" => {
+            let sides: &[usize] = if name == "browInnerUp" { &[LEFT, RIGHT] } else { &[s] };
+            for &k in sides {
+                p.brow_inner[k] = 0.085;
+                p.brow_mid[k] = 0.03;
+                p.crease_forehead += 0.5;
+            }
+        }
+        "browOuterUp" => {
+            p.brow_outer[s] = 0.09;
+            p.brow_mid[s] = 0.05;
+        }
+        "cheekPuff" => p.cheek_puff = 1.0,
+        "cheekSquint" => {
+            p.cheek_raise[s] = 1.0;
+            p.lower_lid[s] = 0.35;
+        }
+        "noseSneer" => {
+            p.nose_sneer[s] = 1.0;
+            p.crease_nose = 0.5;
+            p.upper_raise[s] = 0.015;
+            p.brow_inner[s] = -0.015;
+        }
+        "tongueOut" => p.tongue = 1.0,
+        _ => {}
+    }
+    p
+}
+
+/// One morph target, stored sparsely: the vertices it moves and by how much.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MorphTarget {
+    pub vertices: Vec<u32>,
+    pub deltas: Vec<[f32; 3]>,
+}
+
+/// A rig controller: its name and its column of blendshape gains.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigController {
+    pub name: String,
+    /// (blendshape index, gain)
+    pub drives: Vec<(usize, f32)>,
+}
+
+/// A built rig, ready to evaluate.
+#[derive(Debug, Clone)]
+pub struct Rig {
+    pub name: String,
+    pub rest: Mesh,
+    /// Indexed like [`SHAPE_NAMES`].
+    pub targets: Vec<MorphTarget>,
+    pub landmarks: [u32; 68],
+    pub controllers: Vec<RigController>,
+}
+
+impl Rig {
+    /// Sculpts every blendshape of the procedural head described by `spec`.
+    pub fn procedural(spec: &CharacterSpec) -> Self {
+        let rest = face::build(spec, &FacePose::default());
+        let targets = SHAPE_NAMES
+            .iter()
+            .map(|name| {
+                let posed = face::build(spec, &shape_pose(name));
+                debug_assert_eq!(posed.mesh.positions.len(), rest.mesh.positions.len());
+                let mut target = MorphTarget {
+                    vertices: vec![],
+                    deltas: vec![],
+                };
+                for (i, (a, b)) in rest.mesh.positions.iter().zip(&posed.mesh.positions).enumerate() {
+                    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                    if d.iter().any(|v| v.abs() > 1e-6) {
+                        target.vertices.push(i as u32);
+                        target.deltas.push(d);
+                    }
+                }
+                target
+            })
+            .collect();
+        Self {
+            name: spec.name.clone(),
+            rest: rest.mesh,
+            targets,
+            landmarks: rest.landmarks,
+            controllers: controllers_of(spec),
+        }
+    }
+
+    /// Vertex positions for blendshape weights indexed like [`SHAPE_NAMES`].
+    pub fn evaluate(&self, weights: &[f32]) -> Vec<[f32; 3]> {
+        let mut positions = self.rest.positions.clone();
+        for (target, &w) in self.targets.iter().zip(weights) {
+            if w == 0.0 {
+                continue;
+            }
+            for (&v, d) in target.vertices.iter().zip(&target.deltas) {
+                let p = &mut positions[v as usize];
+                p[0] += w * d[0];
+                p[1] += w * d[1];
+                p[2] += w * d[2];
+            }
+        }
+        positions
+    }
+
+    /// Blendshape weights (indexed like [`SHAPE_NAMES`]) for controller values, clamped to 0–1.
+    pub fn weights_from_controllers(&self, values: &[f32]) -> Vec<f32> {
+        let mut weights = vec![0.0f32; SHAPE_NAMES.len()];
+        for (controller, &v) in self.controllers.iter().zip(values) {
+            for &(shape, gain) in &controller.drives {
+                weights[shape] += gain * v;
+            }
+        }
+        weights.iter_mut().for_each(|w| *w = w.clamp(0.0, 1.0));
+        weights
+    }
+
+    /// The controller values whose blendshapes come closest (least squares) to `weights`,
+    /// clamped to the controllers' `[0, 1]` range: what an animator's rig shows for a pose
+    /// that was set directly on the blendshapes.
+    pub fn controllers_from_weights(&self, weights: &[f32]) -> Vec<f32> {
+        let n = self.controllers.len();
+        let gains = DMatrix::from_fn(SHAPE_NAMES.len(), n, |row, col| {
+            self.controllers[col]
+                .drives
+                .iter()
+                .filter(|(s, _)| *s == row)
+                .map(|(_, g)| *g)
+                .sum::<f32>() as f64
+        });
+        let target = DVector::from_iterator(
+            SHAPE_NAMES.len(),
+            (0..SHAPE_NAMES.len()).map(|i| weights.get(i).copied().unwrap_or(0.0) as f64),
+        );
+        let svd = gains.svd(true, true);
+        match svd.solve(&target, 1e-9) {
+            Ok(x) => x.iter().map(|v| (*v as f32).clamp(0.0, 1.0)).collect(),
+            Err(_) => vec![0.0; n],
+        }
+    }
+}
+
+/// ARKit weights (52) as rig blendshape weights (54): the rig-only halves stay zero.
+pub fn from_arkit(weights: &arkit::Weights) -> Vec<f32> {
+    let mut out = weights.to_vec();
+    out.extend([0.0, 0.0]);
+    out
+}
+
+fn controllers_of(spec: &CharacterSpec) -> Vec<RigController> {
+    spec.controllers
+        .iter()
+        .map(|c| RigController {
+            name: c.name.clone(),
+            drives: c
+                .drives
+                .iter()
+                .filter_map(|(shape, gain)| shape_index(shape).map(|i| (i, *gain)))
+                .collect(),
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::character;
+
+    #[test]
+    fn every_blendshape_moves_the_mesh() {
+        let spec = character::built_in("mira").unwrap().spec;
+        let rig = Rig::procedural(&spec);
+        for (name, target) in SHAPE_NAMES.iter().zip(&rig.targets) {
+            assert!(!target.vertices.is_empty(), "{name} moves nothing");
+        }
+    }
+
+    #[test]
+    fn left_shapes_move_the_characters_left_side() {
+        let spec = character::built_in("mira").unwrap().spec;
+        let rig = Rig::procedural(&spec);
+        for name in ["eyeBlinkLeft", "mouthSmileLeft", "browOuterUpLeft", "noseSneerLeft"] {
+            let target = &rig.targets[shape_index(name).unwrap()];
+            let (mut left, mut right) = (0.0f32, 0.0f32);
+            for (v, d) in target.vertices.iter().zip(&target.deltas) {
+                let size = d.iter().map(|x| x * x).sum::<f32>().sqrt();
+                if rig.rest.positions[*v as usize][0] > 0.0 {
+                    left += size;
+                } else {
+                    right += size;
+                }
+            }
+            assert!(left > 3.0 * right, "{name}: left {left} right {right}");
+        }
+    }
+
+    #[test]
+    fn controllers_round_trip_through_weights() {
+        let spec = character::built_in("rafe").unwrap().spec;
+        let rig = Rig::procedural(&spec);
+        let values: Vec<f32> = (0..rig.controllers.len()).map(|i| (i % 5) as f32 * 0.1).collect();
+        let weights = rig.weights_from_controllers(&values);
+        let back = rig.weights_from_controllers(&rig.controllers_from_weights(&weights));
+        for (a, b) in weights.iter().zip(&back) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+}
