@@ -74,7 +74,12 @@ pub fn index_ignore_case(name: &str) -> Option<usize> {
 pub fn closest(name: &str) -> Option<&'static str> {
     NAMES
         .iter()
-        .map(|n| (strsim::damerau_levenshtein(&n.to_ascii_lowercase(), &name.to_ascii_lowercase()), *n))
+        .map(|n| {
+            (
+                strsim::damerau_levenshtein(&n.to_ascii_lowercase(), &name.to_ascii_lowercase()),
+                *n,
+            )
+        })
         .filter(|(d, _)| *d <= 4)
         .min()
         .map(|(_, n)| n)

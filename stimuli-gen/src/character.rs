@@ -228,18 +228,32 @@ pub fn parse(path: &Path, text: &str) -> Result<CharacterFile, Diagnostic> {
     if !identifier(&spec.name) {
         return Err(fail(
             "name",
-            format!("character name `{}` is not a lowercase identifier", spec.name),
-            Some("use letters a-z, digits and `_`; it must match the protocol's character level".into()),
+            format!(
+                "character name `{}` is not a lowercase identifier",
+                spec.name
+            ),
+            Some(
+                "use letters a-z, digits and `_`; it must match the protocol's character level"
+                    .into(),
+            ),
         ));
     }
     for (field, value, low, high) in spec.numeric_fields() {
         if !value.is_finite() || value < low || value > high {
-            let key = field.rsplit('.').next().unwrap_or(field);
-            return Err(fail(
-                &format!("{key} ="),
-                format!("{field} = {value} is outside {low}..={high}"),
-                None,
-            ));
+            // Point at the key inside its own [section].
+            let (section, key) = field.split_once('.').unwrap_or(("", field));
+            let section_start = text.find(&format!("[{section}]")).unwrap_or(0);
+            let offset = text[section_start..]
+                .find(&format!("\n{key} ="))
+                .map_or(section_start, |o| section_start + o + 1);
+            let (line, column) = map.line_column(offset);
+            return Err(Diagnostic {
+                path: path.to_path_buf(),
+                line,
+                column,
+                message: format!("{field} = {value} is outside {low}..={high}"),
+                help: None,
+            });
         }
     }
     let mut seen = BTreeMap::new();
@@ -248,7 +262,10 @@ pub fn parse(path: &Path, text: &str) -> Result<CharacterFile, Diagnostic> {
         if !identifier(&controller.name) {
             return Err(fail(
                 &at,
-                format!("controller name `{}` is not a lowercase identifier", controller.name),
+                format!(
+                    "controller name `{}` is not a lowercase identifier",
+                    controller.name
+                ),
                 None,
             ));
         }
@@ -270,17 +287,25 @@ pub fn parse(path: &Path, text: &str) -> Result<CharacterFile, Diagnostic> {
             if !SHAPE_NAMES.contains(&shape.as_str()) {
                 let close = arkit::closest(shape)
                     .map(|n| format!("did you mean `{n}`?"))
-                    .unwrap_or_else(|| "blendshapes are the ARKit-52 names (and browInnerUpLeft/Right)".into());
+                    .unwrap_or_else(|| {
+                        "blendshapes are the ARKit-52 names (and browInnerUpLeft/Right)".into()
+                    });
                 return Err(fail(
                     shape,
-                    format!("controller `{}` drives unknown blendshape `{shape}`", controller.name),
+                    format!(
+                        "controller `{}` drives unknown blendshape `{shape}`",
+                        controller.name
+                    ),
                     Some(close),
                 ));
             }
             if !gain.is_finite() || gain.abs() > 2.0 {
                 return Err(fail(
                     shape,
-                    format!("controller `{}`: gain {gain} for `{shape}` is outside -2..=2", controller.name),
+                    format!(
+                        "controller `{}`: gain {gain} for `{shape}` is outside -2..=2",
+                        controller.name
+                    ),
                     None,
                 ));
             }
@@ -320,7 +345,11 @@ pub fn load(path: &Path) -> Result<CharacterFile, Diagnostic> {
 pub fn built_in(name: &str) -> Option<CharacterFile> {
     let (_, text) = BUILT_IN.iter().find(|(n, _)| *n == name)?;
     // The built-in files are tested to parse; a failure here is a build defect.
-    parse(Path::new(&format!("stimuli-gen/characters/{name}.toml")), text).ok()
+    parse(
+        Path::new(&format!("stimuli-gen/characters/{name}.toml")),
+        text,
+    )
+    .ok()
 }
 
 /// Finds a character: `<dir>/<name>.toml` in each of `dirs` first, then the built-ins.

@@ -34,20 +34,45 @@ pub fn compose(tiles: &[Tile], columns: &[String], size: u32) -> anyhow::Result<
     let mut sheet = image::RgbImage::from_pixel(width, height, image::Rgb([24, 24, 28]));
     let font = FontRef::try_from_slice(epaint_default_fonts::UBUNTU_LIGHT)?;
     for (c, name) in columns.iter().enumerate() {
-        text(&mut sheet, &font, name, LABEL_W + c as u32 * THUMB + 8, 8, 20.0);
+        text(
+            &mut sheet,
+            &font,
+            name,
+            LABEL_W + c as u32 * THUMB + 8,
+            8,
+            20.0,
+        );
     }
     for (r, name) in rows.iter().enumerate() {
-        text(&mut sheet, &font, name, 8, HEADER_H + r as u32 * THUMB + THUMB / 2 - 10, 19.0);
+        text(
+            &mut sheet,
+            &font,
+            name,
+            8,
+            HEADER_H + r as u32 * THUMB + THUMB / 2 - 10,
+            19.0,
+        );
     }
     for t in tiles {
-        let Some(r) = rows.iter().position(|n| *n == t.row) else { continue };
-        let Some(c) = columns.iter().position(|n| *n == t.column) else { continue };
-        let Some(full) = image::RgbImage::from_raw(size, size, t.rgb.clone()) else { continue };
+        let Some(r) = rows.iter().position(|n| *n == t.row) else {
+            continue;
+        };
+        let Some(c) = columns.iter().position(|n| *n == t.column) else {
+            continue;
+        };
+        let Some(full) = image::RgbImage::from_raw(size, size, t.rgb.clone()) else {
+            continue;
+        };
         // The face fills the middle of the frame: crop a little before shrinking.
         let crop = size * 7 / 8;
         let offset = (size - crop) / 2;
         let cropped = image::imageops::crop_imm(&full, offset, offset / 2, crop, crop).to_image();
-        let thumb = image::imageops::resize(&cropped, THUMB - 4, THUMB - 4, image::imageops::FilterType::Triangle);
+        let thumb = image::imageops::resize(
+            &cropped,
+            THUMB - 4,
+            THUMB - 4,
+            image::imageops::FilterType::Triangle,
+        );
         image::imageops::overlay(
             &mut sheet,
             &thumb,
@@ -56,7 +81,10 @@ pub fn compose(tiles: &[Tile], columns: &[String], size: u32) -> anyhow::Result<
         );
     }
     let mut bytes = Vec::new();
-    sheet.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
+    sheet.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )?;
     Ok(bytes)
 }
 
@@ -72,8 +100,15 @@ fn text(img: &mut image::RgbImage, font: &FontRef, s: &str, x: u32, y: u32, px: 
         if let Some(outline) = font.outline_glyph(glyph) {
             let bounds = outline.px_bounds();
             outline.draw(|gx, gy, coverage| {
-                let (px_x, px_y) = (bounds.min.x as i64 + gx as i64, bounds.min.y as i64 + gy as i64);
-                if px_x >= 0 && px_y >= 0 && (px_x as u32) < img.width() && (px_y as u32) < img.height() {
+                let (px_x, px_y) = (
+                    bounds.min.x as i64 + gx as i64,
+                    bounds.min.y as i64 + gy as i64,
+                );
+                if px_x >= 0
+                    && px_y >= 0
+                    && (px_x as u32) < img.width()
+                    && (px_y as u32) < img.height()
+                {
                     let p = img.get_pixel_mut(px_x as u32, px_y as u32);
                     for k in 0..3 {
                         let v = p.0[k] as f32 + (225.0 - p.0[k] as f32) * coverage;

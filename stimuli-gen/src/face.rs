@@ -254,7 +254,12 @@ pub fn build(spec: &CharacterSpec, pose: &FacePose) -> FaceGeometry {
 
     // Jaw contour 0–16: head vertices nearest to points along the rest jaw line, from the
     // subject's right (image left) under the chin to the left.
+    // Landmark vertices are chosen on the rest surface, so every pose has the same ones.
     let rest_skull = layout.skull;
+    let rest_head: Vec<[f32; 3]> = (0..HEAD_ROWS * HEAD_COLS)
+        .map(|i| rest_skull.point(head_dir(i / HEAD_COLS, i % HEAD_COLS)))
+        .collect();
+    debug_assert_eq!(rest_head.len(), head_end - head_start as usize);
     for k in 0..17 {
         let t = k as f32 / 16.0;
         let angle = std::f32::consts::PI * t;
@@ -263,7 +268,7 @@ pub fn build(spec: &CharacterSpec, pose: &FacePose) -> FaceGeometry {
         let y = y_top + (y_chin - y_top) * angle.sin();
         let x = -angle.cos() * rest_skull.half_width(y) * 0.97;
         let target = rest_skull.front(x, y, 0.0);
-        marks[k] = nearest(&mesh.positions[head_start as usize..head_end], target) + head_start;
+        marks[k] = nearest(&rest_head, target) + head_start;
     }
     FaceGeometry {
         mesh,
@@ -274,7 +279,8 @@ pub fn build(spec: &CharacterSpec, pose: &FacePose) -> FaceGeometry {
 fn nearest(points: &[[f32; 3]], target: [f32; 3]) -> u32 {
     let mut best = (f32::INFINITY, 0usize);
     for (i, p) in points.iter().enumerate() {
-        let d = (p[0] - target[0]).powi(2) + (p[1] - target[1]).powi(2) + (p[2] - target[2]).powi(2);
+        let d =
+            (p[0] - target[0]).powi(2) + (p[1] - target[1]).powi(2) + (p[2] - target[2]).powi(2);
         if d < best.0 {
             best = (d, i);
         }
@@ -284,7 +290,20 @@ fn nearest(points: &[[f32; 3]], target: [f32; 3]) -> u32 {
 
 fn sphere_dir(theta: f32, phi: f32) -> [f32; 3] {
     // theta from +y, phi around y with 0 at +z and +pi/2 at +x.
-    [theta.sin() * phi.sin(), theta.cos(), theta.sin() * phi.cos()]
+    [
+        theta.sin() * phi.sin(),
+        theta.cos(),
+        theta.sin() * phi.cos(),
+    ]
+}
+
+const HEAD_ROWS: usize = 72;
+const HEAD_COLS: usize = 96;
+
+fn head_dir(r: usize, c: usize) -> [f32; 3] {
+    let theta = std::f32::consts::PI * r as f32 / (HEAD_ROWS - 1) as f32;
+    let phi = std::f32::consts::TAU * c as f32 / HEAD_COLS as f32;
+    sphere_dir(theta, phi)
 }
 
 fn head(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout, pose: &FacePose) -> u32 {
@@ -292,36 +311,53 @@ fn head(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout, pose: &FacePose) -> u
     let blush = mix(skin, linear([0.95, 0.45, 0.45]), 0.5);
     let s = &l.skull;
     let x = &spec.expressiveness;
-    let rows = 72;
-    let cols = 96;
-    mesh.grid(rows, cols, true, |r, c| {
-        let theta = std::f32::consts::PI * r as f32 / (rows - 1) as f32;
-        let phi = std::f32::consts::TAU * c as f32 / cols as f32;
-        let mut p = s.point(sphere_dir(theta, phi));
+    mesh.grid(HEAD_ROWS, HEAD_COLS, true, |r, c| {
+        let mut p = s.point(head_dir(r, c));
         let front = smoothstep(-0.1 * s.c, 0.4 * s.c, p[2]);
         // Cheeks: rest fullness, raise (AU6) and puff.
         let mut colour = skin;
         for side in [LEFT, RIGHT] {
             let sx = side_sign(side);
             let (cx, cy) = (sx * (l.eye_x + 0.02), l.eye_y - 0.2);
-            let g = (-((p[0] - cx).powi(2) + (p[1] - cy).powi(2)) / (2.0 * 0.09f32.powi(2))).exp() * front;
+            let g = (-((p[0] - cx).powi(2) + (p[1] - cy).powi(2)) / (2.0 * 0.09f32.powi(2))).exp()
+                * front;
             p[2] += 0.05 * spec.head.cheeks * g;
             let raise = pose.cheek_raise[side] * x.cheeks;
-            p = add(p, [sx * 0.01 * raise * g, 0.04 * raise * g, 0.025 * raise * g]);
+            p = add(
+                p,
+                [sx * 0.01 * raise * g, 0.04 * raise * g, 0.025 * raise * g],
+            );
             colour = mix(colour, blush, spec.head.blush * g);
             let (px, py) = (sx * (l.mouth_hw + 0.06), l.mouth_y + 0.03);
-            let g2 = (-((p[0] - px).powi(2) + (p[1] - py).powi(2)) / (2.0 * 0.1f32.powi(2))).exp() * front;
-            p = add(p, [sx * 0.05 * pose.cheek_puff * g2, 0.0, 0.05 * pose.cheek_puff * g2]);
+            let g2 = (-((p[0] - px).powi(2) + (p[1] - py).powi(2)) / (2.0 * 0.1f32.powi(2))).exp()
+                * front;
+            p = add(
+                p,
+                [
+                    sx * 0.05 * pose.cheek_puff * g2,
+                    0.0,
+                    0.05 * pose.cheek_puff * g2,
+                ],
+            );
         }
         // Jaw: everything below the mouth line on the front opens with it.
         let wj = smoothstep(l.mouth_y + 0.03, l.mouth_y - 0.1, p[1])
             * smoothstep(-0.3 * s.c, 0.2 * s.c, p[2]);
         let jaw = pose.jaw_open * x.jaw;
+        let dy = (-0.2 * jaw + 0.02 * pose.chin_raise) * wj;
+        // Skin slides along the face as the jaw drops, so it never stands in front of the
+        // open mouth.
+        if p[2] > 0.0 && dy != 0.0 {
+            let before = s.front_z(p[0], p[1]);
+            if before > 1e-3 {
+                p[2] *= s.front_z(p[0], p[1] + dy) / before;
+            }
+        }
         p = add(
             p,
             [
                 0.05 * pose.jaw_side * wj,
-                (-0.2 * jaw + 0.02 * pose.chin_raise) * wj,
+                dy,
                 (-0.03 * jaw + 0.05 * pose.jaw_forward + 0.01 * pose.chin_raise) * wj,
             ],
         );
@@ -367,7 +403,9 @@ fn ears(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout) {
     for side in [LEFT, RIGHT] {
         let y = l.eye_y - 0.08;
         let x = side_sign(side) * l.skull.half_width(y) * 0.97;
-        ellipsoid(mesh, [x, y, -0.08], [0.05, 0.13, 0.09], 10, 16, |_| rgba(skin, 0.1));
+        ellipsoid(mesh, [x, y, -0.08], [0.05, 0.13, 0.09], 10, 16, |_| {
+            rgba(skin, 0.1)
+        });
     }
 }
 
@@ -420,7 +458,8 @@ fn eye(
     let liner = [0.03, 0.02, 0.02];
     let upper_rest = spec.eyes.upper_lid_degrees.to_radians();
     let lower_rest = 122f32.to_radians();
-    let upper_edge = upper_rest + pose.upper_lid[side] * x.lids * (118f32.to_radians() - upper_rest);
+    let upper_edge =
+        upper_rest + pose.upper_lid[side] * x.lids * (118f32.to_radians() - upper_rest);
     let lower_edge = lower_rest - pose.lower_lid[side] * x.lids * 28f32.to_radians();
     let chi_max = 88f32.to_radians();
     let cols = 21;
@@ -435,23 +474,45 @@ fn eye(
         let psi = -1.1 + t * (upper_edge + 1.1);
         // Lashes: a heavier liner along the edge.
         let liner_rows = if spec.eyes.lashes { 3 } else { 2 };
-        let colour = if ri >= rows - liner_rows { liner } else { lid_skin };
+        let colour = if ri >= rows - liner_rows {
+            liner
+        } else {
+            lid_skin
+        };
         (lid_point(1.18, chi(c), psi), rgba(colour, 0.15))
     });
     let lower = mesh.grid(rows, cols, false, |ri, c| {
         let t = ri as f32 / (rows - 1) as f32;
         let psi = 4.4 + t * (lower_edge - 4.4);
-        let colour = if ri == rows - 1 { scale(lid_skin, 0.88) } else { lid_skin };
+        let colour = if ri == rows - 1 {
+            scale(lid_skin, 0.88)
+        } else {
+            lid_skin
+        };
         (lid_point(1.14, chi(c), psi), rgba(colour, 0.15))
     });
     // Landmarks: 36–41 (right eye) and 42–47 (left eye), clockwise from the outer corner
     // for the right eye (iBUG order).
     let edge_u = |c: usize| upper + ((rows - 1) * cols + c) as u32;
     let edge_l = |c: usize| lower + ((rows - 1) * cols + c) as u32;
-    let (inner_c, outer_c) = if side == LEFT { (2, cols - 3) } else { (cols - 3, 2) };
-    let third = |from: usize, to: usize, k: f32| (from as f32 + (to as f32 - from as f32) * k).round() as usize;
-    let (base, outer_first) = if side == RIGHT { (36, true) } else { (42, false) };
-    let (first, last) = if outer_first { (outer_c, inner_c) } else { (inner_c, outer_c) };
+    let (inner_c, outer_c) = if side == LEFT {
+        (2, cols - 3)
+    } else {
+        (cols - 3, 2)
+    };
+    let third = |from: usize, to: usize, k: f32| {
+        (from as f32 + (to as f32 - from as f32) * k).round() as usize
+    };
+    let (base, outer_first) = if side == RIGHT {
+        (36, true)
+    } else {
+        (42, false)
+    };
+    let (first, last) = if outer_first {
+        (outer_c, inner_c)
+    } else {
+        (inner_c, outer_c)
+    };
     marks[base] = edge_u(first);
     marks[base + 1] = edge_u(third(first, last, 1.0 / 3.0));
     marks[base + 2] = edge_u(third(first, last, 2.0 / 3.0));
@@ -498,7 +559,8 @@ fn brow(
             * (pose.brow_inner[side] * (1.0 - t).powi(2)
                 + pose.brow_mid[side] * 2.0 * t * (1.0 - t)
                 + pose.brow_outer[side] * t * t);
-        let y = l.eye_y + b.height + b.arch * (std::f32::consts::PI * t).sin() - 0.03 * t * t + lift;
+        let y =
+            l.eye_y + b.height + b.arch * (std::f32::consts::PI * t).sin() - 0.03 * t * t + lift;
         let ry = b.thickness * (1.0 - 0.45 * t) / 2.0;
         let rz = ry * 0.6;
         centres.push(l.skull.front(x, y, rz * 0.6));
@@ -608,19 +670,17 @@ fn lips(spec: &CharacterSpec, l: &Layout, pose: &FacePose, us: &[f32]) -> Lips {
         let wl = smoothstep(-0.7, 0.7, u);
         let per_side = |v: [f32; 2]| v[LEFT] * wl + v[RIGHT] * (1.0 - wl);
         let hw = (l.mouth_hw + g * pose.corner_dx[side] - 0.03 * jaw) * narrow;
-        out.x.push(pose.mouth_side * 0.05 * g + 0.02 * pose.jaw_side * (1.0 - a) + u * hw);
+        out.x
+            .push(pose.mouth_side * 0.05 * g + 0.02 * pose.jaw_side * (1.0 - a) + u * hw);
         let corner = g * pose.corner_dy[side] - 0.025 * jaw;
         let base = l.mouth_y + corner * a.powf(2.2);
         let env = (1.0 - a * a).max(0.0).powf(0.6);
         let rest_gap = 0.002;
-        let up = rest_gap
-            + g * per_side(pose.upper_raise)
-            + 0.012 * jaw
-            + 0.02 * funnel
-            - 0.012 * jaw * pose.close;
+        let up = rest_gap + g * per_side(pose.upper_raise) + 0.012 * jaw + 0.02 * funnel
+            - 0.012 * spec.expressiveness.jaw * pose.close;
         let down = rest_gap + 0.2 * jaw + g * per_side(pose.lower_drop) + 0.025 * funnel
             - 0.02 * pose.chin_raise
-            - 0.195 * jaw * pose.close;
+            - 0.195 * spec.expressiveness.jaw * pose.close;
         out.upper_inner.push(base + up * env);
         out.lower_inner.push(base - down * env);
         let profile = 0.3 + 0.7 * (1.0 - a * a);
@@ -635,7 +695,13 @@ fn lips(spec: &CharacterSpec, l: &Layout, pose: &FacePose, us: &[f32]) -> Lips {
     out
 }
 
-fn mouth(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout, pose: &FacePose, marks: &mut [u32; 68]) {
+fn mouth(
+    mesh: &mut Mesh,
+    spec: &CharacterSpec,
+    l: &Layout,
+    pose: &FacePose,
+    marks: &mut [u32; 68],
+) {
     // Columns cluster at the corners, where the shape changes fastest.
     let n = 33;
     let us: Vec<f32> = (0..n)
@@ -665,7 +731,11 @@ fn mouth(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout, pose: &FacePose, mar
         let x = lip.x[c];
         (
             // In front of the skin, behind the lips' front.
-            [x, y, z_at(x, y) + 0.006 - 0.004 * (std::f32::consts::PI * v).sin()],
+            [
+                x,
+                y,
+                z_at(x, y) + 0.006 - 0.004 * (std::f32::consts::PI * v).sin(),
+            ],
             rgba(colour, 0.3),
         )
     });
@@ -737,7 +807,9 @@ fn crease(mesh: &mut Mesh, l: &Layout, points: &[(f32, f32)], amount: f32, colou
         let (dx, dy) = (px - qx, py - qy);
         let len = (dx * dx + dy * dy).sqrt().max(1e-6);
         // Taper to points at both ends.
-        let taper = (std::f32::consts::PI * i as f32 / (n - 1) as f32).sin().max(0.15);
+        let taper = (std::f32::consts::PI * i as f32 / (n - 1) as f32)
+            .sin()
+            .max(0.15);
         let offset = if r == 0 { half } else { -half } * taper;
         let (nx, ny) = (-dy / len * offset, dx / len * offset);
         (l.skull.front(x + nx, y + ny, 0.004), colour)
@@ -756,19 +828,39 @@ fn creases(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout, pose: &FacePose) {
             .collect()
     };
     for (k, y) in [0.09f32, 0.15].iter().enumerate() {
-        crease(mesh, l, &arc(brow_y + y, 0.14 - 0.03 * k as f32), pose.crease_forehead * spec.expressiveness.brows, colour);
+        crease(
+            mesh,
+            l,
+            &arc(brow_y + y, 0.14 - 0.03 * k as f32),
+            pose.crease_forehead * spec.expressiveness.brows,
+            colour,
+        );
     }
     for sx in [-1.0f32, 1.0] {
         let x0 = sx * 0.035;
-        let pts: Vec<(f32, f32)> = (0..5).map(|i| (x0, brow_y - 0.04 + 0.02 * i as f32)).collect();
-        crease(mesh, l, &pts, pose.crease_glabella * spec.expressiveness.brows, colour);
+        let pts: Vec<(f32, f32)> = (0..5)
+            .map(|i| (x0, brow_y - 0.04 + 0.02 * i as f32))
+            .collect();
+        crease(
+            mesh,
+            l,
+            &pts,
+            pose.crease_glabella * spec.expressiveness.brows,
+            colour,
+        );
     }
     let nose_top = (l.eye_y + l.nose_y) * 0.5;
     for k in 0..2 {
         let y = nose_top - 0.03 * k as f32;
         let pts: Vec<(f32, f32)> = (0..5).map(|i| (-0.05 + 0.025 * i as f32, y)).collect();
         let mut lifted = Mesh::default();
-        crease(&mut lifted, l, &pts, pose.crease_nose * spec.expressiveness.nose, colour);
+        crease(
+            &mut lifted,
+            l,
+            &pts,
+            pose.crease_nose * spec.expressiveness.nose,
+            colour,
+        );
         // The nose bridge stands proud of the skull: lift the wrinkle onto it.
         let base = mesh.positions.len() as u32;
         for p in &mut lifted.positions {
@@ -782,17 +874,29 @@ fn creases(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout, pose: &FacePose) {
     let lip = lips(spec, l, pose, &[-1.0, 1.0]);
     for side in [LEFT, RIGHT] {
         let sx = side_sign(side);
-        let top = (sx * (spec.nose.width * 0.62), l.nose_y - spec.nose.length * 0.15);
+        let top = (
+            sx * (spec.nose.width * 0.62),
+            l.nose_y - spec.nose.length * 0.15,
+        );
         let corner_x = lip.x[if side == LEFT { 1 } else { 0 }] + sx * 0.03;
         let corner_y = lip.upper_inner[if side == LEFT { 1 } else { 0 }] - 0.01;
         let pts: Vec<(f32, f32)> = (0..7)
             .map(|i| {
                 let t = i as f32 / 6.0;
                 let bow = sx * 0.025 * (std::f32::consts::PI * t).sin();
-                (top.0 + (corner_x - top.0) * t + bow, top.1 + (corner_y - top.1) * t)
+                (
+                    top.0 + (corner_x - top.0) * t + bow,
+                    top.1 + (corner_y - top.1) * t,
+                )
             })
             .collect();
-        crease(mesh, l, &pts, pose.crease_nasolabial[side] * spec.expressiveness.cheeks, colour);
+        crease(
+            mesh,
+            l,
+            &pts,
+            pose.crease_nasolabial[side] * spec.expressiveness.cheeks,
+            colour,
+        );
     }
 }
 
@@ -801,7 +905,11 @@ fn hair(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout) {
     let s = l.skull;
     let shell = |d: [f32; 3], lift: f32| {
         let p = s.point(d);
-        [p[0] * (1.0 + lift), p[1] * (1.0 + lift) + 0.01, p[2] * (1.0 + lift)]
+        [
+            p[0] * (1.0 + lift),
+            p[1] * (1.0 + lift) + 0.01,
+            p[2] * (1.0 + lift),
+        ]
     };
     // (front, side, back) hairline angles from the crown, and how far the hair falls below.
     let (front, side, back, fall) = match spec.hair.style {
@@ -837,14 +945,24 @@ fn hair(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout) {
     });
     match spec.hair.style {
         HairStyle::Quiff => {
-            ellipsoid(mesh, [0.05, s.b * 0.88, s.c * 0.35], [s.a * 0.55, 0.12, 0.2], 10, 16, |_| {
-                rgba(colour, 0.3)
-            });
+            ellipsoid(
+                mesh,
+                [0.05, s.b * 0.88, s.c * 0.35],
+                [s.a * 0.55, 0.12, 0.2],
+                10,
+                16,
+                |_| rgba(colour, 0.3),
+            );
         }
         HairStyle::Bun => {
-            ellipsoid(mesh, [0.0, s.b * 0.95, -s.c * 0.45], [0.2, 0.18, 0.2], 12, 18, |_| {
-                rgba(scale(colour, 0.9), 0.3)
-            });
+            ellipsoid(
+                mesh,
+                [0.0, s.b * 0.95, -s.c * 0.45],
+                [0.2, 0.18, 0.2],
+                12,
+                18,
+                |_| rgba(scale(colour, 0.9), 0.3),
+            );
         }
         HairStyle::Bob | HairStyle::Long | HairStyle::Crew | HairStyle::None => {}
     }

@@ -88,10 +88,13 @@ struct Job {
 fn jobs(protocol: &Protocol, only: &[String]) -> anyhow::Result<Vec<Job>> {
     let mut filters = vec![];
     for f in only {
-        let (key, values) = f
-            .split_once('=')
-            .with_context(|| format!("--only {f}: expected ATTRIBUTE=VALUE[,VALUE…], e.g. method=blendshape"))?;
-        filters.push((key.to_string(), values.split(',').map(str::to_string).collect::<Vec<_>>()));
+        let (key, values) = f.split_once('=').with_context(|| {
+            format!("--only {f}: expected ATTRIBUTE=VALUE[,VALUE…], e.g. method=blendshape")
+        })?;
+        filters.push((
+            key.to_string(),
+            values.split(',').map(str::to_string).collect::<Vec<_>>(),
+        ));
     }
     let conditions: Vec<String> = match &protocol.between {
         Some(b) => b.levels.iter().map(|l| l.name.clone()).collect(),
@@ -102,7 +105,9 @@ fn jobs(protocol: &Protocol, only: &[String]) -> anyhow::Result<Vec<Job>> {
     for set in &protocol.stimulus_sets {
         for trial in protocols::design::set_trials(protocol, set) {
             let pass = filters.iter().all(|(key, values)| {
-                trial.attribute(key).is_some_and(|v| values.iter().any(|w| w == v))
+                trial
+                    .attribute(key)
+                    .is_some_and(|v| values.iter().any(|w| w == v))
             });
             if !pass || seen.insert(trial.stimulus_id.clone(), ()).is_some() {
                 continue;
@@ -115,7 +120,10 @@ fn jobs(protocol: &Protocol, only: &[String]) -> anyhow::Result<Vec<Job>> {
         }
     }
     if out.is_empty() {
-        bail!("no stimulus of the protocol passes --only {}", only.join(" --only "));
+        bail!(
+            "no stimulus of the protocol passes --only {}",
+            only.join(" --only ")
+        );
     }
     Ok(out)
 }
@@ -133,18 +141,45 @@ fn performance_for(
     }
     let performance = match &options.performances {
         Some(dir) => {
-            let name = if practice { format!("practice_{emotion}.csv") } else { format!("{emotion}.csv") };
+            let name = if practice {
+                format!("practice_{emotion}.csv")
+            } else {
+                format!("{emotion}.csv")
+            };
             let path = dir.join(&name);
-            let path = if practice && !path.exists() { dir.join(format!("{emotion}.csv")) } else { path };
+            let path = if practice && !path.exists() {
+                dir.join(format!("{emotion}.csv"))
+            } else {
+                path
+            };
             let mut p = performance::load(&path, options.fps)?;
             p.frames.truncate(options.frames.max(1));
             p.apex_frame = p.apex_frame.min(p.frames.len() - 1);
             p
         }
         None => {
-            let actor = Actor::built_in(if practice { options.practice_actor } else { options.actor }, options.seed);
-            performance::synthesize(&actor, emotion, Intensity::Strong, options.seed, options.fps, options.frames)
-                .with_context(|| format!("no built-in performance for emotion `{emotion}`; known: {}", performance::EMOTIONS.join(", ")))?
+            let actor = Actor::built_in(
+                if practice {
+                    options.practice_actor
+                } else {
+                    options.actor
+                },
+                options.seed,
+            );
+            performance::synthesize(
+                &actor,
+                emotion,
+                Intensity::Strong,
+                options.seed,
+                options.fps,
+                options.frames,
+            )
+            .with_context(|| {
+                format!(
+                    "no built-in performance for emotion `{emotion}`; known: {}",
+                    performance::EMOTIONS.join(", ")
+                )
+            })?
         }
     };
     cache.insert(key, performance.clone());
@@ -152,14 +187,18 @@ fn performance_for(
 }
 
 fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// Writes a file, creating its folder; returns its SHA-256.
 fn write(out: &Path, relative: &str, bytes: &[u8]) -> anyhow::Result<String> {
     let path = out.join(relative);
     if let Some(parent) = path.parent() {
-        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
     }
     std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
     Ok(sha256_hex(bytes))
@@ -168,7 +207,12 @@ fn write(out: &Path, relative: &str, bytes: &[u8]) -> anyhow::Result<String> {
 fn png(rgb: &[u8], size: u32) -> anyhow::Result<Vec<u8>> {
     use image::ImageEncoder;
     let mut bytes = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut bytes).write_image(rgb, size, size, image::ExtendedColorType::Rgb8)?;
+    image::codecs::png::PngEncoder::new(&mut bytes).write_image(
+        rgb,
+        size,
+        size,
+        image::ExtendedColorType::Rgb8,
+    )?;
     Ok(bytes)
 }
 
@@ -176,7 +220,11 @@ fn png(rgb: &[u8], size: u32) -> anyhow::Result<Vec<u8>> {
 fn method_weights(method: &str, performance: &Performance) -> anyhow::Result<Vec<Vec<f32>>> {
     match method {
         // Faceware-style linear retarget: tracker weights onto like-named blendshapes, 1:1.
-        "blendshape" | "human" => Ok(performance.frames.iter().map(|f| rig::from_arkit(&f.weights)).collect()),
+        "blendshape" | "human" => Ok(performance
+            .frames
+            .iter()
+            .map(|f| rig::from_arkit(&f.weights))
+            .collect()),
         other => bail!(
             "capture method `{other}` is not implemented in this build (the learned NRT and RT methods are issue 6); \
              render the others with --only method=blendshape, or pass --skip-unavailable"
@@ -197,12 +245,20 @@ pub fn render_protocol(
     let all = jobs(protocol, &options.only)?;
     let (jobs, unavailable): (Vec<Job>, Vec<Job>) = all.into_iter().partition(|j| {
         j.trial.kind == StimulusKind::Human
-            || j.trial.levels.get("method").is_none_or(|m| IMPLEMENTED_METHODS.contains(&m.as_str()))
+            || j.trial
+                .levels
+                .get("method")
+                .is_none_or(|m| IMPLEMENTED_METHODS.contains(&m.as_str()))
     });
-    let skipped: Vec<String> = unavailable.iter().map(|j| j.trial.stimulus_id.clone()).collect();
+    let skipped: Vec<String> = unavailable
+        .iter()
+        .map(|j| j.trial.stimulus_id.clone())
+        .collect();
     if !skipped.is_empty() && !options.skip_unavailable {
-        let methods: std::collections::BTreeSet<&str> =
-            unavailable.iter().filter_map(|j| j.trial.levels.get("method").map(String::as_str)).collect();
+        let methods: std::collections::BTreeSet<&str> = unavailable
+            .iter()
+            .filter_map(|j| j.trial.levels.get("method").map(String::as_str))
+            .collect();
         bail!(
             "{} stimuli use capture methods this build does not implement ({}): the learned NRT and RT \
              methods are issue 6.\n  help: render the rest with --only method=blendshape (and the human set), \
@@ -211,7 +267,8 @@ pub fn render_protocol(
             methods.into_iter().collect::<Vec<_>>().join(", ")
         );
     }
-    std::fs::create_dir_all(&options.out).with_context(|| format!("creating {}", options.out.display()))?;
+    std::fs::create_dir_all(&options.out)
+        .with_context(|| format!("creating {}", options.out.display()))?;
 
     let mut renderer = Renderer::new(options.size)?;
     let camera = renderer.camera;
@@ -222,19 +279,32 @@ pub fn render_protocol(
     let mut frames_rendered = 0usize;
     let mut render_seconds = 0.0;
     let needs_clip = |job: &Job| job.files.iter().any(|(_, f)| f.ends_with(".mp4"));
-    let total_frames: usize = jobs.iter().map(|j| if needs_clip(j) { options.frames } else { 1 }).sum();
+    let total_frames: usize = jobs
+        .iter()
+        .map(|j| if needs_clip(j) { options.frames } else { 1 })
+        .sum();
     progress.set_length(total_frames as u64);
 
     for job in &jobs {
         let t = &job.trial;
-        let emotion = t.levels.get("emotion").context("a stimulus without an emotion level")?;
-        let practice = t.stimulus_set == "practice" || protocol.practice.sets.contains(&t.stimulus_set);
+        let emotion = t
+            .levels
+            .get("emotion")
+            .context("a stimulus without an emotion level")?;
+        let practice =
+            t.stimulus_set == "practice" || protocol.practice.sets.contains(&t.stimulus_set);
         let performance = performance_for(options, emotion, practice, &mut performances)?;
         let (character_name, method) = match t.kind {
             StimulusKind::Human => ("performer".to_string(), "human".to_string()),
             StimulusKind::Character => (
-                t.levels.get("character").context("a character stimulus without a character level")?.clone(),
-                t.levels.get("method").cloned().unwrap_or_else(|| "blendshape".into()),
+                t.levels
+                    .get("character")
+                    .context("a character stimulus without a character level")?
+                    .clone(),
+                t.levels
+                    .get("method")
+                    .cloned()
+                    .unwrap_or_else(|| "blendshape".into()),
             ),
         };
         if !rigs.contains_key(&character_name) {
@@ -247,7 +317,11 @@ pub fn render_protocol(
         renderer.set_indices(&rig.rest.indices);
         let weights = method_weights(&method, &performance)?;
         let clip = needs_clip(job);
-        let frame_range: Vec<usize> = if clip { (0..weights.len()).collect() } else { vec![performance.apex_frame] };
+        let frame_range: Vec<usize> = if clip {
+            (0..weights.len()).collect()
+        } else {
+            vec![performance.apex_frame]
+        };
 
         let mut rgb_frames = Vec::with_capacity(frame_range.len());
         let mut landmark_rows = String::from("frame,time_s");
@@ -276,7 +350,8 @@ pub fn render_protocol(
             render_seconds += begun.elapsed().as_secs_f64();
             frames_rendered += 1;
             progress.inc(1);
-            let marks = landmarks::project(&positions, &rig.landmarks, &model, &camera, options.size);
+            let marks =
+                landmarks::project(&positions, &rig.landmarks, &model, &camera, options.size);
             let time = f as f64 / options.fps;
             landmark_rows.push_str(&format!("{f},{time:.6}"));
             for p in &marks {
@@ -300,8 +375,16 @@ pub fn render_protocol(
         }
         let apex_rgb = apex_rgb.context("the apex frame was not rendered")?;
         let id = &t.stimulus_id;
-        write(&options.out, &format!("tracks/{id}_landmarks.csv"), landmark_rows.as_bytes())?;
-        write(&options.out, &format!("tracks/{id}_controllers.csv"), controller_rows.as_bytes())?;
+        write(
+            &options.out,
+            &format!("tracks/{id}_landmarks.csv"),
+            landmark_rows.as_bytes(),
+        )?;
+        write(
+            &options.out,
+            &format!("tracks/{id}_controllers.csv"),
+            controller_rows.as_bytes(),
+        )?;
         let mut labels: BTreeMap<String, String> = t.levels.clone();
         labels.insert("stimulus_set".into(), t.stimulus_set.clone());
         labels.insert("kind".into(), t.kind.as_str().into());
@@ -336,14 +419,26 @@ pub fn render_protocol(
             });
         }
         sheet.push(contact_sheet::Tile {
-            row: if t.kind == StimulusKind::Human { "human".into() } else { format!("{character_name} · {method}") },
+            row: if t.kind == StimulusKind::Human {
+                "human".into()
+            } else {
+                format!("{character_name} · {method}")
+            },
             column: emotion.clone(),
             rgb: apex_rgb,
         });
     }
     for ((emotion, practice), p) in &performances {
-        let name = if *practice { format!("practice_{emotion}") } else { emotion.clone() };
-        write(&options.out, &format!("performances/{name}.csv"), performance::to_csv(p).as_bytes())?;
+        let name = if *practice {
+            format!("practice_{emotion}")
+        } else {
+            emotion.clone()
+        };
+        write(
+            &options.out,
+            &format!("performances/{name}.csv"),
+            performance::to_csv(p).as_bytes(),
+        )?;
     }
     let manifest = Manifest {
         format_version: MANIFEST_VERSION,
@@ -360,7 +455,11 @@ pub fn render_protocol(
         stimuli: entries,
     };
     let files = manifest.stimuli.len();
-    write(&options.out, "manifest.json", format!("{}\n", serde_json::to_string_pretty(&manifest)?).as_bytes())?;
+    write(
+        &options.out,
+        "manifest.json",
+        format!("{}\n", serde_json::to_string_pretty(&manifest)?).as_bytes(),
+    )?;
     let emotions: Vec<String> = protocol
         .factor("emotion")
         .map(|f| f.levels.iter().map(|l| l.name.clone()).collect())
@@ -377,4 +476,66 @@ pub fn render_protocol(
         renderer: renderer.adapter().to_string(),
         skipped,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::character;
+
+    #[test]
+    fn the_baseline_applies_tracker_weights_exactly() {
+        let actor = Actor::built_in(2, 1);
+        let p = performance::synthesize(&actor, "disgust", Intensity::Strong, 1, 24.0, 30).unwrap();
+        let weights = method_weights("blendshape", &p).unwrap();
+        let rig = Rig::procedural(&character::built_in("milo").unwrap().spec);
+        for (f, frame) in p.frames.iter().enumerate() {
+            assert_eq!(&weights[f][..52], &frame.weights[..]);
+            assert_eq!(&weights[f][52..], &[0.0, 0.0]);
+            // The mesh is exactly rest + Σ w·delta, shape by shape.
+            if f == p.apex_frame {
+                let positions = rig.evaluate(&weights[f]);
+                let mut expected = rig.rest.positions.clone();
+                for (target, w) in rig.targets.iter().zip(&weights[f]) {
+                    for (v, d) in target.vertices.iter().zip(&target.deltas) {
+                        for k in 0..3 {
+                            expected[*v as usize][k] += w * d[k];
+                        }
+                    }
+                }
+                assert_eq!(positions, expected);
+            }
+        }
+        assert!(
+            method_weights("nrt", &p)
+                .unwrap_err()
+                .to_string()
+                .contains("issue 6")
+        );
+    }
+
+    #[test]
+    fn filters_select_stimuli_and_bad_filters_are_explained() {
+        let protocol = protocols::miencap().unwrap();
+        let all = jobs(&protocol, &[]).unwrap();
+        assert_eq!(all.len(), 7 + 84 + 1);
+        let some = jobs(
+            &protocol,
+            &["character=mira".into(), "method=rt,nrt".into()],
+        )
+        .unwrap();
+        assert_eq!(some.len(), 14);
+        assert!(
+            jobs(&protocol, &["character".into()])
+                .unwrap_err()
+                .to_string()
+                .contains("expected ATTRIBUTE=VALUE")
+        );
+        assert!(
+            jobs(&protocol, &["character=nobody".into()])
+                .unwrap_err()
+                .to_string()
+                .contains("no stimulus")
+        );
+    }
 }

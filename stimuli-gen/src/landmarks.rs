@@ -85,13 +85,19 @@ mod tests {
     use super::*;
     use crate::character;
     use crate::performance::prototype;
-    use crate::rig::{Rig, from_arkit};
     use crate::render::head_pose_matrix;
+    use crate::rig::{Rig, from_arkit};
 
     fn features_of(rig: &Rig, emotion: &str) -> [f32; 13] {
         let weights = from_arkit(&prototype(emotion).unwrap());
         let positions = rig.evaluate(&weights);
-        let marks = project(&positions, &rig.landmarks, &head_pose_matrix(0.0, 0.0, 0.0), &Camera::default(), 512);
+        let marks = project(
+            &positions,
+            &rig.landmarks,
+            &head_pose_matrix(0.0, 0.0, 0.0),
+            &Camera::default(),
+            512,
+        );
         features(&marks)
     }
 

@@ -7,7 +7,11 @@ use stimuli_gen::performance::{self, Actor, Intensity};
 use stimuli_gen::{arkit, character, render, rig};
 
 #[derive(Parser)]
-#[command(name = "stimuli-gen", version, about = "Renders the stimuli of a Mien protocol")]
+#[command(
+    name = "stimuli-gen",
+    version,
+    about = "Renders the stimuli of a Mien protocol"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -131,8 +135,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 skip_unavailable,
             };
             let bar = indicatif::ProgressBar::new(0).with_style(
-                indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames {per_sec} eta {eta}")
-                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                indicatif::ProgressStyle::with_template(
+                    "{bar:40} {pos}/{len} frames {per_sec} eta {eta}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
             let summary = generate::render_protocol(&protocol, &options, &bar)?;
             println!(
@@ -155,28 +161,66 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Performance { emotion, actor, seed, intensity, live_link, out } => {
+        Command::Performance {
+            emotion,
+            actor,
+            seed,
+            intensity,
+            live_link,
+            out,
+        } => {
             let intensity = match intensity.as_str() {
                 "normal" => Intensity::Normal,
                 "strong" => Intensity::Strong,
                 other => anyhow::bail!("--intensity {other}: expected normal or strong"),
             };
-            let p = performance::synthesize(&Actor::built_in(actor, seed), &emotion, intensity, seed, 24.0, 84)
-                .ok_or_else(|| anyhow::anyhow!("unknown emotion `{emotion}`; known: {}", performance::EMOTIONS.join(", ")))?;
-            let text = if live_link { performance::to_live_link_csv(&p) } else { performance::to_csv(&p) };
+            let p = performance::synthesize(
+                &Actor::built_in(actor, seed),
+                &emotion,
+                intensity,
+                seed,
+                24.0,
+                84,
+            )
+            .ok_or_else(|| {
+                anyhow::anyhow!(
+                    "unknown emotion `{emotion}`; known: {}",
+                    performance::EMOTIONS.join(", ")
+                )
+            })?;
+            let text = if live_link {
+                performance::to_live_link_csv(&p)
+            } else {
+                performance::to_csv(&p)
+            };
             std::fs::write(&out, text)?;
-            eprintln!("wrote {} ({} frames, apex at frame {})", out.display(), p.frames.len(), p.apex_frame);
+            eprintln!(
+                "wrote {} ({} frames, apex at frame {})",
+                out.display(),
+                p.frames.len(),
+                p.apex_frame
+            );
             Ok(())
         }
         Command::Characters => {
             for (name, _) in character::BUILT_IN {
                 if let Some(file) = character::built_in(name) {
-                    println!("{name:<10} {:<12} {}", format!("{:?}", file.spec.sex).to_lowercase(), file.spec.description);
+                    println!(
+                        "{name:<10} {:<12} {}",
+                        format!("{:?}", file.spec.sex).to_lowercase(),
+                        file.spec.description
+                    );
                 }
             }
             Ok(())
         }
-        Command::Pose { character, characters, set, size, out } => {
+        Command::Pose {
+            character,
+            characters,
+            set,
+            size,
+            out,
+        } => {
             let file = character::find(&character, &characters)?;
             let rig = rig::Rig::procedural(&file.spec);
             let mut weights = vec![0.0f32; rig::SHAPE_NAMES.len()];
@@ -187,7 +231,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 let index = rig::shape_index(name).ok_or_else(|| {
                     anyhow::anyhow!(
                         "--set {item}: unknown blendshape `{name}`{}",
-                        arkit::closest(name).map(|n| format!("; did you mean `{n}`?")).unwrap_or_default()
+                        arkit::closest(name)
+                            .map(|n| format!("; did you mean `{n}`?"))
+                            .unwrap_or_default()
                     )
                 })?;
                 weights[index] = value.parse()?;
@@ -197,7 +243,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let positions = rig.evaluate(&weights);
             let weld = render::weld_map(&rig.rest.positions);
             let normals = render::vertex_normals(&positions, &rig.rest.indices, &weld);
-            let rgb = renderer.render(&positions, &normals, &rig.rest.colors, &render::head_pose_matrix(0.0, 0.0, 0.0))?;
+            let rgb = renderer.render(
+                &positions,
+                &normals,
+                &rig.rest.colors,
+                &render::head_pose_matrix(0.0, 0.0, 0.0),
+            )?;
             image::save_buffer(&out, &rgb, size, size, image::ExtendedColorType::Rgb8)?;
             eprintln!("wrote {} ({})", out.display(), renderer.adapter());
             Ok(())

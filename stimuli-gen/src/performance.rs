@@ -159,7 +159,11 @@ impl Actor {
     }
 
     pub fn sex(&self) -> &'static str {
-        if self.number % 2 == 1 { "male" } else { "female" }
+        if self.number % 2 == 1 {
+            "male"
+        } else {
+            "female"
+        }
     }
 }
 
@@ -191,25 +195,100 @@ struct Phone {
 /// "Dogs are sitting by the door": ARPAbet phones with typical durations and the visible mouth
 /// shape of each (face-domain note §6.3).
 const UTTERANCE: [Phone; 18] = [
-    Phone { duration_ms: 60.0, shape: &[("jawOpen", 0.15)] },
-    Phone { duration_ms: 150.0, shape: &[("jawOpen", 0.35), ("mouthFunnel", 0.4)] },
-    Phone { duration_ms: 60.0, shape: &[("jawOpen", 0.2)] },
-    Phone { duration_ms: 90.0, shape: &[("jawOpen", 0.08), ("mouthStretchLeft", 0.2), ("mouthStretchRight", 0.2)] },
-    Phone { duration_ms: 110.0, shape: &[("jawOpen", 0.5)] },
-    Phone { duration_ms: 70.0, shape: &[("jawOpen", 0.15), ("mouthPucker", 0.3)] },
-    Phone { duration_ms: 100.0, shape: &[("jawOpen", 0.08), ("mouthStretchLeft", 0.2), ("mouthStretchRight", 0.2)] },
-    Phone { duration_ms: 80.0, shape: &[("jawOpen", 0.2), ("mouthStretchLeft", 0.2), ("mouthStretchRight", 0.2)] },
-    Phone { duration_ms: 50.0, shape: &[("jawOpen", 0.12)] },
-    Phone { duration_ms: 60.0, shape: &[("jawOpen", 0.2), ("mouthStretchLeft", 0.15), ("mouthStretchRight", 0.15)] },
-    Phone { duration_ms: 80.0, shape: &[("jawOpen", 0.15)] },
+    Phone {
+        duration_ms: 60.0,
+        shape: &[("jawOpen", 0.15)],
+    },
+    Phone {
+        duration_ms: 150.0,
+        shape: &[("jawOpen", 0.35), ("mouthFunnel", 0.4)],
+    },
+    Phone {
+        duration_ms: 60.0,
+        shape: &[("jawOpen", 0.2)],
+    },
+    Phone {
+        duration_ms: 90.0,
+        shape: &[
+            ("jawOpen", 0.08),
+            ("mouthStretchLeft", 0.2),
+            ("mouthStretchRight", 0.2),
+        ],
+    },
+    Phone {
+        duration_ms: 110.0,
+        shape: &[("jawOpen", 0.5)],
+    },
+    Phone {
+        duration_ms: 70.0,
+        shape: &[("jawOpen", 0.15), ("mouthPucker", 0.3)],
+    },
+    Phone {
+        duration_ms: 100.0,
+        shape: &[
+            ("jawOpen", 0.08),
+            ("mouthStretchLeft", 0.2),
+            ("mouthStretchRight", 0.2),
+        ],
+    },
+    Phone {
+        duration_ms: 80.0,
+        shape: &[
+            ("jawOpen", 0.2),
+            ("mouthStretchLeft", 0.2),
+            ("mouthStretchRight", 0.2),
+        ],
+    },
+    Phone {
+        duration_ms: 50.0,
+        shape: &[("jawOpen", 0.12)],
+    },
+    Phone {
+        duration_ms: 60.0,
+        shape: &[
+            ("jawOpen", 0.2),
+            ("mouthStretchLeft", 0.15),
+            ("mouthStretchRight", 0.15),
+        ],
+    },
+    Phone {
+        duration_ms: 80.0,
+        shape: &[("jawOpen", 0.15)],
+    },
     // B: the bilabial closure.
-    Phone { duration_ms: 70.0, shape: &[("jawOpen", 0.08), ("mouthClose", 0.08), ("mouthPressLeft", 0.6), ("mouthPressRight", 0.6)] },
-    Phone { duration_ms: 180.0, shape: &[("jawOpen", 0.45)] },
-    Phone { duration_ms: 50.0, shape: &[("jawOpen", 0.2), ("tongueOut", 0.12)] },
-    Phone { duration_ms: 60.0, shape: &[("jawOpen", 0.3)] },
-    Phone { duration_ms: 60.0, shape: &[("jawOpen", 0.15)] },
-    Phone { duration_ms: 170.0, shape: &[("jawOpen", 0.4), ("mouthFunnel", 0.5), ("mouthPucker", 0.3)] },
-    Phone { duration_ms: 150.0, shape: &[("jawOpen", 0.15), ("mouthPucker", 0.3)] },
+    Phone {
+        duration_ms: 70.0,
+        shape: &[
+            ("jawOpen", 0.08),
+            ("mouthClose", 0.08),
+            ("mouthPressLeft", 0.6),
+            ("mouthPressRight", 0.6),
+        ],
+    },
+    Phone {
+        duration_ms: 180.0,
+        shape: &[("jawOpen", 0.45)],
+    },
+    Phone {
+        duration_ms: 50.0,
+        shape: &[("jawOpen", 0.2), ("tongueOut", 0.12)],
+    },
+    Phone {
+        duration_ms: 60.0,
+        shape: &[("jawOpen", 0.3)],
+    },
+    Phone {
+        duration_ms: 60.0,
+        shape: &[("jawOpen", 0.15)],
+    },
+    Phone {
+        duration_ms: 170.0,
+        shape: &[("jawOpen", 0.4), ("mouthFunnel", 0.5), ("mouthPucker", 0.3)],
+    },
+    Phone {
+        duration_ms: 150.0,
+        shape: &[("jawOpen", 0.15), ("mouthPucker", 0.3)],
+    },
 ];
 
 /// Speech mouth weights at time `t` seconds after speech onset (zero outside the utterance):
@@ -245,7 +324,10 @@ fn speech_at(t: f32, rate: f32) -> Weights {
 }
 
 fn utterance_seconds(rate: f32) -> f32 {
-    UTTERANCE.iter().map(|p| p.duration_ms / 1000.0 / rate).sum()
+    UTTERANCE
+        .iter()
+        .map(|p| p.duration_ms / 1000.0 / rate)
+        .sum()
 }
 
 fn smooth(x: f32) -> f32 {
@@ -255,7 +337,10 @@ fn smooth(x: f32) -> f32 {
 
 /// Index sets for the regions an actor's gains scale.
 fn is_upper_face(name: &str) -> bool {
-    name.starts_with("brow") || name.starts_with("eye") || name.starts_with("cheek") || name.starts_with("nose")
+    name.starts_with("brow")
+        || name.starts_with("eye")
+        || name.starts_with("cheek")
+        || name.starts_with("nose")
 }
 
 /// Synthesizes `actor` performing `emotion` at `intensity` while saying the statement:
@@ -271,20 +356,29 @@ pub fn synthesize(
     let apex = prototype(emotion)?;
     let mut rng = stream(
         seed,
-        &format!("performance/{}/{emotion}/{}", actor.number, intensity.as_str()),
+        &format!(
+            "performance/{}/{emotion}/{}",
+            actor.number,
+            intensity.as_str()
+        ),
     );
-    let duration = frames as f32 / fps as f32;
+    // The performance is laid out on a 3.5 s timeline (RAVDESS-length); a shorter or longer
+    // clip plays the same performance faster or slower.
+    let clip_seconds = frames as f32 / fps as f32;
+    let timeline = 3.5 / clip_seconds;
+    let duration = 3.5f32;
     let articulation = match emotion {
         "anger" | "fear" | "happiness" => 1.15,
         "sadness" => 0.8,
         _ => 1.0,
     };
     let rate = actor.speech_rate * if emotion == "sadness" { 0.87 } else { 1.0 };
-    let speech_start = 0.85 * duration / 3.5;
+    let speech_start = 0.85;
     let speech_end = speech_start + utterance_seconds(rate);
     // The image shows the apex after the utterance, when the mouth carries only the emotion.
     let apex_time = (speech_end + 0.25).min(duration - 0.5);
-    let apex_frame = ((apex_time * fps as f32).round() as usize).min(frames.saturating_sub(1));
+    let apex_frame =
+        ((apex_time / timeline * fps as f32).round() as usize).min(frames.saturating_sub(1));
     let onset = actor.onset_s;
     let rise = if emotion == "sadness" { 0.7 } else { 0.45 };
     let offset_start = duration - 0.5;
@@ -306,7 +400,7 @@ pub fn synthesize(
         if t >= duration - 0.2 {
             break;
         }
-        if (t - apex_time).abs() > 3.5 / fps as f32 {
+        if (t - apex_time).abs() > 3.5 * timeline / fps as f32 {
             blinks.push(t);
         }
     }
@@ -314,7 +408,7 @@ pub fn synthesize(
     let mut head_noise = [0.0f32; 3];
     let mut out = Vec::with_capacity(frames);
     for f in 0..frames {
-        let t = f as f32 / fps as f32;
+        let t = f as f32 / fps as f32 * timeline;
         let mut w = [0.0f32; arkit::COUNT];
         for (i, name) in arkit::NAMES.iter().enumerate() {
             // Upper face leads in surprise and fear, the mouth in happiness.
@@ -327,7 +421,11 @@ pub fn synthesize(
                 envelope *= 1.0 - 0.25 * smooth((t - offset_start) / 0.5);
             }
             let drift = 1.0 + 0.05 * (t * 1.7 + i as f32).sin();
-            let gain = if is_upper_face(name) { actor.upper_gain } else { actor.lower_gain };
+            let gain = if is_upper_face(name) {
+                actor.upper_gain
+            } else {
+                actor.lower_gain
+            };
             let side = if name.ends_with("Left") {
                 1.0 + actor.asymmetry
             } else if name.ends_with("Right") {
@@ -415,7 +513,11 @@ pub fn to_live_link_csv(performance: &Performance) -> String {
         let t = f as f64 / performance.fps;
         let total_frames = t * 60.0;
         let whole = total_frames.floor();
-        let (h, m, s) = ((t / 3600.0) as u32, ((t / 60.0) as u32) % 60, (t as u32) % 60);
+        let (h, m, s) = (
+            (t / 3600.0) as u32,
+            ((t / 60.0) as u32) % 60,
+            (t as u32) % 60,
+        );
         let ff = (whole as u64 % 60) as u32;
         let sub = ((total_frames - whole) * 1000.0).round().min(999.0) as u32;
         out.push_str(&format!("{h:02}:{m:02}:{s:02}:{ff:02}.{sub:03},61"));
@@ -443,11 +545,18 @@ pub fn from_csv(path: &Path, text: &str, fps: f64) -> Result<Performance, Diagno
         message,
         help,
     };
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let Some((_, header)) = lines.next() else {
         return Err(fail(1, 1, "the performance file is empty".into(), None));
     };
-    let header: Vec<&str> = header.trim_start_matches('\u{feff}').split(',').map(str::trim).collect();
+    let header: Vec<&str> = header
+        .trim_start_matches('\u{feff}')
+        .split(',')
+        .map(str::trim)
+        .collect();
     let live_link = header.first() == Some(&"Timecode");
     // Column of each ARKit shape and of the head angles.
     let mut shape_columns = vec![None; arkit::COUNT];
@@ -497,22 +606,38 @@ pub fn from_csv(path: &Path, text: &str, fps: f64) -> Result<Performance, Diagno
             return Err(fail(
                 line_number,
                 1,
-                format!("{} fields where the header has {}", cells.len(), header.len()),
+                format!(
+                    "{} fields where the header has {}",
+                    cells.len(),
+                    header.len()
+                ),
                 None,
             ));
         }
         let column_of = |c: usize| cells[..c].iter().map(|s| s.len() + 1).sum::<usize>() + 1;
         let number = |c: usize| -> Result<f32, Diagnostic> {
-            cells[c].parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                fail(line_number, column_of(c), format!("`{}` is not a number", cells[c]), None)
-            })
+            cells[c]
+                .parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    fail(
+                        line_number,
+                        column_of(c),
+                        format!("`{}` is not a number", cells[c]),
+                        None,
+                    )
+                })
         };
         let time = if live_link {
             parse_timecode(cells[time_column]).ok_or_else(|| {
                 fail(
                     line_number,
                     column_of(time_column),
-                    format!("`{}` is not a Live Link timecode (HH:MM:SS:FF.fff)", cells[time_column]),
+                    format!(
+                        "`{}` is not a Live Link timecode (HH:MM:SS:FF.fff)",
+                        cells[time_column]
+                    ),
                     None,
                 )
             })?
@@ -554,11 +679,17 @@ pub fn from_csv(path: &Path, text: &str, fps: f64) -> Result<Performance, Diagno
         samples.push((time, frame));
     }
     if samples.len() < 2 {
-        return Err(fail(1, 1, "a performance needs at least two rows".into(), None));
+        return Err(fail(
+            1,
+            1,
+            "a performance needs at least two rows".into(),
+            None,
+        ));
     }
     let start = samples[0].0;
     let duration = samples[samples.len() - 1].0 - start;
-    let count = (duration * fps).floor() as usize + 1;
+    // Tolerate the rounding of written times (a frame is never lost to 1e-6 s).
+    let count = (duration * fps + 1e-3).floor() as usize + 1;
     let mut frames = Vec::with_capacity(count);
     let mut k = 0;
     for f in 0..count {
@@ -589,8 +720,11 @@ pub fn from_csv(path: &Path, text: &str, fps: f64) -> Result<Performance, Diagno
 /// For imported performances: the frame where the face is furthest from the first frame's
 /// (taken as neutral), ignoring blinks and the jaw (speech).
 pub fn apex_of(frames: &[PerformanceFrame]) -> usize {
-    let ignore = ["eyeBlinkLeft", "eyeBlinkRight", "jawOpen", "mouthClose"].map(|n| arkit::index(n));
-    let Some(first) = frames.first() else { return 0 };
+    let ignore =
+        ["eyeBlinkLeft", "eyeBlinkRight", "jawOpen", "mouthClose"].map(|n| arkit::index(n));
+    let Some(first) = frames.first() else {
+        return 0;
+    };
     let distance = |f: &PerformanceFrame| -> f32 {
         (0..arkit::COUNT)
             .filter(|i| !ignore.contains(&Some(*i)))
@@ -637,7 +771,15 @@ mod tests {
     use super::*;
 
     fn sample() -> Performance {
-        synthesize(&Actor::built_in(2, 7), "happiness", Intensity::Strong, 7, 24.0, 84).unwrap()
+        synthesize(
+            &Actor::built_in(2, 7),
+            "happiness",
+            Intensity::Strong,
+            7,
+            24.0,
+            84,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -649,9 +791,25 @@ mod tests {
         let apex = a.frames[a.apex_frame].weights[smile];
         assert!(apex > 0.6, "smile at apex {apex}");
         assert!(a.frames[0].weights[smile] < 0.05, "starts neutral");
-        let other = synthesize(&Actor::built_in(3, 7), "happiness", Intensity::Strong, 7, 24.0, 84).unwrap();
+        let other = synthesize(
+            &Actor::built_in(3, 7),
+            "happiness",
+            Intensity::Strong,
+            7,
+            24.0,
+            84,
+        )
+        .unwrap();
         assert_ne!(a, other, "actors differ");
-        let normal = synthesize(&Actor::built_in(2, 7), "happiness", Intensity::Normal, 7, 24.0, 84).unwrap();
+        let normal = synthesize(
+            &Actor::built_in(2, 7),
+            "happiness",
+            Intensity::Normal,
+            7,
+            24.0,
+            84,
+        )
+        .unwrap();
         assert!(normal.frames[normal.apex_frame].weights[smile] < apex);
     }
 
@@ -680,12 +838,21 @@ mod tests {
         let p = sample();
         let text = to_live_link_csv(&p);
         assert!(text.starts_with("Timecode,BlendShapeCount,EyeBlinkLeft,"));
-        assert!(text.lines().nth(1).unwrap().starts_with("00:00:00:00.000,61,"));
+        assert!(
+            text.lines()
+                .nth(1)
+                .unwrap()
+                .starts_with("00:00:00:00.000,61,")
+        );
         let back = from_csv(Path::new("take.csv"), &text, 24.0).unwrap();
         assert_eq!(back.frames.len(), p.frames.len());
         for (a, b) in p.frames.iter().zip(&back.frames) {
             for i in 0..arkit::COUNT {
-                assert!((a.weights[i] - b.weights[i]).abs() < 1e-4, "{}", arkit::NAMES[i]);
+                assert!(
+                    (a.weights[i] - b.weights[i]).abs() < 1e-4,
+                    "{}",
+                    arkit::NAMES[i]
+                );
             }
             assert!((a.head[0] - b.head[0]).abs() < 1e-4);
         }
@@ -696,7 +863,10 @@ mod tests {
         let text = to_csv(&sample());
         let bad = text.replacen("jawOpen", "jawOpn", 1);
         let err = from_csv(Path::new("p.csv"), &bad, 24.0).unwrap_err();
-        assert_eq!((err.line, err.help.as_deref()), (1, Some("did you mean `jawOpen`?")));
+        assert_eq!(
+            (err.line, err.help.as_deref()),
+            (1, Some("did you mean `jawOpen`?"))
+        );
 
         let mut lines: Vec<String> = text.lines().map(String::from).collect();
         lines[3] = lines[3].replacen(",0.", ",zero", 1);

@@ -165,7 +165,8 @@ impl Renderer {
         if !(16..=4096).contains(&size) || size % 2 == 1 {
             return Err(RenderError::Size(size));
         }
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
             force_fallback_adapter: false,
@@ -278,10 +279,20 @@ impl Renderer {
                 view_formats: &[],
             })
         };
-        let msaa = texture("msaa", COLOR_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT)
-            .create_view(&Default::default());
-        let depth = texture("depth", DEPTH_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT)
-            .create_view(&Default::default());
+        let msaa = texture(
+            "msaa",
+            COLOR_FORMAT,
+            SAMPLES,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
+        let depth = texture(
+            "depth",
+            DEPTH_FORMAT,
+            SAMPLES,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
         let resolve = texture(
             "resolve",
             COLOR_FORMAT,
@@ -327,11 +338,13 @@ impl Renderer {
 
     /// Sets the triangle list used by the following [`Renderer::render`] calls.
     pub fn set_indices(&mut self, indices: &[u32]) {
-        let buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("indices"),
-            contents: bytemuck::cast_slice(indices),
-            usage: wgpu::BufferUsages::INDEX,
-        });
+        let buffer = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("indices"),
+                contents: bytemuck::cast_slice(indices),
+                usage: wgpu::BufferUsages::INDEX,
+            });
         self.indices = Some((buffer, indices.len() as u32));
     }
 
@@ -353,17 +366,25 @@ impl Renderer {
                 color: *c,
             })
             .collect();
-        let vertex_buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("vertices"),
-            contents: bytemuck::cast_slice(&vertices),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
+        let vertex_buffer = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("vertices"),
+                contents: bytemuck::cast_slice(&vertices),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
         let uniforms = Uniforms {
             view_projection: column_major(&self.camera.view_projection()),
             model: column_major(model),
-            eye: [self.camera.eye[0], self.camera.eye[1], self.camera.eye[2], 1.0],
+            eye: [
+                self.camera.eye[0],
+                self.camera.eye[1],
+                self.camera.eye[2],
+                1.0,
+            ],
         };
-        self.queue.write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&uniforms));
+        self.queue
+            .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&uniforms));
         let mut encoder = self.device.create_command_encoder(&Default::default());
         {
             let [r, g, b] = self.background;

@@ -34,7 +34,13 @@ pub fn shape_index(name: &str) -> Option<usize> {
 /// These follow the FACS action each ARKit shape stands for (shared/notes/face-domain.md §2.3).
 pub fn shape_pose(name: &str) -> FacePose {
     let mut p = FacePose::default();
-    let side = |suffix: &str| if name.ends_with(suffix) { Some(()) } else { None };
+    let side = |suffix: &str| {
+        if name.ends_with(suffix) {
+            Some(())
+        } else {
+            None
+        }
+    };
     let s = if side("Left").is_some() { LEFT } else { RIGHT };
     let base = name.trim_end_matches("Left").trim_end_matches("Right");
     let inward = if s == LEFT { -1.0 } else { 1.0 };
@@ -43,7 +49,7 @@ pub fn shape_pose(name: &str) -> FacePose {
             p.upper_lid[s] = 1.0;
             p.lower_lid[s] = 0.1;
         }
-        "eyeWide" => p.upper_lid[s] = -0.4,
+        "eyeWide" => p.upper_lid[s] = -0.6,
         "eyeSquint" => {
             p.lower_lid[s] = 0.6;
             p.upper_lid[s] = 0.12;
@@ -102,16 +108,20 @@ pub fn shape_pose(name: &str) -> FacePose {
             p.crease_glabella = 0.5;
         }
         "browInnerUp" => {
-            let sides: &[usize] = if name == "browInnerUp" { &[LEFT, RIGHT] } else { &[s] };
+            let sides: &[usize] = if name == "browInnerUp" {
+                &[LEFT, RIGHT]
+            } else {
+                &[s]
+            };
             for &k in sides {
-                p.brow_inner[k] = 0.085;
-                p.brow_mid[k] = 0.03;
+                p.brow_inner[k] = 0.12;
+                p.brow_mid[k] = 0.04;
                 p.crease_forehead += 0.5;
             }
         }
         "browOuterUp" => {
-            p.brow_outer[s] = 0.09;
-            p.brow_mid[s] = 0.05;
+            p.brow_outer[s] = 0.12;
+            p.brow_mid[s] = 0.06;
         }
         "cheekPuff" => p.cheek_puff = 1.0,
         "cheekSquint" => {
@@ -169,7 +179,13 @@ impl Rig {
                     vertices: vec![],
                     deltas: vec![],
                 };
-                for (i, (a, b)) in rest.mesh.positions.iter().zip(&posed.mesh.positions).enumerate() {
+                for (i, (a, b)) in rest
+                    .mesh
+                    .positions
+                    .iter()
+                    .zip(&posed.mesh.positions)
+                    .enumerate()
+                {
                     let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
                     if d.iter().any(|v| v.abs() > 1e-6) {
                         target.vertices.push(i as u32);
@@ -281,7 +297,12 @@ mod tests {
     fn left_shapes_move_the_characters_left_side() {
         let spec = character::built_in("mira").unwrap().spec;
         let rig = Rig::procedural(&spec);
-        for name in ["eyeBlinkLeft", "mouthSmileLeft", "browOuterUpLeft", "noseSneerLeft"] {
+        for name in [
+            "eyeBlinkLeft",
+            "mouthSmileLeft",
+            "browOuterUpLeft",
+            "noseSneerLeft",
+        ] {
             let target = &rig.targets[shape_index(name).unwrap()];
             let (mut left, mut right) = (0.0f32, 0.0f32);
             for (v, d) in target.vertices.iter().zip(&target.deltas) {
@@ -300,7 +321,9 @@ mod tests {
     fn controllers_round_trip_through_weights() {
         let spec = character::built_in("rafe").unwrap().spec;
         let rig = Rig::procedural(&spec);
-        let values: Vec<f32> = (0..rig.controllers.len()).map(|i| (i % 5) as f32 * 0.1).collect();
+        let values: Vec<f32> = (0..rig.controllers.len())
+            .map(|i| (i % 5) as f32 * 0.1)
+            .collect();
         let weights = rig.weights_from_controllers(&values);
         let back = rig.weights_from_controllers(&rig.controllers_from_weights(&weights));
         for (a, b) in weights.iter().zip(&back) {

@@ -3,7 +3,9 @@
 
 use muxide::api::{MuxerBuilder, VideoCodec};
 use openh264::OpenH264API;
-use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate, FrameType, IntraFramePeriod, RateControlMode};
+use openh264::encoder::{
+    BitRate, Encoder, EncoderConfig, FrameRate, FrameType, IntraFramePeriod, RateControlMode,
+};
 use openh264::formats::{RgbSliceU8, YUVBuffer};
 
 #[derive(Debug, thiserror::Error)]
@@ -13,7 +15,12 @@ pub enum VideoError {
     #[error("MP4 muxer: {0}")]
     Mux(String),
     #[error("frame {index} has {got} bytes; a {size}x{size} RGB frame has {expected}")]
-    FrameSize { index: usize, got: usize, size: u32, expected: usize },
+    FrameSize {
+        index: usize,
+        got: usize,
+        size: u32,
+        expected: usize,
+    },
 }
 
 /// Encodes RGB8 frames (`size`², even) to an MP4 in memory.
@@ -35,20 +42,31 @@ pub fn encode_mp4(frames: &[Vec<u8>], size: u32, fps: f64) -> Result<Vec<u8>, Vi
     for (index, rgb) in frames.iter().enumerate() {
         let expected = side * side * 3;
         if rgb.len() != expected {
-            return Err(VideoError::FrameSize { index, got: rgb.len(), size, expected });
+            return Err(VideoError::FrameSize {
+                index,
+                got: rgb.len(),
+                size,
+                expected,
+            });
         }
         yuv.read_rgb8(RgbSliceU8::new(rgb, (side, side)));
-        let bitstream = encoder.encode(&yuv).map_err(|e| VideoError::Encode(e.to_string()))?;
+        let bitstream = encoder
+            .encode(&yuv)
+            .map_err(|e| VideoError::Encode(e.to_string()))?;
         let keyframe = matches!(bitstream.frame_type(), FrameType::IDR | FrameType::I);
         let access_unit = bitstream.to_vec();
         if access_unit.is_empty() {
-            return Err(VideoError::Encode(format!("frame {index} produced no data")));
+            return Err(VideoError::Encode(format!(
+                "frame {index} produced no data"
+            )));
         }
         muxer
             .write_video(index as f64 / fps, &access_unit, keyframe)
             .map_err(|e| VideoError::Mux(e.to_string()))?;
     }
-    muxer.finish_in_place().map_err(|e| VideoError::Mux(e.to_string()))?;
+    muxer
+        .finish_in_place()
+        .map_err(|e| VideoError::Mux(e.to_string()))?;
     Ok(muxer.into_writer())
 }
 
@@ -62,15 +80,27 @@ mod tests {
         use openh264::decoder::{Decoder, DecoderConfig, Flush};
         use openh264::formats::YUVSource;
         let size = mp4_bytes.len() as u64;
-        let mut reader = mp4::Mp4Reader::read_header(std::io::Cursor::new(mp4_bytes.to_vec()), size).unwrap();
-        let (id, track) = reader.tracks().iter().next().map(|(k, t)| (*k, t.clone())).unwrap();
-        let (w, h, n) = (track.width() as u32, track.height() as u32, track.sample_count());
-        let fps = track.frame_rate();
-        let mut head = Vec::new();
-        for ps in [track.sequence_parameter_set().unwrap(), track.picture_parameter_set().unwrap()] {
-            head.extend([0, 0, 0, 1]);
-            head.extend_from_slice(ps);
-        }
+        let mut reader =
+            mp4::Mp4Reader::read_header(std::io::Cursor::new(mp4_bytes.to_vec()), size).unwrap();
+        let (id, w, h, n, fps, head) = {
+            let (id, track) = reader.tracks().iter().next().unwrap();
+            let mut head = Vec::new();
+            for ps in [
+                track.sequence_parameter_set().unwrap(),
+                track.picture_parameter_set().unwrap(),
+            ] {
+                head.extend([0, 0, 0, 1]);
+                head.extend_from_slice(ps);
+            }
+            (
+                *id,
+                track.width() as u32,
+                track.height() as u32,
+                track.sample_count(),
+                track.frame_rate(),
+                head,
+            )
+        };
         let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
         let mut decoder = Decoder::with_api_config(OpenH264API::from_source(), config).unwrap();
         let mut frames = vec![];
@@ -111,18 +141,27 @@ mod tests {
                 (0..size * size)
                     .flat_map(|i| {
                         let (x, y) = (i % size, i / size);
-                        [((x + f * 2) % 256) as u8 * 3, (y * 4) as u8, 128]
+                        [((x + f * 2) * 3 % 256) as u8, (y * 4 % 256) as u8, 128]
                     })
                     .collect()
             })
             .collect();
         let mp4_bytes = encode_mp4(&frames, size, 24.0).unwrap();
-        assert_eq!(mp4_bytes, encode_mp4(&frames, size, 24.0).unwrap(), "deterministic");
+        assert_eq!(
+            mp4_bytes,
+            encode_mp4(&frames, size, 24.0).unwrap(),
+            "deterministic"
+        );
         let (w, h, fps, decoded) = decode(&mp4_bytes);
         assert_eq!((w, h, fps), (size, size, 24.0));
         assert_eq!(decoded.len(), frames.len());
         for (a, b) in frames.iter().zip(&decoded) {
-            let mean: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - *y as f64).abs()).sum::<f64>() / a.len() as f64;
+            let mean: f64 = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (*x as f64 - *y as f64).abs())
+                .sum::<f64>()
+                / a.len() as f64;
             assert!(mean < 12.0, "mean abs difference {mean}");
         }
     }

@@ -1,0 +1,297 @@
+//! Renders real (small) stimulus sets through the CLI and checks the outputs.
+#![allow(clippy::unwrap_used)]
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use protocols::manifest::Manifest;
+use sha2::{Digest, Sha256};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_stimuli-gen"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("mien-stimuli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn render(out: &Path, extra: &[&str]) -> std::process::Output {
+    let output = bin()
+        .args(["render", "--size", "64", "--duration", "0.5", "--out"])
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "stimuli-gen failed:\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+fn manifest(out: &Path) -> Manifest {
+    let path = out.join("manifest.json");
+    Manifest::parse(&path, &std::fs::read_to_string(&path).unwrap()).unwrap()
+}
+
+fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.insert(
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                );
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_manifest_lists_every_renderable_cell_once_with_matching_hashes() {
+    let out = scratch("all");
+    let output = render(&out, &["--skip-unavailable"]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("NOT rendered (56 stimuli"), "{stdout}");
+    let m = manifest(&out);
+    let protocol = protocols::miencap().unwrap();
+    assert_eq!(m.protocol_sha256, protocol.sha256);
+    assert_eq!(m.generator.as_ref().unwrap().size, 64);
+    // Every human emotion, every character × emotion for the baseline, and the practice
+    // stimulus: one image and one clip each.
+    let mut cells = BTreeMap::new();
+    for e in &m.stimuli {
+        *cells
+            .entry((e.stimulus_id.clone(), e.labels["media"].clone()))
+            .or_insert(0) += 1;
+        let bytes = std::fs::read(out.join(&e.file)).unwrap();
+        let hash: String = Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(hash, e.sha256, "{}", e.file);
+        if e.file.ends_with(".mp4") {
+            assert_eq!(e.frames, 12);
+            assert_eq!(e.fps, Some(24.0));
+        } else {
+            assert_eq!(e.frames, 1);
+            assert!(bytes.starts_with(b"\x89PNG"));
+        }
+    }
+    assert!(cells.values().all(|n| *n == 1));
+    let emotions = [
+        "neutral",
+        "anger",
+        "sadness",
+        "fear",
+        "disgust",
+        "happiness",
+        "surprise",
+    ];
+    for media in ["image", "video"] {
+        for e in emotions {
+            assert!(cells.contains_key(&(format!("human_{e}"), media.to_string())));
+            for c in ["mira", "juno", "rafe", "milo"] {
+                assert!(cells.contains_key(&(format!("{c}_{e}_blendshape"), media.to_string())));
+            }
+        }
+        assert!(cells.contains_key(&(
+            "practice_mira_surprise_blendshape".to_string(),
+            media.to_string()
+        )));
+    }
+    assert_eq!(cells.len(), 2 * (7 + 28 + 1));
+    assert!(out.join("contact-sheet.png").exists());
+    assert!(
+        out.join("tracks/mira_anger_blendshape_landmarks.csv")
+            .exists()
+    );
+    assert!(out.join("performances/anger.csv").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn two_runs_give_identical_files() {
+    let (a, b) = (scratch("det-a"), scratch("det-b"));
+    let args = [
+        "--only",
+        "character=juno",
+        "--only",
+        "emotion=fear,happiness",
+        "--only",
+        "method=blendshape",
+    ];
+    render(&a, &args);
+    render(&b, &args);
+    let (fa, fb) = (files(&a), files(&b));
+    assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>());
+    for (k, v) in &fa {
+        assert!(v == &fb[k], "{} differs between runs", k.display());
+    }
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+/// The apex row of a landmarks CSV: the geometric features (last 13 columns).
+fn apex_features(out: &Path, id: &str, apex: u32) -> Vec<f64> {
+    let text = std::fs::read_to_string(out.join(format!("tracks/{id}_landmarks.csv"))).unwrap();
+    let row = text
+        .lines()
+        .skip(1)
+        .find(|l| l.split(',').next() == Some(&apex.to_string()))
+        .unwrap();
+    let cells: Vec<f64> = row.split(',').map(|c| c.parse().unwrap()).collect();
+    cells[cells.len() - 13..].to_vec()
+}
+
+#[test]
+fn apex_frames_of_different_emotions_differ_in_landmark_features() {
+    let out = scratch("emotions");
+    render(
+        &out,
+        &["--only", "character=rafe", "--only", "method=blendshape"],
+    );
+    let m = manifest(&out);
+    let mut features = BTreeMap::new();
+    for e in m.stimuli.iter().filter(|e| e.file.ends_with(".png")) {
+        features.insert(
+            e.labels["emotion"].clone(),
+            apex_features(&out, &e.stimulus_id, e.apex_frame.unwrap()),
+        );
+    }
+    assert_eq!(features.len(), 7);
+    let names: Vec<&String> = features.keys().collect();
+    for (i, a) in names.iter().enumerate() {
+        for b in &names[i + 1..] {
+            let d: f64 = features[*a]
+                .iter()
+                .zip(&features[*b])
+                .map(|(x, y)| (x - y).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(d > 0.03, "{a} and {b} apex features differ by only {d}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn unimplemented_methods_are_refused_not_faked() {
+    let out = scratch("refuse");
+    let output = bin()
+        .args(["render", "--size", "64", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("56 stimuli use capture methods this build does not implement (nrt, rt)"),
+        "{stderr}"
+    );
+    assert!(!out.join("manifest.json").exists());
+}
+
+#[test]
+fn a_malformed_character_file_is_reported_with_its_location() {
+    let dir = scratch("badchar");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text =
+        stimuli_gen::character::BUILT_IN[2]
+            .1
+            .replacen("jawOpen = 0.85", "jawOpen = \"wide\"", 1);
+    std::fs::write(dir.join("rafe.toml"), &text).unwrap();
+    let output = bin()
+        .args([
+            "render",
+            "--size",
+            "64",
+            "--duration",
+            "0.2",
+            "--only",
+            "character=rafe",
+            "--only",
+            "method=blendshape",
+            "--characters",
+        ])
+        .arg(&dir)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let line = text.lines().position(|l| l.contains("\"wide\"")).unwrap() + 1;
+    assert!(stderr.contains(&format!("rafe.toml:{line}:")), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn imported_live_link_performances_drive_the_characters() {
+    let dir = scratch("livelink");
+    std::fs::create_dir_all(dir.join("perf")).unwrap();
+    let status = bin()
+        .args([
+            "performance",
+            "--emotion",
+            "surprise",
+            "--live-link",
+            "--out",
+        ])
+        .arg(dir.join("perf/surprise.csv"))
+        .status()
+        .unwrap();
+    assert!(status.success());
+    render(
+        &dir.join("out"),
+        &[
+            "--only",
+            "emotion=surprise",
+            "--only",
+            "character=milo",
+            "--only",
+            "method=blendshape",
+            "--performances",
+            dir.join("perf").to_str().unwrap(),
+        ],
+    );
+    let m = manifest(&dir.join("out"));
+    assert_eq!(m.stimuli.len(), 2);
+    // A broken take is reported at its line and column.
+    let take = std::fs::read_to_string(dir.join("perf/surprise.csv")).unwrap();
+    let broken = take.replacen(",61,", ",61,oops", 1);
+    std::fs::write(dir.join("perf/surprise.csv"), broken).unwrap();
+    let output = bin()
+        .args([
+            "render",
+            "--size",
+            "64",
+            "--only",
+            "emotion=surprise",
+            "--only",
+            "character=milo",
+            "--only",
+            "method=blendshape",
+            "--performances",
+        ])
+        .arg(dir.join("perf"))
+        .arg("--out")
+        .arg(dir.join("out2"))
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("surprise.csv:2:"), "{stderr}");
+    assert!(stderr.contains("is not a number"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
