@@ -260,7 +260,7 @@ pub fn build(spec: &CharacterSpec, pose: &FacePose) -> FaceGeometry {
         .map(|i| rest_skull.point(head_dir(i / HEAD_COLS, i % HEAD_COLS)))
         .collect();
     debug_assert_eq!(rest_head.len(), head_end - head_start as usize);
-    for k in 0..17 {
+    for (k, mark) in marks.iter_mut().take(17).enumerate() {
         let t = k as f32 / 16.0;
         let angle = std::f32::consts::PI * t;
         let y_top = layout.eye_y - 0.02;
@@ -268,7 +268,7 @@ pub fn build(spec: &CharacterSpec, pose: &FacePose) -> FaceGeometry {
         let y = y_top + (y_chin - y_top) * angle.sin();
         let x = -angle.cos() * rest_skull.half_width(y) * 0.97;
         let target = rest_skull.front(x, y, 0.0);
-        marks[k] = nearest(&rest_head, target) + head_start;
+        *mark = nearest(&rest_head, target) + head_start;
     }
     FaceGeometry {
         mesh,
@@ -347,11 +347,10 @@ fn head(mesh: &mut Mesh, spec: &CharacterSpec, l: &Layout, pose: &FacePose) -> u
         let dy = (-0.2 * jaw + 0.02 * pose.chin_raise) * wj;
         // Skin slides along the face as the jaw drops, so it never stands in front of the
         // open mouth.
-        if p[2] > 0.0 && dy != 0.0 {
-            let before = s.front_z(p[0], p[1]);
-            if before > 1e-3 {
-                p[2] *= s.front_z(p[0], p[1] + dy) / before;
-            }
+        if dy != 0.0 {
+            let slide = smoothstep(0.2 * s.c, 0.6 * s.c, p[2]);
+            let dz = s.front_z(p[0], p[1] + dy) - s.front_z(p[0], p[1]);
+            p[2] += dz.clamp(-0.12, 0.0) * slide;
         }
         p = add(
             p,

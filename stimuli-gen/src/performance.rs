@@ -721,7 +721,7 @@ pub fn from_csv(path: &Path, text: &str, fps: f64) -> Result<Performance, Diagno
 /// (taken as neutral), ignoring blinks and the jaw (speech).
 pub fn apex_of(frames: &[PerformanceFrame]) -> usize {
     let ignore =
-        ["eyeBlinkLeft", "eyeBlinkRight", "jawOpen", "mouthClose"].map(|n| arkit::index(n));
+        ["eyeBlinkLeft", "eyeBlinkRight", "jawOpen", "mouthClose"].map(arkit::index);
     let Some(first) = frames.first() else {
         return 0;
     };

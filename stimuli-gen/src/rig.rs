@@ -34,14 +34,7 @@ pub fn shape_index(name: &str) -> Option<usize> {
 /// These follow the FACS action each ARKit shape stands for (shared/notes/face-domain.md §2.3).
 pub fn shape_pose(name: &str) -> FacePose {
     let mut p = FacePose::default();
-    let side = |suffix: &str| {
-        if name.ends_with(suffix) {
-            Some(())
-        } else {
-            None
-        }
-    };
-    let s = if side("Left").is_some() { LEFT } else { RIGHT };
+    let s = if name.ends_with("Left") { LEFT } else { RIGHT };
     let base = name.trim_end_matches("Left").trim_end_matches("Right");
     let inward = if s == LEFT { -1.0 } else { 1.0 };
     match base {
