@@ -146,6 +146,14 @@ pub struct GltfMesh {
     pub file: PathBuf,
     /// The 68 iBUG landmark vertices (0-based indices into the glTF mesh's vertex order).
     pub landmark_vertices: Vec<u32>,
+    /// Multiplies the file's coordinates into head units (a head is about 1.2 tall; a head
+    /// modelled in metres wants about 5).
+    #[serde(default = "unit_scale")]
+    pub scale: f32,
+}
+
+fn unit_scale() -> f32 {
+    1.0
 }
 
 /// One rig controller: a named slider in `[0, 1]` that drives blendshapes with gains.

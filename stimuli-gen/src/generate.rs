@@ -309,7 +309,14 @@ pub fn render_protocol(
         };
         if !rigs.contains_key(&character_name) {
             let file = character::find(&character_name, &options.character_dirs)?;
-            let rig = Rig::procedural(&file.spec);
+            let (rig, ignored) = Rig::for_character(&file)?;
+            if !ignored.is_empty() {
+                progress.println(format!(
+                    "note: {}: morph targets that are not ARKit blendshapes are not driven: {}",
+                    file.path.display(),
+                    ignored.join(", ")
+                ));
+            }
             let weld = render::weld_map(&rig.rest.positions);
             rigs.insert(character_name.clone(), (rig, weld));
         }

@@ -10,6 +10,7 @@ pub mod character;
 pub mod contact_sheet;
 pub mod face;
 pub mod generate;
+pub mod gltf_head;
 pub mod landmarks;
 pub mod performance;
 pub mod render;

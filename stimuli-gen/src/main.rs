@@ -74,6 +74,16 @@ enum Command {
     },
     /// Lists the built-in characters.
     Characters,
+    /// Writes a character's rig as binary glTF (morph targets named after ARKit blendshapes),
+    /// to edit in a modelling tool and bring back with a `[gltf]` section in a character file.
+    ExportGltf {
+        #[arg(long)]
+        character: String,
+        #[arg(long)]
+        characters: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Renders one character in one pose, e.g. `stimuli-gen pose --character mira --set jawOpen=0.6 --out pose.png`.
     Pose {
         #[arg(long, default_value = "mira")]
@@ -202,6 +212,25 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        Command::ExportGltf {
+            character,
+            characters,
+            out,
+        } => {
+            let file = character::find(&character, &characters)?;
+            let (rig, _) = rig::Rig::for_character(&file)?;
+            let glb = stimuli_gen::gltf_head::export_glb(&rig)
+                .map_err(|e| anyhow::anyhow!("writing glTF: {e}"))?;
+            std::fs::write(&out, glb)?;
+            eprintln!(
+                "wrote {} ({} vertices, {} morph targets); landmark_vertices = {:?}",
+                out.display(),
+                rig.rest.positions.len(),
+                rig.targets.len(),
+                rig.landmarks
+            );
+            Ok(())
+        }
         Command::Characters => {
             for (name, _) in character::BUILT_IN {
                 if let Some(file) = character::built_in(name) {
@@ -222,7 +251,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
         } => {
             let file = character::find(&character, &characters)?;
-            let rig = rig::Rig::procedural(&file.spec);
+            let (rig, _) = rig::Rig::for_character(&file)?;
             let mut weights = vec![0.0f32; rig::SHAPE_NAMES.len()];
             for item in &set {
                 let (name, value) = item

@@ -720,8 +720,7 @@ pub fn from_csv(path: &Path, text: &str, fps: f64) -> Result<Performance, Diagno
 /// For imported performances: the frame where the face is furthest from the first frame's
 /// (taken as neutral), ignoring blinks and the jaw (speech).
 pub fn apex_of(frames: &[PerformanceFrame]) -> usize {
-    let ignore =
-        ["eyeBlinkLeft", "eyeBlinkRight", "jawOpen", "mouthClose"].map(arkit::index);
+    let ignore = ["eyeBlinkLeft", "eyeBlinkRight", "jawOpen", "mouthClose"].map(arkit::index);
     let Some(first) = frames.first() else {
         return 0;
     };

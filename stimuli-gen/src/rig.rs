@@ -193,8 +193,37 @@ impl Rig {
             rest: rest.mesh,
             targets,
             landmarks: rest.landmarks,
-            controllers: controllers_of(spec),
+            controllers: Self::procedural_controllers(spec),
         }
+    }
+
+    /// The rig of a character file: its glTF head when it names one (relative to the file),
+    /// else the procedural head. Also returns glTF morph targets that are not blendshapes.
+    pub fn for_character(
+        file: &crate::character::CharacterFile,
+    ) -> Result<(Self, Vec<String>), protocols::Diagnostic> {
+        match &file.spec.gltf {
+            Some(gltf) => {
+                let base = file.path.parent().unwrap_or(std::path::Path::new("."));
+                crate::gltf_head::load_rig(&file.spec, gltf, &base.join(&gltf.file))
+            }
+            None => Ok((Self::procedural(&file.spec), vec![])),
+        }
+    }
+
+    /// The controllers a character file declares, resolved to blendshape indices.
+    pub fn procedural_controllers(spec: &CharacterSpec) -> Vec<RigController> {
+        spec.controllers
+            .iter()
+            .map(|c| RigController {
+                name: c.name.clone(),
+                drives: c
+                    .drives
+                    .iter()
+                    .filter_map(|(shape, gain)| shape_index(shape).map(|i| (i, *gain)))
+                    .collect(),
+            })
+            .collect()
     }
 
     /// Vertex positions for blendshape weights indexed like [`SHAPE_NAMES`].
@@ -256,20 +285,6 @@ pub fn from_arkit(weights: &arkit::Weights) -> Vec<f32> {
     let mut out = weights.to_vec();
     out.extend([0.0, 0.0]);
     out
-}
-
-fn controllers_of(spec: &CharacterSpec) -> Vec<RigController> {
-    spec.controllers
-        .iter()
-        .map(|c| RigController {
-            name: c.name.clone(),
-            drives: c
-                .drives
-                .iter()
-                .filter_map(|(shape, gain)| shape_index(shape).map(|i| (i, *gain)))
-                .collect(),
-        })
-        .collect()
 }
 
 #[cfg(test)]

@@ -1,0 +1,300 @@
+//! glTF 2.0 heads: how a lab brings a real character. The first mesh of the file is the head;
+//! its morph targets, named in `mesh.extras.targetNames` (the Blender / three.js convention)
+//! after ARKit blendshapes (any capitalisation), become the rig's blendshapes. Vertex colours
+//! come from `COLOR_0`, else the material's base colour. The character file supplies the 68
+//! landmark vertices, a scale to head units and the controllers.
+//!
+//! [`export_glb`] writes a built rig the same way, so a built-in character can be opened in a
+//! modelling tool, edited and brought back.
+
+use std::borrow::Cow;
+use std::path::Path;
+
+use protocols::diagnostic::Diagnostic;
+
+use crate::character::{CharacterSpec, GltfMesh};
+use crate::face::Mesh;
+use crate::rig::{MorphTarget, Rig, SHAPE_NAMES};
+
+fn error(path: &Path, message: String, help: Option<String>) -> Diagnostic {
+    Diagnostic {
+        path: path.to_path_buf(),
+        line: 1,
+        column: 1,
+        message,
+        help,
+    }
+}
+
+fn shape_of(name: &str) -> Option<usize> {
+    SHAPE_NAMES
+        .iter()
+        .position(|n| n.eq_ignore_ascii_case(name))
+}
+
+/// Loads the rig of a character whose file has a `[gltf]` section. Morph targets whose names
+/// are not blendshapes are returned by name so the caller can report them.
+pub fn load_rig(
+    spec: &CharacterSpec,
+    gltf: &GltfMesh,
+    path: &Path,
+) -> Result<(Rig, Vec<String>), Diagnostic> {
+    let (document, buffers, _) = gltf::import(path).map_err(|e| {
+        error(
+            path,
+            format!("cannot read the glTF head: {e}"),
+            Some("export a glTF 2.0 (.glb or .gltf) with morph targets".into()),
+        )
+    })?;
+    let mesh = document
+        .meshes()
+        .next()
+        .ok_or_else(|| error(path, "the glTF file has no mesh".into(), None))?;
+    let names: Vec<String> = mesh
+        .extras()
+        .as_ref()
+        .and_then(|raw| serde_json::from_str::<serde_json::Value>(raw.get()).ok())
+        .and_then(|v| {
+            v.get("targetNames")?.as_array().map(|a| {
+                a.iter()
+                    .filter_map(|s| s.as_str().map(String::from))
+                    .collect()
+            })
+        })
+        .unwrap_or_default();
+    let mut rest = Mesh::default();
+    let mut targets: Vec<MorphTarget> = SHAPE_NAMES
+        .iter()
+        .map(|_| MorphTarget {
+            vertices: vec![],
+            deltas: vec![],
+        })
+        .collect();
+    let mut ignored = vec![];
+    for primitive in mesh.primitives() {
+        let reader = primitive.reader(|b| buffers.get(b.index()).map(|d| &d[..]));
+        let base = rest.positions.len() as u32;
+        let positions: Vec<[f32; 3]> = reader
+            .read_positions()
+            .ok_or_else(|| error(path, "a primitive has no POSITION attribute".into(), None))?
+            .map(|p| p.map(|v| v * gltf.scale))
+            .collect();
+        let colour = primitive
+            .material()
+            .pbr_metallic_roughness()
+            .base_color_factor();
+        let colours: Vec<[f32; 4]> = match reader.read_colors(0) {
+            Some(c) => c.into_rgb_f32().map(|c| [c[0], c[1], c[2], 0.15]).collect(),
+            None => vec![[colour[0], colour[1], colour[2], 0.15]; positions.len()],
+        };
+        let indices: Vec<u32> = match reader.read_indices() {
+            Some(i) => i.into_u32().collect(),
+            None => (0..positions.len() as u32).collect(),
+        };
+        if let Some(bad) = indices.iter().find(|i| **i as usize >= positions.len()) {
+            return Err(error(
+                path,
+                format!(
+                    "index {bad} is past the primitive's {} vertices",
+                    positions.len()
+                ),
+                None,
+            ));
+        }
+        for (k, (deltas, _, _)) in reader.read_morph_targets().enumerate() {
+            let name = names
+                .get(k)
+                .cloned()
+                .unwrap_or_else(|| format!("target {k}"));
+            let Some(shape) = shape_of(&name) else {
+                if !ignored.contains(&name) {
+                    ignored.push(name);
+                }
+                continue;
+            };
+            for (v, d) in deltas.into_iter().flatten().enumerate() {
+                let d = d.map(|x| x * gltf.scale);
+                if d.iter().any(|x| x.abs() > 1e-7) {
+                    targets[shape].vertices.push(base + v as u32);
+                    targets[shape].deltas.push(d);
+                }
+            }
+        }
+        rest.indices.extend(indices.iter().map(|i| i + base));
+        rest.positions.extend(positions);
+        rest.colors.extend(colours);
+    }
+    let mut landmarks = [0u32; 68];
+    for (k, v) in gltf.landmark_vertices.iter().enumerate().take(68) {
+        if *v as usize >= rest.positions.len() {
+            return Err(error(
+                path,
+                format!(
+                    "landmark {k} is vertex {v}, but the mesh has {} vertices",
+                    rest.positions.len()
+                ),
+                Some(
+                    "landmark_vertices index the glTF mesh's vertices in file order, 0-based"
+                        .into(),
+                ),
+            ));
+        }
+        landmarks[k] = *v;
+    }
+    let procedural = Rig::procedural_controllers(spec);
+    Ok((
+        Rig {
+            name: spec.name.clone(),
+            rest,
+            targets,
+            landmarks,
+            controllers: procedural,
+        },
+        ignored,
+    ))
+}
+
+/// Writes a rig as a binary glTF (GLB): one mesh with `COLOR_0` and one morph target per
+/// blendshape, named in `extras.targetNames`.
+pub fn export_glb(rig: &Rig) -> Result<Vec<u8>, String> {
+    let n = rig.rest.positions.len();
+    let mut bin: Vec<u8> = vec![];
+    let mut views = vec![];
+    let mut accessors = vec![];
+    let mut push = |bin: &mut Vec<u8>, bytes: &[u8], accessor: serde_json::Value| {
+        while bin.len() % 4 != 0 {
+            bin.push(0);
+        }
+        views.push(
+            serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}),
+        );
+        bin.extend_from_slice(bytes);
+        let mut a = accessor;
+        a["bufferView"] = serde_json::json!(views.len() - 1);
+        accessors.push(a);
+        accessors.len() - 1
+    };
+    let bounds = |points: &[[f32; 3]]| {
+        let mut min = [f32::INFINITY; 3];
+        let mut max = [f32::NEG_INFINITY; 3];
+        for p in points {
+            for k in 0..3 {
+                min[k] = min[k].min(p[k]);
+                max[k] = max[k].max(p[k]);
+            }
+        }
+        if points.is_empty() {
+            ([0.0; 3], [0.0; 3])
+        } else {
+            (min, max)
+        }
+    };
+    let (min, max) = bounds(&rig.rest.positions);
+    let position = push(
+        &mut bin,
+        bytemuck::cast_slice(&rig.rest.positions),
+        serde_json::json!({"componentType": 5126, "count": n, "type": "VEC3", "min": min, "max": max}),
+    );
+    let colours: Vec<[f32; 3]> = rig.rest.colors.iter().map(|c| [c[0], c[1], c[2]]).collect();
+    let colour = push(
+        &mut bin,
+        bytemuck::cast_slice(&colours),
+        serde_json::json!({"componentType": 5126, "count": n, "type": "VEC3"}),
+    );
+    let indices = push(
+        &mut bin,
+        bytemuck::cast_slice(&rig.rest.indices),
+        serde_json::json!({"componentType": 5125, "count": rig.rest.indices.len(), "type": "SCALAR"}),
+    );
+    let mut targets = vec![];
+    for target in &rig.targets {
+        let mut dense = vec![[0.0f32; 3]; n];
+        for (v, d) in target.vertices.iter().zip(&target.deltas) {
+            dense[*v as usize] = *d;
+        }
+        let (min, max) = bounds(&dense);
+        let a = push(
+            &mut bin,
+            bytemuck::cast_slice(&dense),
+            serde_json::json!({"componentType": 5126, "count": n, "type": "VEC3", "min": min, "max": max}),
+        );
+        targets.push(serde_json::json!({"POSITION": a}));
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let json = serde_json::json!({
+        "asset": {"version": "2.0", "generator": "Mien stimuli-gen"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": rig.name}],
+        "meshes": [{
+            "name": rig.name,
+            "primitives": [{"attributes": {"POSITION": position, "COLOR_0": colour}, "indices": indices, "targets": targets}],
+            "weights": vec![0.0; rig.targets.len()],
+            "extras": {"targetNames": SHAPE_NAMES.to_vec()},
+        }],
+        "buffers": [{"byteLength": bin.len()}],
+        "bufferViews": views,
+        "accessors": accessors,
+    });
+    let json_bytes = serde_json::to_vec(&json).map_err(|e| e.to_string())?;
+    gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: 0,
+        },
+        json: Cow::Owned(json_bytes),
+        bin: Some(Cow::Owned(bin)),
+    }
+    .to_vec()
+    .map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::character;
+
+    #[test]
+    fn a_rig_round_trips_through_glb() {
+        let spec = character::built_in("juno").unwrap().spec;
+        let rig = Rig::procedural(&spec);
+        let glb = export_glb(&rig).unwrap();
+        let dir = std::env::temp_dir().join(format!("mien-gltf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("juno.glb");
+        std::fs::write(&path, &glb).unwrap();
+        let gltf = GltfMesh {
+            file: path.clone(),
+            landmark_vertices: rig.landmarks.to_vec(),
+            scale: 1.0,
+        };
+        let (back, ignored) = load_rig(&spec, &gltf, &path).unwrap();
+        assert!(ignored.is_empty());
+        assert_eq!(back.rest.indices, rig.rest.indices);
+        let mut weights = vec![0.0; SHAPE_NAMES.len()];
+        weights[crate::rig::shape_index("jawOpen").unwrap()] = 0.7;
+        weights[crate::rig::shape_index("mouthSmileLeft").unwrap()] = 0.4;
+        for (a, b) in rig.evaluate(&weights).iter().zip(back.evaluate(&weights)) {
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() < 1e-6);
+            }
+        }
+        let bad = GltfMesh {
+            landmark_vertices: vec![u32::MAX; 68],
+            ..gltf
+        };
+        let err = load_rig(&spec, &bad, &path).unwrap_err();
+        assert!(err.message.contains("landmark 0 is vertex"), "{err}");
+        std::fs::write(&path, b"not a glb").unwrap();
+        assert!(
+            load_rig(&spec, &bad, &path)
+                .unwrap_err()
+                .message
+                .contains("cannot read the glTF head")
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
