@@ -18,13 +18,17 @@ use sha2::{Digest, Sha256};
 use crate::character;
 use crate::contact_sheet;
 use crate::landmarks::{self, FEATURE_NAMES};
+use crate::learned::{self, LandmarkRig, Models, Scale};
 use crate::performance::{self, Actor, Intensity, Performance};
 use crate::render::{self, Renderer};
 use crate::rig::{self, Rig};
 use crate::video;
 
-/// Capture methods this build implements. `nrt` and `rt` are the learned methods (issue 6).
-pub const IMPLEMENTED_METHODS: [&str; 1] = ["blendshape"];
+/// Capture methods this build implements: the Faceware-style baseline and the two learned
+/// methods (see [`crate::learned`]).
+pub const IMPLEMENTED_METHODS: [&str; 3] = ["blendshape", "nrt", "rt"];
+/// Methods that need the trained models.
+const LEARNED_METHODS: [&str; 2] = ["nrt", "rt"];
 
 #[derive(Debug, Clone)]
 pub struct RenderOptions {
@@ -45,6 +49,8 @@ pub struct RenderOptions {
     pub practice_actor: u32,
     /// Render what this build can and list the rest, instead of refusing.
     pub skip_unavailable: bool,
+    /// Training-set sizes for the learned methods.
+    pub model_scale: Scale,
 }
 
 impl Default for RenderOptions {
@@ -61,6 +67,7 @@ impl Default for RenderOptions {
             actor: 2,
             practice_actor: 1,
             skip_unavailable: false,
+            model_scale: Scale::REFERENCE,
         }
     }
 }
@@ -216,20 +223,109 @@ fn png(rgb: &[u8], size: u32) -> anyhow::Result<Vec<u8>> {
     Ok(bytes)
 }
 
-/// Per-frame rig weights of a stimulus: what the capture method makes of the performance.
-fn method_weights(method: &str, performance: &Performance) -> anyhow::Result<Vec<Vec<f32>>> {
-    match method {
-        // Faceware-style linear retarget: tracker weights onto like-named blendshapes, 1:1.
-        "blendshape" | "human" => Ok(performance
-            .frames
-            .iter()
-            .map(|f| rig::from_arkit(&f.weights))
-            .collect()),
+/// What a capture method makes of a performance for one character: per frame, the rig's
+/// blendshape weights and controller values.
+#[derive(Debug, Clone)]
+pub struct MethodOutput {
+    pub weights: Vec<Vec<f32>>,
+    pub controllers: Vec<Vec<f32>>,
+}
+
+/// Runs a capture method. `blendshape` (and the human stimuli) copy the tracker weights onto
+/// like-named blendshapes, 1:1, and show the controllers by least squares; `nrt` and `rt`
+/// produce the primary character's controllers, which the adaptation network maps to a
+/// secondary character's.
+pub fn run_method(
+    method: &str,
+    character: &str,
+    rig: &Rig,
+    performance: &Performance,
+    learned: Option<(&Models, &LandmarkRig)>,
+) -> anyhow::Result<MethodOutput> {
+    let controllers = match method {
+        "blendshape" | "human" => {
+            let weights: Vec<Vec<f32>> = performance
+                .frames
+                .iter()
+                .map(|f| rig::from_arkit(&f.weights))
+                .collect();
+            let controllers = weights
+                .iter()
+                .map(|w| rig.controllers_from_weights(w))
+                .collect();
+            return Ok(MethodOutput {
+                weights,
+                controllers,
+            });
+        }
+        "nrt" | "rt" => {
+            let (models, performer) = learned.context("the learned methods need trained models")?;
+            let primary = if method == "nrt" {
+                models.nrt_controls(performer, performance, true)?
+            } else {
+                models.rt_controls(performance)?
+            };
+            if character == models.primary {
+                primary
+            } else {
+                models.adapt_controls(character, &primary)?
+            }
+        }
         other => bail!(
-            "capture method `{other}` is not implemented in this build (the learned NRT and RT methods are issue 6); \
-             render the others with --only method=blendshape, or pass --skip-unavailable"
+            "capture method `{other}` is not implemented (known: {}); change the protocol's method levels",
+            IMPLEMENTED_METHODS.join(", ")
         ),
+    };
+    let weights = controllers
+        .iter()
+        .map(|c| rig.weights_from_controllers(c))
+        .collect();
+    Ok(MethodOutput {
+        weights,
+        controllers,
+    })
+}
+
+/// The protocol's characters, primary first (the level with role `primary`, else the first).
+fn study_characters(protocol: &Protocol) -> anyhow::Result<Vec<String>> {
+    let factor = protocol
+        .character_factor()
+        .context("the protocol has no character factor")?;
+    let mut names: Vec<String> = factor.level_names().map(String::from).collect();
+    if let Some(i) = names
+        .iter()
+        .position(|n| factor.role_of(n) == Some(protocols::model::CharacterRole::Primary))
+    {
+        let primary = names.remove(i);
+        names.insert(0, primary);
     }
+    Ok(names)
+}
+
+/// Trains the learned methods' models for the protocol's characters and saves them (with
+/// their metrics) under `out/models/`.
+pub fn train_models(
+    protocol: &Protocol,
+    options: &RenderOptions,
+) -> anyhow::Result<(Models, LandmarkRig)> {
+    let names = study_characters(protocol)?;
+    let mut rigs = vec![];
+    for name in &names {
+        let file = character::find(name, &options.character_dirs)?;
+        rigs.push((name.clone(), Rig::for_character(&file)?.0));
+    }
+    let performer = Rig::for_character(&character::find("performer", &options.character_dirs)?)?.0;
+    let (primary, secondaries) = rigs.split_first().context("no characters")?;
+    let secondaries: Vec<(&str, &Rig)> = secondaries.iter().map(|(n, r)| (n.as_str(), r)).collect();
+    let models = learned::train(
+        &performer,
+        (&primary.0, &primary.1),
+        &secondaries,
+        options.seed,
+        options.model_scale,
+    )?;
+    models.save(&options.out.join("models"))?;
+    Ok((models, LandmarkRig::new(&performer)))
 }
 
 /// Renders every stimulus of `protocol` that passes the filters into `options.out`.
@@ -260,11 +356,11 @@ pub fn render_protocol(
             .filter_map(|j| j.trial.levels.get("method").map(String::as_str))
             .collect();
         bail!(
-            "{} stimuli use capture methods this build does not implement ({}): the learned NRT and RT \
-             methods are issue 6.\n  help: render the rest with --only method=blendshape (and the human set), \
-             or pass --skip-unavailable to render what can be and list the rest",
+            "{} stimuli use capture methods this build does not implement ({}; implemented: {}).\n  help: \
+             render the rest with --only, or pass --skip-unavailable to render what can be and list the rest",
             skipped.len(),
-            methods.into_iter().collect::<Vec<_>>().join(", ")
+            methods.into_iter().collect::<Vec<_>>().join(", "),
+            IMPLEMENTED_METHODS.join(", ")
         );
     }
     std::fs::create_dir_all(&options.out)
@@ -272,6 +368,20 @@ pub fn render_protocol(
 
     let mut renderer = Renderer::new(options.size)?;
     let camera = renderer.camera;
+    let needs_models = jobs.iter().any(|j| {
+        j.trial
+            .levels
+            .get("method")
+            .is_some_and(|m| LEARNED_METHODS.contains(&m.as_str()))
+    });
+    let learned = if needs_models {
+        progress.println(
+            "training the learned methods' models (databases, emotion model, NRT, RT, adaptation)…",
+        );
+        Some(train_models(protocol, options)?)
+    } else {
+        None
+    };
     let mut rigs: BTreeMap<String, (Rig, Vec<u32>)> = BTreeMap::new();
     let mut performances = BTreeMap::new();
     let mut entries = vec![];
@@ -322,7 +432,14 @@ pub fn render_protocol(
         }
         let (rig, weld) = &rigs[&character_name];
         renderer.set_indices(&rig.rest.indices);
-        let weights = method_weights(&method, &performance)?;
+        let output = run_method(
+            &method,
+            &character_name,
+            rig,
+            &performance,
+            learned.as_ref().map(|(m, p)| (m, p)),
+        )?;
+        let weights = &output.weights;
         let clip = needs_clip(job);
         let frame_range: Vec<usize> = if clip {
             (0..weights.len()).collect()
@@ -369,7 +486,7 @@ pub fn render_protocol(
             }
             landmark_rows.push('\n');
             controller_rows.push_str(&format!("{f},{time:.6}"));
-            for v in rig.controllers_from_weights(&weights[f]) {
+            for v in &output.controllers[f] {
                 controller_rows.push_str(&format!(",{v:.5}"));
             }
             controller_rows.push('\n');
@@ -426,10 +543,10 @@ pub fn render_protocol(
             });
         }
         sheet.push(contact_sheet::Tile {
-            row: if t.kind == StimulusKind::Human {
-                "human".into()
-            } else {
-                format!("{character_name} · {method}")
+            row: match (t.kind, practice) {
+                (StimulusKind::Human, _) => "human".into(),
+                (_, true) => "practice".into(),
+                _ => format!("{character_name} · {method}"),
             },
             column: emotion.clone(),
             rgb: apex_rgb,
@@ -494,8 +611,10 @@ mod tests {
     fn the_baseline_applies_tracker_weights_exactly() {
         let actor = Actor::built_in(2, 1);
         let p = performance::synthesize(&actor, "disgust", Intensity::Strong, 1, 24.0, 30).unwrap();
-        let weights = method_weights("blendshape", &p).unwrap();
         let rig = Rig::procedural(&character::built_in("milo").unwrap().spec);
+        let weights = run_method("blendshape", "milo", &rig, &p, None)
+            .unwrap()
+            .weights;
         for (f, frame) in p.frames.iter().enumerate() {
             assert_eq!(&weights[f][..52], &frame.weights[..]);
             assert_eq!(&weights[f][52..], &[0.0, 0.0]);
@@ -514,10 +633,16 @@ mod tests {
             }
         }
         assert!(
-            method_weights("nrt", &p)
+            run_method("faceware2", "milo", &rig, &p, None)
                 .unwrap_err()
                 .to_string()
-                .contains("issue 6")
+                .contains("not implemented")
+        );
+        assert!(
+            run_method("nrt", "milo", &rig, &p, None)
+                .unwrap_err()
+                .to_string()
+                .contains("trained models")
         );
     }
 

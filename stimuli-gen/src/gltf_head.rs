@@ -162,7 +162,7 @@ pub fn export_glb(rig: &Rig) -> Result<Vec<u8>, String> {
     let mut views = vec![];
     let mut accessors = vec![];
     let mut push = |bin: &mut Vec<u8>, bytes: &[u8], accessor: serde_json::Value| {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         views.push(
@@ -220,7 +220,7 @@ pub fn export_glb(rig: &Rig) -> Result<Vec<u8>, String> {
         );
         targets.push(serde_json::json!({"POSITION": a}));
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let json = serde_json::json!({

@@ -8,10 +8,12 @@
 pub mod arkit;
 pub mod character;
 pub mod contact_sheet;
+pub mod evaluate;
 pub mod face;
 pub mod generate;
 pub mod gltf_head;
 pub mod landmarks;
+pub mod learned;
 pub mod performance;
 pub mod render;
 pub mod rig;

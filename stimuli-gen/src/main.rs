@@ -3,6 +3,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use stimuli_gen::generate::{self, RenderOptions};
+use stimuli_gen::learned::Scale;
 use stimuli_gen::performance::{self, Actor, Intensity};
 use stimuli_gen::{arkit, character, render, rig};
 
@@ -55,6 +56,29 @@ enum Command {
         /// Render what this build can and list the stimuli of unimplemented methods instead of refusing.
         #[arg(long)]
         skip_unavailable: bool,
+        /// Train the learned methods on small databases (for previews and tests; not for a study).
+        #[arg(long, hide = true)]
+        quick_models: bool,
+    },
+    /// Trains the learned methods and reports, per method and character, the emotion model's
+    /// recognition of apex frames, the geometric distance to the performance and the flicker.
+    ///
+    /// Example: stimuli-gen evaluate --out stimuli/miencap
+    Evaluate {
+        #[arg(long)]
+        protocol: Option<PathBuf>,
+        /// Where the models and evaluation.json go (default: stimuli/<study id>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        characters: Vec<PathBuf>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Built-in actors whose performances are evaluated.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3,4")]
+        actors: Vec<u32>,
+        #[arg(long, hide = true)]
+        quick_models: bool,
     },
     /// Writes a built-in synthetic performance as CSV (Mien format or Live Link Face).
     Performance {
@@ -126,6 +150,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             performances,
             actor,
             skip_unavailable,
+            quick_models,
         } => {
             let protocol = match &protocol {
                 Some(path) => protocols::load(path)?,
@@ -143,6 +168,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 actor,
                 practice_actor: if actor == 1 { 3 } else { 1 },
                 skip_unavailable,
+                model_scale: if quick_models {
+                    Scale::QUICK
+                } else {
+                    Scale::REFERENCE
+                },
             };
             let bar = indicatif::ProgressBar::new(0).with_style(
                 indicatif::ProgressStyle::with_template(
@@ -169,6 +199,60 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     summary.skipped.join(", ")
                 );
             }
+            Ok(())
+        }
+        Command::Evaluate {
+            protocol,
+            out,
+            characters,
+            seed,
+            actors,
+            quick_models,
+        } => {
+            let protocol = match &protocol {
+                Some(path) => protocols::load(path)?,
+                None => protocols::miencap()?,
+            };
+            let options = RenderOptions {
+                out: out.unwrap_or_else(|| PathBuf::from("stimuli").join(&protocol.study.id)),
+                seed: seed.unwrap_or(protocol.randomization.seed),
+                character_dirs: characters,
+                model_scale: if quick_models {
+                    Scale::QUICK
+                } else {
+                    Scale::REFERENCE
+                },
+                ..RenderOptions::default()
+            };
+            let (rows, metrics) = stimuli_gen::evaluate::evaluate(&protocol, &options, &actors)?;
+            println!(
+                "models: {} human and {} character database entries; emotion model held-out accuracy {:.1}% (human), {:.1}% (characters); trained in {:.1} s",
+                metrics.human_entries,
+                metrics.character_entries.values().sum::<usize>(),
+                100.0 * metrics.emotion_accuracy_human_heldout,
+                100.0 * metrics.emotion_accuracy_character_heldout,
+                metrics.training_seconds
+            );
+            println!(
+                "{:<16} {:<10} {:>12} {:>10} {:>10} {:>12}",
+                "method", "character", "recognition", "geometric", "flicker", "hf energy"
+            );
+            for r in &rows {
+                println!(
+                    "{:<16} {:<10} {:>9.1}% {:>3} {:>10.3} {:>10.4} {:>12.6}",
+                    r.method,
+                    r.character,
+                    100.0 * r.recognition,
+                    r.apex_frames,
+                    r.geometric_distance,
+                    r.flicker,
+                    r.high_frequency_energy
+                );
+            }
+            std::fs::create_dir_all(&options.out)?;
+            let path = options.out.join("models/evaluation.json");
+            std::fs::write(&path, format!("{}\n", serde_json::to_string_pretty(&rows)?))?;
+            println!("wrote {}", path.display());
             Ok(())
         }
         Command::Performance {

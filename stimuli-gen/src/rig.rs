@@ -268,10 +268,25 @@ impl Rig {
                 .map(|(_, g)| *g)
                 .sum::<f32>() as f64
         });
-        let target = DVector::from_iterator(
-            SHAPE_NAMES.len(),
-            (0..SHAPE_NAMES.len()).map(|i| weights.get(i).copied().unwrap_or(0.0) as f64),
-        );
+        let mut wanted: Vec<f64> = (0..SHAPE_NAMES.len())
+            .map(|i| weights.get(i).copied().unwrap_or(0.0) as f64)
+            .collect();
+        // The bilateral browInnerUp is the sum of its two halves, which is what per-side
+        // controllers drive: ask for the halves instead.
+        if let (Some(both), Some(left), Some(right)) = (
+            shape_index("browInnerUp"),
+            shape_index("browInnerUpLeft"),
+            shape_index("browInnerUpRight"),
+        ) && !self
+            .controllers
+            .iter()
+            .any(|c| c.drives.iter().any(|(s, _)| *s == both))
+        {
+            wanted[left] += wanted[both];
+            wanted[right] += wanted[both];
+            wanted[both] = 0.0;
+        }
+        let target = DVector::from_vec(wanted);
         let svd = gains.svd(true, true);
         match svd.solve(&target, 1e-9) {
             Ok(x) => x.iter().map(|v| (*v as f32).clamp(0.0, 1.0)).collect(),
@@ -323,6 +338,17 @@ mod tests {
             }
             assert!(left > 3.0 * right, "{name}: left {left} right {right}");
         }
+    }
+
+    #[test]
+    fn a_bilateral_inner_brow_raise_reaches_the_per_side_controllers() {
+        let rig = Rig::procedural(&character::built_in("mira").unwrap().spec);
+        let mut weights = vec![0.0; SHAPE_NAMES.len()];
+        weights[shape_index("browInnerUp").unwrap()] = 0.8;
+        let values = rig.controllers_from_weights(&weights);
+        let at = |name: &str| values[rig.controllers.iter().position(|c| c.name == name).unwrap()];
+        assert!((at("brow_inner_up_l") - 0.8).abs() < 1e-4);
+        assert!((at("brow_inner_up_r") - 0.8).abs() < 1e-4);
     }
 
     #[test]

@@ -58,17 +58,15 @@ fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 }
 
 #[test]
-fn the_manifest_lists_every_renderable_cell_once_with_matching_hashes() {
+fn the_manifest_lists_every_protocol_cell_once_with_matching_hashes() {
     let out = scratch("all");
-    let output = render(&out, &["--skip-unavailable"]);
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(stdout.contains("NOT rendered (56 stimuli"), "{stdout}");
+    render(&out, &["--quick-models"]);
     let m = manifest(&out);
     let protocol = protocols::miencap().unwrap();
     assert_eq!(m.protocol_sha256, protocol.sha256);
     assert_eq!(m.generator.as_ref().unwrap().size, 64);
-    // Every human emotion, every character × emotion for the baseline, and the practice
-    // stimulus: one image and one clip each.
+    // Every human emotion, every character × emotion × method, and the practice stimulus:
+    // one image and one clip each.
     let mut cells = BTreeMap::new();
     for e in &m.stimuli {
         *cells
@@ -102,7 +100,9 @@ fn the_manifest_lists_every_renderable_cell_once_with_matching_hashes() {
         for e in emotions {
             assert!(cells.contains_key(&(format!("human_{e}"), media.to_string())));
             for c in ["mira", "juno", "rafe", "milo"] {
-                assert!(cells.contains_key(&(format!("{c}_{e}_blendshape"), media.to_string())));
+                for method in ["blendshape", "nrt", "rt"] {
+                    assert!(cells.contains_key(&(format!("{c}_{e}_{method}"), media.to_string())));
+                }
             }
         }
         assert!(cells.contains_key(&(
@@ -110,13 +110,27 @@ fn the_manifest_lists_every_renderable_cell_once_with_matching_hashes() {
             media.to_string()
         )));
     }
-    assert_eq!(cells.len(), 2 * (7 + 28 + 1));
+    assert_eq!(cells.len(), 2 * (7 + 84 + 1));
     assert!(out.join("contact-sheet.png").exists());
-    assert!(
-        out.join("tracks/mira_anger_blendshape_landmarks.csv")
-            .exists()
-    );
+    assert!(out.join("tracks/mira_anger_nrt_landmarks.csv").exists());
     assert!(out.join("performances/anger.csv").exists());
+    for model in [
+        "emotion",
+        "nrt",
+        "rt",
+        "adapt_juno",
+        "adapt_rafe",
+        "adapt_milo",
+    ] {
+        assert!(
+            out.join(format!("models/{model}.safetensors")).exists(),
+            "{model}"
+        );
+    }
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("models/metrics.json")).unwrap())
+            .unwrap();
+    assert_eq!(metrics["primary"], "mira");
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -187,19 +201,71 @@ fn apex_frames_of_different_emotions_differ_in_landmark_features() {
 
 #[test]
 fn unimplemented_methods_are_refused_not_faked() {
-    let out = scratch("refuse");
+    let dir = scratch("refuse");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = protocols::MIENCAP_PROTOCOL_TOML
+        .replace(
+            r#"levels = ["blendshape", "nrt", "rt"]"#,
+            r#"levels = ["blendshape", "nrt", "mocap"]"#,
+        )
+        .replace("rt = \"RT MienCap\"", "mocap = \"Optical mocap\"");
+    std::fs::write(dir.join("protocol.toml"), text).unwrap();
     let output = bin()
-        .args(["render", "--size", "64", "--out"])
-        .arg(&out)
+        .args(["render", "--size", "64", "--protocol"])
+        .arg(dir.join("protocol.toml"))
+        .arg("--out")
+        .arg(dir.join("out"))
         .output()
         .unwrap();
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
-        stderr.contains("56 stimuli use capture methods this build does not implement (nrt, rt)"),
+        stderr.contains("28 stimuli use capture methods this build does not implement (mocap"),
         "{stderr}"
     );
-    assert!(!out.join("manifest.json").exists());
+    assert!(!dir.join("out/manifest.json").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_custom_character_file_runs_through_every_method() {
+    let dir = scratch("custom");
+    std::fs::create_dir_all(dir.join("characters")).unwrap();
+    // A lab's own milo: wider head, another hair style and a rig whose smile also opens the jaw.
+    let text = stimuli_gen::character::BUILT_IN[3]
+        .1
+        .replacen("width = 1.14", "width = 1.3", 1)
+        .replacen("style = \"quiff\"", "style = \"bob\"", 1)
+        .replacen(
+            "drives = { mouthSmileLeft = 1.0 }",
+            "drives = { mouthSmileLeft = 1.0, jawOpen = 0.2 }",
+            1,
+        );
+    std::fs::write(dir.join("characters/milo.toml"), text).unwrap();
+    let out = dir.join("out");
+    render(
+        &out,
+        &[
+            "--only",
+            "character=milo",
+            "--quick-models",
+            "--characters",
+            dir.join("characters").to_str().unwrap(),
+        ],
+    );
+    let m = manifest(&out);
+    assert_eq!(m.stimuli.len(), 2 * 21);
+    let controllers =
+        std::fs::read_to_string(out.join("tracks/milo_happiness_rt_controllers.csv")).unwrap();
+    assert!(
+        controllers
+            .lines()
+            .next()
+            .unwrap()
+            .contains("lip_corner_up_l")
+    );
+    assert!(out.join("models/adapt_milo.safetensors").exists());
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
