@@ -136,6 +136,19 @@ fn main() -> ExitCode {
     }
 }
 
+/// The protocol file given, or the built-in reference study.
+fn load_protocol(path: Option<&std::path::Path>) -> anyhow::Result<protocols::Protocol> {
+    Ok(match path {
+        Some(path) => protocols::load(path)?,
+        None => protocols::miencap()?,
+    })
+}
+
+/// `stimuli/<study id>`, where `study-app run` looks by default.
+fn default_out(protocol: &protocols::Protocol) -> PathBuf {
+    PathBuf::from("stimuli").join(&protocol.study.id)
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Render {
@@ -152,12 +165,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             skip_unavailable,
             quick_models,
         } => {
-            let protocol = match &protocol {
-                Some(path) => protocols::load(path)?,
-                None => protocols::miencap()?,
-            };
+            let protocol = load_protocol(protocol.as_deref())?;
             let options = RenderOptions {
-                out: out.unwrap_or_else(|| PathBuf::from("stimuli").join(&protocol.study.id)),
+                out: out.unwrap_or_else(|| default_out(&protocol)),
                 size,
                 fps,
                 frames: (duration * fps).round().max(1.0) as usize,
@@ -209,12 +219,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             actors,
             quick_models,
         } => {
-            let protocol = match &protocol {
-                Some(path) => protocols::load(path)?,
-                None => protocols::miencap()?,
-            };
+            let protocol = load_protocol(protocol.as_deref())?;
             let options = RenderOptions {
-                out: out.unwrap_or_else(|| PathBuf::from("stimuli").join(&protocol.study.id)),
+                out: out.unwrap_or_else(|| default_out(&protocol)),
                 seed: seed.unwrap_or(protocol.randomization.seed),
                 character_dirs: characters,
                 model_scale: if quick_models {
