@@ -131,6 +131,22 @@ fn the_manifest_lists_every_protocol_cell_once_with_matching_hashes() {
         serde_json::from_str(&std::fs::read_to_string(out.join("models/metrics.json")).unwrap())
             .unwrap();
     assert_eq!(metrics["primary"], "mira");
+    // Every network's training loss fell from its first epoch to its last.
+    let curves = metrics["metrics"]["loss_curves"].as_object().unwrap();
+    for name in [
+        "emotion",
+        "nrt",
+        "rt",
+        "adapt_juno",
+        "adapt_rafe",
+        "adapt_milo",
+    ] {
+        let (first, last) = (
+            curves[name][0].as_f64().unwrap(),
+            curves[name][1].as_f64().unwrap(),
+        );
+        assert!(last < first, "{name}: loss {first} → {last}");
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -37,7 +37,20 @@ enum Stage {
 struct Running {
     session: Session,
     store: Store,
+    /// Per trial: the image's texture (images are uploaded at the start).
     textures: Vec<Option<TextureHandle>>,
+    /// Per trial: the clip file's bytes (read and hash-checked at the start).
+    clips: Vec<Option<Vec<u8>>>,
+    /// The clip being shown: decoded and uploaded before its trial's stimulus onset.
+    playing: Option<Playback>,
+}
+
+/// A clip on screen: its frames as textures and which of them have been presented.
+struct Playback {
+    trial: usize,
+    fps: f64,
+    frames: Vec<TextureHandle>,
+    presented: std::collections::BTreeSet<usize>,
 }
 
 /// The whole app state; [`StudyApp::show`] draws it into any `Ui` (a window or a test).
@@ -274,15 +287,15 @@ impl StudyApp {
             Some(file) => file.schedule.clone(),
             None => self.new_schedule(setup)?,
         };
-        if let Some(clip) = schedule
+        if let Some(other) = schedule
             .trials
             .iter()
-            .find(|t| !t.stim_file.ends_with(".png"))
+            .find(|t| !t.stim_file.ends_with(".png") && !t.stim_file.ends_with(".mp4"))
         {
             // Never record ratings of a stimulus the participant could not see.
             return Err(format!(
-                "{}: this version presents images only; clip playback is not built yet, so the {} condition cannot run. Override the condition to an image one (with a reason), or wait for clip playback.",
-                clip.stim_file, schedule.condition
+                "{}: the study app presents PNG images and H.264 MP4 clips; convert this stimulus",
+                other.stim_file
             ));
         }
         let hashes = crate::stimuli::verify(&self.stimuli, &schedule)?;
@@ -314,27 +327,35 @@ impl StudyApp {
         )
         .with_stimulus_hashes(hashes);
         let mut textures = Vec::new();
+        let mut clips = Vec::new();
         for trial in &store.session.schedule.trials {
             let path = self.stimuli.join(&trial.stim_file);
-            let texture = if trial.stim_file.ends_with(".png") {
-                let image = image::open(&path)
-                    .map_err(|e| format!("{}: {e}", path.display()))?
-                    .to_rgba8();
-                let size = [image.width() as usize, image.height() as usize];
-                Some(ctx.load_texture(
-                    trial.stimulus_id.clone(),
-                    egui::ColorImage::from_rgba_unmultiplied(size, image.as_raw()),
-                    TextureOptions::LINEAR,
-                ))
-            } else {
-                None
-            };
-            textures.push(texture);
+            if trial.stim_file.ends_with(".mp4") {
+                // Kept encoded (a decoded session would not fit in memory); decoded between
+                // trials, before the stimulus onset, never during a trial.
+                let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+                crate::clip::decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+                clips.push(Some(bytes));
+                textures.push(None);
+                continue;
+            }
+            let image = image::open(&path)
+                .map_err(|e| format!("{}: {e}", path.display()))?
+                .to_rgba8();
+            let size = [image.width() as usize, image.height() as usize];
+            textures.push(Some(ctx.load_texture(
+                trial.stimulus_id.clone(),
+                egui::ColorImage::from_rgba_unmultiplied(size, image.as_raw()),
+                TextureOptions::LINEAR,
+            )));
+            clips.push(None);
         }
         Ok(Running {
             session,
             store,
             textures,
+            clips,
+            playing: None,
         })
     }
 
@@ -415,13 +436,65 @@ fn trial_view(
     if trial.is_practice {
         ui.label(RichText::new("Practice trial").italics());
     }
+    // A clip is decoded and uploaded before its onset, so the first frame shows on time.
+    if running.playing.as_ref().is_none_or(|p| p.trial != index)
+        && let Some(bytes) = running.clips.get(index).and_then(Option::as_ref)
+    {
+        match crate::clip::decode(bytes) {
+            Ok(clip) => {
+                let size = [clip.width as usize, clip.height as usize];
+                let frames = clip
+                    .frames
+                    .iter()
+                    .enumerate()
+                    .map(|(k, rgba)| {
+                        ui.ctx().load_texture(
+                            format!("{}#{k}", trial.stimulus_id),
+                            egui::ColorImage::from_rgba_unmultiplied(size, rgba),
+                            TextureOptions::LINEAR,
+                        )
+                    })
+                    .collect();
+                running.playing = Some(Playback {
+                    trial: index,
+                    fps: clip.fps,
+                    frames,
+                    presented: Default::default(),
+                });
+            }
+            Err(e) => {
+                // Checked at the start; a failure now means the file changed under us.
+                ui.colored_label(Color32::RED, format!("{}: {e}", trial.stim_file));
+                return;
+            }
+        }
+        // The onset is the next frame, after the upload.
+        ui.ctx().request_repaint();
+        return;
+    }
+    let _ = running.session.stimulus_onset(now, &utc_now());
     ui.with_layout(Layout::top_down(Align::Center), |ui| {
-        // Sessions with non-image stimuli are refused at start, so every trial has a texture.
-        if let Some(texture) = running.textures.get(index).and_then(Option::as_ref) {
-            ui.add(egui::Image::new(texture).max_size(egui::vec2(420.0, 420.0)));
+        let stimulus_size = egui::vec2(420.0, 420.0);
+        if let Some(playback) = running.playing.as_mut().filter(|p| p.trial == index) {
+            let onset = running.session.onset_s().unwrap_or(now);
+            let due = crate::clip::frame_due(playback.frames.len(), playback.fps, onset, now);
+            ui.add(egui::Image::new(&playback.frames[due]).max_size(stimulus_size));
+            playback.presented.insert(due);
+            if due + 1 < playback.frames.len() {
+                ui.ctx().request_repaint();
+            }
+        } else if let Some(texture) = running.textures.get(index).and_then(Option::as_ref) {
+            ui.add(egui::Image::new(texture).max_size(stimulus_size));
         }
     });
-    let _ = running.session.stimulus_onset(now, &utc_now());
+    if let Some(playback) = running.playing.as_ref().filter(|p| p.trial == index) {
+        running
+            .session
+            .frames_expected(playback.frames.len() as u32);
+        running
+            .session
+            .frames_presented(playback.presented.len() as u32);
+    }
     for question in &protocol.questions {
         ui.add_space(6.0);
         ui.label(RichText::new(question.prompt.as_str()).strong());

@@ -1,6 +1,8 @@
 //! The study app's core: the session state machine, write-through storage with resume, and
-//! simulated participants. The GUI (issue 7) is a thin egui shell over these.
+//! simulated participants. The GUI is a thin egui shell over these; [`clip`] decodes video
+//! stimuli.
 
+pub mod clip;
 pub mod gui;
 pub mod session;
 pub mod simulate;

@@ -82,6 +82,8 @@ pub struct Session {
     onset_s: Option<f64>,
     trial_start_utc: String,
     frames_presented: Option<u32>,
+    /// Frames the stimulus has (1 for an image).
+    frames_expected: u32,
     /// Set by Esc: the session waits for the experimenter to confirm or resume.
     pause_requested: bool,
     /// Set when storing a record failed: the session waits, the answer is kept.
@@ -139,6 +141,7 @@ impl Session {
             onset_s: None,
             trial_start_utc: String::new(),
             frames_presented: None,
+            frames_expected: 1,
             pause_requested: false,
             write_error: None,
             stimulus_hashes: std::collections::BTreeMap::new(),
@@ -210,6 +213,16 @@ impl Session {
     /// How many frames of the stimulus were actually presented (video), when known.
     pub fn frames_presented(&mut self, frames: u32) {
         self.frames_presented = Some(frames);
+    }
+
+    /// When the current trial's stimulus appeared (monotonic seconds), once it has.
+    pub fn onset_s(&self) -> Option<f64> {
+        self.onset_s
+    }
+
+    /// How many frames the current stimulus has (a clip's frame count; 1 for an image).
+    pub fn frames_expected(&mut self, frames: u32) {
+        self.frames_expected = frames;
     }
 
     /// Records (or changes) an answer at monotonic time `at_s`.
@@ -310,7 +323,7 @@ impl Session {
             rt_intensity_s: Some(intensity.at_s),
             rt_appeal_s: Some(appeal.at_s),
             stim_onset_s: self.onset_s,
-            frames_expected: 1,
+            frames_expected: self.frames_expected,
             frames_presented: self.frames_presented,
             trial_start_utc: self.trial_start_utc.clone(),
             status: TrialStatus::Completed,
@@ -327,6 +340,7 @@ impl Session {
         self.answers = Answers::default();
         self.onset_s = None;
         self.frames_presented = None;
+        self.frames_expected = 1;
         let next = index + 1;
         let main_done = self.schedule.trials[..next]
             .iter()

@@ -271,34 +271,106 @@ fn a_changed_stimulus_stops_the_start() {
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
 
+/// Stand-in clips (12 frames, 32 × 32, H.264) for every stimulus of a schedule in the video
+/// condition, and their manifest.
+fn write_clips(
+    dir: &std::path::Path,
+    protocol: &protocols::Protocol,
+    schedule: &protocols::Schedule,
+) {
+    let mut stimuli = Vec::new();
+    for trial in &schedule.trials {
+        let path = dir.join(&trial.stim_file);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        let frames: Vec<Vec<u8>> = (0..12u8).map(|f| vec![f * 20; 32 * 32 * 3]).collect();
+        std::fs::write(
+            &path,
+            stimuli_gen::video::encode_mp4(&frames, 32, 24.0).unwrap(),
+        )
+        .unwrap();
+        stimuli.push(protocols::manifest::StimulusEntry {
+            stimulus_id: trial.stimulus_id.clone(),
+            labels: trial.levels.clone(),
+            file: trial.stim_file.clone(),
+            sha256: study_app::stimuli::sha256_file(&path).unwrap(),
+            frames: 12,
+            fps: Some(24.0),
+            duration_s: Some(0.5),
+            apex_frame: Some(6),
+        });
+    }
+    let manifest = protocols::manifest::Manifest {
+        generator: None,
+        format_version: 1,
+        study_id: "miencap".into(),
+        protocol_sha256: protocol.sha256.clone(),
+        stimuli,
+    };
+    std::fs::write(
+        dir.join("manifest.json"),
+        serde_json::to_string_pretty(&manifest).unwrap(),
+    )
+    .unwrap();
+}
+
 #[test]
-fn a_clip_condition_is_refused_rather_than_rated_unseen() {
+fn a_clip_session_plays_each_clip_and_records_its_frames() {
     let protocol = protocols::miencap().unwrap();
     let (results, stimuli) = (temp("clips"), temp("clips-stimuli"));
+    // Participant 2 of the reference seed is in the video condition.
+    let schedule = protocols::schedule(&protocol, protocol.randomization.seed, 1).unwrap();
+    assert_eq!(schedule.condition, "video");
+    write_clips(&stimuli, &protocol, &schedule);
+    // One earlier participant folder: the form proposes participant number 2.
+    std::fs::create_dir_all(results.join("miencap/sub-P01")).unwrap();
     let mut h = harness(StudyApp::new(
         protocol.clone(),
         protocol.randomization.seed,
         results.clone(),
-        stimuli,
+        stimuli.clone(),
     ));
     h.run();
-    enter_participant(&mut h, "P05");
-    // Override to video (with the reason the override requires).
-    h.get_by_label("Video").click();
-    h.run();
-    h.get_by_label("Reason (logged)").click();
-    h.run();
-    h.get_by_label("Reason (logged)")
-        .type_text("test of the clip condition");
-    h.run();
+    assert!(
+        h.query_by_label_contains("assigned by the protocol's balanced scheme: video")
+            .is_some()
+    );
+    enter_participant(&mut h, "P02");
     h.get_by_label("Start session").click();
     h.run();
-    assert!(
-        h.query_by_label_contains(
-            "clip playback is not built yet, so the video condition cannot run"
-        )
-        .is_some()
-    );
-    assert_eq!(h.state().screen(), None);
-    assert!(!results.join("miencap/sub-P05").exists());
+    h.get_by_label("I agree to take part").click();
+    h.run();
+    h.get_by_label("Begin").click();
+    // A playing clip keeps asking for frames, so the harness steps rather than settles.
+    h.run_steps(4);
+    for index in 0..3 {
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
+        // Let the clip play out in real time before answering.
+        let started = std::time::Instant::now();
+        while started.elapsed().as_secs_f64() < 0.7 {
+            h.step();
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        for key in [Key::Num6, Key::Num4, Key::Num5, Key::Enter] {
+            h.key_press(key);
+            h.run_steps(2);
+        }
+    }
+    let csv = results.join("miencap/sub-P02/sub-P02_ses-1_trials.csv");
+    let rows: Vec<protocols::TrialRecord> = csv::Reader::from_path(&csv)
+        .unwrap()
+        .deserialize()
+        .map(Result::unwrap)
+        .collect();
+    assert_eq!(rows.len(), 3);
+    for row in &rows {
+        assert_eq!(row.condition, "video");
+        assert!(row.stim_file.ends_with(".mp4"));
+        assert_eq!(row.frames_expected, 12);
+        let presented = row.frames_presented.unwrap();
+        assert!(
+            (1..=12).contains(&presented),
+            "{presented} frames presented"
+        );
+    }
+    std::fs::remove_dir_all(&stimuli).unwrap();
 }
