@@ -71,6 +71,9 @@ enum Command {
         /// Results folder (sessions go to <out>/<study>/sub-<id>/).
         #[arg(long, default_value = "results")]
         out: PathBuf,
+        /// Milliseconds to wait after each stored trial (for crash tests).
+        #[arg(long, default_value_t = 0, hide = true)]
+        trial_pause_ms: u64,
     },
 }
 
@@ -127,9 +130,13 @@ fn run(cli: Cli) -> Result<(), String> {
             participants,
             seed,
             out,
+            trial_pause_ms,
         }) => {
             let seed = seed.unwrap_or(protocol.randomization.seed);
-            let plan = study_app::simulate::Plan::default();
+            let plan = study_app::simulate::Plan {
+                trial_pause: std::time::Duration::from_millis(trial_pause_ms),
+                ..study_app::simulate::Plan::default()
+            };
             let ids = study_app::simulate::simulate(&protocol, &out, participants, seed, &plan)
                 .map_err(|e| e.to_string())?;
             println!(

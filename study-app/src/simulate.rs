@@ -21,6 +21,9 @@ pub struct Plan {
     pub confusions: Vec<(String, String)>,
     /// Mean intensity rating by method.
     pub intensity: BTreeMap<String, f64>,
+    /// Real time to wait after each stored trial (zero: as fast as possible). Lets a crash
+    /// test kill a session at moments spread over its whole length.
+    pub trial_pause: std::time::Duration,
 }
 
 impl Default for Plan {
@@ -41,6 +44,7 @@ impl Default for Plan {
                 ("surprise".into(), "fear".into()),
             ],
             intensity: per(5.0, 3.0, 5.0, 5.0),
+            trial_pause: std::time::Duration::ZERO,
         }
     }
 }
@@ -158,6 +162,9 @@ pub fn simulate(
                     let record = session.finish_trial()?;
                     store.append(&record)?;
                     session.stored();
+                    if !plan.trial_pause.is_zero() {
+                        std::thread::sleep(plan.trial_pause);
+                    }
                 }
             }
         }

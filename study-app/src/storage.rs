@@ -163,8 +163,16 @@ pub fn open(
     if paths.trials.exists() {
         return reopen(paths, session);
     }
-    // A new session: session file and sidecar first, then the header, all fsynced; created
-    // with `create_new` so a concurrent start cannot clobber another's files.
+    // A new session: session file and sidecar first, then the trials file, all fsynced. The
+    // trials file appears last and atomically (written under a temporary name, then renamed),
+    // so its presence means the start completed. Files left by a start that was killed
+    // before that hold no responses; they are set aside (never deleted) and the start redone.
+    let staging = paths.trials.with_extension("csv.creating");
+    for leftover in [&paths.session, &paths.sidecar, &staging] {
+        if leftover.exists() {
+            set_aside(leftover)?;
+        }
+    }
     write_new(
         &paths.session,
         serde_json::to_string_pretty(&session)
@@ -177,7 +185,15 @@ pub fn open(
             .unwrap_or_default()
             .as_bytes(),
     )?;
-    write_new(&paths.trials, format!("{}\n", csv_header()).as_bytes())?;
+    write_new(&staging, format!("{}\n", csv_header()).as_bytes())?;
+    if paths.trials.exists() {
+        // Another start won the race; leave its files alone.
+        return Err(StorageError::Io {
+            path: paths.trials.clone(),
+            message: "the session was created by another start at the same moment".into(),
+        });
+    }
+    std::fs::rename(&staging, &paths.trials).map_err(io(&paths.trials))?;
     sync_dir(&paths.dir)?;
     let file = OpenOptions::new()
         .append(true)
@@ -200,6 +216,23 @@ fn write_new(path: &Path, bytes: &[u8]) -> Result<(), StorageError> {
         .map_err(io(path))?;
     file.write_all(bytes).map_err(io(path))?;
     file.sync_all().map_err(io(path))
+}
+
+/// Renames `path` to `<path>.interrupted`, `<path>.interrupted-2`, … (the first free name).
+fn set_aside(path: &Path) -> Result<(), StorageError> {
+    let mut n = 1;
+    loop {
+        let suffix = if n == 1 {
+            ".interrupted".to_string()
+        } else {
+            format!(".interrupted-{n}")
+        };
+        let target = PathBuf::from(format!("{}{suffix}", path.display()));
+        if !target.exists() {
+            return std::fs::rename(path, &target).map_err(io(path));
+        }
+        n += 1;
+    }
 }
 
 fn sync_dir(dir: &Path) -> Result<(), StorageError> {

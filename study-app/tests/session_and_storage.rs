@@ -262,3 +262,23 @@ fn a_write_failure_is_an_error_not_a_lost_row() {
     assert!(matches!(error, StorageError::Io { .. }), "{error}");
     std::fs::remove_file(&results).unwrap();
 }
+
+#[test]
+fn a_start_killed_before_the_trials_file_appeared_is_redone_with_its_leftovers_kept() {
+    let results = temp("interrupted");
+    let protocol = protocol();
+    // What a start killed after writing the session file (half of it) leaves behind.
+    let dir = results.join("miencap/sub-P09");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("sub-P09_ses-1_session.json"),
+        b"{\"study_id\": \"mienc",
+    )
+    .unwrap();
+    let store = storage::open(&results, &protocol, session_file("P09")).unwrap();
+    assert_eq!(store.next_trial(), 0);
+    assert!(store.paths.trials.exists());
+    let kept = std::fs::read(dir.join("sub-P09_ses-1_session.json.interrupted")).unwrap();
+    assert_eq!(kept, b"{\"study_id\": \"mienc");
+    let _ = std::fs::remove_dir_all(&results);
+}

@@ -219,6 +219,23 @@ impl Standardise {
     }
 }
 
+/// SHA-256 (hex) of a database's entries.
+pub fn database_hash(entries: &[Entry]) -> String {
+    use sha2::{Digest, Sha256};
+    let mut hasher = Sha256::new();
+    for e in entries {
+        hasher.update((e.emotion as u32).to_le_bytes());
+        for v in e.values.iter().chain(&e.features) {
+            hasher.update(v.to_le_bytes());
+        }
+    }
+    hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
 /// Emotion probabilities and standardised features of a database, for retrieval.
 type RetrievalIndex = (Vec<Vec<f32>>, Vec<Vec<f32>>);
 
@@ -231,6 +248,10 @@ pub struct Metrics {
     pub emotion_accuracy_character_heldout: f64,
     pub loss_curves: BTreeMap<String, (f32, f32)>,
     pub training_seconds: f64,
+    /// SHA-256 of each database's contents (labels, values, features as little-endian f32):
+    /// the databases are regenerated from the seed on every run, and this says whether two
+    /// runs trained on the same data.
+    pub database_sha256: BTreeMap<String, String>,
 }
 
 /// Every trained model for one study's characters.
@@ -324,6 +345,9 @@ pub fn train(
         human_entries: human.len(),
         ..Default::default()
     };
+    metrics
+        .database_sha256
+        .insert("human".into(), database_hash(&human));
 
     // Emotion model: human database, then fine-tuned on the character databases.
     let (train_h, test_h) = split(&human);
@@ -353,6 +377,9 @@ pub fn train(
         let lm = LandmarkRig::new(rig);
         let db = character_database(rig, &lm, seed + 100 + k as u64, scale.character_per_emotion);
         metrics.character_entries.insert(name.to_string(), db.len());
+        metrics
+            .database_sha256
+            .insert(name.to_string(), database_hash(&db));
         characters.push((name, rig, db));
     }
     let all_characters: Vec<Entry> = characters
