@@ -40,6 +40,16 @@ fn annex_b(sample: &[u8], out: &mut Vec<u8>) -> Result<(), String> {
 
 /// Decodes the first H.264 track of an MP4. Errors say what is wrong with the file.
 pub fn decode(bytes: &[u8]) -> Result<Clip, String> {
+    decode_frames(bytes, None)
+}
+
+/// Checks that a clip will play: its container, its H.264 track and its first frame decode.
+/// Cheap enough to run on every clip of a session before it starts.
+pub fn probe(bytes: &[u8]) -> Result<(), String> {
+    decode_frames(bytes, Some(1)).map(|_| ())
+}
+
+fn decode_frames(bytes: &[u8], limit: Option<u32>) -> Result<Clip, String> {
     let size = bytes.len() as u64;
     let mut reader = mp4::Mp4Reader::read_header(std::io::Cursor::new(bytes), size)
         .map_err(|e| format!("not a readable MP4: {e}"))?;
@@ -82,7 +92,8 @@ pub fn decode(bytes: &[u8]) -> Result<Clip, String> {
         yuv.write_rgba8(&mut rgba);
         frames.push(rgba);
     };
-    for i in 1..=samples {
+    let last = limit.map_or(samples, |l| l.min(samples));
+    for i in 1..=last {
         let sample = reader
             .read_sample(track_id, i)
             .map_err(|e| format!("frame {i}: {e}"))?
@@ -105,7 +116,8 @@ pub fn decode(bytes: &[u8]) -> Result<Clip, String> {
     {
         keep(&yuv, &mut frames);
     }
-    if frames.is_empty() {
+    // A probe may see no picture yet: the decoder holds frames back for reordering.
+    if frames.is_empty() && limit.is_none() {
         return Err("no frame decoded".into());
     }
     let fps = if duration > 0.0 {

@@ -113,12 +113,14 @@ impl StudyApp {
 
     pub fn show(&mut self, ui: &mut egui::Ui) {
         if matches!(self.stage, Stage::Running(_)) {
-            // Participant screens: larger, calmer type than the experimenter's form.
+            // Participant screens: larger, calmer type than the experimenter's form, scaled
+            // with the screen (24 px body text at 1080 lines, never under 18).
+            let body = (ui.available_height() / 45.0).clamp(18.0, 30.0);
             let style = ui.style_mut();
             for (text_style, size) in [
-                (egui::TextStyle::Body, 19.0),
-                (egui::TextStyle::Button, 19.0),
-                (egui::TextStyle::Heading, 30.0),
+                (egui::TextStyle::Body, body),
+                (egui::TextStyle::Button, body),
+                (egui::TextStyle::Heading, body * 1.5),
             ] {
                 if let Some(font) = style.text_styles.get_mut(&text_style) {
                     font.size = size;
@@ -129,7 +131,18 @@ impl StudyApp {
         }
         egui::CentralPanel::default().show(ui, |ui| match &mut self.stage {
             Stage::Setup(_) => self.setup_view(ui),
-            Stage::Running(_) => self.running_view(ui),
+            Stage::Running(_) => {
+                // One centred column, so the eye does not travel across a wide screen.
+                let width = ui.available_width();
+                let column = width.min(1000.0);
+                ui.horizontal_top(|ui| {
+                    ui.add_space(((width - column) / 2.0).max(0.0));
+                    ui.vertical(|ui| {
+                        ui.set_width(column);
+                        self.running_view(ui);
+                    });
+                });
+            }
             Stage::Closed(message) => {
                 ui.vertical_centered(|ui| {
                     ui.add_space(80.0);
@@ -334,7 +347,7 @@ impl StudyApp {
                 // Kept encoded (a decoded session would not fit in memory); decoded between
                 // trials, before the stimulus onset, never during a trial.
                 let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-                crate::clip::decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+                crate::clip::probe(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
                 clips.push(Some(bytes));
                 textures.push(None);
                 continue;
@@ -391,7 +404,10 @@ impl StudyApp {
         match running.session.screen().clone() {
             Screen::Consent => {
                 ui.heading("Consent");
-                ui.label(protocol.study.description.trim());
+                // The protocol's text is wrapped for the file; let the window wrap it.
+                let description: Vec<&str> =
+                    protocol.study.description.split_whitespace().collect();
+                ui.label(description.join(" "));
                 ui.label("Your answers are stored under a code, never your name. You may stop at any time.");
                 if ui.button("I agree to take part").clicked() {
                     running.session.accept_consent();
@@ -474,7 +490,9 @@ fn trial_view(
     }
     let _ = running.session.stimulus_onset(now, &utc_now());
     ui.with_layout(Layout::top_down(Align::Center), |ui| {
-        let stimulus_size = egui::vec2(420.0, 420.0);
+        // The stimulus takes about 45 % of the screen height, leaving room for the questions.
+        let side = (ui.ctx().content_rect().height() * 0.45).clamp(240.0, 620.0);
+        let stimulus_size = egui::vec2(side, side);
         if let Some(playback) = running.playing.as_mut().filter(|p| p.trial == index) {
             let onset = running.session.onset_s().unwrap_or(now);
             let due = crate::clip::frame_due(playback.frames.len(), playback.fps, onset, now);
