@@ -365,6 +365,14 @@ pub fn render_protocol(
     }
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("creating {}", options.out.display()))?;
+    // A manifest vouches for the files beside it. The old one goes before any file is
+    // rewritten, and the new one appears (atomically) only when every file is written, so a
+    // render killed midway leaves no manifest claiming files it did not finish.
+    let manifest_path = options.out.join("manifest.json");
+    if manifest_path.exists() {
+        std::fs::remove_file(&manifest_path)
+            .with_context(|| format!("removing the previous {}", manifest_path.display()))?;
+    }
 
     let mut renderer = Renderer::new(options.size)?;
     let camera = renderer.camera;
@@ -581,9 +589,11 @@ pub fn render_protocol(
     let files = manifest.stimuli.len();
     write(
         &options.out,
-        "manifest.json",
+        "manifest.json.partial",
         format!("{}\n", serde_json::to_string_pretty(&manifest)?).as_bytes(),
     )?;
+    std::fs::rename(options.out.join("manifest.json.partial"), &manifest_path)
+        .with_context(|| format!("writing {}", manifest_path.display()))?;
     let emotions: Vec<String> = protocol
         .factor("emotion")
         .map(|f| f.levels.iter().map(|l| l.name.clone()).collect())

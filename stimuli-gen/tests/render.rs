@@ -377,3 +377,48 @@ fn imported_live_link_performances_drive_the_characters() {
     assert!(stderr.contains("is not a number"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_render_killed_midway_leaves_no_manifest_vouching_for_unfinished_files() {
+    let out = scratch("killed");
+    let args = ["--only", "character=mira", "--only", "method=blendshape"];
+    render(&out, &args);
+    for delay_ms in [150u64, 400, 900, 1600] {
+        let mut child = bin()
+            .args([
+                "render",
+                "--size",
+                "64",
+                "--duration",
+                "0.5",
+                "--seed",
+                &delay_ms.to_string(),
+                "--out",
+            ])
+            .arg(&out)
+            .args(args)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let _ = child.kill(); // SIGKILL
+        let _ = child.wait();
+        // Whatever survives: either no manifest, or one whose every file matches its hash.
+        if out.join("manifest.json").exists() {
+            for e in manifest(&out).stimuli {
+                let bytes = std::fs::read(out.join(&e.file)).unwrap();
+                let hash: String = Sha256::digest(&bytes)
+                    .iter()
+                    .map(|b| format!("{b:02x}"))
+                    .collect();
+                assert_eq!(
+                    hash, e.sha256,
+                    "after a kill at {delay_ms} ms the manifest vouches for a changed {}",
+                    e.file
+                );
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
