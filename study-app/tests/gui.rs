@@ -38,6 +38,15 @@ fn write_stimuli(dir: &std::path::Path, protocol: &protocols::Protocol) {
             apex_frame: None,
         });
     }
+    write_manifest(dir, protocol, stimuli);
+}
+
+/// The manifest of hand-made stand-in stimuli.
+fn write_manifest(
+    dir: &std::path::Path,
+    protocol: &protocols::Protocol,
+    stimuli: Vec<protocols::manifest::StimulusEntry>,
+) {
     let manifest = protocols::manifest::Manifest {
         generator: None,
         format_version: 1,
@@ -299,18 +308,7 @@ fn write_clips(
             apex_frame: Some(6),
         });
     }
-    let manifest = protocols::manifest::Manifest {
-        generator: None,
-        format_version: 1,
-        study_id: "miencap".into(),
-        protocol_sha256: protocol.sha256.clone(),
-        stimuli,
-    };
-    std::fs::write(
-        dir.join("manifest.json"),
-        serde_json::to_string_pretty(&manifest).unwrap(),
-    )
-    .unwrap();
+    write_manifest(dir, protocol, stimuli);
 }
 
 #[test]
