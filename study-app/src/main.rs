@@ -151,7 +151,7 @@ fn run(cli: Cli) -> Result<(), String> {
             println!();
             plan(&protocol, 24, None, false)?;
             println!(
-                "\nThe session window: `study-app run --stimuli DIR` (it needs the rendered stimuli). Simulated participants: `study-app simulate`."
+                "\nA lab session: `stimuli-gen render` (the stimuli, into stimuli/<study>), then `study-app run` (the session window). Simulated participants: `study-app simulate`."
             );
             Ok(())
         }
