@@ -23,7 +23,7 @@ pub mod schedule;
 
 pub use design::TrialSpec;
 pub use diagnostic::Diagnostic;
-pub use load::{LoadError, load, parse_bytes};
+pub use load::{LoadError, hex_sha256, load, parse_bytes};
 pub use model::Protocol;
 pub use record::TrialRecord;
 pub use schedule::{Schedule, ScheduleError, ScheduledTrial, assign_condition, schedule};

@@ -131,7 +131,8 @@ fn parse_str(path: &Path, text: &str, bytes: &[u8]) -> Result<Protocol, LoadErro
     }
 }
 
-pub(crate) fn hex_sha256(bytes: &[u8]) -> String {
+/// SHA-256 of `bytes` as lowercase hex (protocol, manifest and stimulus hashes).
+pub fn hex_sha256(bytes: &[u8]) -> String {
     Sha256::digest(bytes)
         .iter()
         .map(|b| format!("{b:02x}"))

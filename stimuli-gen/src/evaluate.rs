@@ -5,7 +5,7 @@
 use protocols::Protocol;
 
 use crate::character;
-use crate::generate::{RenderOptions, run_method, train_models};
+use crate::generate::{MethodOutput, RenderOptions, run_method, train_models};
 use crate::learned::{self, LandmarkRig, argmax, flicker, rig_features};
 use crate::performance::{self, Actor, Intensity};
 use crate::rig::{Rig, from_arkit};
@@ -80,19 +80,10 @@ pub fn evaluate(
             for (emotion, p, human) in &performances {
                 let output = if method == "nrt_every_frame" {
                     let primary = models.nrt_controls(&performer, p, false)?;
-                    let controllers = if character_name == models.primary {
-                        primary
-                    } else {
-                        models.adapt_controls(character_name, &primary)?
-                    };
-                    let weights = controllers
-                        .iter()
-                        .map(|c| rig.weights_from_controllers(c))
-                        .collect();
-                    crate::generate::MethodOutput {
-                        weights,
-                        controllers,
-                    }
+                    MethodOutput::from_controllers(
+                        &rig,
+                        models.adapt_controls(character_name, primary)?,
+                    )
                 } else {
                     run_method(method, character_name, &rig, p, Some((&models, &performer)))?
                 };

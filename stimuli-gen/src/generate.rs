@@ -13,7 +13,6 @@ use anyhow::{Context, bail};
 use protocols::manifest::{Generator, MANIFEST_VERSION, Manifest, StimulusEntry};
 use protocols::model::StimulusKind;
 use protocols::{Protocol, TrialSpec};
-use sha2::{Digest, Sha256};
 
 use crate::character;
 use crate::contact_sheet;
@@ -193,13 +192,6 @@ fn performance_for(
     Ok(performance)
 }
 
-fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
-
 /// Writes a file, creating its folder; returns its SHA-256.
 fn write(out: &Path, relative: &str, bytes: &[u8]) -> anyhow::Result<String> {
     let path = out.join(relative);
@@ -208,7 +200,7 @@ fn write(out: &Path, relative: &str, bytes: &[u8]) -> anyhow::Result<String> {
             .with_context(|| format!("creating {}", parent.display()))?;
     }
     std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
-    Ok(sha256_hex(bytes))
+    Ok(protocols::hex_sha256(bytes))
 }
 
 fn png(rgb: &[u8], size: u32) -> anyhow::Result<Vec<u8>> {
@@ -265,25 +257,28 @@ pub fn run_method(
             } else {
                 models.rt_controls(performance)?
             };
-            if character == models.primary {
-                primary
-            } else {
-                models.adapt_controls(character, &primary)?
-            }
+            models.adapt_controls(character, primary)?
         }
         other => bail!(
             "capture method `{other}` is not implemented (known: {}); change the protocol's method levels",
             IMPLEMENTED_METHODS.join(", ")
         ),
     };
-    let weights = controllers
-        .iter()
-        .map(|c| rig.weights_from_controllers(c))
-        .collect();
-    Ok(MethodOutput {
-        weights,
-        controllers,
-    })
+    Ok(MethodOutput::from_controllers(rig, controllers))
+}
+
+impl MethodOutput {
+    /// The blendshape weights a rig's controller track produces.
+    pub fn from_controllers(rig: &Rig, controllers: Vec<Vec<f32>>) -> Self {
+        let weights = controllers
+            .iter()
+            .map(|c| rig.weights_from_controllers(c))
+            .collect();
+        Self {
+            weights,
+            controllers,
+        }
+    }
 }
 
 /// The protocol's characters, primary first (the level with role `primary`, else the first).

@@ -149,6 +149,7 @@ pub fn load_rig(
             targets,
             landmarks,
             controllers: procedural,
+            gain_svd: Default::default(),
         },
         ignored,
     ))

@@ -30,9 +30,23 @@ pub fn project(
     camera: &Camera,
     size: u32,
 ) -> [[f32; 2]; 68] {
+    project_points(
+        &landmark_vertices.map(|v| positions[v as usize]),
+        model,
+        camera,
+        size,
+    )
+}
+
+/// Pixel positions of 68 landmark points given directly (e.g. from a landmark-only rig).
+pub fn project_points(
+    points: &[[f32; 3]; 68],
+    model: &Matrix4<f32>,
+    camera: &Camera,
+    size: u32,
+) -> [[f32; 2]; 68] {
     let vp = camera.view_projection();
-    landmark_vertices.map(|v| {
-        let p = positions[v as usize];
+    points.map(|p| {
         let world = model * Vector4::new(p[0], p[1], p[2], 1.0);
         camera.project(&vp, [world.x, world.y, world.z], size)
     })

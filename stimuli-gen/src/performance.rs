@@ -180,7 +180,7 @@ fn stream(seed: u64, what: &str) -> ChaCha20Rng {
 
 /// A standard normal draw (Box–Muller; written out so values do not depend on a distribution
 /// crate's algorithm choice between versions).
-fn normal(rng: &mut ChaCha20Rng) -> f32 {
+pub(crate) fn normal(rng: &mut ChaCha20Rng) -> f32 {
     let u1: f64 = rng.random::<f64>().max(1e-12);
     let u2: f64 = rng.random();
     ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
@@ -336,7 +336,7 @@ fn smooth(x: f32) -> f32 {
 }
 
 /// Index sets for the regions an actor's gains scale.
-fn is_upper_face(name: &str) -> bool {
+pub(crate) fn is_upper_face(name: &str) -> bool {
     name.starts_with("brow")
         || name.starts_with("eye")
         || name.starts_with("cheek")

@@ -332,10 +332,6 @@ impl Renderer {
         &self.adapter
     }
 
-    pub fn size(&self) -> u32 {
-        self.size
-    }
-
     /// Sets the triangle list used by the following [`Renderer::render`] calls.
     pub fn set_indices(&mut self, indices: &[u32]) {
         let buffer = self

@@ -6,7 +6,9 @@
 //! Controllers are sliders in `[0, 1]`; each drives blendshapes with the gains its character
 //! file gives, so two rigs can answer the same controller differently.
 
-use nalgebra::{DMatrix, DVector};
+use std::sync::OnceLock;
+
+use nalgebra::{DMatrix, DVector, Dyn, SVD};
 
 use crate::arkit;
 use crate::character::CharacterSpec;
@@ -157,6 +159,9 @@ pub struct Rig {
     pub targets: Vec<MorphTarget>,
     pub landmarks: [u32; 68],
     pub controllers: Vec<RigController>,
+    /// The SVD of the controllers' gain matrix, made on first use by
+    /// [`Rig::controllers_from_weights`] (which runs once per rendered frame).
+    pub gain_svd: OnceLock<SVD<f64, Dyn, Dyn>>,
 }
 
 impl Rig {
@@ -194,6 +199,7 @@ impl Rig {
             targets,
             landmarks: rest.landmarks,
             controllers: Self::procedural_controllers(spec),
+            gain_svd: OnceLock::new(),
         }
     }
 
@@ -260,13 +266,16 @@ impl Rig {
     /// that was set directly on the blendshapes.
     pub fn controllers_from_weights(&self, weights: &[f32]) -> Vec<f32> {
         let n = self.controllers.len();
-        let gains = DMatrix::from_fn(SHAPE_NAMES.len(), n, |row, col| {
-            self.controllers[col]
-                .drives
-                .iter()
-                .filter(|(s, _)| *s == row)
-                .map(|(_, g)| *g)
-                .sum::<f32>() as f64
+        let svd = self.gain_svd.get_or_init(|| {
+            DMatrix::from_fn(SHAPE_NAMES.len(), n, |row, col| {
+                self.controllers[col]
+                    .drives
+                    .iter()
+                    .filter(|(s, _)| *s == row)
+                    .map(|(_, g)| *g)
+                    .sum::<f32>() as f64
+            })
+            .svd(true, true)
         });
         let mut wanted: Vec<f64> = (0..SHAPE_NAMES.len())
             .map(|i| weights.get(i).copied().unwrap_or(0.0) as f64)
@@ -287,7 +296,6 @@ impl Rig {
             wanted[both] = 0.0;
         }
         let target = DVector::from_vec(wanted);
-        let svd = gains.svd(true, true);
         match svd.solve(&target, 1e-9) {
             Ok(x) => x.iter().map(|v| (*v as f32).clamp(0.0, 1.0)).collect(),
             Err(_) => vec![0.0; n],

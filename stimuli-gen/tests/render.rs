@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use protocols::manifest::Manifest;
-use sha2::{Digest, Sha256};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_stimuli-gen"))
@@ -73,10 +72,7 @@ fn the_manifest_lists_every_protocol_cell_once_with_matching_hashes() {
             .entry((e.stimulus_id.clone(), e.labels["media"].clone()))
             .or_insert(0) += 1;
         let bytes = std::fs::read(out.join(&e.file)).unwrap();
-        let hash: String = Sha256::digest(&bytes)
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
+        let hash = protocols::hex_sha256(&bytes);
         assert_eq!(hash, e.sha256, "{}", e.file);
         if e.file.ends_with(".mp4") {
             assert_eq!(e.frames, 12);
@@ -408,10 +404,7 @@ fn a_render_killed_midway_leaves_no_manifest_vouching_for_unfinished_files() {
         if out.join("manifest.json").exists() {
             for e in manifest(&out).stimuli {
                 let bytes = std::fs::read(out.join(&e.file)).unwrap();
-                let hash: String = Sha256::digest(&bytes)
-                    .iter()
-                    .map(|b| format!("{b:02x}"))
-                    .collect();
+                let hash = protocols::hex_sha256(&bytes);
                 assert_eq!(
                     hash, e.sha256,
                     "after a kill at {delay_ms} ms the manifest vouches for a changed {}",

@@ -13,11 +13,7 @@ pub const MANIFEST: &str = "manifest.json";
 
 /// SHA-256 of a file, as lowercase hex.
 pub fn sha256_file(path: &Path) -> std::io::Result<String> {
-    let bytes = std::fs::read(path)?;
-    Ok(Sha256::digest(&bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect())
+    Ok(protocols::hex_sha256(&std::fs::read(path)?))
 }
 
 /// stim_file → SHA-256 for every trial of `schedule`, or a message saying what is wrong and

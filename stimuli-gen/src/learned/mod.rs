@@ -27,7 +27,7 @@ use serde::Serialize;
 
 use crate::arkit;
 use crate::landmarks;
-use crate::performance::{self, Actor, Intensity, Performance, prototype};
+use crate::performance::{self, Actor, Intensity, Performance, is_upper_face, normal, prototype};
 use crate::render::{Camera, head_pose_matrix};
 use crate::rig::{Rig, from_arkit};
 use mlp::{Head, Mlp, Training};
@@ -41,15 +41,13 @@ pub const KEYFRAME_STEP: usize = 7;
 
 /// Geometric features of a rig posed with blendshape weights and a head pose.
 pub fn rig_features(rig: &LandmarkRig, weights: &[f32], head: [f32; 3]) -> Vec<f32> {
-    let positions = rig.positions(weights);
-    let camera = Camera::default();
     let model = head_pose_matrix(head[0], head[1], head[2]);
-    let vp = camera.view_projection();
-    let marks: [[f32; 2]; 68] = std::array::from_fn(|k| {
-        let p = positions[k];
-        let w = model * nalgebra::Vector4::new(p[0], p[1], p[2], 1.0);
-        camera.project(&vp, [w.x, w.y, w.z], FEATURE_SIZE)
-    });
+    let marks = landmarks::project_points(
+        &rig.positions(weights),
+        &model,
+        &Camera::default(),
+        FEATURE_SIZE,
+    );
     landmarks::features(&marks).to_vec()
 }
 
@@ -100,12 +98,6 @@ pub struct Entry {
     pub features: Vec<f32>,
 }
 
-fn normal(rng: &mut ChaCha20Rng) -> f32 {
-    let u1: f64 = rng.random::<f64>().max(1e-12);
-    let u2: f64 = rng.random();
-    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
-}
-
 /// The human expression database: `per_cell` faces per actor (1–24) × emotion, intensities
 /// 0.3–1.1 of the prototype, ±15 % per-shape variation and a little unrelated activity.
 pub fn human_database(performer: &LandmarkRig, seed: u64, per_cell: usize) -> Vec<Entry> {
@@ -118,9 +110,8 @@ pub fn human_database(performer: &LandmarkRig, seed: u64, per_cell: usize) -> Ve
             for _ in 0..per_cell {
                 let intensity = rng.random_range(0.3f32..1.1);
                 let mut w = [0.0f32; arkit::COUNT];
-                for i in 0..arkit::COUNT {
-                    // Eyes (0–13) and brows, cheeks, nose (41–) are the upper face.
-                    let gain = if !(14..41).contains(&i) {
+                for (i, name) in arkit::NAMES.iter().enumerate() {
+                    let gain = if is_upper_face(name) {
                         actor.upper_gain
                     } else {
                         actor.lower_gain
@@ -621,17 +612,21 @@ impl Models {
         Ok(out)
     }
 
-    /// Primary controllers → a secondary character's controllers.
+    /// Primary controllers → `character`'s controllers: unchanged for the primary, through the
+    /// character's adaptation network for a secondary.
     pub fn adapt_controls(
         &self,
         character: &str,
-        primary: &[Vec<f32>],
+        primary: Vec<Vec<f32>>,
     ) -> anyhow::Result<Vec<Vec<f32>>> {
+        if character == self.primary {
+            return Ok(primary);
+        }
         let net = self
             .adapt
             .get(character)
             .ok_or_else(|| anyhow::anyhow!("no adaptation network for `{character}`"))?;
-        net.predict(primary).map_err(err)
+        net.predict(&primary).map_err(err)
     }
 
     /// Emotion probabilities of raw (unstandardised) features.
