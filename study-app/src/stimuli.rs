@@ -6,7 +6,6 @@ use std::path::Path;
 
 use protocols::Schedule;
 use protocols::manifest::Manifest;
-use sha2::{Digest, Sha256};
 
 /// The manifest's name inside a stimulus folder.
 pub const MANIFEST: &str = "manifest.json";
