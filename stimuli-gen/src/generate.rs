@@ -381,7 +381,12 @@ pub fn render_protocol(
         progress.println(
             "training the learned methods' models (databases, emotion model, NRT, RT, adaptation)…",
         );
-        Some(train_models(protocol, options)?)
+        let models = train_models(protocol, options)?;
+        progress.println(format!(
+            "models trained in {:.1} s",
+            models.0.metrics.training_seconds
+        ));
+        Some(models)
     } else {
         None
     };

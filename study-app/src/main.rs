@@ -71,6 +71,10 @@ enum Command {
         /// Results folder (sessions go to <out>/<study>/sub-<id>/).
         #[arg(long, default_value = "results")]
         out: PathBuf,
+        /// Check each schedule against this stimulus folder's manifest, as a lab session does,
+        /// and record the stimuli's SHA-256 in the rows.
+        #[arg(long)]
+        stimuli: Option<PathBuf>,
         /// Milliseconds to wait after each stored trial (for crash tests).
         #[arg(long, default_value_t = 0, hide = true)]
         trial_pause_ms: u64,
@@ -130,6 +134,7 @@ fn run(cli: Cli) -> Result<(), String> {
             participants,
             seed,
             out,
+            stimuli,
             trial_pause_ms,
         }) => {
             let seed = seed.unwrap_or(protocol.randomization.seed);
@@ -137,8 +142,15 @@ fn run(cli: Cli) -> Result<(), String> {
                 trial_pause: std::time::Duration::from_millis(trial_pause_ms),
                 ..study_app::simulate::Plan::default()
             };
-            let ids = study_app::simulate::simulate(&protocol, &out, participants, seed, &plan)
-                .map_err(|e| e.to_string())?;
+            let ids = study_app::simulate::simulate(
+                &protocol,
+                &out,
+                participants,
+                seed,
+                &plan,
+                stimuli.as_deref(),
+            )
+            .map_err(|e| e.to_string())?;
             println!(
                 "simulated {} participants into {}",
                 ids.len(),

@@ -55,6 +55,11 @@ pub enum SimulateError {
     Schedule(#[from] protocols::ScheduleError),
     #[error(transparent)]
     Storage(#[from] StorageError),
+    #[error("participant {participant_id}: {message}")]
+    Stimuli {
+        participant_id: String,
+        message: String,
+    },
     #[error("simulated session got stuck: {0}")]
     Session(#[from] crate::session::SessionError),
 }
@@ -77,18 +82,32 @@ fn utc(seconds: f64) -> String {
 
 /// Runs `participants` simulated sessions (ids `S01`, `S02`, …) into `results`. Returns the
 /// participant ids. Existing complete sessions are refused, as for real participants.
+///
+/// With `stimuli`, each schedule is checked against that folder's manifest before its session
+/// starts, exactly as a lab session is ([`crate::stimuli::verify`]), and every row records the
+/// verified SHA-256 of its stimulus; without it, `stim_sha256` is left empty.
 pub fn simulate(
     protocol: &Protocol,
     results: &Path,
     participants: u32,
     seed: u64,
     plan: &Plan,
+    stimuli: Option<&Path>,
 ) -> Result<Vec<String>, SimulateError> {
     let options: Vec<String> = protocol.choice_names();
     let mut ids = Vec::new();
     for index in 0..participants {
         let participant_id = format!("S{:02}", index + 1);
         let schedule = protocols::schedule(protocol, seed, index)?;
+        let hashes = match stimuli {
+            Some(folder) => crate::stimuli::verify(folder, &schedule).map_err(|message| {
+                SimulateError::Stimuli {
+                    participant_id: participant_id.clone(),
+                    message,
+                }
+            })?,
+            None => BTreeMap::new(),
+        };
         let session_file = SessionFile {
             study_id: protocol.study.id.clone(),
             protocol_sha256: protocol.sha256.clone(),
@@ -105,7 +124,8 @@ pub fn simulate(
             participant_id: participant_id.clone(),
             session_id: "1".into(),
         };
-        let mut session = Session::new(protocol, schedule, info, store.next_trial());
+        let mut session =
+            Session::new(protocol, schedule, info, store.next_trial()).with_stimulus_hashes(hashes);
         // Each participant's answers from their own stream of the study seed.
         let mut rng = ChaCha20Rng::seed_from_u64(seed ^ (u64::from(index) << 32) ^ 0x5349_4d55);
         let skill: f64 = rng.random_range(-0.08..0.08);

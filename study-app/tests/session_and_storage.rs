@@ -112,7 +112,7 @@ fn continue_needs_all_three_answers_which_can_change_until_then() {
     assert_eq!(s.screen(), &Screen::Trial { index: 1 });
     s.stored();
     assert_eq!(s.screen(), &Screen::Trial { index: 2 });
-    assert_eq!(s.answers(), &Default::default());
+    assert_eq!(s.answers(), &Default::default(), None);
 }
 
 #[test]
@@ -228,9 +228,9 @@ fn storage_writes_through_resumes_and_never_overwrites() {
 fn a_complete_session_is_refused() {
     let results = temp("complete");
     let protocol = protocol();
-    study_app::simulate::simulate(&protocol, &results, 1, 3, &Default::default()).unwrap();
-    let error =
-        study_app::simulate::simulate(&protocol, &results, 1, 3, &Default::default()).unwrap_err();
+    study_app::simulate::simulate(&protocol, &results, 1, 3, &Default::default(), None).unwrap();
+    let error = study_app::simulate::simulate(&protocol, &results, 1, 3, &Default::default(), None)
+        .unwrap_err();
     assert!(
         error
             .to_string()

@@ -238,6 +238,9 @@ pub struct Metrics {
     pub emotion_accuracy_human_heldout: f64,
     pub emotion_accuracy_character_heldout: f64,
     pub loss_curves: BTreeMap<String, (f32, f32)>,
+    /// Wall time of the training; printed, not written, so that two runs with the same seed
+    /// give byte-identical files.
+    #[serde(skip)]
     pub training_seconds: f64,
     /// SHA-256 of each database's contents (labels, values, features as little-endian f32):
     /// the databases are regenerated from the seed on every run, and this says whether two

@@ -1,12 +1,17 @@
-//! A whole study end to end: 24 simulated participants through the real session code and
-//! storage (`study-app simulate`, planted effects: blendshape recognised less often, fear and
-//! surprise confused), then `analysis report`; the report must find what was planted.
+//! A whole study end to end, as a lab runs it: the reference protocol's stimuli rendered by
+//! `stimuli-gen` (small size, short clips), 24 simulated participants through the real session
+//! code and storage, each schedule checked against the stimuli's manifest (planted effects:
+//! blendshape recognised less often, fear and surprise confused), then `analysis report`. The
+//! report must find what was planted, every row must carry its stimulus's manifest SHA-256, and
+//! a second run of the whole pipeline with the same seeds must reproduce every file byte for
+//! byte.
 #![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use analysis::report::{Measure, ReportOptions, run, trials::Mapping};
+use analysis::report::{Measure, Report, ReportOptions, run, trials::Mapping};
+use protocols::manifest::Manifest;
 use protocols::record::TrialRecord;
 
 fn temp(name: &str) -> PathBuf {
@@ -15,16 +20,88 @@ fn temp(name: &str) -> PathBuf {
     dir
 }
 
-#[test]
-fn the_report_finds_the_planted_effects_and_writes_every_file() {
+/// Every file under `dir`, by relative path.
+fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    fn walk(root: &Path, dir: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                walk(root, &path, out);
+            } else {
+                out.insert(
+                    path.strip_prefix(root).unwrap().to_owned(),
+                    std::fs::read(&path).unwrap(),
+                );
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+struct Run {
+    stimuli: PathBuf,
+    results: PathBuf,
+    out: PathBuf,
+    report: Report,
+}
+
+/// stimuli-gen → 24 simulated participants → analysis report, into fresh folders (always the
+/// same ones: the report records the paths of its inputs).
+fn pipeline() -> Run {
+    let protocol = protocols::miencap().unwrap();
+    let stimuli = temp("stimuli");
     let results = temp("results");
     let out = temp("report");
-    let protocol = protocols::miencap().unwrap();
+    let render = stimuli_gen::generate::RenderOptions {
+        out: stimuli.clone(),
+        size: 64,
+        frames: 12,
+        seed: protocol.randomization.seed,
+        model_scale: stimuli_gen::learned::Scale::QUICK,
+        ..Default::default()
+    };
+    let rendered = stimuli_gen::generate::render_protocol(
+        &protocol,
+        &render,
+        &indicatif::ProgressBar::hidden(),
+    )
+    .unwrap();
+    assert_eq!(rendered.stimuli, 92, "the whole protocol, nothing skipped");
+    assert!(rendered.skipped.is_empty(), "{:?}", rendered.skipped);
     let plan = study_app::simulate::Plan::default();
-    study_app::simulate::simulate(&protocol, &results, 24, 7, &plan).unwrap();
+    study_app::simulate::simulate(&protocol, &results, 24, 7, &plan, Some(&stimuli)).unwrap();
+    let options = ReportOptions {
+        out: out.clone(),
+        mapping: Mapping::default(),
+        per_character: true,
+        progress: false,
+    };
+    let report = run(&protocol, std::slice::from_ref(&results), &options).unwrap();
+    Run {
+        stimuli,
+        results,
+        out,
+        report,
+    }
+}
+
+#[test]
+fn rendered_stimuli_simulated_sessions_and_the_report_agree_and_reproduce() {
+    let first = pipeline();
+    let (results, out, report) = (&first.results, &first.out, &first.report);
+    let manifest_path = first.stimuli.join("manifest.json");
+    let manifest = Manifest::parse(
+        &manifest_path,
+        &std::fs::read_to_string(&manifest_path).unwrap(),
+    )
+    .unwrap();
     // Every main trial's (media, source, target, response), read here with the csv crate,
-    // independently of the report's reader.
+    // independently of the report's reader; every row's stimulus hash is the manifest's, and
+    // the manifest's hash is the file's.
     let mut log = Vec::new();
+    let mut rows = 0;
     for participant in 1..=24 {
         let path = results.join(format!(
             "miencap/sub-S{participant:02}/sub-S{participant:02}_ses-1_trials.csv"
@@ -34,6 +111,17 @@ fn the_report_finds_the_planted_effects_and_writes_every_file() {
             .deserialize::<TrialRecord>()
         {
             let r = row.unwrap();
+            rows += 1;
+            let entry = manifest
+                .entry_for_file(&r.stim_file)
+                .unwrap_or_else(|| panic!("{} is not in the manifest", r.stim_file));
+            assert_eq!(r.stim_sha256, entry.sha256, "{}", r.stim_file);
+            assert_eq!(
+                protocols::hex_sha256(&std::fs::read(first.stimuli.join(&entry.file)).unwrap()),
+                entry.sha256,
+                "{}",
+                entry.file
+            );
             if !r.is_practice {
                 log.push((
                     r.condition,
@@ -44,31 +132,8 @@ fn the_report_finds_the_planted_effects_and_writes_every_file() {
             }
         }
     }
+    assert_eq!(rows, 24 * 92);
     assert_eq!(log.len(), 24 * 91);
-    // Same seeds, same bytes.
-    let again = temp("results-again");
-    study_app::simulate::simulate(&protocol, &again, 24, 7, &plan).unwrap();
-    for participant in 1..=24 {
-        let file = format!("miencap/sub-S{participant:02}/sub-S{participant:02}_ses-1_trials.csv");
-        assert_eq!(
-            std::fs::read(results.join(&file)).unwrap(),
-            std::fs::read(again.join(&file)).unwrap(),
-            "{file}"
-        );
-    }
-    std::fs::remove_dir_all(&again).unwrap();
-    let options = ReportOptions {
-        out: out.clone(),
-        mapping: Mapping::default(),
-        per_character: true,
-        progress: false,
-    };
-    let report = run(
-        &protocols::miencap().unwrap(),
-        std::slice::from_ref(&results),
-        &options,
-    )
-    .unwrap();
 
     assert_eq!(report.participants, 24);
     assert_eq!(report.practice_rows_excluded, 24);
@@ -188,6 +253,31 @@ fn the_report_finds_the_planted_effects_and_writes_every_file() {
             .any(|f| f.to_string_lossy().ends_with(".partial"))
     );
 
-    std::fs::remove_dir_all(&results).unwrap();
-    std::fs::remove_dir_all(&out).unwrap();
+    // Same seeds, same bytes: the stimuli (models and tracks included), every session file,
+    // every table, figure and report.
+    let first_files: Vec<_> = [&first.stimuli, &first.results, &first.out]
+        .into_iter()
+        .map(|dir| files(dir))
+        .collect();
+    let second = pipeline();
+    for (a_files, b) in first_files
+        .iter()
+        .zip([&second.stimuli, &second.results, &second.out])
+    {
+        let b_files = files(b);
+        assert_eq!(
+            a_files.keys().collect::<Vec<_>>(),
+            b_files.keys().collect::<Vec<_>>()
+        );
+        for (path, bytes) in a_files {
+            assert!(
+                bytes == &b_files[path],
+                "{} differs between runs",
+                path.display()
+            );
+        }
+    }
+    for dir in [second.stimuli, second.results, second.out] {
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 }
