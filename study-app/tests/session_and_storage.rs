@@ -112,7 +112,7 @@ fn continue_needs_all_three_answers_which_can_change_until_then() {
     assert_eq!(s.screen(), &Screen::Trial { index: 1 });
     s.stored();
     assert_eq!(s.screen(), &Screen::Trial { index: 2 });
-    assert_eq!(s.answers(), &Default::default(), None);
+    assert_eq!(s.answers(), &Default::default());
 }
 
 #[test]
