@@ -43,6 +43,9 @@ pub struct Loaded {
 pub enum LoadError {
     #[error("{path}: cannot read: {message}")]
     Read { path: PathBuf, message: String },
+    /// A structural fault, already `path:line:column: message`.
+    #[error("{0}")]
+    Scan(String),
     #[error("{path}: no column `{column}` (needed as {role}){}\n  help: the file's columns are: {available}", did_you_mean(.suggestion))]
     MissingColumn {
         path: PathBuf,
@@ -132,11 +135,8 @@ pub fn load_csv(path: &Path, spec: &Spec) -> Result<Loaded, LoadError> {
     }
     let err = |e| polars_error(path, e);
     let (mut frame, columns) = scan_text_csv(path).map_err(|e| match e {
-        ScanError::Io(message) => LoadError::Read {
-            path: path.to_path_buf(),
-            message,
-        },
         ScanError::Polars(p) => err(p),
+        other => LoadError::Scan(other.describe(path)),
     })?;
     check_columns(path, spec, &columns)?;
 
@@ -408,11 +408,8 @@ fn assemble(
 fn load_wide_csv(path: &Path, spec: &Spec, separator: &str) -> Result<Loaded, LoadError> {
     let err = |e| polars_error(path, e);
     let (mut frame, columns) = scan_text_csv(path).map_err(|e| match e {
-        ScanError::Io(message) => LoadError::Read {
-            path: path.to_path_buf(),
-            message,
-        },
         ScanError::Polars(p) => err(p),
+        other => LoadError::Scan(other.describe(path)),
     })?;
     let mut needed: Vec<(&str, String)> = vec![(spec.subject.as_str(), "--subject".into())];
     needed.extend(
@@ -548,13 +545,108 @@ fn load_wide_csv(path: &Path, spec: &Spec, separator: &str) -> Result<Loaded, Lo
 pub(crate) enum ScanError {
     Io(String),
     Polars(PolarsError),
+    /// A structural fault at a place in the file (1-based line and column).
+    Located {
+        line: usize,
+        column: usize,
+        message: String,
+    },
+}
+
+impl ScanError {
+    /// `path:line:column: message` or `path: cannot read: message`.
+    pub(crate) fn describe(self, path: &Path) -> String {
+        match self {
+            ScanError::Io(message) => format!("{}: cannot read: {message}", path.display()),
+            ScanError::Polars(e) => format!("{}: cannot read: {e}", path.display()),
+            ScanError::Located {
+                line,
+                column,
+                message,
+            } => format!("{}:{line}:{column}: {message}", path.display()),
+        }
+    }
+}
+
+/// The line and column (1-based, in characters) of byte `offset` of `text`.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset];
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    (
+        before.matches('\n').count() + 1,
+        before[line_start..].chars().count() + 1,
+    )
+}
+
+/// The faults polars reports without a place, found first so the message can say where: an
+/// empty file, bytes that are not UTF-8, a row whose field count differs from the header's
+/// (a missing column, a stray separator, a line torn by a power cut).
+fn check_structure(bytes: &[u8]) -> Result<(), ScanError> {
+    let text = match std::str::from_utf8(bytes) {
+        Ok(text) => text,
+        Err(e) => {
+            // Locate in the valid prefix; the column is where the bad byte starts.
+            let valid = std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or_default();
+            let (line, column) = line_column(valid, valid.len());
+            return Err(ScanError::Located {
+                line,
+                column,
+                message: format!(
+                    "byte 0x{:02x} is not UTF-8\n  help: save the file as UTF-8 (in Excel: CSV UTF-8)",
+                    bytes[e.valid_up_to()]
+                ),
+            });
+        }
+    };
+    if text.trim_start_matches('\u{feff}').trim().is_empty() {
+        return Err(ScanError::Located {
+            line: 1,
+            column: 1,
+            message: "the file is empty; a CSV needs a header line and one row per observation"
+                .into(),
+        });
+    }
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .from_reader(text.as_bytes());
+    let header_fields = reader.byte_headers().map(|h| h.len()).unwrap_or(0);
+    let mut record = csv::ByteRecord::new();
+    loop {
+        match reader.read_byte_record(&mut record) {
+            Ok(true) => {}
+            Ok(false) => return Ok(()),
+            Err(e) => {
+                let line = e.position().map_or(0, |p| p.line() as usize);
+                let message = match e.kind() {
+                    csv::ErrorKind::UnequalLengths { len, .. } => {
+                        let torn = !text.ends_with('\n') && line == text.lines().count();
+                        format!(
+                            "this row has {len} field(s), the header has {header_fields}{}",
+                            if torn {
+                                "\n  help: the last line is incomplete (the file was cut off mid-write); remove it or restore the file"
+                            } else {
+                                "\n  help: a column is missing or a value holds an unquoted separator"
+                            }
+                        )
+                    }
+                    _ => e.to_string(),
+                };
+                return Err(ScanError::Located {
+                    line,
+                    column: 1,
+                    message,
+                });
+            }
+        }
+    }
 }
 
 /// A lazy scan of a CSV with every column as text (numbers are parsed where a bad value can
 /// be located), Mien's missing-value spellings as null, a row-number column, and a UTF-8 BOM
 /// removed from the first header. Returns the frame and the file's column names.
 pub(crate) fn scan_text_csv(path: &Path) -> Result<(LazyFrame, Vec<String>), ScanError> {
-    std::fs::metadata(path).map_err(|e| ScanError::Io(e.to_string()))?;
+    let bytes = std::fs::read(path).map_err(|e| ScanError::Io(e.to_string()))?;
+    check_structure(&bytes)?;
     let path_text = path.to_string_lossy().into_owned();
     let mut frame = LazyCsvReader::new(PlRefPath::new(path_text.as_str()))
         .with_glob(false)

@@ -60,6 +60,11 @@ struct ReportArgs {
     /// Also draw a confusion-matrix figure per character.
     #[arg(long)]
     per_character: bool,
+    /// Analyse despite participants with missing design cells (a session ended early):
+    /// they are excluded listwise from each ANOVA and listed in the report. Without it such
+    /// data are refused.
+    #[arg(long)]
+    allow_incomplete: bool,
     /// No progress line on stderr.
     #[arg(long)]
     quiet: bool,
@@ -179,6 +184,7 @@ fn report(args: ReportArgs) -> Result<(), String> {
         },
         per_character: args.per_character,
         progress: !args.quiet,
+        allow_incomplete: args.allow_incomplete,
     };
     let started = std::time::Instant::now();
     let report =

@@ -27,6 +27,7 @@ fn confusion_matrices_equal_scikit_learn() {
         mapping: Mapping::default(),
         per_character: false,
         progress: false,
+        allow_incomplete: false,
     };
     let report = run(
         &protocols::miencap().unwrap(),
@@ -133,6 +134,7 @@ fn report_of(file: &Path, mapping: Mapping, out: &str) -> analysis::report::Repo
         mapping,
         per_character: false,
         progress: false,
+        allow_incomplete: false,
     };
     let report = run(
         &protocols::miencap().unwrap(),
@@ -425,6 +427,7 @@ fn an_unknown_level_is_refused_with_the_fix() {
         mapping: Mapping::default(),
         per_character: false,
         progress: false,
+        allow_incomplete: false,
     };
     let error = run(&protocols::miencap().unwrap(), &[file], &options)
         .unwrap_err()

@@ -95,19 +95,32 @@ pub fn simulate(
     stimuli: Option<&Path>,
 ) -> Result<Vec<String>, SimulateError> {
     let options: Vec<String> = protocol.choice_names();
-    let mut ids = Vec::new();
+    // Every schedule and its stimuli are checked before any session is written, so a bad
+    // stimulus folder leaves no partial study behind.
+    // Participants of one condition see the same files: each set is hashed once.
+    let mut prepared = Vec::new();
+    let mut verified: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
     for index in 0..participants {
         let participant_id = format!("S{:02}", index + 1);
         let schedule = protocols::schedule(protocol, seed, index)?;
-        let hashes = match stimuli {
-            Some(folder) => crate::stimuli::verify(folder, &schedule).map_err(|message| {
-                SimulateError::Stimuli {
-                    participant_id: participant_id.clone(),
-                    message,
-                }
-            })?,
-            None => BTreeMap::new(),
+        let hashes = match (stimuli, verified.get(&schedule.condition)) {
+            (None, _) => BTreeMap::new(),
+            (Some(_), Some(hashes)) => hashes.clone(),
+            (Some(folder), None) => {
+                let hashes = crate::stimuli::verify(folder, &schedule).map_err(|message| {
+                    SimulateError::Stimuli {
+                        participant_id: participant_id.clone(),
+                        message,
+                    }
+                })?;
+                verified.insert(schedule.condition.clone(), hashes.clone());
+                hashes
+            }
         };
+        prepared.push((index, participant_id, schedule, hashes));
+    }
+    let mut ids = Vec::new();
+    for (index, participant_id, schedule, hashes) in prepared {
         let session_file = SessionFile {
             study_id: protocol.study.id.clone(),
             protocol_sha256: protocol.sha256.clone(),

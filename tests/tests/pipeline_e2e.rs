@@ -77,6 +77,7 @@ fn pipeline() -> Run {
         mapping: Mapping::default(),
         per_character: true,
         progress: false,
+        allow_incomplete: false,
     };
     let report = run(&protocol, std::slice::from_ref(&results), &options).unwrap();
     Run {

@@ -9,7 +9,7 @@ pub mod confusion;
 pub mod plots;
 pub mod trials;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -128,14 +128,34 @@ pub enum ReportError {
     #[error("{context}: {source}")]
     Anova { context: String, source: AnovaError },
     #[error(
-        "{what} `{value}` in {file} is not a level of the protocol's `{factor}` ({declared})\n  help: map it with --recode {value}=LEVEL, or pass the protocol the data were collected with (--protocol)"
+        "{place}: {what} `{value}` is not a level of the protocol's `{factor}` ({declared})\n  help: map it with --recode {value}=LEVEL, or pass the protocol the data were collected with (--protocol)"
     )]
     UnknownLevel {
         what: &'static str,
         value: String,
-        file: String,
+        place: String,
         factor: String,
         declared: String,
+    },
+    #[error(
+        "{place}: {column} = {value} is outside the protocol's scale {min}–{max}\n  help: the ratings must be the scale's integers; check the file, or pass the protocol the data were collected with (--protocol)"
+    )]
+    OutOfScale {
+        place: String,
+        column: &'static str,
+        value: f64,
+        min: i64,
+        max: i64,
+    },
+    #[error(
+        "participant {participant} ({file}) has no trial for {missing} of the {cells} design cells (first: {first})\n  help: an incomplete session cannot enter a repeated-measures ANOVA; resume the session, or pass --allow-incomplete to exclude incomplete participants listwise (they are listed in the report)"
+    )]
+    Incomplete {
+        participant: String,
+        file: String,
+        missing: usize,
+        cells: usize,
+        first: String,
     },
     #[error(
         "the protocol has no factor `{0}`; the report needs the character, emotion and method factors of the reference design"
@@ -158,6 +178,9 @@ pub struct ReportOptions {
     pub per_character: bool,
     /// Print a progress line to stderr.
     pub progress: bool,
+    /// Analyse despite participants with missing design cells (excluded listwise from each
+    /// ANOVA and listed in the report) instead of refusing.
+    pub allow_incomplete: bool,
 }
 
 struct Design<'p> {
@@ -167,6 +190,9 @@ struct Design<'p> {
     between_name: String,
     media: Vec<String>,
     responses: Vec<String>,
+    /// The (min, max) of the scale questions writing these columns, where the protocol has them.
+    intensity_scale: Option<(i64, i64)>,
+    appeal_scale: Option<(i64, i64)>,
 }
 
 fn names(factor: &protocols::model::Factor) -> Vec<String> {
@@ -184,7 +210,17 @@ impl<'p> Design<'p> {
         let responses = Some(protocol.choice_names())
             .filter(|o| !o.is_empty())
             .unwrap_or_else(|| names(emotion));
+        let scale_of = |column: &str| {
+            protocol.questions.iter().find_map(|q| match &q.kind {
+                protocols::model::QuestionKind::Scale { min, max, .. } if q.column == column => {
+                    Some((*min, *max))
+                }
+                _ => None,
+            })
+        };
         Ok(Self {
+            intensity_scale: scale_of("rating_intensity"),
+            appeal_scale: scale_of("rating_appeal"),
             character: factor("character")?,
             emotion,
             method: factor("method")?,
@@ -212,22 +248,18 @@ impl<'p> Design<'p> {
     }
 
     /// Checks that every level in the data is declared, so no trial is silently dropped.
-    fn check_levels(&self, trials: &[Trial], files: &[PathBuf]) -> Result<(), ReportError> {
-        let file = files
-            .iter()
-            .map(|f| f.display().to_string())
-            .collect::<Vec<_>>()
-            .join(", ");
+    fn check_levels(&self, trials: &[Trial]) -> Result<(), ReportError> {
         let check = |what: &'static str,
                      value: Option<&str>,
-                     factor: &protocols::model::Factor|
+                     factor: &protocols::model::Factor,
+                     t: &Trial|
          -> Result<(), ReportError> {
             match value {
                 Some(v) if !factor.levels.iter().any(|l| l.name == v) => {
                     Err(ReportError::UnknownLevel {
                         what,
                         value: v.to_owned(),
-                        file: file.clone(),
+                        place: t.place(),
                         factor: factor.name.clone(),
                         declared: names(factor).join(", "),
                     })
@@ -236,10 +268,81 @@ impl<'p> Design<'p> {
             }
         };
         for t in trials.iter().filter(|t| !t.is_practice) {
-            check("target emotion", Some(&t.target), self.emotion)?;
+            check("target emotion", Some(&t.target), self.emotion, t)?;
             if !t.is_human {
-                check("character", t.character.as_deref(), self.character)?;
-                check("method", t.method.as_deref(), self.method)?;
+                check("character", t.character.as_deref(), self.character, t)?;
+                check("method", t.method.as_deref(), self.method, t)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Ratings must lie on the protocol's scales (a value of 55 on a 1–7 scale is a typo, and
+    /// averaging it in would move a cell mean by a whole scale point per 8 trials).
+    fn check_ratings(&self, trials: &[Trial]) -> Result<(), ReportError> {
+        for t in trials {
+            for (column, value, scale) in [
+                ("rating_intensity", t.intensity, self.intensity_scale),
+                ("rating_appeal", t.appeal, self.appeal_scale),
+            ] {
+                if let (Some(value), Some((min, max))) = (value, scale)
+                    && !(value >= min as f64 && value <= max as f64)
+                {
+                    return Err(ReportError::OutOfScale {
+                        place: t.place(),
+                        column,
+                        value,
+                        min,
+                        max,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Every participant has at least one main trial in every character × emotion × method
+    /// cell (a session ended early does not).
+    fn check_complete(&self, main: &[&Trial]) -> Result<(), ReportError> {
+        let cells: Vec<(String, String, String)> = self
+            .character
+            .levels
+            .iter()
+            .flat_map(|c| {
+                self.emotion.levels.iter().flat_map(move |e| {
+                    self.method
+                        .levels
+                        .iter()
+                        .map(move |m| (c.name.clone(), e.name.clone(), m.name.clone()))
+                })
+            })
+            .collect();
+        let mut by_participant: BTreeMap<&str, (BTreeSet<(&str, &str, &str)>, &Trial)> =
+            BTreeMap::new();
+        for t in main {
+            let entry = by_participant
+                .entry(t.participant.as_str())
+                .or_insert_with(|| (BTreeSet::new(), t));
+            if let (Some(c), Some(m)) = (&t.character, &t.method) {
+                entry.0.insert((c.as_str(), t.target.as_str(), m.as_str()));
+            }
+        }
+        for (participant, (present, first_row)) in by_participant {
+            let missing: Vec<&(String, String, String)> = cells
+                .iter()
+                .filter(|(c, e, m)| !present.contains(&(c.as_str(), e.as_str(), m.as_str())))
+                .collect();
+            if let Some((c, e, m)) = missing.first() {
+                return Err(ReportError::Incomplete {
+                    participant: participant.to_owned(),
+                    file: first_row.file.display().to_string(),
+                    missing: missing.len(),
+                    cells: cells.len(),
+                    first: format!(
+                        "{}={c}, {}={e}, {}={m}",
+                        self.character.name, self.emotion.name, self.method.name
+                    ),
+                });
             }
         }
         Ok(())
@@ -376,12 +479,17 @@ pub fn compute(
     protocol: &Protocol,
     files: &[PathBuf],
     trials: &[Trial],
-    per_character: bool,
+    options: &ReportOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Report, ReportError> {
+    let per_character = options.per_character;
     let design = Design::of(protocol)?;
-    design.check_levels(trials, files)?;
+    design.check_levels(trials)?;
+    design.check_ratings(trials)?;
     let main: Vec<&Trial> = trials.iter().filter(|t| !t.is_practice).collect();
+    if !options.allow_incomplete {
+        design.check_complete(&main)?;
+    }
     let mut media = design.media.clone();
     for t in &main {
         if !media.contains(&t.condition) {
@@ -516,13 +624,7 @@ pub fn run(
     };
     progress(&format!("reading {} file(s)", files.len()));
     let trials = trials::read_trials(&files, &options.mapping)?;
-    let report = compute(
-        protocol,
-        &files,
-        &trials,
-        options.per_character,
-        &mut progress,
-    )?;
+    let report = compute(protocol, &files, &trials, options, &mut progress)?;
     progress("writing tables, figures and the report");
     write_outputs(protocol, &report, out)?;
     if let Some(bar) = bar {

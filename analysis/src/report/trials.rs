@@ -23,6 +23,8 @@ pub const OPTIONAL: &[&str] = &[
     "correct",
     "rating_intensity",
     "rating_appeal",
+    "session_id",
+    "trial_index",
 ];
 
 /// How another tool's file maps onto Mien's columns and levels.
@@ -54,12 +56,25 @@ pub struct Trial {
     pub correct: Option<f64>,
     pub intensity: Option<f64>,
     pub appeal: Option<f64>,
+    /// Where the row is: its file and 1-based line, for messages.
+    pub file: PathBuf,
+    pub line: usize,
+}
+
+impl Trial {
+    /// `file:line`, for messages.
+    pub fn place(&self) -> String {
+        format!("{}:{}", self.file.display(), self.line)
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrialsError {
     #[error("{path}: cannot read: {message}")]
     Read { path: PathBuf, message: String },
+    /// A structural fault, already `path:line:column: message`.
+    #[error("{0}")]
+    Scan(String),
     #[error(
         "{0}: no trial CSVs found (looked for *_trials.csv, and *.csv given by name)\n  help: pass a results folder such as results/miencap, or the CSV files"
     )]
@@ -70,6 +85,16 @@ pub enum TrialsError {
         column: String,
         suggestion: Option<String>,
         available: String,
+    },
+    #[error(
+        "{place}: participant {participant} session {session} repeats trial_index {trial_index} (first at {first})\n  help: a trial is recorded once; a copied or merged file holds it twice — remove the duplicate file or rows"
+    )]
+    Duplicate {
+        place: String,
+        first: String,
+        participant: String,
+        session: String,
+        trial_index: String,
     },
     #[error(
         "{path}:{line}:{column_number}: column `{column}` holds `{value}`, expected {expected}"
@@ -133,11 +158,8 @@ fn read_frame(path: &Path, filters: &[(String, String)]) -> Result<DataFrame, Tr
         message: e.to_string(),
     };
     let (mut frame, columns) = scan_text_csv(path).map_err(|e| match e {
-        ScanError::Io(message) => TrialsError::Read {
-            path: path.to_path_buf(),
-            message,
-        },
         ScanError::Polars(p) => err(p),
+        other => TrialsError::Scan(other.describe(path)),
     })?;
     for (column, value) in filters {
         if !columns.contains(column) {
@@ -154,15 +176,24 @@ fn read_frame(path: &Path, filters: &[(String, String)]) -> Result<DataFrame, Tr
 }
 
 /// Reads every file's trials (practice rows included; `is_practice` marks them).
+///
+/// Where the files have a `trial_index` column, a (participant, session, trial_index) seen twice
+/// — in one file or across files — is refused: counting a trial twice would bias every mean.
 pub fn read_trials(files: &[PathBuf], mapping: &Mapping) -> Result<Vec<Trial>, TrialsError> {
     let mut trials = Vec::new();
+    let mut seen: BTreeMap<(String, String, String), String> = BTreeMap::new();
     for path in files {
-        read_file(path, mapping, &mut trials)?;
+        read_file(path, mapping, &mut trials, &mut seen)?;
     }
     Ok(trials)
 }
 
-fn read_file(path: &Path, mapping: &Mapping, out: &mut Vec<Trial>) -> Result<(), TrialsError> {
+fn read_file(
+    path: &Path,
+    mapping: &Mapping,
+    out: &mut Vec<Trial>,
+    seen: &mut BTreeMap<(String, String, String), String>,
+) -> Result<(), TrialsError> {
     let frame = read_frame(path, &mapping.filters)?;
     let err = |e: PolarsError| TrialsError::Read {
         path: path.to_path_buf(),
@@ -234,15 +265,19 @@ fn read_file(path: &Path, mapping: &Mapping, out: &mut Vec<Trial>) -> Result<(),
     let get = |name: &str, row: usize| -> Option<&str> {
         columns.get(name).and_then(|(_, v)| v[row].as_deref())
     };
-    let bad = |name: &str, row: usize, expected: &'static str| TrialsError::BadValue {
-        path: path.to_path_buf(),
-        line: frame
+    // The header is line 1; rows start at line 2 (filters keep the original row numbers).
+    let line_of = |row: usize| {
+        frame
             .column(ROW)
             .ok()
             .and_then(|c| c.u32().ok())
             .and_then(|c| c.get(row))
             .map_or(row, |r| r as usize)
-            + 2,
+            + 2
+    };
+    let bad = |name: &str, row: usize, expected: &'static str| TrialsError::BadValue {
+        path: path.to_path_buf(),
+        line: line_of(row),
         column: mapping
             .columns
             .get(name)
@@ -292,7 +327,25 @@ fn read_file(path: &Path, mapping: &Mapping, out: &mut Vec<Trial>) -> Result<(),
                 .as_ref()
                 .map(|r| if r == target { 1.0 } else { 0.0 }),
         };
+        let line = line_of(row);
+        if let Some(index) = get("trial_index", row) {
+            let session = get("session_id", row).unwrap_or("1");
+            let key = (participant.to_owned(), session.to_owned(), index.to_owned());
+            let place = format!("{}:{line}", path.display());
+            if let Some(first) = seen.get(&key) {
+                return Err(TrialsError::Duplicate {
+                    place,
+                    first: first.clone(),
+                    participant: key.0,
+                    session: key.1,
+                    trial_index: key.2,
+                });
+            }
+            seen.insert(key, place);
+        }
         out.push(Trial {
+            file: path.to_path_buf(),
+            line,
             participant: participant.to_owned(),
             condition: condition.to_owned(),
             is_practice,
