@@ -80,10 +80,25 @@ impl Manifest {
                 ),
             )
         })?;
+        // Where a value sits in the text: the `nth` occurrence of it as a JSON string.
+        let place = |value: &str, nth: usize| -> (usize, usize) {
+            let quoted = serde_json::to_string(value).unwrap_or_default();
+            text.match_indices(&quoted)
+                .nth(nth)
+                .map_or((1, 1), |(offset, _)| {
+                    let before = &text[..offset];
+                    let start = before.rfind('\n').map_or(0, |i| i + 1);
+                    (
+                        before.matches('\n').count() + 1,
+                        before[start..].chars().count() + 1,
+                    )
+                })
+        };
         if manifest.format_version != MANIFEST_VERSION {
+            let (line, column) = place("format_version", 0);
             return Err(at(
-                1,
-                1,
+                line,
+                column,
                 format!(
                     "unsupported manifest format_version {}; this Mien reads {MANIFEST_VERSION}",
                     manifest.format_version
@@ -98,9 +113,10 @@ impl Manifest {
                     .components()
                     .any(|c| !matches!(c, Component::Normal(_) | Component::CurDir));
             if escapes || entry.file.contains('\\') {
+                let (line, column) = place(&entry.file, 0);
                 return Err(at(
-                    1,
-                    1,
+                    line,
+                    column,
                     format!(
                         "stimuli[{index}].file `{}` leaves the stimulus folder",
                         entry.file
@@ -109,17 +125,19 @@ impl Manifest {
                 ));
             }
             if entry.sha256.len() != 64 || !entry.sha256.chars().all(|c| c.is_ascii_hexdigit()) {
+                let (line, column) = place(&entry.sha256, 0);
                 return Err(at(
-                    1,
-                    1,
+                    line,
+                    column,
                     format!("stimuli[{index}].sha256 is not a SHA-256 hex digest"),
                     None,
                 ));
             }
             if let Some(previous) = seen.insert(entry.file.as_str(), index) {
+                let (line, column) = place(&entry.file, 1);
                 return Err(at(
-                    1,
-                    1,
+                    line,
+                    column,
                     format!(
                         "stimuli[{index}] repeats the file of stimuli[{previous}] ({})",
                         entry.file
