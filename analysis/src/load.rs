@@ -46,7 +46,7 @@ pub enum LoadError {
     /// A structural fault, already `path:line:column: message`.
     #[error("{0}")]
     Scan(String),
-    #[error("{path}: no column `{column}` (needed as {role}){}\n  help: the file's columns are: {available}", did_you_mean(.suggestion))]
+    #[error("{path}:1: no column `{column}` (needed as {role}){}\n  help: the file's columns are: {available}", did_you_mean(.suggestion))]
     MissingColumn {
         path: PathBuf,
         column: String,
@@ -568,36 +568,16 @@ impl ScanError {
     }
 }
 
-/// The line and column (1-based, in characters) of byte `offset` of `text`.
-fn line_column(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset];
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    (
-        before.matches('\n').count() + 1,
-        before[line_start..].chars().count() + 1,
-    )
-}
-
 /// The faults polars reports without a place, found first so the message can say where: an
 /// empty file, bytes that are not UTF-8, a row whose field count differs from the header's
 /// (a missing column, a stray separator, a line torn by a power cut).
 fn check_structure(bytes: &[u8]) -> Result<(), ScanError> {
-    let text = match std::str::from_utf8(bytes) {
-        Ok(text) => text,
-        Err(e) => {
-            // Locate in the valid prefix; the column is where the bad byte starts.
-            let valid = std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or_default();
-            let (line, column) = line_column(valid, valid.len());
-            return Err(ScanError::Located {
-                line,
-                column,
-                message: format!(
-                    "byte 0x{:02x} is not UTF-8\n  help: save the file as UTF-8 (in Excel: CSV UTF-8)",
-                    bytes[e.valid_up_to()]
-                ),
-            });
-        }
-    };
+    let text =
+        protocols::diagnostic::utf8(Path::new(""), bytes).map_err(|d| ScanError::Located {
+            line: d.line,
+            column: d.column,
+            message: format!("{}\n  help: {}", d.message, d.help.unwrap_or_default()),
+        })?;
     if text.trim_start_matches('\u{feff}').trim().is_empty() {
         return Err(ScanError::Located {
             line: 1,

@@ -34,6 +34,34 @@ impl fmt::Display for Diagnostic {
 
 impl std::error::Error for Diagnostic {}
 
+/// `bytes` as text, or a diagnostic at the first byte that is not UTF-8.
+pub fn utf8<'b>(path: &Path, bytes: &'b [u8]) -> Result<&'b str, Diagnostic> {
+    std::str::from_utf8(bytes).map_err(|e| {
+        let valid = std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or_default();
+        SourceMap::new(path, valid).diagnostic(
+            valid.len()..valid.len(),
+            format!(
+                "the file is not UTF-8 text (invalid byte 0x{:02x})",
+                bytes[e.valid_up_to()]
+            ),
+            Some("save it as UTF-8 (in Excel: CSV UTF-8; in an editor: encoding UTF-8)".into()),
+        )
+    })
+}
+
+/// Reads a text file: `what` names it in the message when it cannot be read; bytes that are
+/// not UTF-8 are located.
+pub fn read_text(path: &Path, what: &str) -> Result<String, Diagnostic> {
+    let bytes = std::fs::read(path).map_err(|e| Diagnostic {
+        path: path.to_path_buf(),
+        line: 1,
+        column: 1,
+        message: format!("cannot read the {what}: {e}"),
+        help: None,
+    })?;
+    utf8(path, &bytes).map(str::to_owned)
+}
+
 /// Maps byte offsets of one source text to 1-based line and column (columns count characters).
 #[derive(Debug)]
 pub struct SourceMap<'a> {

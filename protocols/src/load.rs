@@ -87,22 +87,7 @@ pub fn load(path: &Path) -> Result<Protocol, LoadError> {
 
 /// Validates protocol file contents; `path` is used only in messages.
 pub fn parse_bytes(path: &Path, bytes: &[u8]) -> Result<Protocol, LoadError> {
-    let text = match std::str::from_utf8(bytes) {
-        Ok(text) => text,
-        Err(e) => {
-            let valid = &bytes[..e.valid_up_to()];
-            let valid_text = std::str::from_utf8(valid).unwrap_or_default();
-            let map = SourceMap::new(path, valid_text);
-            return Err(LoadError::Invalid(vec![map.diagnostic(
-                valid_text.len()..valid_text.len(),
-                format!(
-                    "the file is not UTF-8 text (invalid byte 0x{:02x})",
-                    bytes[e.valid_up_to()]
-                ),
-                Some("save the protocol as UTF-8".to_owned()),
-            )]));
-        }
-    };
+    let text = crate::diagnostic::utf8(path, bytes).map_err(|d| LoadError::Invalid(vec![d]))?;
     parse_str(path, text, bytes)
 }
 

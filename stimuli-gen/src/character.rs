@@ -339,13 +339,7 @@ pub fn parse(path: &Path, text: &str) -> Result<CharacterFile, Diagnostic> {
 
 /// Reads and parses a character file.
 pub fn load(path: &Path) -> Result<CharacterFile, Diagnostic> {
-    let text = std::fs::read_to_string(path).map_err(|e| Diagnostic {
-        path: path.to_path_buf(),
-        line: 1,
-        column: 1,
-        message: format!("cannot read the character file: {e}"),
-        help: None,
-    })?;
+    let text = protocols::diagnostic::read_text(path, "character file")?;
     parse(path, &text)
 }
 

@@ -562,7 +562,23 @@ pub fn from_csv(path: &Path, text: &str, fps: f64) -> Result<Performance, Diagno
     let mut shape_columns = vec![None; arkit::COUNT];
     let mut head_columns = [None; 3];
     let mut time_column = None;
+    let column_at = |c: usize| header[..c].iter().map(|h| h.len() + 1).sum::<usize>() + 1;
     for (c, name) in header.iter().enumerate() {
+        if let Some(first) = header[..c]
+            .iter()
+            .position(|h| h.eq_ignore_ascii_case(name))
+        {
+            return Err(fail(
+                1,
+                column_at(c),
+                format!(
+                    "column `{name}` appears twice (columns {} and {})",
+                    first + 1,
+                    c + 1
+                ),
+                Some("each blendshape has one column; remove or rename the copy".into()),
+            ));
+        }
         match name.to_ascii_lowercase().as_str() {
             "time_s" | "timecode" => time_column = Some(c),
             "frame" | "blendshapecount" => {}
@@ -573,10 +589,9 @@ pub fn from_csv(path: &Path, text: &str, fps: f64) -> Result<Performance, Diagno
             _ => match arkit::index_ignore_case(name) {
                 Some(i) => shape_columns[i] = Some(c),
                 None => {
-                    let column = header[..c].iter().map(|h| h.len() + 1).sum::<usize>() + 1;
                     return Err(fail(
                         1,
-                        column,
+                        column_at(c),
                         format!("unknown column `{name}`"),
                         Some(arkit::closest(name).map_or_else(
                             || "columns are frame, time_s, the 52 ARKit blendshape names and head_yaw/pitch/roll (or a Live Link Face export)".into(),
@@ -755,13 +770,7 @@ fn parse_timecode(s: &str) -> Option<f64> {
 
 /// Reads a performance file.
 pub fn load(path: &Path, fps: f64) -> Result<Performance, Diagnostic> {
-    let text = std::fs::read_to_string(path).map_err(|e| Diagnostic {
-        path: path.to_path_buf(),
-        line: 1,
-        column: 1,
-        message: format!("cannot read the performance: {e}"),
-        help: None,
-    })?;
+    let text = protocols::diagnostic::read_text(path, "performance")?;
     from_csv(path, &text, fps)
 }
 

@@ -24,34 +24,45 @@ pub fn verify(stimuli: &Path, schedule: &Schedule) -> Result<BTreeMap<String, St
     })?;
     let manifest = Manifest::parse(&manifest_path, &text).map_err(|d| d.to_string())?;
     let mut hashes = BTreeMap::new();
+    let mut unlisted = Vec::new();
     let mut missing = Vec::new();
     let mut changed = Vec::new();
     for trial in &schedule.trials {
         let Some(entry) = manifest.entry_for_file(&trial.stim_file) else {
-            missing.push(format!("{} (not in the manifest)", trial.stim_file));
+            unlisted.push(trial.stim_file.clone());
             continue;
         };
-        match sha256_file(&stimuli.join(&entry.file)) {
-            Err(e) => missing.push(format!("{} ({e})", entry.file)),
-            Ok(hash) if hash != entry.sha256 => changed.push(entry.file.clone()),
+        let path = stimuli.join(&entry.file);
+        match sha256_file(&path) {
+            Err(e) => missing.push(format!("{} ({e})", path.display())),
+            Ok(hash) if hash != entry.sha256 => changed.push(path.display().to_string()),
             Ok(hash) => {
                 hashes.insert(trial.stim_file.clone(), hash);
             }
         }
     }
+    if !unlisted.is_empty() {
+        return Err(format!(
+            "{}: {} of the session's {} stimulus files are not in the manifest (first: {}). Render the stimuli for this protocol with stimuli-gen, or pass --stimuli with the folder rendered for it.",
+            manifest_path.display(),
+            unlisted.len(),
+            schedule.trials.len(),
+            unlisted[0]
+        ));
+    }
     if !missing.is_empty() {
         return Err(format!(
-            "{} of {} stimulus files are missing under {} (first: {}).",
+            "{} of the session's {} stimulus files cannot be read (first: {}). Render the stimuli again, or restore the folder.",
             missing.len(),
             schedule.trials.len(),
-            stimuli.display(),
             missing[0]
         ));
     }
     if !changed.is_empty() {
         return Err(format!(
-            "{} stimulus file(s) differ from the manifest's SHA-256 (first: {}); the stimuli were changed after rendering. Re-render them, or restore the originals.",
+            "{} stimulus file(s) differ from the SHA-256 in {} (first: {}); the stimuli were changed after rendering. Re-render them, or restore the originals.",
             changed.len(),
+            manifest_path.display(),
             changed[0]
         ));
     }

@@ -273,7 +273,7 @@ fn a_changed_stimulus_stops_the_start() {
     h.get_by_label("Start session").click();
     h.run();
     assert!(
-        h.query_by_label_contains("differ from the manifest's SHA-256")
+        h.query_by_label_contains("differ from the SHA-256 in")
             .is_some()
     );
     assert_eq!(h.state().screen(), None);

@@ -317,8 +317,9 @@ impl<'p> Design<'p> {
                 })
             })
             .collect();
-        let mut by_participant: BTreeMap<&str, (BTreeSet<(&str, &str, &str)>, &Trial)> =
-            BTreeMap::new();
+        // Participant → the (character, emotion, method) cells present, and a row to name.
+        type Cells<'t> = BTreeSet<(&'t str, &'t str, &'t str)>;
+        let mut by_participant: BTreeMap<&str, (Cells, &Trial)> = BTreeMap::new();
         for t in main {
             let entry = by_participant
                 .entry(t.participant.as_str())

@@ -79,7 +79,7 @@ pub enum TrialsError {
         "{0}: no trial CSVs found (looked for *_trials.csv, and *.csv given by name)\n  help: pass a results folder such as results/miencap, or the CSV files"
     )]
     NoFiles(PathBuf),
-    #[error("{path}: no column `{column}`{}\n  help: the file's columns are: {available}; map another column with --map {column}=THEIRS", suggestion.as_ref().map_or(String::new(), |s| format!("; did you mean `{s}`?")))]
+    #[error("{path}:1: no column `{column}`{}\n  help: the file's columns are: {available}; map another column with --map {column}=THEIRS", suggestion.as_ref().map_or(String::new(), |s| format!("; did you mean `{s}`?")))]
     MissingColumn {
         path: PathBuf,
         column: String,
