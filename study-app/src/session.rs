@@ -367,11 +367,6 @@ impl Session {
         self.write_error = Some(message);
     }
 
-    /// The participant (or experimenter) retries after a write failure.
-    pub fn clear_write_error(&mut self) {
-        self.write_error = None;
-    }
-
     pub fn end_break(&mut self) {
         if let Screen::Break { next, .. } = self.screen {
             self.screen = Screen::Trial { index: next };

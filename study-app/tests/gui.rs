@@ -372,3 +372,120 @@ fn a_clip_session_plays_each_clip_and_records_its_frames() {
     }
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
+
+/// A small tmpfs, unmounted on drop; `None` where mounting is not allowed (not root).
+struct SmallDisk(PathBuf);
+
+impl SmallDisk {
+    fn mount(dir: PathBuf, size: &str) -> Option<Self> {
+        std::fs::create_dir_all(&dir).unwrap();
+        let mounted = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(&dir)
+            .output()
+            .is_ok_and(|o| o.status.success());
+        mounted.then_some(Self(dir))
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).status();
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+#[test]
+fn a_full_disk_pauses_the_session_and_loses_nothing() {
+    let Some(disk) = SmallDisk::mount(temp("full-disk"), "128k") else {
+        eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+        return;
+    };
+    let protocol = protocols::miencap().unwrap();
+    let (results, stimuli) = (disk.0.join("results"), temp("full-disk-stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    let mut h = harness(StudyApp::new(
+        protocol.clone(),
+        protocol.randomization.seed,
+        results.clone(),
+        stimuli.clone(),
+    ));
+    h.run();
+    enter_participant(&mut h, "P01");
+    h.get_by_label("Start session").click();
+    h.run();
+    h.get_by_label("I agree to take part").click();
+    h.run();
+    h.get_by_label("Begin").click();
+    h.run();
+    let answer = |h: &mut Harness<'static, StudyApp>| {
+        for key in [Key::Num6, Key::Num4, Key::Num5, Key::Enter] {
+            h.key_press(key);
+            h.run();
+        }
+    };
+    answer(&mut h);
+    assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 1 }));
+    // Fill the disk, then answer until the trials file cannot grow (its last page may still
+    // have room for a row or two).
+    let filler = disk.0.join("filler");
+    {
+        use std::io::Write as _;
+        let mut file = std::fs::File::create(&filler).unwrap();
+        while file.write_all(&[0u8; 4096]).is_ok() {}
+        let _ = file.sync_all();
+    }
+    let csv = results.join("miencap/sub-P01/sub-P01_ses-1_trials.csv");
+    let mut index = 1;
+    while h
+        .query_by_label_contains("Could not save this answer")
+        .is_none()
+    {
+        assert!(index < 20, "a full disk never failed a write");
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
+        answer(&mut h);
+        if h.state().screen() == Some(&Screen::Trial { index: index + 1 }) {
+            index += 1;
+        }
+    }
+    // Paused on the same trial, the reason shown, the file holding only whole rows.
+    assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
+    assert!(
+        h.query_by_label_contains("No space left on device")
+            .is_some()
+    );
+    let rows = |csv: &PathBuf| {
+        let text = std::fs::read_to_string(csv).unwrap();
+        assert!(text.ends_with('\n'), "a torn row was left in the file");
+        text.lines().count() - 1
+    };
+    assert_eq!(rows(&csv), index);
+    // Answers cannot change while the write is pending.
+    h.key_press(Key::Num2);
+    h.run();
+    // Space is freed; Continue again stores the kept answer and moves on.
+    std::fs::remove_file(&filler).unwrap();
+    h.get_by_label("Continue").click();
+    h.run();
+    assert_eq!(
+        h.state().screen(),
+        Some(&Screen::Trial { index: index + 1 })
+    );
+    assert!(h.query_by_label_contains("Could not save").is_none());
+    assert_eq!(rows(&csv), index + 1);
+    let last: protocols::record::TrialRecord = csv::Reader::from_path(&csv)
+        .unwrap()
+        .deserialize()
+        .last()
+        .unwrap()
+        .unwrap();
+    assert_eq!(last.trial_index, index);
+    assert_eq!(
+        last.rating_intensity,
+        Some(4),
+        "the answer given before the failure"
+    );
+    drop(h); // closes the trials file, so the disk can be unmounted
+    drop(disk);
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
