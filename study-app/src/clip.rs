@@ -152,6 +152,29 @@ mod tests {
         assert_eq!(frame_due(84, 24.0, 10.0, 9.0), 0);
     }
 
+    /// A real-world-style stream (made by ffmpeg/libx264, High profile, 3 B-frames between
+    /// P-frames; tests/data/make_bframes.sh): every frame comes out, in presentation order.
+    #[test]
+    fn a_b_frame_stream_decodes_in_presentation_order() {
+        let clip = decode(include_bytes!("../tests/data/bframes-64x64-24fps.mp4")).unwrap();
+        assert_eq!((clip.width, clip.height, clip.frames.len()), (64, 64, 24));
+        assert!((clip.fps - 24.0).abs() < 1e-6, "{}", clip.fps);
+        let brightness: Vec<f64> = clip
+            .frames
+            .iter()
+            .map(|rgba| rgba.chunks(4).map(|p| f64::from(p[0])).sum::<f64>() / (64.0 * 64.0))
+            .collect();
+        for (n, pair) in brightness.windows(2).enumerate() {
+            // Each source frame is 9 grey levels brighter than the one before.
+            assert!(
+                (pair[1] - pair[0] - 9.0 * 255.0 / 219.0).abs() < 3.0,
+                "frames {n} and {} out of order: {brightness:?}",
+                n + 1
+            );
+        }
+        assert!(probe(include_bytes!("../tests/data/bframes-64x64-24fps.mp4")).is_ok());
+    }
+
     #[test]
     fn malformed_files_are_explained() {
         assert!(
