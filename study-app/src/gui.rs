@@ -45,12 +45,37 @@ struct Running {
     playing: Option<Playback>,
 }
 
-/// A clip on screen: its frames as textures and which of them have been presented.
+/// A clip on screen: its frames as textures and when each was first presented.
 struct Playback {
     trial: usize,
     fps: f64,
     frames: Vec<TextureHandle>,
-    presented: std::collections::BTreeSet<usize>,
+    /// Frame index → the app clock (s) of the first frame that drew it.
+    shown: std::collections::BTreeMap<usize, f64>,
+    /// Seconds the decode and upload took, and the clock when they were done.
+    decode_s: f64,
+    ready_s: f64,
+}
+
+impl Playback {
+    /// One line for the experimenter's terminal once the last frame is up: frames presented,
+    /// and how late each presented frame came against its due time (onset + k / fps).
+    fn timing_summary(&self, stimulus_id: &str, onset_s: f64) -> String {
+        let lateness_ms: Vec<f64> = self
+            .shown
+            .iter()
+            .map(|(&k, &at)| 1000.0 * (at - (onset_s + k as f64 / self.fps)))
+            .collect();
+        let mean = lateness_ms.iter().sum::<f64>() / lateness_ms.len().max(1) as f64;
+        let max = lateness_ms.iter().copied().fold(0.0, f64::max);
+        format!(
+            "clip {stimulus_id}: {}/{} frames presented; decoded and uploaded in {:.0} ms, onset {:.1} ms later; frames late by {mean:.1} ms on average, {max:.1} ms at most",
+            self.shown.len(),
+            self.frames.len(),
+            1000.0 * self.decode_s,
+            1000.0 * (onset_s - self.ready_s),
+        )
+    }
 }
 
 /// The whole app state; [`StudyApp::show`] draws it into any `Ui` (a window or a test).
@@ -249,8 +274,19 @@ impl StudyApp {
             .clicked()
         {
             let setup = setup.clone();
+            let started = std::time::Instant::now();
             match self.start(&setup, ui.ctx()) {
-                Ok(running) => self.stage = Stage::Running(Box::new(running)),
+                Ok(running) => {
+                    // For the experimenter's terminal (and BENCHMARKS.md): what the start cost.
+                    eprintln!(
+                        "session {} of {}: {} stimuli verified (SHA-256) and preloaded in {:.2} s",
+                        setup.session_id,
+                        setup.participant_id,
+                        running.store.session.schedule.trials.len(),
+                        started.elapsed().as_secs_f64()
+                    );
+                    self.stage = Stage::Running(Box::new(running));
+                }
                 Err(message) => {
                     if let Stage::Setup(s) = &mut self.stage {
                         s.message = Some(message);
@@ -456,6 +492,7 @@ fn trial_view(
     if running.playing.as_ref().is_none_or(|p| p.trial != index)
         && let Some(bytes) = running.clips.get(index).and_then(Option::as_ref)
     {
+        let decoding = std::time::Instant::now();
         match crate::clip::decode(bytes) {
             Ok(clip) => {
                 let size = [clip.width as usize, clip.height as usize];
@@ -471,11 +508,14 @@ fn trial_view(
                         )
                     })
                     .collect();
+                let decode_s = decoding.elapsed().as_secs_f64();
                 running.playing = Some(Playback {
                     trial: index,
                     fps: clip.fps,
                     frames,
-                    presented: Default::default(),
+                    shown: Default::default(),
+                    decode_s,
+                    ready_s: now + decode_s,
                 });
             }
             Err(e) => {
@@ -497,9 +537,12 @@ fn trial_view(
             let onset = running.session.onset_s().unwrap_or(now);
             let due = crate::clip::frame_due(playback.frames.len(), playback.fps, onset, now);
             ui.add(egui::Image::new(&playback.frames[due]).max_size(stimulus_size));
-            playback.presented.insert(due);
+            let first_time = !playback.shown.contains_key(&due);
+            playback.shown.entry(due).or_insert(now);
             if due + 1 < playback.frames.len() {
                 ui.ctx().request_repaint();
+            } else if first_time {
+                eprintln!("{}", playback.timing_summary(&trial.stimulus_id, onset));
             }
         } else if let Some(texture) = running.textures.get(index).and_then(Option::as_ref) {
             ui.add(egui::Image::new(texture).max_size(stimulus_size));
@@ -511,7 +554,7 @@ fn trial_view(
             .frames_expected(playback.frames.len() as u32);
         running
             .session
-            .frames_presented(playback.presented.len() as u32);
+            .frames_presented(playback.shown.len() as u32);
     }
     for question in &protocol.questions {
         ui.add_space(6.0);
