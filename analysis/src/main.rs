@@ -121,6 +121,8 @@ fn parse_simple(text: &str) -> Result<(String, String), String> {
 }
 
 fn main() -> ExitCode {
+    // Tables end quietly when the reader goes away (`analysis anova … | head`).
+    sigpipe::reset();
     let result = match Cli::parse().command {
         Command::Anova(args) => anova(args),
         Command::Report(args) => report(args),

@@ -83,6 +83,11 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if !matches!(cli.command, Some(Command::Run { .. })) {
+        // Text tools end quietly when the reader goes away (`study-app plan | head`), as Unix
+        // tools do, instead of panicking on the closed pipe. Not for the session window.
+        sigpipe::reset();
+    }
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
