@@ -69,6 +69,17 @@ fn enter_participant(h: &mut Harness<'static, StudyApp>, id: &str) {
     h.run();
 }
 
+/// Enters the participant, starts the session and clicks through consent and instructions
+/// (the caller runs the frame that shows the first trial).
+fn start_and_begin(h: &mut Harness<'static, StudyApp>, id: &str) {
+    enter_participant(h, id);
+    h.get_by_label("Start session").click();
+    h.run();
+    h.get_by_label("I agree to take part").click();
+    h.run();
+    h.get_by_label("Begin").click();
+}
+
 fn harness(app: StudyApp) -> Harness<'static, StudyApp> {
     Harness::builder()
         .with_size(egui::vec2(1024.0, 900.0))
@@ -91,12 +102,7 @@ fn a_whole_session_by_keyboard_writes_every_row() {
         h.query_by_label_contains("assigned by the protocol's balanced scheme: image")
             .is_some()
     );
-    enter_participant(&mut h, "P01");
-    h.get_by_label("Start session").click();
-    h.run();
-    h.get_by_label("I agree to take part").click();
-    h.run();
-    h.get_by_label("Begin").click();
+    start_and_begin(&mut h, "P01");
     h.run();
     assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 0 }));
     assert!(h.query_by_label("Practice trial").is_some());
@@ -332,12 +338,7 @@ fn a_clip_session_plays_each_clip_and_records_its_frames() {
         h.query_by_label_contains("assigned by the protocol's balanced scheme: video")
             .is_some()
     );
-    enter_participant(&mut h, "P02");
-    h.get_by_label("Start session").click();
-    h.run();
-    h.get_by_label("I agree to take part").click();
-    h.run();
-    h.get_by_label("Begin").click();
+    start_and_begin(&mut h, "P02");
     // A playing clip keeps asking for frames, so the harness steps rather than settles.
     h.run_steps(4);
     for index in 0..3 {
@@ -411,12 +412,7 @@ fn a_full_disk_pauses_the_session_and_loses_nothing() {
         stimuli.clone(),
     ));
     h.run();
-    enter_participant(&mut h, "P01");
-    h.get_by_label("Start session").click();
-    h.run();
-    h.get_by_label("I agree to take part").click();
-    h.run();
-    h.get_by_label("Begin").click();
+    start_and_begin(&mut h, "P01");
     h.run();
     let answer = |h: &mut Harness<'static, StudyApp>| {
         for key in [Key::Num6, Key::Num4, Key::Num5, Key::Enter] {
