@@ -5,7 +5,7 @@
 //! ```sh
 //! cargo bench -p analysis --bench anova            # writes target/bench-data/anova_n*.csv
 //! ```
-//! The CSVs it writes are the input for the statsmodels comparison in `BENCHMARKS.md`.
+//! The CSVs it writes are the input for the statsmodels comparison in the top-level `BENCHMARKS.md`.
 //! A plain bench binary (no criterion): each figure is the median of repeated runs.
 
 use std::path::{Path, PathBuf};

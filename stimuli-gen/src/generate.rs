@@ -81,6 +81,8 @@ pub struct RenderSummary {
     pub total_seconds: f64,
     pub renderer: String,
     pub skipped: Vec<String>,
+    /// Seconds spent training the learned methods' models (none when no learned method ran).
+    pub training_seconds: Option<f64>,
 }
 
 /// One stimulus to make: its trial spec and the files the protocol wants for it.
@@ -381,12 +383,7 @@ pub fn render_protocol(
         progress.println(
             "training the learned methods' models (databases, emotion model, NRT, RT, adaptation)…",
         );
-        let models = train_models(protocol, options)?;
-        progress.println(format!(
-            "models trained in {:.1} s",
-            models.0.metrics.training_seconds
-        ));
-        Some(models)
+        Some(train_models(protocol, options)?)
     } else {
         None
     };
@@ -609,6 +606,9 @@ pub fn render_protocol(
         total_seconds: started.elapsed().as_secs_f64(),
         renderer: renderer.adapter().to_string(),
         skipped,
+        training_seconds: learned
+            .as_ref()
+            .map(|(models, _)| models.metrics.training_seconds),
     })
 }
 

@@ -192,7 +192,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
             let summary = generate::render_protocol(&protocol, &options, &bar)?;
             println!(
-                "rendered {} stimuli ({} files) into {}: {} frames in {:.1} s total, {:.1} s on the GPU path ({:.1} frames/s) on {}",
+                "rendered {} stimuli ({} files) into {}: {} frames in {:.1} s total, {:.1} s on the GPU path ({:.1} frames/s) on {}{}",
                 summary.stimuli,
                 summary.files,
                 options.out.display(),
@@ -200,7 +200,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 summary.total_seconds,
                 summary.render_seconds,
                 summary.frames_rendered as f64 / summary.render_seconds.max(1e-9),
-                summary.renderer
+                summary.renderer,
+                summary
+                    .training_seconds
+                    .map_or(String::new(), |s| format!("; models trained in {s:.1} s"))
             );
             if !summary.skipped.is_empty() {
                 println!(
