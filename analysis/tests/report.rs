@@ -439,3 +439,35 @@ fn an_unknown_level_is_refused_with_the_fix() {
     assert!(!out.exists(), "no partial report");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Pilot sessions (participant id `pilot`, from `study-app run --pilot`) are counted and left
+/// out: the report of the study with a pilot's rows added is the report without them.
+#[test]
+fn pilot_rows_are_left_out_and_counted() {
+    let dir = temp_out("pilot-in");
+    let study = mien_format(&dir);
+    let text = std::fs::read_to_string(&study).unwrap();
+    let first = text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .next()
+        .unwrap()
+        .to_owned();
+    let pilot_rows: Vec<String> = text
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').next() == Some(first.as_str()))
+        .map(|l| l.replacen(&first, "pilot", 1))
+        .collect();
+    let with_pilot = dir.join("with_pilot_trials.csv");
+    std::fs::write(&with_pilot, format!("{text}{}\n", pilot_rows.join("\n"))).unwrap();
+    let plain = report_of(&study, Mapping::default(), "pilot-plain");
+    let piloted = report_of(&with_pilot, Mapping::default(), "pilot-with");
+    assert_eq!(plain.pilot_rows_excluded, 0);
+    assert_eq!(piloted.pilot_rows_excluded, pilot_rows.len());
+    assert!(!pilot_rows.is_empty());
+    assert_same_report(&plain, &piloted);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -15,6 +15,10 @@ use crate::model::{Protocol, QuestionKind};
 /// The text written for a missing value.
 pub const MISSING: &str = "n/a";
 
+/// The participant id of pilot sessions (`study-app run --pilot`): reserved for them, and
+/// left out of the study report.
+pub const PILOT_PARTICIPANT_ID: &str = "pilot";
+
 /// Whether the participant answered the trial.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

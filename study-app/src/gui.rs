@@ -86,6 +86,8 @@ pub struct StudyApp {
     stimuli: PathBuf,
     clock: Instant,
     stage: Stage,
+    /// Pilot mode: participant id `pilot`, sessions numbered on, data marked as pilot.
+    pilot: bool,
 }
 
 impl std::fmt::Debug for StudyApp {
@@ -121,7 +123,32 @@ impl StudyApp {
             stimuli,
             clock: Instant::now(),
             stage: Stage::Setup(setup),
+            pilot: false,
         }
+    }
+
+    /// Pilot mode: the participant id is `pilot` (reserved for it), each run takes the next
+    /// free session number, the session file says `"pilot": true`, and `analysis report`
+    /// leaves the rows out. For trying a protocol on a colleague or oneself.
+    pub fn pilot(mut self) -> Self {
+        self.pilot = true;
+        let free = (1..)
+            .map(|n: u32| n.to_string())
+            .find(|session| {
+                storage::recorded_rows(
+                    &self.results,
+                    &self.protocol.study.id,
+                    storage::PILOT_ID,
+                    session,
+                )
+                .is_none()
+            })
+            .unwrap_or_else(|| "1".into());
+        if let Stage::Setup(setup) = &mut self.stage {
+            setup.participant_id = storage::PILOT_ID.into();
+            setup.session_id = free;
+        }
+        self
     }
 
     fn now(&self) -> f64 {
@@ -185,14 +212,23 @@ impl StudyApp {
             "{} v{} — experimenter",
             self.protocol.study.title, self.protocol.study.version
         ));
+        if self.pilot {
+            ui.colored_label(
+                Color32::YELLOW,
+                "PILOT — these data are marked as pilot and left out of the report.",
+            );
+        }
         ui.add_space(8.0);
         egui::Grid::new("setup")
             .num_columns(2)
             .spacing([12.0, 8.0])
             .show(ui, |ui| {
                 let label = ui.label("Participant id");
-                ui.add(egui::TextEdit::singleline(&mut setup.participant_id).hint_text("e.g. P07"))
-                    .labelled_by(label.id);
+                ui.add_enabled(
+                    !self.pilot,
+                    egui::TextEdit::singleline(&mut setup.participant_id).hint_text("e.g. P07"),
+                )
+                .labelled_by(label.id);
                 ui.end_row();
                 let label = ui.label("Session");
                 ui.text_edit_singleline(&mut setup.session_id)
@@ -231,11 +267,18 @@ impl StudyApp {
                 });
             }
         }
-        let id_ok = valid_id(&setup.participant_id) && valid_id(&setup.session_id);
+        let reserved = !self.pilot && setup.participant_id.eq_ignore_ascii_case(storage::PILOT_ID);
+        let id_ok = valid_id(&setup.participant_id) && valid_id(&setup.session_id) && !reserved;
         if !setup.participant_id.is_empty() && !valid_id(&setup.participant_id) {
             ui.colored_label(
                 Color32::RED,
                 "Participant ids use letters, digits, - and _ only.",
+            );
+        }
+        if reserved {
+            ui.colored_label(
+                Color32::RED,
+                "The id `pilot` is reserved for pilot runs (study-app run --pilot).",
             );
         }
         let reason_ok =
@@ -359,6 +402,7 @@ impl StudyApp {
                 .override_condition
                 .as_ref()
                 .map(|c| format!("{c}: {}", setup.override_reason.trim())),
+            pilot: self.pilot,
             schedule,
         };
         let store =
@@ -661,7 +705,10 @@ fn next_participant_number(study_results: &std::path::Path) -> u32 {
     let count = std::fs::read_dir(study_results)
         .map(|d| {
             d.filter_map(Result::ok)
-                .filter(|e| e.file_name().to_string_lossy().starts_with("sub-"))
+                .filter(|e| {
+                    let name = e.file_name().to_string_lossy().into_owned();
+                    name.starts_with("sub-") && name != format!("sub-{}", storage::PILOT_ID)
+                })
                 .count()
         })
         .unwrap_or(0);

@@ -59,6 +59,10 @@ enum Command {
         /// A window instead of full screen.
         #[arg(long)]
         windowed: bool,
+        /// A pilot run: windowed, participant id `pilot`, the session marked as pilot (and
+        /// left out of `analysis report`).
+        #[arg(long)]
+        pilot: bool,
     },
     /// Simulated participants with planted effects (blendshape recognised less often, fear and
     /// surprise confused), through the real session code and storage.
@@ -118,14 +122,22 @@ fn run(cli: Cli) -> Result<(), String> {
             results,
             stimuli,
             windowed,
+            pilot,
         }) => {
             let seed = seed.unwrap_or(protocol.randomization.seed);
             let stimuli =
                 stimuli.unwrap_or_else(|| PathBuf::from("stimuli").join(&protocol.study.id));
-            let app = study_app::gui::StudyApp::new(protocol, seed, results, stimuli);
+            let mut app = study_app::gui::StudyApp::new(protocol, seed, results, stimuli);
+            if pilot {
+                app = app.pilot();
+            }
             let viewport = egui::ViewportBuilder::default()
-                .with_title("Mien study")
-                .with_fullscreen(!windowed)
+                .with_title(if pilot {
+                    "Mien study — PILOT"
+                } else {
+                    "Mien study"
+                })
+                .with_fullscreen(!windowed && !pilot)
                 .with_inner_size([1024.0, 768.0]);
             let options = eframe::NativeOptions {
                 viewport,

@@ -129,6 +129,7 @@ pub fn simulate(
             session_id: "1".into(),
             created_utc: utc(0.0),
             condition_override: None,
+            pilot: false,
             schedule: schedule.clone(),
         };
         let mut store = storage::open(results, protocol, session_file)?;

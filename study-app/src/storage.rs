@@ -25,6 +25,9 @@ pub struct SessionFile {
     pub created_utc: String,
     /// Why the experimenter overrode the assigned condition, if they did.
     pub condition_override: Option<String>,
+    /// A pilot run (`study-app run --pilot`, participant id `pilot`): not study data.
+    #[serde(default)]
+    pub pilot: bool,
     pub schedule: Schedule,
 }
 
@@ -62,6 +65,9 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> StorageError + '_ {
         message: e.to_string(),
     }
 }
+
+/// The participant id of pilot runs, reserved for them (`analysis report` leaves its rows out).
+pub const PILOT_ID: &str = protocols::record::PILOT_PARTICIPANT_ID;
 
 /// Ids name folders and files, so they may not contain separators, dots or anything else.
 pub fn valid_id(id: &str) -> bool {

@@ -87,10 +87,19 @@ fn harness(app: StudyApp) -> Harness<'static, StudyApp> {
 }
 
 #[test]
-fn a_whole_session_by_keyboard_writes_every_row() {
+fn a_whole_session_clicked_by_label_writes_every_row_in_order() {
     let protocol = protocols::miencap().unwrap();
     let (results, stimuli) = (temp("results"), temp("stimuli"));
     write_stimuli(&stimuli, &protocol);
+    let schedule = protocols::schedule(&protocol, protocol.randomization.seed, 0).unwrap();
+    let options: Vec<protocols::model::Level> = protocol
+        .questions
+        .iter()
+        .find_map(|q| match &q.kind {
+            protocols::model::QuestionKind::Choice { options, .. } => Some(options.clone()),
+            _ => None,
+        })
+        .unwrap();
     let mut h = harness(StudyApp::new(
         protocol.clone(),
         protocol.randomization.seed,
@@ -104,22 +113,40 @@ fn a_whole_session_by_keyboard_writes_every_row() {
     );
     start_and_begin(&mut h, "P01");
     h.run();
-    assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 0 }));
     assert!(h.query_by_label("Practice trial").is_some());
-    // Enter does nothing until all three questions are answered.
-    h.key_press(Key::Enter);
-    h.run();
-    assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 0 }));
-    for index in 0..92 {
+    for (index, trial) in schedule.trials.iter().enumerate() {
         assert_eq!(
             h.state().screen(),
             Some(&Screen::Trial { index }),
             "trial {index}"
         );
-        for key in [Key::Num6, Key::Num4, Key::Num5, Key::Enter] {
-            h.key_press(key);
-            h.run();
-        }
+        // The participant picks the intended emotion, intensity 1–7 in turn, appeal 7–1.
+        let target = &trial.levels["emotion"];
+        let (k, option) = options
+            .iter()
+            .enumerate()
+            .find(|(_, o)| &o.name == target)
+            .unwrap();
+        let intensity = (index % 7 + 1).to_string();
+        let appeal = (7 - index % 7).to_string();
+        // Continue is refused until all three questions are answered.
+        h.get_by_label("Continue").click();
+        h.run();
+        h.get_by_label(&format!("{} {}", k + 1, option.label))
+            .click();
+        h.run();
+        h.get_by_label("Continue").click();
+        h.run();
+        h.get_all_by_label(&intensity).next().unwrap().click();
+        h.run();
+        h.get_by_label("Continue").click();
+        h.run();
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
+        // The two rating scales have the same labels: the second row is appeal.
+        h.get_all_by_label(&appeal).nth(1).unwrap().click();
+        h.run();
+        h.get_by_label("Continue").click();
+        h.run();
     }
     assert_eq!(h.state().screen(), Some(&Screen::End));
     let csv = results.join("miencap/sub-P01/sub-P01_ses-1_trials.csv");
@@ -130,21 +157,77 @@ fn a_whole_session_by_keyboard_writes_every_row() {
         .deserialize()
         .map(Result::unwrap)
         .collect();
-    assert!(
-        rows.iter()
-            .all(|r| r.response_emotion.as_deref() == Some("happiness")
-                && r.rating_intensity == Some(4)
-                && r.rating_appeal == Some(5))
-    );
     assert!(rows[0].is_practice && rows.iter().skip(1).all(|r| !r.is_practice));
-    assert!(rows.iter().all(|r| r.rt_choice_s.is_some_and(|t| t >= 0.0)));
-    // Each row carries the verified hash of the file it showed.
-    for r in &rows {
+    for (index, (r, trial)) in rows.iter().zip(&schedule.trials).enumerate() {
+        // The schedule's order, the answers given, response times from the onset in the
+        // order the questions were answered.
+        assert_eq!(r.trial_index, index);
+        assert_eq!(r.stimulus_id, trial.stimulus_id);
+        assert_eq!(r.response_emotion.as_ref(), trial.levels.get("emotion"));
+        assert_eq!(r.correct, Some(1));
+        assert_eq!(r.rating_intensity, Some((index % 7 + 1) as i64));
+        assert_eq!(r.rating_appeal, Some((7 - index % 7) as i64));
+        let (choice, intensity, appeal) = (
+            r.rt_choice_s.unwrap(),
+            r.rt_intensity_s.unwrap(),
+            r.rt_appeal_s.unwrap(),
+        );
+        assert!(
+            0.0 <= choice && choice <= intensity && intensity <= appeal,
+            "{r:?}"
+        );
+        assert!(r.stim_onset_s.is_some());
+        // Each row carries the verified hash of the file it showed.
         assert_eq!(
             r.stim_sha256,
             study_app::stimuli::sha256_file(&stimuli.join(&r.stim_file)).unwrap()
         );
     }
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
+
+/// The number keys answer the first unanswered question; Enter continues only once all three
+/// are answered.
+#[test]
+fn a_trial_can_be_answered_by_keyboard() {
+    let protocol = protocols::miencap().unwrap();
+    let (results, stimuli) = (temp("keys"), temp("keys-stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    let mut h = harness(StudyApp::new(
+        protocol.clone(),
+        protocol.randomization.seed,
+        results.clone(),
+        stimuli.clone(),
+    ));
+    h.run();
+    start_and_begin(&mut h, "P01");
+    h.run();
+    for key in [Key::Enter, Key::Num6, Key::Enter, Key::Num4, Key::Enter] {
+        h.key_press(key);
+        h.run();
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 0 }));
+    }
+    for key in [Key::Num5, Key::Enter] {
+        h.key_press(key);
+        h.run();
+    }
+    assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 1 }));
+    let row: protocols::TrialRecord =
+        csv::Reader::from_path(results.join("miencap/sub-P01/sub-P01_ses-1_trials.csv"))
+            .unwrap()
+            .deserialize()
+            .next()
+            .unwrap()
+            .unwrap();
+    assert_eq!(
+        (
+            row.response_emotion.as_deref(),
+            row.rating_intensity,
+            row.rating_appeal
+        ),
+        (Some("happiness"), Some(4), Some(5))
+    );
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
@@ -209,6 +292,7 @@ fn an_incomplete_session_is_offered_and_resumed_in_the_same_order() {
         session_id: "1".into(),
         created_utc: "2026-12-14T09:00:00Z".into(),
         condition_override: None,
+        pilot: false,
         schedule: schedule.clone(),
     };
     let mut store = study_app::storage::open(&results, &protocol, file).unwrap();
@@ -483,5 +567,66 @@ fn a_full_disk_pauses_the_session_and_loses_nothing() {
     );
     drop(h); // closes the trials file, so the disk can be unmounted
     drop(disk);
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
+
+#[test]
+fn a_pilot_run_is_marked_as_pilot_and_the_id_is_reserved_otherwise() {
+    let protocol = protocols::miencap().unwrap();
+    let (results, stimuli) = (temp("pilot"), temp("pilot-stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    let app = || {
+        StudyApp::new(
+            protocol.clone(),
+            protocol.randomization.seed,
+            results.clone(),
+            stimuli.clone(),
+        )
+    };
+    // Outside pilot mode the id is refused.
+    let mut h = harness(app());
+    h.run();
+    enter_participant(&mut h, "pilot");
+    assert!(
+        h.query_by_label_contains("reserved for pilot runs")
+            .is_some()
+    );
+    h.get_by_label("Start session").click();
+    h.run();
+    assert_eq!(h.state().screen(), None);
+    drop(h);
+    // Two pilot runs: id `pilot`, sessions 1 and 2, marked in the session file.
+    for session in ["1", "2"] {
+        let mut h = harness(app().pilot());
+        h.run();
+        assert!(h.query_by_label_contains("PILOT").is_some());
+        h.get_by_label("Start session").click();
+        h.run();
+        h.get_by_label("I agree to take part").click();
+        h.run();
+        h.get_by_label("Begin").click();
+        h.run();
+        for key in [Key::Num1, Key::Num1, Key::Num1, Key::Enter] {
+            h.key_press(key);
+            h.run();
+        }
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 1 }));
+        let file = results.join(format!(
+            "miencap/sub-pilot/sub-pilot_ses-{session}_session.json"
+        ));
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+        assert_eq!(json["pilot"], true, "{}", file.display());
+        assert_eq!(json["participant_id"], "pilot");
+    }
+    // A pilot does not take a participant number from the study.
+    let mut h = harness(app());
+    h.run();
+    assert!(
+        h.query_by_label_contains("assigned by the protocol's balanced scheme: image")
+            .is_some()
+    );
+    drop(h);
+    std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }

@@ -28,6 +28,7 @@ fn session_file(participant: &str) -> SessionFile {
         session_id: "1".into(),
         created_utc: "2026-12-14T00:00:00Z".into(),
         condition_override: None,
+        pilot: false,
         schedule: protocols::schedule(&protocol, 3, 0).unwrap(),
     }
 }

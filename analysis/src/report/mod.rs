@@ -109,6 +109,8 @@ pub struct Report {
     pub files: Vec<String>,
     pub participants: usize,
     pub practice_rows_excluded: usize,
+    /// Rows of pilot sessions (participant id `pilot`), left out of every analysis.
+    pub pilot_rows_excluded: usize,
     pub main_rows: usize,
     pub participants_by_media: BTreeMap<String, usize>,
     pub analyses: Vec<Analysis>,
@@ -487,7 +489,12 @@ pub fn compute(
     let design = Design::of(protocol)?;
     design.check_levels(trials)?;
     design.check_ratings(trials)?;
-    let main: Vec<&Trial> = trials.iter().filter(|t| !t.is_practice).collect();
+    let is_pilot = |t: &Trial| t.participant == protocols::record::PILOT_PARTICIPANT_ID;
+    let pilot_rows = trials.iter().filter(|t| is_pilot(t)).count();
+    let main: Vec<&Trial> = trials
+        .iter()
+        .filter(|t| !t.is_practice && !is_pilot(t))
+        .collect();
     if !options.allow_incomplete {
         design.check_complete(&main)?;
     }
@@ -582,7 +589,8 @@ pub fn compute(
         study_id: protocol.study.id.clone(),
         files: files.iter().map(|f| f.display().to_string()).collect(),
         participants: participants.len(),
-        practice_rows_excluded: trials.len() - main.len(),
+        practice_rows_excluded: trials.len() - pilot_rows - main.len(),
+        pilot_rows_excluded: pilot_rows,
         main_rows: main.len(),
         participants_by_media,
         analyses,
@@ -850,12 +858,20 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
         .collect();
     let _ = writeln!(
         md,
-        "{} participants ({}), {} main trials from {} file(s); {} practice rows excluded.\n",
+        "{} participants ({}), {} main trials from {} file(s); {} practice rows excluded{}.\n",
         report.participants,
         media.join(", "),
         report.main_rows,
         report.files.len(),
-        report.practice_rows_excluded
+        report.practice_rows_excluded,
+        if report.pilot_rows_excluded > 0 {
+            format!(
+                "; {} rows of pilot sessions (participant `pilot`) excluded",
+                report.pilot_rows_excluded
+            )
+        } else {
+            String::new()
+        }
     );
     for a in &report.analyses {
         let title = if a.media == "all" {
