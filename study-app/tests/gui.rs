@@ -80,6 +80,20 @@ fn start_and_begin(h: &mut Harness<'static, StudyApp>, id: &str) {
     h.get_by_label("Begin").click();
 }
 
+/// The session window on the protocol's own seed, writing to `results`.
+fn window(
+    protocol: &protocols::Protocol,
+    results: &std::path::Path,
+    stimuli: &std::path::Path,
+) -> Harness<'static, StudyApp> {
+    harness(StudyApp::new(
+        protocol.clone(),
+        protocol.randomization.seed,
+        results.to_path_buf(),
+        stimuli.to_path_buf(),
+    ))
+}
+
 fn harness(app: StudyApp) -> Harness<'static, StudyApp> {
     Harness::builder()
         .with_size(egui::vec2(1024.0, 900.0))
@@ -100,12 +114,7 @@ fn a_whole_session_clicked_by_label_writes_every_row_in_order() {
             _ => None,
         })
         .unwrap();
-    let mut h = harness(StudyApp::new(
-        protocol.clone(),
-        protocol.randomization.seed,
-        results.clone(),
-        stimuli.clone(),
-    ));
+    let mut h = window(&protocol, &results, &stimuli);
     h.run();
     assert!(
         h.query_by_label_contains("assigned by the protocol's balanced scheme: image")
@@ -194,12 +203,7 @@ fn a_trial_can_be_answered_by_keyboard() {
     let protocol = protocols::miencap().unwrap();
     let (results, stimuli) = (temp("keys"), temp("keys-stimuli"));
     write_stimuli(&stimuli, &protocol);
-    let mut h = harness(StudyApp::new(
-        protocol.clone(),
-        protocol.randomization.seed,
-        results.clone(),
-        stimuli.clone(),
-    ));
+    let mut h = window(&protocol, &results, &stimuli);
     h.run();
     start_and_begin(&mut h, "P01");
     h.run();
@@ -318,12 +322,7 @@ fn an_incomplete_session_is_offered_and_resumed_in_the_same_order() {
     }
     drop(store);
 
-    let mut h = harness(StudyApp::new(
-        protocol.clone(),
-        protocol.randomization.seed,
-        results.clone(),
-        stimuli.clone(),
-    ));
+    let mut h = window(&protocol, &results, &stimuli);
     h.run();
     enter_participant(&mut h, "P03");
     assert!(
@@ -352,12 +351,7 @@ fn a_changed_stimulus_stops_the_start() {
     image::RgbaImage::from_pixel(16, 16, image::Rgba([0, 0, 0, 255]))
         .save(stimuli.join(&schedule.trials[5].stim_file))
         .unwrap();
-    let mut h = harness(StudyApp::new(
-        protocol.clone(),
-        protocol.randomization.seed,
-        results.clone(),
-        stimuli.clone(),
-    ));
+    let mut h = window(&protocol, &results, &stimuli);
     h.run();
     enter_participant(&mut h, "P04");
     h.get_by_label("Start session").click();
@@ -411,12 +405,7 @@ fn a_clip_session_plays_each_clip_and_records_its_frames() {
     write_clips(&stimuli, &protocol, &schedule);
     // One earlier participant folder: the form proposes participant number 2.
     std::fs::create_dir_all(results.join("miencap/sub-P01")).unwrap();
-    let mut h = harness(StudyApp::new(
-        protocol.clone(),
-        protocol.randomization.seed,
-        results.clone(),
-        stimuli.clone(),
-    ));
+    let mut h = window(&protocol, &results, &stimuli);
     h.run();
     assert!(
         h.query_by_label_contains("assigned by the protocol's balanced scheme: video")
@@ -489,12 +478,7 @@ fn a_full_disk_pauses_the_session_and_loses_nothing() {
     let protocol = protocols::miencap().unwrap();
     let (results, stimuli) = (disk.0.join("results"), temp("full-disk-stimuli"));
     write_stimuli(&stimuli, &protocol);
-    let mut h = harness(StudyApp::new(
-        protocol.clone(),
-        protocol.randomization.seed,
-        results.clone(),
-        stimuli.clone(),
-    ));
+    let mut h = window(&protocol, &results, &stimuli);
     h.run();
     start_and_begin(&mut h, "P01");
     h.run();
