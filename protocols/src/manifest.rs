@@ -7,7 +7,7 @@ use std::path::{Component, Path};
 
 use serde::{Deserialize, Serialize};
 
-use crate::diagnostic::Diagnostic;
+use crate::diagnostic::{Diagnostic, SourceMap};
 
 /// The manifest format version this build reads.
 pub const MANIFEST_VERSION: u32 = 1;
@@ -81,18 +81,12 @@ impl Manifest {
             )
         })?;
         // Where a value sits in the text: the `nth` occurrence of it as a JSON string.
+        let map = SourceMap::new(path, text);
         let place = |value: &str, nth: usize| -> (usize, usize) {
             let quoted = serde_json::to_string(value).unwrap_or_default();
             text.match_indices(&quoted)
                 .nth(nth)
-                .map_or((1, 1), |(offset, _)| {
-                    let before = &text[..offset];
-                    let start = before.rfind('\n').map_or(0, |i| i + 1);
-                    (
-                        before.matches('\n').count() + 1,
-                        before[start..].chars().count() + 1,
-                    )
-                })
+                .map_or((1, 1), |(offset, _)| map.line_column(offset))
         };
         if manifest.format_version != MANIFEST_VERSION {
             let (line, column) = place("format_version", 0);

@@ -7,6 +7,16 @@ use std::process::Command;
 
 use protocols::manifest::Manifest;
 
+/// The networks a render of the reference protocol trains (models/<name>.safetensors).
+const MODELS: [&str; 6] = [
+    "emotion",
+    "nrt",
+    "rt",
+    "adapt_juno",
+    "adapt_rafe",
+    "adapt_milo",
+];
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_stimuli-gen"))
 }
@@ -110,14 +120,7 @@ fn the_manifest_lists_every_protocol_cell_once_with_matching_hashes() {
     assert!(out.join("contact-sheet.png").exists());
     assert!(out.join("tracks/mira_anger_nrt_landmarks.csv").exists());
     assert!(out.join("performances/anger.csv").exists());
-    for model in [
-        "emotion",
-        "nrt",
-        "rt",
-        "adapt_juno",
-        "adapt_rafe",
-        "adapt_milo",
-    ] {
+    for model in MODELS {
         assert!(
             out.join(format!("models/{model}.safetensors")).exists(),
             "{model}"
@@ -129,14 +132,7 @@ fn the_manifest_lists_every_protocol_cell_once_with_matching_hashes() {
     assert_eq!(metrics["primary"], "mira");
     // Every network's training loss fell from its first epoch to its last.
     let curves = metrics["metrics"]["loss_curves"].as_object().unwrap();
-    for name in [
-        "emotion",
-        "nrt",
-        "rt",
-        "adapt_juno",
-        "adapt_rafe",
-        "adapt_milo",
-    ] {
+    for name in MODELS {
         let (first, last) = (
             curves[name][0].as_f64().unwrap(),
             curves[name][1].as_f64().unwrap(),

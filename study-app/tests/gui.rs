@@ -559,16 +559,8 @@ fn a_pilot_run_is_marked_as_pilot_and_the_id_is_reserved_otherwise() {
     let protocol = protocols::miencap().unwrap();
     let (results, stimuli) = (temp("pilot"), temp("pilot-stimuli"));
     write_stimuli(&stimuli, &protocol);
-    let app = || {
-        StudyApp::new(
-            protocol.clone(),
-            protocol.randomization.seed,
-            results.clone(),
-            stimuli.clone(),
-        )
-    };
     // Outside pilot mode the id is refused.
-    let mut h = harness(app());
+    let mut h = window(&protocol, &results, &stimuli);
     h.run();
     enter_participant(&mut h, "pilot");
     assert!(
@@ -581,7 +573,15 @@ fn a_pilot_run_is_marked_as_pilot_and_the_id_is_reserved_otherwise() {
     drop(h);
     // Two pilot runs: id `pilot`, sessions 1 and 2, marked in the session file.
     for session in ["1", "2"] {
-        let mut h = harness(app().pilot());
+        let mut h = harness(
+            StudyApp::new(
+                protocol.clone(),
+                protocol.randomization.seed,
+                results.clone(),
+                stimuli.clone(),
+            )
+            .pilot(),
+        );
         h.run();
         assert!(h.query_by_label_contains("PILOT").is_some());
         h.get_by_label("Start session").click();
@@ -604,7 +604,7 @@ fn a_pilot_run_is_marked_as_pilot_and_the_id_is_reserved_otherwise() {
         assert_eq!(json["participant_id"], "pilot");
     }
     // A pilot does not take a participant number from the study.
-    let mut h = harness(app());
+    let mut h = window(&protocol, &results, &stimuli);
     h.run();
     assert!(
         h.query_by_label_contains("assigned by the protocol's balanced scheme: image")

@@ -82,11 +82,11 @@ struct Case {
     name: &'static str,
     tool: Tool,
     /// Files to write under the case folder (relative path → bytes), over the tool's base.
-    files: Vec<(&'static str, Vec<u8>)>,
+    files: Vec<(String, Vec<u8>)>,
     /// Files of the base to delete.
     remove: Vec<&'static str>,
     /// The file the message must name, relative to the case folder.
-    names: &'static str,
+    names: String,
     /// The line the message must give after the file name, where the fault has one.
     line: Option<usize>,
     /// Further text the message must contain.
@@ -97,9 +97,9 @@ fn case(name: &'static str, tool: Tool, file: &'static str, bytes: impl Into<Vec
     Case {
         name,
         tool,
-        files: vec![(file, bytes.into())],
+        files: vec![(file.to_owned(), bytes.into())],
         remove: vec![],
-        names: file,
+        names: file.to_owned(),
         line: None,
         says: vec![],
     }
@@ -114,12 +114,12 @@ impl Case {
         self.says.push(text);
         self
     }
-    fn names(mut self, file: &'static str) -> Self {
-        self.names = file;
+    fn names(mut self, file: impl Into<String>) -> Self {
+        self.names = file.into();
         self
     }
-    fn also(mut self, file: &'static str, bytes: impl Into<Vec<u8>>) -> Self {
-        self.files.push((file, bytes.into()));
+    fn also(mut self, file: impl Into<String>, bytes: impl Into<Vec<u8>>) -> Self {
+        self.files.push((file.into(), bytes.into()));
         self
     }
     fn without(mut self, file: &'static str) -> Self {
@@ -235,7 +235,7 @@ fn cases(base: &Base) -> Vec<Case> {
     let rating_high = row3_with(RATING_INTENSITY, "high");
     let anova_csv = "p,c,y\n1,a,1.5\n1,b,2.5\n2,a,1.0\n2,b,3.0\n3,a,2.0\n3,b,2.75\n";
 
-    let mut all = vec![
+    let all = vec![
         // Protocol files.
         case("protocol: empty file", ProtocolCheck, "p.toml", ""),
         case(
@@ -523,11 +523,8 @@ fn cases(base: &Base) -> Vec<Case> {
             "stim/manifest.json",
             m.clone(),
         )
-        .also(
-            leak(format!("stim/{}", base.manifest.stimuli[5].file)),
-            "edited",
-        )
-        .names(leak(format!("stim/{}", base.manifest.stimuli[5].file)))
+        .also(format!("stim/{}", base.manifest.stimuli[5].file), "edited")
+        .names(format!("stim/{}", base.manifest.stimuli[5].file))
         .says("differ from the SHA-256 in"),
         case(
             "manifest: a path out of the stimulus folder",
@@ -692,12 +689,7 @@ fn cases(base: &Base) -> Vec<Case> {
         protocols::record::COLUMNS[RATING_INTENSITY],
         "rating_intensity"
     );
-    all.shrink_to_fit();
     all
-}
-
-fn leak(text: String) -> &'static str {
-    Box::leak(text.into_boxed_str())
 }
 
 fn copy_dir(from: &Path, to: &Path) {
@@ -711,22 +703,6 @@ fn copy_dir(from: &Path, to: &Path) {
             std::fs::copy(entry.path(), target).unwrap();
         }
     }
-}
-
-/// Every file under `dir` (none if it does not exist).
-fn files_under(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    if let Ok(entries) = std::fs::read_dir(dir) {
-        for entry in entries {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                out.extend(files_under(&path));
-            } else {
-                out.push(path);
-            }
-        }
-    }
-    out
 }
 
 #[test]
@@ -836,7 +812,7 @@ fn every_malformed_input_is_refused_with_its_place_and_no_output() {
         if stderr.contains("panicked") {
             problems.push("panicked".into());
         }
-        let named = dir.join(case.names).display().to_string();
+        let named = dir.join(&case.names).display().to_string();
         let expected = match case.line {
             Some(line) => format!("{named}:{line}"),
             None => named.clone(),
@@ -857,7 +833,7 @@ fn every_malformed_input_is_refused_with_its_place_and_no_output() {
             problems.push("printed a partial table".into());
         }
         if let Some(out) = output_dir {
-            let written = files_under(&out);
+            let written = mien_tests::files_under(&out);
             if !written.is_empty() {
                 problems.push(format!("left output behind: {written:?}"));
             }
