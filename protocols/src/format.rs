@@ -25,6 +25,8 @@ pub struct RawProtocol {
     pub questions: Spanned<Vec<RawQuestion>>,
     pub breaks: Option<RawBreaks>,
     pub randomization: Option<RawRandomization>,
+    /// Planted effects for `study-app simulate` (format 2).
+    pub simulation: Option<Spanned<RawSimulation>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -42,6 +44,8 @@ pub struct RawStudy {
 #[serde(deny_unknown_fields)]
 pub struct RawFactor {
     pub name: Str,
+    /// The results column of the factor's level (format 2); default: the factor's name.
+    pub column: Option<Str>,
     #[serde(default)]
     pub description: String,
     pub levels: Spanned<Vec<Str>>,
@@ -55,6 +59,8 @@ pub struct RawFactor {
 #[serde(deny_unknown_fields)]
 pub struct RawBetween {
     pub name: Str,
+    /// The results column of the participant's level (format 2); default `condition`.
+    pub column: Option<Str>,
     #[serde(default)]
     pub description: String,
     pub levels: Spanned<Vec<Str>>,
@@ -96,16 +102,27 @@ pub struct RawQuestion {
     pub id: Str,
     pub kind: Str,
     pub prompt: Str,
-    /// The results-CSV column this answer goes to.
-    pub column: Str,
+    /// The results-CSV column this answer goes to; default: the question's id.
+    pub column: Option<Str>,
+    /// The column of the response time (format 2); default `rt_<id>_s`.
+    pub rt_column: Option<Str>,
+    /// Whether Continue waits for this answer (format 2); default true.
+    pub required: Option<Spanned<bool>>,
     pub options: Option<Spanned<Vec<Str>>>,
     pub labels: Option<StrMap>,
+    /// For a choice: `fixed` (declared order) or `shuffle` (per participant; format 2).
+    pub order: Option<Str>,
     /// For a choice: the factor whose level is the correct answer.
     pub correct_factor: Option<Str>,
-    pub min: Option<Spanned<i64>>,
-    pub max: Option<Spanned<i64>>,
+    /// The column of the 1/0 correctness (format 2); default `<id>_correct`.
+    pub correct_column: Option<Str>,
+    /// Scale and slider ends; integers for a scale, any numbers for a slider.
+    pub min: Option<Spanned<f64>>,
+    pub max: Option<Spanned<f64>>,
     pub min_label: Option<Str>,
     pub max_label: Option<Str>,
+    /// Option name (choice) or point (scale) → the key that answers it (format 2).
+    pub keys: Option<StrMap>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -126,4 +143,67 @@ pub struct RawRandomization {
     /// Longest allowed run of consecutive trials sharing an attribute's value.
     pub max_run: Option<Spanned<BTreeMap<Str, Spanned<i64>>>>,
     pub max_attempts: Option<Spanned<i64>>,
+}
+
+/// `[simulation]`: what simulated participants answer (format 2).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSimulation {
+    /// Seconds from stimulus onset to the first answer: `[low, high]`, uniform.
+    pub rt_s: Option<Spanned<Vec<Spanned<f64>>>>,
+    /// Seconds from the first answer to Continue.
+    pub continue_s: Option<Spanned<f64>>,
+    /// Seconds before each stimulus onset.
+    pub iti_s: Option<Spanned<f64>>,
+    /// Seconds a break lasts.
+    pub break_s: Option<Spanned<f64>>,
+    pub measures: Option<Spanned<Vec<Spanned<RawMeasure>>>>,
+    pub inattentive: Option<Spanned<Vec<Spanned<RawInattentive>>>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawMeasure {
+    pub question: Str,
+    /// Choice scored against a factor: probability of the correct option. Scale or slider:
+    /// the mean answer.
+    pub mean: Option<Spanned<f64>>,
+    pub participant_noise: Option<Spanned<RawNoise>>,
+    pub trial_noise: Option<Spanned<RawNoise>>,
+    pub effects: Option<Spanned<Vec<Spanned<RawEffect>>>>,
+    /// Target level → the option wrong answers to it go to.
+    pub confusions: Option<StrMap>,
+    /// Seconds after the first answer that this question is answered.
+    pub answer_s: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawNoise {
+    /// Uniform on `[-w, w)`.
+    pub uniform: Option<Spanned<f64>>,
+    /// Normal with this standard deviation.
+    pub normal: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawEffect {
+    /// Factor (or `stimulus_set`, `stimulus_id`) → level; all must match.
+    #[serde(rename = "where")]
+    pub cell: StrMap,
+    pub shift: Spanned<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawInattentive {
+    /// 1-based participant numbers.
+    pub participants: Spanned<Vec<Spanned<i64>>>,
+    /// `random` (any option) or `attentive` (as the measures say).
+    pub choices: Option<Str>,
+    /// `constant` (one value per participant and question), `random` or `attentive`.
+    pub ratings: Option<Str>,
+    /// Response times replacing `[simulation] rt_s` (too-fast responders).
+    pub rt_s: Option<Spanned<Vec<Spanned<f64>>>>,
 }

@@ -20,12 +20,13 @@ pub mod model;
 pub mod record;
 pub mod rng;
 pub mod schedule;
+pub mod simulation;
 
 pub use design::TrialSpec;
 pub use diagnostic::Diagnostic;
 pub use load::{LoadError, hex_sha256, load, parse_bytes};
 pub use model::Protocol;
-pub use record::TrialRecord;
+pub use record::{RecordLayout, TrialRecord};
 pub use schedule::{Schedule, ScheduleError, ScheduledTrial, assign_condition, schedule};
 
 /// The reference study's protocol, as shipped in `protocols/miencap/protocol.toml`.

@@ -18,21 +18,24 @@ use crate::format::{
     Str, StrMap,
 };
 use crate::model::{
-    Assignment, Between, Breaks, CharacterRole, Factor, Level, Order, Phase, Protocol, Question,
-    QuestionKind, Randomization, STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE, StimulusKind,
-    StimulusSet, Study, Template,
+    Assignment, Between, Breaks, CharacterRole, Factor, KEY_NAMES, Level, OptionOrder, Order,
+    Phase, Protocol, Question, QuestionKind, Randomization, STIMULUS_ID_ATTRIBUTE,
+    STIMULUS_SET_ATTRIBUTE, StimulusKind, StimulusSet, Study, Template,
 };
 
-/// The protocol format version this build reads.
-pub const FORMAT_VERSION: i64 = 1;
+/// The protocol format version this build writes and documents; format 1 (MienCap's fixed
+/// results columns) is still read, without the keys format 2 added.
+pub const FORMAT_VERSION: i64 = 2;
+/// Every format version this build reads.
+pub const READABLE_FORMAT_VERSIONS: &[i64] = &[1, 2];
+/// The results column of the between factor when the protocol names none.
+pub const DEFAULT_BETWEEN_COLUMN: &str = "condition";
+/// The most points a rating scale may have (each is a button on screen).
+pub const MAX_SCALE_POINTS: i64 = 101;
 /// The study seed when a protocol names none.
 pub const DEFAULT_SEED: u64 = 1;
 /// Backtracking budget for constrained shuffles when a protocol names none.
 pub const DEFAULT_MAX_ATTEMPTS: usize = 100_000;
-
-/// Results-CSV columns a question may write to, by question kind.
-pub const CHOICE_COLUMNS: &[&str] = &["response_emotion"];
-pub const SCALE_COLUMNS: &[&str] = &["rating_intensity", "rating_appeal"];
 
 /// Why a protocol could not be loaded.
 #[derive(Debug)]
@@ -108,6 +111,7 @@ fn parse_str(path: &Path, text: &str, bytes: &[u8]) -> Result<Protocol, LoadErro
     let mut validator = Validator {
         map: &map,
         diagnostics: Vec::new(),
+        format_version: *raw.format_version.get_ref(),
     };
     let protocol = validator.protocol(raw, hex_sha256(bytes));
     match protocol {
@@ -157,29 +161,49 @@ fn explain_toml_error(message: &str) -> (String, Option<String>) {
     (message.to_owned(), None)
 }
 
-struct Validator<'a> {
-    map: &'a SourceMap<'a>,
-    diagnostics: Vec<Diagnostic>,
+pub(crate) struct Validator<'a> {
+    pub(crate) map: &'a SourceMap<'a>,
+    pub(crate) diagnostics: Vec<Diagnostic>,
+    /// The file's format_version; keys added by format 2 are refused in a format 1 file.
+    pub(crate) format_version: i64,
 }
 
 /// Names usable in file paths, CSV cells and template placeholders.
-fn is_identifier(s: &str) -> bool {
+pub(crate) fn is_identifier(s: &str) -> bool {
     !s.is_empty()
         && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
 }
 
 impl Validator<'_> {
-    fn error(&mut self, span: Range<usize>, message: impl Into<String>, help: Option<String>) {
+    pub(crate) fn error(
+        &mut self,
+        span: Range<usize>,
+        message: impl Into<String>,
+        help: Option<String>,
+    ) {
         self.diagnostics
             .push(self.map.diagnostic(span, message, help));
     }
 
-    fn line_of(&self, span: &Range<usize>) -> usize {
+    pub(crate) fn line_of(&self, span: &Range<usize>) -> usize {
         self.map.line_column(span.start).0
     }
 
-    fn identifier(&mut self, value: &Str, what: &str) -> bool {
+    /// A key that format 2 added, found in a format 1 file.
+    pub(crate) fn needs_format_2<T>(&mut self, value: &Option<Spanned<T>>, key: &str) {
+        if self.format_version < 2
+            && let Some(value) = value
+        {
+            self.error(
+                value.span(),
+                format!("`{key}` needs format_version = 2; this file declares format_version = 1"),
+                Some("set format_version = 2 at the top of the file (format 2 reads every format 1 key)".to_owned()),
+            );
+        }
+    }
+
+    pub(crate) fn identifier(&mut self, value: &Str, what: &str) -> bool {
         if is_identifier(value.get_ref()) {
             return true;
         }
@@ -194,7 +218,7 @@ impl Validator<'_> {
         false
     }
 
-    fn positive(&mut self, value: &Spanned<i64>, what: &str) -> Option<usize> {
+    pub(crate) fn positive(&mut self, value: &Spanned<i64>, what: &str) -> Option<usize> {
         match usize::try_from(*value.get_ref()) {
             Ok(v) if v > 0 => Some(v),
             _ => {
@@ -272,7 +296,7 @@ impl Validator<'_> {
         out
     }
 
-    fn undeclared(&mut self, name: &Str, what: &str, owner: &str, declared: &[&str]) {
+    pub(crate) fn undeclared(&mut self, name: &Str, what: &str, owner: &str, declared: &[&str]) {
         self.error(
             name.span(),
             format!("{what} `{}` is not declared in `{owner}`", name.get_ref()),
@@ -281,14 +305,14 @@ impl Validator<'_> {
     }
 
     fn protocol(&mut self, raw: RawProtocol, sha256: String) -> Option<Protocol> {
-        if *raw.format_version.get_ref() != FORMAT_VERSION {
+        if !READABLE_FORMAT_VERSIONS.contains(raw.format_version.get_ref()) {
             self.error(
                 raw.format_version.span(),
                 format!(
-                    "unsupported format_version {}; this version of Mien reads format_version {FORMAT_VERSION}",
+                    "unsupported format_version {}; this version of Mien reads format_version 1 and 2",
                     raw.format_version.get_ref()
                 ),
-                None,
+                Some(format!("write format_version = {FORMAT_VERSION}")),
             );
         }
         self.identifier(&raw.study.id, "study id");
@@ -312,6 +336,11 @@ impl Validator<'_> {
         let between = raw.between.as_ref().and_then(|b| self.between(b, &factors));
         let questions = self.questions(&raw.questions, &factors);
         let randomization = self.randomization(raw.randomization.as_ref(), &factors);
+        if !self.diagnostics.is_empty() {
+            return None;
+        }
+        self.results_columns(&raw, &factors, between.as_ref(), &questions);
+        self.needs_format_2(&raw.simulation, "[simulation]");
         if !self.diagnostics.is_empty() {
             return None;
         }
@@ -342,9 +371,17 @@ impl Validator<'_> {
             questions,
             breaks: None,
             randomization,
+            simulation: crate::simulation::SimulationSpec::default(),
+            format_version: *raw.format_version.get_ref(),
             sha256,
         };
         self.trial_counts(&raw, &protocol);
+        if self.diagnostics.is_empty()
+            && let Some(simulation) = &raw.simulation
+            && let Some(spec) = self.simulation(simulation, &protocol)
+        {
+            protocol.simulation = spec;
+        }
         if let Some(breaks) = &raw.breaks {
             let main_count = phase_trials(&protocol, &protocol.main).len();
             if let Some(every) = self.positive(&breaks.every, "breaks.every") {
@@ -414,8 +451,13 @@ impl Validator<'_> {
                     self.roles(f.name.get_ref(), roles, &levels)
                 }
             };
+            self.needs_format_2(&f.column, "column");
             factors.push(Factor {
                 name: f.name.get_ref().clone(),
+                column: f
+                    .column
+                    .as_ref()
+                    .map_or_else(|| f.name.get_ref().clone(), |c| c.get_ref().clone()),
                 description: f.description.clone(),
                 levels,
                 roles,
@@ -527,15 +569,20 @@ impl Validator<'_> {
                 return None;
             }
         };
+        self.needs_format_2(&raw.column, "column");
         Some(Between {
             name: raw.name.get_ref().clone(),
+            column: raw.column.as_ref().map_or_else(
+                || DEFAULT_BETWEEN_COLUMN.to_owned(),
+                |c| c.get_ref().clone(),
+            ),
             description: raw.description.clone(),
             levels,
             assignment,
         })
     }
 
-    fn factor_ref<'f>(
+    pub(crate) fn factor_ref<'f>(
         &mut self,
         name: &Str,
         factors: &'f [Factor],
@@ -918,17 +965,6 @@ impl Validator<'_> {
                 );
                 continue;
             }
-            if out.iter().any(|o| &o.column == q.column.get_ref()) {
-                self.error(
-                    q.column.span(),
-                    format!(
-                        "column `{}` is written by two questions",
-                        q.column.get_ref()
-                    ),
-                    None,
-                );
-                continue;
-            }
             if let Some(question) = self.question(q, factors) {
                 out.push(question);
             }
@@ -948,107 +984,379 @@ impl Validator<'_> {
 
     fn question(&mut self, q: &RawQuestion, factors: &[Factor]) -> Option<Question> {
         let context = format!("question `{}`", q.id.get_ref());
-        let columns = match q.kind.get_ref().as_str() {
-            "choice" => CHOICE_COLUMNS,
-            "scale" => SCALE_COLUMNS,
-            other => {
-                self.error(
-                    q.kind.span(),
-                    format!("unknown question kind `{other}`"),
-                    Some(suggestion_help(other, &["choice", "scale"])),
-                );
-                return None;
-            }
-        };
-        if !columns.contains(&q.column.get_ref().as_str()) {
+        let kind_name = q.kind.get_ref().as_str();
+        if !["choice", "scale", "slider"].contains(&kind_name) {
             self.error(
-                q.column.span(),
-                format!(
-                    "a {} question cannot write to column `{}`",
-                    q.kind.get_ref(),
-                    q.column.get_ref()
-                ),
-                Some(suggestion_help(q.column.get_ref(), columns)),
+                q.kind.span(),
+                format!("unknown question kind `{kind_name}`"),
+                Some(suggestion_help(kind_name, &["choice", "scale", "slider"])),
             );
+            return None;
         }
-        let kind = if q.kind.get_ref() == "choice" {
-            self.forbid(&q.min, "min", "choice");
-            self.forbid(&q.max, "max", "choice");
-            self.forbid(&q.min_label, "min_label", "choice");
-            self.forbid(&q.max_label, "max_label", "choice");
-            let Some(options) = &q.options else {
-                self.error(
-                    q.kind.span(),
-                    format!("{context} is a choice but has no `options`"),
-                    Some("e.g. options = [\"neutral\", \"anger\", \"other\"]".to_owned()),
-                );
-                return None;
-            };
-            let options_levels = self.levels(q.id.get_ref(), options, q.labels.as_ref(), 2);
-            let correct_factor = match &q.correct_factor {
-                None => None,
-                Some(name) => {
-                    let factor = self.factor_ref(name, factors, &context)?;
-                    let missing: Vec<&str> = factor
-                        .level_names()
-                        .filter(|l| !options_levels.iter().any(|o| o.name == *l))
-                        .collect();
-                    if !missing.is_empty() {
-                        self.error(options.span(), format!("{context} is scored against `{}`, but its options lack the level(s) {}", factor.name, missing.join(", ")), Some("every level of the scored factor must be an option".to_owned()));
-                    }
-                    Some(factor.name.clone())
-                }
-            };
-            QuestionKind::Choice {
-                options: options_levels,
-                correct_factor,
-            }
-        } else {
-            self.forbid(&q.options, "options", "scale");
-            self.forbid(&q.correct_factor, "correct_factor", "scale");
-            self.forbid(&q.labels, "labels", "scale");
-            let (Some(min), Some(max)) = (&q.min, &q.max) else {
-                self.error(
-                    q.kind.span(),
-                    format!("{context} is a scale and needs both `min` and `max`"),
-                    Some("e.g. min = 1, max = 7".to_owned()),
-                );
-                return None;
-            };
-            if min.get_ref() >= max.get_ref() {
-                self.error(
-                    min.span(),
-                    format!(
-                        "scale min ({}) must be less than max ({})",
-                        min.get_ref(),
-                        max.get_ref()
-                    ),
-                    Some("e.g. min = 1, max = 7".to_owned()),
-                );
-            }
-            let label = |l: &Option<Str>| l.as_ref().map(|s| s.get_ref().clone());
-            let (Some(min_label), Some(max_label)) = (label(&q.min_label), label(&q.max_label))
-            else {
-                self.error(
-                    q.kind.span(),
-                    format!("{context} needs anchor labels `min_label` and `max_label`"),
-                    Some("e.g. min_label = \"Not at all\", max_label = \"Extremely\"".to_owned()),
-                );
-                return None;
-            };
-            QuestionKind::Scale {
-                min: *min.get_ref(),
-                max: *max.get_ref(),
-                min_label,
-                max_label,
-            }
+        if kind_name == "slider" && self.format_version < 2 {
+            self.needs_format_2(&Some(q.kind.clone()), "kind = \"slider\"");
+        }
+        self.needs_format_2(&q.rt_column, "rt_column");
+        self.needs_format_2(&q.required, "required");
+        self.needs_format_2(&q.order, "order");
+        self.needs_format_2(&q.correct_column, "correct_column");
+        self.needs_format_2(&q.keys, "keys");
+        let kind = match kind_name {
+            "choice" => self.choice(q, factors, &context)?,
+            "scale" => self.scale(q, &context)?,
+            _ => self.slider(q, &context)?,
         };
+        let id = q.id.get_ref().clone();
         Some(Question {
-            id: q.id.get_ref().clone(),
+            column: q
+                .column
+                .as_ref()
+                .map_or_else(|| id.clone(), |c| c.get_ref().clone()),
+            rt_column: q
+                .rt_column
+                .as_ref()
+                .map_or_else(|| format!("rt_{id}_s"), |c| c.get_ref().clone()),
+            required: q.required.as_ref().is_none_or(|r| *r.get_ref()),
             prompt: q.prompt.get_ref().clone(),
-            column: q.column.get_ref().clone(),
+            id,
             kind,
         })
+    }
+
+    fn choice(
+        &mut self,
+        q: &RawQuestion,
+        factors: &[Factor],
+        context: &str,
+    ) -> Option<QuestionKind> {
+        self.forbid(&q.min, "min", "choice");
+        self.forbid(&q.max, "max", "choice");
+        self.forbid(&q.min_label, "min_label", "choice");
+        self.forbid(&q.max_label, "max_label", "choice");
+        let Some(options) = &q.options else {
+            self.error(
+                q.kind.span(),
+                format!("{context} is a choice but has no `options`"),
+                Some("e.g. options = [\"yes\", \"no\"]".to_owned()),
+            );
+            return None;
+        };
+        let options_levels = self.levels(q.id.get_ref(), options, q.labels.as_ref(), 2);
+        let correct_factor = match &q.correct_factor {
+            None => None,
+            Some(name) => {
+                let factor = self.factor_ref(name, factors, context)?;
+                let missing: Vec<&str> = factor
+                    .level_names()
+                    .filter(|l| !options_levels.iter().any(|o| o.name == *l))
+                    .collect();
+                if !missing.is_empty() {
+                    self.error(options.span(), format!("{context} is scored against `{}`, but its options lack the level(s) {}", factor.name, missing.join(", ")), Some("every level of the scored factor must be an option".to_owned()));
+                }
+                Some(factor.name.clone())
+            }
+        };
+        if correct_factor.is_none()
+            && let Some(column) = &q.correct_column
+        {
+            self.error(
+                column.span(),
+                format!("{context} has a correct_column but no correct_factor to score against"),
+                Some("add correct_factor = \"<factor>\", or remove correct_column".to_owned()),
+            );
+        }
+        let order = match q.order.as_ref().map(|o| (o.get_ref().as_str(), o.span())) {
+            None | Some(("fixed", _)) => OptionOrder::Fixed,
+            Some(("shuffle", _)) => OptionOrder::Shuffle,
+            Some((other, span)) => {
+                self.error(
+                    span,
+                    format!("unknown option order `{other}`"),
+                    Some(suggestion_help(other, &["fixed", "shuffle"])),
+                );
+                OptionOrder::Fixed
+            }
+        };
+        let names: Vec<String> = options_levels.iter().map(|o| o.name.clone()).collect();
+        let keys = self.keys(q, context, |name| {
+            names.iter().any(|n| n == name).then(|| name.to_owned())
+        });
+        Some(QuestionKind::Choice {
+            correct_column: correct_factor.as_ref().map(|_| {
+                q.correct_column.as_ref().map_or_else(
+                    || format!("{}_correct", q.id.get_ref()),
+                    |c| c.get_ref().clone(),
+                )
+            }),
+            options: options_levels,
+            order,
+            correct_factor,
+            keys,
+        })
+    }
+
+    /// `keys = { <option or point> = "<key>" }`: each target known (`parse` gives its stored
+    /// form), each key a known key name, no key twice in the question.
+    fn keys<T: Ord>(
+        &mut self,
+        q: &RawQuestion,
+        context: &str,
+        parse: impl Fn(&str) -> Option<T>,
+    ) -> BTreeMap<T, String> {
+        let mut out = BTreeMap::new();
+        let Some(keys) = &q.keys else {
+            return out;
+        };
+        let mut used: BTreeMap<String, Range<usize>> = BTreeMap::new();
+        for (target, key) in keys.get_ref() {
+            let Some(parsed) = parse(target.get_ref()) else {
+                self.error(
+                    target.span(),
+                    format!(
+                        "{context} gives a key to `{}`, which is not one of its answers",
+                        target.get_ref()
+                    ),
+                    Some("name an option (choice) or a point of the scale".to_owned()),
+                );
+                continue;
+            };
+            let name = key.get_ref().to_lowercase();
+            if !KEY_NAMES.contains(&name.as_str()) {
+                self.error(
+                    key.span(),
+                    format!("unknown key `{}`", key.get_ref()),
+                    Some(format!(
+                        "{} (letters, digits, space, f1–f12; Enter and Escape belong to the session)",
+                        suggestion_help(&name, KEY_NAMES)
+                    )),
+                );
+                continue;
+            }
+            if let Some(first) = used.get(&name) {
+                let line = self.line_of(first);
+                self.error(
+                    key.span(),
+                    format!("key `{name}` answers two things in {context}"),
+                    Some(format!("it is already given on line {line}")),
+                );
+                continue;
+            }
+            used.insert(name.clone(), key.span());
+            out.insert(parsed, name);
+        }
+        out
+    }
+
+    /// The `min`/`max`/anchor labels a scale and a slider share.
+    fn range(&mut self, q: &RawQuestion, context: &str) -> Option<(f64, f64, String, String)> {
+        self.forbid(&q.options, "options", q.kind.get_ref());
+        self.forbid(&q.correct_factor, "correct_factor", q.kind.get_ref());
+        self.forbid(&q.correct_column, "correct_column", q.kind.get_ref());
+        self.forbid(&q.labels, "labels", q.kind.get_ref());
+        self.forbid(&q.order, "order", q.kind.get_ref());
+        let (Some(min), Some(max)) = (&q.min, &q.max) else {
+            self.error(
+                q.kind.span(),
+                format!(
+                    "{context} is a {} and needs both `min` and `max`",
+                    q.kind.get_ref()
+                ),
+                Some("e.g. min = 1, max = 7".to_owned()),
+            );
+            return None;
+        };
+        for bound in [min, max] {
+            if !bound.get_ref().is_finite() {
+                self.error(
+                    bound.span(),
+                    format!("{context}: `{}` is not a finite number", bound.get_ref()),
+                    None,
+                );
+                return None;
+            }
+        }
+        if min.get_ref() >= max.get_ref() {
+            self.error(
+                min.span(),
+                format!(
+                    "{} min ({}) must be less than max ({})",
+                    q.kind.get_ref(),
+                    min.get_ref(),
+                    max.get_ref()
+                ),
+                Some("e.g. min = 1, max = 7".to_owned()),
+            );
+            return None;
+        }
+        let label = |l: &Option<Str>| l.as_ref().map(|s| s.get_ref().clone());
+        let (Some(min_label), Some(max_label)) = (label(&q.min_label), label(&q.max_label)) else {
+            self.error(
+                q.kind.span(),
+                format!("{context} needs anchor labels `min_label` and `max_label`"),
+                Some("e.g. min_label = \"Not at all\", max_label = \"Extremely\"".to_owned()),
+            );
+            return None;
+        };
+        Some((*min.get_ref(), *max.get_ref(), min_label, max_label))
+    }
+
+    fn scale(&mut self, q: &RawQuestion, context: &str) -> Option<QuestionKind> {
+        let (min, max, min_label, max_label) = self.range(q, context)?;
+        let mut integers = Vec::new();
+        for (value, bound) in [(min, &q.min), (max, &q.max)] {
+            // Points are whole numbers small enough to be buttons; f64 holds them exactly.
+            if value.fract() != 0.0 || value.abs() > 1e9 {
+                let span = bound.as_ref().map_or(0..0, Spanned::span);
+                self.error(
+                    span,
+                    format!("{context}: a scale's ends are whole numbers, found {value}"),
+                    Some("use kind = \"slider\" for a continuous answer".to_owned()),
+                );
+                return None;
+            }
+            integers.push(value as i64);
+        }
+        let (min, max) = (integers[0], integers[1]);
+        if max - min + 1 > MAX_SCALE_POINTS {
+            self.error(
+                q.max.as_ref().map_or(0..0, Spanned::span),
+                format!(
+                    "{context} has {} points; a scale has at most {MAX_SCALE_POINTS} (each is a button)",
+                    max - min + 1
+                ),
+                Some("use kind = \"slider\" for a fine-grained answer".to_owned()),
+            );
+            return None;
+        }
+        let keys = self.keys(q, context, |point| {
+            point
+                .trim()
+                .parse::<i64>()
+                .ok()
+                .filter(|p| (min..=max).contains(p))
+        });
+        Some(QuestionKind::Scale {
+            min,
+            max,
+            min_label,
+            max_label,
+            keys,
+        })
+    }
+
+    fn slider(&mut self, q: &RawQuestion, context: &str) -> Option<QuestionKind> {
+        self.forbid(&q.keys, "keys", "slider");
+        let (min, max, min_label, max_label) = self.range(q, context)?;
+        Some(QuestionKind::Slider {
+            min,
+            max,
+            min_label,
+            max_label,
+        })
+    }
+
+    /// Every results column (metadata, the between factor, each factor and its roles, each
+    /// question's answer, correctness and response time) is a valid name and unique.
+    fn results_columns(
+        &mut self,
+        raw: &RawProtocol,
+        factors: &[Factor],
+        between: Option<&Between>,
+        questions: &[Question],
+    ) {
+        let mut seen: BTreeMap<String, String> = crate::record::METADATA_COLUMNS
+            .iter()
+            .map(|c| {
+                (
+                    (*c).to_owned(),
+                    "a column Mien writes on every row".to_owned(),
+                )
+            })
+            .collect();
+        // (column, what writes it, where the file says so or what it defaults from)
+        let mut wanted: Vec<(String, String, Range<usize>)> = Vec::new();
+        if let (Some(b), Some(rb)) = (between, &raw.between) {
+            let span = rb.column.as_ref().map_or(rb.name.span(), Spanned::span);
+            wanted.push((
+                b.column.clone(),
+                format!("between factor `{}`", b.name),
+                span,
+            ));
+        }
+        for (f, rf) in factors.iter().zip(raw.factors.get_ref()) {
+            let span = rf.column.as_ref().map_or(rf.name.span(), Spanned::span);
+            wanted.push((
+                f.column.clone(),
+                format!("factor `{}`", f.name),
+                span.clone(),
+            ));
+            if f.roles.is_some() {
+                wanted.push((
+                    crate::record::role_column(&f.column),
+                    format!("the roles of factor `{}`", f.name),
+                    span,
+                ));
+            }
+        }
+        for q in questions {
+            let Some(rq) = raw
+                .questions
+                .get_ref()
+                .iter()
+                .find(|r| r.id.get_ref() == &q.id)
+            else {
+                continue;
+            };
+            let answer_span = rq.column.as_ref().map_or(rq.id.span(), Spanned::span);
+            wanted.push((
+                q.column.clone(),
+                format!("the answer to question `{}`", q.id),
+                answer_span,
+            ));
+            if let QuestionKind::Choice {
+                correct_column: Some(c),
+                ..
+            } = &q.kind
+            {
+                let span = rq
+                    .correct_column
+                    .as_ref()
+                    .map_or(rq.id.span(), Spanned::span);
+                wanted.push((
+                    c.clone(),
+                    format!("the correctness of question `{}`", q.id),
+                    span,
+                ));
+            }
+            let span = rq.rt_column.as_ref().map_or(rq.id.span(), Spanned::span);
+            wanted.push((
+                q.rt_column.clone(),
+                format!("the response time of question `{}`", q.id),
+                span,
+            ));
+        }
+        for (column, what, span) in wanted {
+            if !is_identifier(&column) {
+                self.error(
+                    span,
+                    format!("results column `{column}` (for {what}) is not a valid name"),
+                    Some("use letters, digits, `_` and `-` only".to_owned()),
+                );
+                continue;
+            }
+            if let Some(other) = seen.get(&column) {
+                self.error(
+                    span,
+                    format!("results column `{column}` would hold both {other} and {what}"),
+                    Some(
+                        "give one of them another `column` (or `rt_column`, `correct_column`)"
+                            .to_owned(),
+                    ),
+                );
+                continue;
+            }
+            seen.insert(column, what);
+        }
     }
 
     fn randomization(

@@ -23,6 +23,11 @@ pub struct Protocol {
     /// Offer a break after every this many main trials; `None` for no breaks.
     pub breaks: Option<Breaks>,
     pub randomization: Randomization,
+    /// What simulated participants answer: the protocol's `[simulation]` table, or neutral
+    /// defaults (no planted effects) when it has none.
+    pub simulation: crate::simulation::SimulationSpec,
+    /// The protocol file's `format_version` (1 or 2; both are read).
+    pub format_version: i64,
     /// SHA-256 (hex) of the protocol file's bytes, recorded with every session.
     pub sha256: String,
 }
@@ -62,6 +67,8 @@ impl CharacterRole {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Factor {
     pub name: String,
+    /// The results column holding the trial's level.
+    pub column: String,
     pub description: String,
     pub levels: Vec<Level>,
     /// Present only for a character factor; one role per level, same order as `levels`.
@@ -94,6 +101,8 @@ pub enum Assignment {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Between {
     pub name: String,
+    /// The results column holding the participant's level.
+    pub column: String,
     pub description: String,
     pub levels: Vec<Level>,
     pub assignment: Assignment,
@@ -187,18 +196,43 @@ pub struct Phase {
     pub repeat: usize,
 }
 
+/// How a choice's options are ordered on screen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OptionOrder {
+    /// As declared.
+    Fixed,
+    /// Shuffled once per participant (seeded; recorded in the schedule).
+    Shuffle,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "kind")]
 pub enum QuestionKind {
-    /// Forced choice among options; `correct_factor` names the factor whose level is correct.
+    /// One answer among options; `correct_factor` names the factor whose level is correct.
     Choice {
         options: Vec<Level>,
+        order: OptionOrder,
         correct_factor: Option<String>,
+        /// The 1/0 correctness column, when `correct_factor` is set.
+        correct_column: Option<String>,
+        /// Option name → key name (see [`KEY_NAMES`]).
+        keys: BTreeMap<String, String>,
     },
     /// An integer rating scale with labelled ends.
     Scale {
         min: i64,
         max: i64,
+        min_label: String,
+        max_label: String,
+        /// Point → key name.
+        keys: BTreeMap<i64, String>,
+    },
+    /// A visual analogue scale: any value in `[min, max]`, answered by mouse; no default
+    /// position is shown.
+    Slider {
+        min: f64,
+        max: f64,
         min_label: String,
         max_label: String,
     },
@@ -210,9 +244,42 @@ pub struct Question {
     pub prompt: String,
     /// The results-CSV column the answer is written to.
     pub column: String,
+    /// The results-CSV column of the response time (seconds from stimulus onset).
+    pub rt_column: String,
+    /// Continue waits for a required question's answer.
+    pub required: bool,
     #[serde(flatten)]
     pub kind: QuestionKind,
 }
+
+impl Question {
+    /// The option names of a choice in declared order (empty for other kinds).
+    pub fn option_names(&self) -> Vec<String> {
+        match &self.kind {
+            QuestionKind::Choice { options, .. } => {
+                options.iter().map(|o| o.name.clone()).collect()
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// The factor a choice is scored against, if any.
+    pub fn correct_factor(&self) -> Option<&str> {
+        match &self.kind {
+            QuestionKind::Choice { correct_factor, .. } => correct_factor.as_deref(),
+            _ => None,
+        }
+    }
+}
+
+/// Key names a protocol may bind to an option or scale point: letters, digits, `space` and
+/// function keys (case-insensitive in the file, stored lower-case). Enter and Escape are the
+/// session's own (continue, pause).
+pub const KEY_NAMES: &[&str] = &[
+    "a", "b", "c", "d", "e", "f", "g", "h", "i", "j", "k", "l", "m", "n", "o", "p", "q", "r", "s",
+    "t", "u", "v", "w", "x", "y", "z", "0", "1", "2", "3", "4", "5", "6", "7", "8", "9", "space",
+    "f1", "f2", "f3", "f4", "f5", "f6", "f7", "f8", "f9", "f10", "f11", "f12",
+];
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Breaks {
@@ -255,33 +322,8 @@ impl Protocol {
         self.factors.iter().find(|f| f.roles.is_some())
     }
 
-    /// The options of the first choice question (the expression question), in declared order.
-    pub fn choice_options(&self) -> &[Level] {
-        self.questions
-            .iter()
-            .find_map(|q| match &q.kind {
-                QuestionKind::Choice { options, .. } => Some(options.as_slice()),
-                QuestionKind::Scale { .. } => None,
-            })
-            .unwrap_or_default()
-    }
-
-    /// The option names of [`Protocol::choice_options`].
-    pub fn choice_names(&self) -> Vec<String> {
-        self.choice_options()
-            .iter()
-            .map(|o| o.name.clone())
-            .collect()
-    }
-
-    /// The choice question scored against a factor (the expression question), if any.
-    pub fn scored_choice(&self) -> Option<(&Question, &str)> {
-        self.questions.iter().find_map(|q| match &q.kind {
-            QuestionKind::Choice {
-                correct_factor: Some(factor),
-                ..
-            } => Some((q, factor.as_str())),
-            _ => None,
-        })
+    /// The question with this id.
+    pub fn question(&self, id: &str) -> Option<&Question> {
+        self.questions.iter().find(|q| q.id == id)
     }
 }

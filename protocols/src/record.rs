@@ -3,14 +3,19 @@
 //! Conventions (DESIGN.md, after BIDS `_beh.tsv`/`_beh.json` and Psych-DS): UTF-8 without BOM,
 //! comma-separated, snake_case columns in a fixed order, `n/a` for a missing value, every
 //! design factor on every row, and a sidecar that describes each column.
+//!
+//! The columns follow the protocol ([`RecordLayout`]): Mien's metadata, the between factor's
+//! column (when there is one), one column per within factor (and `<column>_role` for a factor
+//! with roles), then per question its answer (and, for a choice with `correct_factor`, its 1/0
+//! correctness), the questions' response times, and the presentation metadata. A factor that
+//! some choice is scored against is written last among the factors, next to the answers.
 
-use std::fmt::Display;
-use std::str::FromStr;
+use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value, json};
 
-use crate::model::{Protocol, QuestionKind};
+use crate::model::{Protocol, Question, QuestionKind};
 
 /// The text written for a missing value.
 pub const MISSING: &str = "n/a";
@@ -23,13 +28,52 @@ pub const PILOT_PARTICIPANT_ID: &str = "pilot";
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TrialStatus {
-    /// All questions answered.
+    /// Every required question answered.
     Completed,
     /// Skipped by the experimenter (logged with a reason in the session file); no responses.
     Skipped,
 }
 
-/// One row of `…_trials.csv`. Field order is column order.
+impl TrialStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Completed => "completed",
+            Self::Skipped => "skipped",
+        }
+    }
+}
+
+/// An answer to one question.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResponseValue {
+    /// A choice: the option's name.
+    Option(String),
+    /// A scale: the point chosen.
+    Point(i64),
+    /// A slider: the position, in the slider's units.
+    Position(f64),
+}
+
+impl std::fmt::Display for ResponseValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Option(name) => f.write_str(name),
+            Self::Point(point) => write!(f, "{point}"),
+            Self::Position(position) => write!(f, "{position}"),
+        }
+    }
+}
+
+/// An answer and when it was given, in seconds from the stimulus onset (the last change, if
+/// the participant changed it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Response {
+    pub value: ResponseValue,
+    pub rt_s: f64,
+}
+
+/// One row of `…_trials.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialRecord {
     pub study_id: String,
@@ -37,59 +81,40 @@ pub struct TrialRecord {
     pub protocol_sha256: String,
     pub participant_id: String,
     pub session_id: String,
-    /// The between-participants level (media), or `n/a`.
-    pub condition: String,
+    /// The participant's level of the between factor; `None` when the protocol has none.
+    pub condition: Option<String>,
     pub seed: u64,
     pub is_practice: bool,
     pub trial_index: usize,
     pub trial_number: usize,
     pub stimulus_set: String,
-    /// `human` or `character`.
+    /// The stimulus set's kind (`human` or `character`).
     pub stimulus_kind: String,
     pub stimulus_id: String,
     pub stim_file: String,
     pub stim_sha256: String,
-    #[serde(with = "na")]
-    pub character: Option<String>,
-    #[serde(with = "na")]
-    pub character_role: Option<String>,
-    #[serde(with = "na")]
-    pub method: Option<String>,
-    #[serde(with = "na")]
-    pub target_emotion: Option<String>,
-    #[serde(with = "na")]
-    pub response_emotion: Option<String>,
-    /// 1 when the response equals the target emotion, 0 otherwise.
-    #[serde(with = "na")]
-    pub correct: Option<u8>,
-    #[serde(with = "na")]
-    pub rating_intensity: Option<i64>,
-    #[serde(with = "na")]
-    pub rating_appeal: Option<i64>,
-    #[serde(with = "na")]
-    pub rt_choice_s: Option<f64>,
-    #[serde(with = "na")]
-    pub rt_intensity_s: Option<f64>,
-    #[serde(with = "na")]
-    pub rt_appeal_s: Option<f64>,
-    #[serde(with = "na")]
+    /// Factor name → level, for the factors the trial's set crosses or fixes.
+    pub levels: BTreeMap<String, String>,
+    /// One entry per question of the protocol, in its order; `None` when unanswered.
+    pub responses: Vec<Option<Response>>,
     pub stim_onset_s: Option<f64>,
     pub frames_expected: u32,
-    #[serde(with = "na")]
     pub frames_presented: Option<u32>,
     /// RFC 3339 UTC time the trial started, e.g. `2026-12-14T09:30:00.123Z`.
     pub trial_start_utc: String,
     pub status: TrialStatus,
 }
 
-/// The column names, in order.
-pub const COLUMNS: &[&str] = &[
+/// Metadata columns before the between factor's column.
+const HEAD: &[&str] = &[
     "study_id",
     "app_version",
     "protocol_sha256",
     "participant_id",
     "session_id",
-    "condition",
+];
+/// Metadata columns between the between factor's column and the factors.
+const TRIAL: &[&str] = &[
     "seed",
     "is_practice",
     "trial_index",
@@ -99,17 +124,9 @@ pub const COLUMNS: &[&str] = &[
     "stimulus_id",
     "stim_file",
     "stim_sha256",
-    "character",
-    "character_role",
-    "method",
-    "target_emotion",
-    "response_emotion",
-    "correct",
-    "rating_intensity",
-    "rating_appeal",
-    "rt_choice_s",
-    "rt_intensity_s",
-    "rt_appeal_s",
+];
+/// Metadata columns after the answers.
+const TAIL: &[&str] = &[
     "stim_onset_s",
     "frames_expected",
     "frames_presented",
@@ -117,19 +134,203 @@ pub const COLUMNS: &[&str] = &[
     "status",
 ];
 
-/// The CSV header line, without a line terminator.
-pub fn csv_header() -> String {
-    COLUMNS.join(",")
+/// The columns Mien writes on every row whatever the protocol; no factor or question may use
+/// their names.
+pub const METADATA_COLUMNS: &[&str] = &[
+    "study_id",
+    "app_version",
+    "protocol_sha256",
+    "participant_id",
+    "session_id",
+    "seed",
+    "is_practice",
+    "trial_index",
+    "trial_number",
+    "stimulus_set",
+    "stimulus_kind",
+    "stimulus_id",
+    "stim_file",
+    "stim_sha256",
+    "stim_onset_s",
+    "frames_expected",
+    "frames_presented",
+    "trial_start_utc",
+    "status",
+];
+
+/// The column holding the role of a factor with roles, next to the factor's own column.
+pub fn role_column(factor_column: &str) -> String {
+    format!("{factor_column}_role")
 }
 
-impl TrialRecord {
+#[derive(Debug, Clone, PartialEq)]
+enum Column {
+    Metadata(&'static str),
+    Between,
+    /// Index into the protocol's factors.
+    Factor(usize),
+    Role(usize),
+    /// Index into the protocol's questions.
+    Answer(usize),
+    Correct(usize),
+    ResponseTime(usize),
+}
+
+/// The results columns of one protocol, and the conversion of records to and from rows.
+#[derive(Debug, Clone)]
+pub struct RecordLayout {
+    names: Vec<String>,
+    columns: Vec<Column>,
+    protocol: Protocol,
+}
+
+impl RecordLayout {
+    pub fn new(protocol: &Protocol) -> Self {
+        let mut columns: Vec<Column> = HEAD.iter().map(|c| Column::Metadata(c)).collect();
+        if protocol.between.is_some() {
+            columns.push(Column::Between);
+        }
+        columns.extend(TRIAL.iter().map(|c| Column::Metadata(c)));
+        let scored = |name: &str| {
+            protocol
+                .questions
+                .iter()
+                .any(|q| q.correct_factor() == Some(name))
+        };
+        let (unscored, scored): (Vec<usize>, Vec<usize>) =
+            (0..protocol.factors.len()).partition(|&i| !scored(&protocol.factors[i].name));
+        for i in unscored.into_iter().chain(scored) {
+            columns.push(Column::Factor(i));
+            if protocol.factors[i].roles.is_some() {
+                columns.push(Column::Role(i));
+            }
+        }
+        for (i, q) in protocol.questions.iter().enumerate() {
+            columns.push(Column::Answer(i));
+            if matches!(
+                q.kind,
+                QuestionKind::Choice {
+                    correct_column: Some(_),
+                    ..
+                }
+            ) {
+                columns.push(Column::Correct(i));
+            }
+        }
+        columns.extend((0..protocol.questions.len()).map(Column::ResponseTime));
+        columns.extend(TAIL.iter().map(|c| Column::Metadata(c)));
+        let names = columns
+            .iter()
+            .map(|c| match c {
+                Column::Metadata(name) => (*name).to_owned(),
+                Column::Between => protocol
+                    .between
+                    .as_ref()
+                    .map_or_else(String::new, |b| b.column.clone()),
+                Column::Factor(i) => protocol.factors[*i].column.clone(),
+                Column::Role(i) => role_column(&protocol.factors[*i].column),
+                Column::Answer(i) => protocol.questions[*i].column.clone(),
+                Column::Correct(i) => match &protocol.questions[*i].kind {
+                    QuestionKind::Choice {
+                        correct_column: Some(c),
+                        ..
+                    } => c.clone(),
+                    _ => String::new(),
+                },
+                Column::ResponseTime(i) => protocol.questions[*i].rt_column.clone(),
+            })
+            .collect();
+        Self {
+            names,
+            columns,
+            protocol: protocol.clone(),
+        }
+    }
+
+    /// The column names, in order.
+    pub fn columns(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The CSV header line, without a line terminator.
+    pub fn csv_header(&self) -> String {
+        self.names.join(",")
+    }
+
+    /// 1 when a choice's answer equals the trial's level of the scored factor, 0 when not;
+    /// `None` when unanswered or when the trial has no level of that factor.
+    pub fn correct(&self, question: usize, record: &TrialRecord) -> Option<u8> {
+        let factor = self.protocol.questions.get(question)?.correct_factor()?;
+        let target = record.levels.get(factor)?;
+        match record.responses.get(question)?.as_ref()?.value {
+            ResponseValue::Option(ref answer) => Some(u8::from(answer == target)),
+            _ => None,
+        }
+    }
+
+    /// The row's fields as text, in column order.
+    pub fn fields(&self, record: &TrialRecord) -> Vec<String> {
+        let missing = || MISSING.to_owned();
+        let opt = |v: Option<String>| v.unwrap_or_else(missing);
+        self.columns
+            .iter()
+            .map(|column| match column {
+                Column::Metadata(name) => match *name {
+                    "study_id" => record.study_id.clone(),
+                    "app_version" => record.app_version.clone(),
+                    "protocol_sha256" => record.protocol_sha256.clone(),
+                    "participant_id" => record.participant_id.clone(),
+                    "session_id" => record.session_id.clone(),
+                    "seed" => record.seed.to_string(),
+                    "is_practice" => record.is_practice.to_string(),
+                    "trial_index" => record.trial_index.to_string(),
+                    "trial_number" => record.trial_number.to_string(),
+                    "stimulus_set" => record.stimulus_set.clone(),
+                    "stimulus_kind" => record.stimulus_kind.clone(),
+                    "stimulus_id" => record.stimulus_id.clone(),
+                    "stim_file" => record.stim_file.clone(),
+                    "stim_sha256" => record.stim_sha256.clone(),
+                    "stim_onset_s" => opt(record.stim_onset_s.map(|v| v.to_string())),
+                    "frames_expected" => record.frames_expected.to_string(),
+                    "frames_presented" => opt(record.frames_presented.map(|v| v.to_string())),
+                    "trial_start_utc" => record.trial_start_utc.clone(),
+                    _ => record.status.as_str().to_owned(),
+                },
+                Column::Between => opt(record.condition.clone()),
+                Column::Factor(i) => {
+                    opt(record.levels.get(&self.protocol.factors[*i].name).cloned())
+                }
+                Column::Role(i) => {
+                    let factor = &self.protocol.factors[*i];
+                    opt(record
+                        .levels
+                        .get(&factor.name)
+                        .and_then(|level| factor.role_of(level))
+                        .map(|r| r.as_str().to_owned()))
+                }
+                Column::Answer(i) => opt(response(record, *i).map(|r| r.value.to_string())),
+                Column::Correct(i) => opt(self.correct(*i, record).map(|c| c.to_string())),
+                Column::ResponseTime(i) => opt(response(record, *i).map(|r| r.rt_s.to_string())),
+            })
+            .collect()
+    }
+
+    /// The row's fields by column name.
+    pub fn named_fields(&self, record: &TrialRecord) -> BTreeMap<String, String> {
+        self.names
+            .iter()
+            .cloned()
+            .zip(self.fields(record))
+            .collect()
+    }
+
     /// The row as one CSV line (quoted where needed), without a line terminator.
-    pub fn to_csv_line(&self) -> Result<String, csv::Error> {
+    pub fn to_csv_line(&self, record: &TrialRecord) -> Result<String, csv::Error> {
         let mut writer = csv::WriterBuilder::new()
             .has_headers(false)
             .terminator(csv::Terminator::Any(b'\n'))
             .from_writer(Vec::new());
-        writer.serialize(self)?;
+        writer.write_record(self.fields(record))?;
         let bytes = writer.into_inner().map_err(|e| e.into_error())?;
         let mut line = String::from_utf8_lossy(&bytes).into_owned();
         if line.ends_with('\n') {
@@ -137,364 +338,366 @@ impl TrialRecord {
         }
         Ok(line)
     }
+
+    /// Reads one row written with this layout back into a record. The header must be this
+    /// layout's; derived columns (roles, correctness) are recomputed, not read.
+    pub fn parse(&self, row: &csv::StringRecord) -> Result<TrialRecord, String> {
+        if row.len() != self.names.len() {
+            return Err(format!(
+                "{} fields where this protocol's rows have {}",
+                row.len(),
+                self.names.len()
+            ));
+        }
+        let field = |i: usize| row.get(i).unwrap_or_default().trim();
+        let present = |i: usize| Some(field(i)).filter(|t| !t.is_empty() && *t != MISSING);
+        let number = |i: usize| -> Result<Option<f64>, String> {
+            present(i)
+                .map(|t| {
+                    t.parse::<f64>()
+                        .map_err(|e| format!("column `{}`: `{t}`: {e}", self.names[i]))
+                })
+                .transpose()
+        };
+        fn integer<T: std::str::FromStr>(name: &str, text: &str) -> Result<T, String>
+        where
+            T::Err: std::fmt::Display,
+        {
+            text.parse()
+                .map_err(|e| format!("column `{name}`: `{text}`: {e}"))
+        }
+        let mut record = TrialRecord {
+            study_id: String::new(),
+            app_version: String::new(),
+            protocol_sha256: String::new(),
+            participant_id: String::new(),
+            session_id: String::new(),
+            condition: None,
+            seed: 0,
+            is_practice: false,
+            trial_index: 0,
+            trial_number: 0,
+            stimulus_set: String::new(),
+            stimulus_kind: String::new(),
+            stimulus_id: String::new(),
+            stim_file: String::new(),
+            stim_sha256: String::new(),
+            levels: BTreeMap::new(),
+            responses: vec![None; self.protocol.questions.len()],
+            stim_onset_s: None,
+            frames_expected: 0,
+            frames_presented: None,
+            trial_start_utc: String::new(),
+            status: TrialStatus::Completed,
+        };
+        let mut values: Vec<Option<ResponseValue>> = vec![None; self.protocol.questions.len()];
+        let mut times: Vec<Option<f64>> = vec![None; self.protocol.questions.len()];
+        for (i, column) in self.columns.iter().enumerate() {
+            let text = field(i).to_owned();
+            let name = self.names[i].as_str();
+            match column {
+                Column::Metadata(meta) => match *meta {
+                    "study_id" => record.study_id = text,
+                    "app_version" => record.app_version = text,
+                    "protocol_sha256" => record.protocol_sha256 = text,
+                    "participant_id" => record.participant_id = text,
+                    "session_id" => record.session_id = text,
+                    "seed" => record.seed = integer(name, &text)?,
+                    "is_practice" => record.is_practice = integer(name, &text)?,
+                    "trial_index" => record.trial_index = integer(name, &text)?,
+                    "trial_number" => record.trial_number = integer(name, &text)?,
+                    "stimulus_set" => record.stimulus_set = text,
+                    "stimulus_kind" => record.stimulus_kind = text,
+                    "stimulus_id" => record.stimulus_id = text,
+                    "stim_file" => record.stim_file = text,
+                    "stim_sha256" => record.stim_sha256 = text,
+                    "stim_onset_s" => record.stim_onset_s = number(i)?,
+                    "frames_expected" => record.frames_expected = integer(name, &text)?,
+                    "frames_presented" => {
+                        record.frames_presented =
+                            present(i).map(|t| integer(name, t)).transpose()?
+                    }
+                    "trial_start_utc" => record.trial_start_utc = text,
+                    _ => {
+                        record.status = match text.as_str() {
+                            "completed" => TrialStatus::Completed,
+                            "skipped" => TrialStatus::Skipped,
+                            other => {
+                                return Err(format!("column `{name}`: unknown status `{other}`"));
+                            }
+                        }
+                    }
+                },
+                Column::Between => record.condition = present(i).map(str::to_owned),
+                Column::Factor(f) => {
+                    if let Some(level) = present(i) {
+                        record
+                            .levels
+                            .insert(self.protocol.factors[*f].name.clone(), level.to_owned());
+                    }
+                }
+                Column::Role(_) | Column::Correct(_) => {}
+                Column::Answer(q) => {
+                    values[*q] = present(i)
+                        .map(|t| parse_value(&self.protocol.questions[*q], name, t))
+                        .transpose()?;
+                }
+                Column::ResponseTime(q) => times[*q] = number(i)?,
+            }
+        }
+        for (q, (value, time)) in values.into_iter().zip(times).enumerate() {
+            record.responses[q] = match (value, time) {
+                (Some(value), Some(rt_s)) => Some(Response { value, rt_s }),
+                (None, None) => None,
+                _ => {
+                    return Err(format!(
+                        "question `{}` has an answer without a response time, or a time without an answer",
+                        self.protocol.questions[q].id
+                    ));
+                }
+            };
+        }
+        Ok(record)
+    }
 }
 
-/// `Option<T>` as `n/a` when missing; reads `n/a` or an empty field as missing.
-mod na {
-    use super::*;
-    use serde::{Deserializer, Serializer, de::Error};
+/// A results CSV as one map of column → value per row: how tools and tests that know only
+/// the column names read any Mien trials file.
+pub fn rows_by_column(text: &str) -> Result<Vec<BTreeMap<String, String>>, csv::Error> {
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
+    let header: Vec<String> = reader.headers()?.iter().map(str::to_owned).collect();
+    reader
+        .records()
+        .map(|row| {
+            Ok(header
+                .iter()
+                .cloned()
+                .zip(row?.iter().map(str::to_owned))
+                .collect())
+        })
+        .collect()
+}
 
-    pub fn serialize<T: Display, S: Serializer>(
-        value: &Option<T>,
-        s: S,
-    ) -> Result<S::Ok, S::Error> {
-        match value {
-            Some(v) => s.collect_str(v),
-            None => s.serialize_str(MISSING),
-        }
-    }
+fn response(record: &TrialRecord, question: usize) -> Option<&Response> {
+    record.responses.get(question).and_then(Option::as_ref)
+}
 
-    pub fn deserialize<'de, T, D>(d: D) -> Result<Option<T>, D::Error>
-    where
-        T: FromStr,
-        T::Err: Display,
-        D: Deserializer<'de>,
-    {
-        let text = String::deserialize(d)?;
-        let text = text.trim();
-        if text.is_empty() || text == MISSING {
-            return Ok(None);
-        }
-        text.parse()
-            .map(Some)
-            .map_err(|e| D::Error::custom(format!("`{text}`: {e}")))
+fn parse_value(question: &Question, column: &str, text: &str) -> Result<ResponseValue, String> {
+    match &question.kind {
+        QuestionKind::Choice { .. } => Ok(ResponseValue::Option(text.to_owned())),
+        QuestionKind::Scale { .. } => text
+            .parse()
+            .map(ResponseValue::Point)
+            .map_err(|e| format!("column `{column}`: `{text}`: {e}")),
+        QuestionKind::Slider { .. } => text
+            .parse()
+            .map(ResponseValue::Position)
+            .map_err(|e| format!("column `{column}`: `{text}`: {e}")),
     }
 }
 
-/// The JSON sidecar (`…_trials.json`) describing every column, with the levels the protocol
-/// declares. Shaped like a BIDS `_beh.json`: one entry per column with `Description`, and
-/// `Levels` or `Units` where they apply.
+/// The JSON sidecar (`…_trials.json`) describing every column, generated from the protocol.
+/// Shaped like a BIDS `_beh.json`: one entry per column with `Description`, and `Levels`,
+/// `Units`, or a scale's range and anchors where they apply.
 pub fn sidecar(protocol: &Protocol) -> Value {
-    let factor_levels = |name: &str| -> Option<Value> {
-        let factor = protocol.factor(name)?;
-        Some(Value::Object(
-            factor
-                .levels
+    let layout = RecordLayout::new(protocol);
+    let levels_of = |levels: &[crate::model::Level]| {
+        Value::Object(
+            levels
                 .iter()
                 .map(|l| (l.name.clone(), Value::String(l.label.clone())))
                 .collect(),
-        ))
-    };
-    let mut columns = Map::new();
-    let mut put = |name: &str, description: String, extra: Option<(&str, Value)>| {
-        let mut entry = Map::new();
-        entry.insert("Description".into(), Value::String(description));
-        if let Some((key, value)) = extra {
-            entry.insert(key.into(), value);
-        }
-        columns.insert(name.into(), Value::Object(entry));
-    };
-    let seconds = |v: &str| Some(("Units", json!(v)));
-    put(
-        "study_id",
-        "Study identifier from the protocol file.".into(),
-        None,
-    );
-    put(
-        "app_version",
-        "Version of the Mien study app that recorded the row.".into(),
-        None,
-    );
-    put(
-        "protocol_sha256",
-        "SHA-256 of the protocol file the session ran.".into(),
-        None,
-    );
-    put(
-        "participant_id",
-        "Participant identifier (letters, digits, - and _).".into(),
-        None,
-    );
-    put(
-        "session_id",
-        "Session identifier within the participant.".into(),
-        None,
-    );
-    let condition_levels = protocol.between.as_ref().map(|b| {
-        (
-            "Levels",
-            Value::Object(
-                b.levels
-                    .iter()
-                    .map(|l| (l.name.clone(), Value::String(l.label.clone())))
-                    .collect(),
-            ),
         )
-    });
-    let condition_name = protocol
-        .between
-        .as_ref()
-        .map_or("none".to_owned(), |b| b.name.clone());
-    put(
-        "condition",
-        format!(
-            "Between-participants condition (`{condition_name}`), assigned by the protocol's scheme."
-        ),
-        condition_levels,
-    );
-    put(
-        "seed",
-        "Study seed from which this participant's order was derived.".into(),
-        None,
-    );
-    put(
-        "is_practice",
-        "true for practice trials, which analyses exclude.".into(),
-        Some(("Levels", json!({"true": "practice", "false": "main"}))),
-    );
-    put(
-        "trial_index",
-        "Position in the session, counting practice trials, from 0.".into(),
-        None,
-    );
-    put(
-        "trial_number",
-        "Position within the phase (practice or main), from 1.".into(),
-        None,
-    );
-    put(
-        "stimulus_set",
-        "Stimulus set of the protocol the trial came from.".into(),
-        None,
-    );
-    put(
-        "stimulus_kind",
-        "What the stimulus shows.".into(),
-        Some((
-            "Levels",
-            json!({"human": "the human performance", "character": "a character driven by a capture method"}),
-        )),
-    );
-    put(
-        "stimulus_id",
-        "Stimulus identifier (stimuli manifest key).".into(),
-        None,
-    );
-    put(
-        "stim_file",
-        "Stimulus file, relative to the stimulus folder.".into(),
-        None,
-    );
-    put(
-        "stim_sha256",
-        "SHA-256 of the stimulus file as presented.".into(),
-        None,
-    );
-    put(
-        "character",
-        "Character shown; n/a for human stimuli.".into(),
-        factor_levels("character").map(|v| ("Levels", v)),
-    );
-    let roles = json!({"primary": "the character the capture methods target", "secondary": "driven through the multi-character adaptation"});
-    put(
-        "character_role",
-        "Role of the character in the design; n/a for human stimuli.".into(),
-        Some(("Levels", roles)),
-    );
-    put(
-        "method",
-        "Capture method that drove the character; n/a for human stimuli.".into(),
-        factor_levels("method").map(|v| ("Levels", v)),
-    );
-    put(
-        "target_emotion",
-        "Emotion the performer expressed (the intended expression).".into(),
-        factor_levels("emotion").map(|v| ("Levels", v)),
-    );
-    let response_levels = protocol.questions.iter().find_map(|q| match &q.kind {
-        QuestionKind::Choice { options, .. } if q.column == "response_emotion" => {
-            Some(Value::Object(
-                options
-                    .iter()
-                    .map(|o| (o.name.clone(), Value::String(o.label.clone())))
-                    .collect(),
-            ))
+    };
+    let mut out = Map::new();
+    for (name, column) in layout.names.iter().zip(&layout.columns) {
+        let mut entry = Map::new();
+        let mut put = |key: &str, value: Value| {
+            entry.insert(key.to_owned(), value);
+        };
+        match column {
+            Column::Metadata(meta) => {
+                put("Description", json!(metadata_description(meta)));
+                match *meta {
+                    "is_practice" => put("Levels", json!({"true": "practice", "false": "main"})),
+                    "stimulus_kind" => put(
+                        "Levels",
+                        json!({"human": "the human performance", "character": "a character driven by a capture method"}),
+                    ),
+                    "stim_onset_s" => put("Units", json!("s")),
+                    "status" => put(
+                        "Levels",
+                        json!({"completed": "every required question answered", "skipped": "skipped by the experimenter; no responses"}),
+                    ),
+                    _ => {}
+                }
+            }
+            Column::Between => {
+                if let Some(b) = &protocol.between {
+                    let what = explained(&b.description);
+                    put(
+                        "Description",
+                        json!(format!(
+                            "Between-participants factor `{}`{what}; assigned by the protocol's scheme.",
+                            b.name
+                        )),
+                    );
+                    put("Levels", levels_of(&b.levels));
+                }
+            }
+            Column::Factor(i) => {
+                let f = &protocol.factors[*i];
+                let what = explained(&f.description);
+                put(
+                    "Description",
+                    json!(format!(
+                        "Within factor `{}`{what}. n/a on trials of a stimulus set without it.",
+                        f.name
+                    )),
+                );
+                put("Levels", levels_of(&f.levels));
+            }
+            Column::Role(i) => {
+                let f = &protocol.factors[*i];
+                put(
+                    "Description",
+                    json!(format!(
+                        "Role of the trial's `{}` level in the design; n/a on trials without it.",
+                        f.name
+                    )),
+                );
+                put(
+                    "Levels",
+                    json!({"primary": "the character the capture methods target", "secondary": "driven through the multi-character adaptation"}),
+                );
+            }
+            Column::Answer(i) => {
+                let q = &protocol.questions[*i];
+                let optional = if q.required {
+                    ""
+                } else {
+                    " Optional: n/a when not answered."
+                };
+                match &q.kind {
+                    QuestionKind::Choice { options, .. } => {
+                        put(
+                            "Description",
+                            json!(format!(
+                                "Answer to \"{}\" (one option).{optional}",
+                                q.prompt
+                            )),
+                        );
+                        put("Levels", levels_of(options));
+                    }
+                    QuestionKind::Scale {
+                        min,
+                        max,
+                        min_label,
+                        max_label,
+                        ..
+                    } => {
+                        let ends = [(json!(min), min_label), (json!(max), max_label)];
+                        let what = (q.prompt.as_str(), "", optional);
+                        range_entry(&mut entry, what, ends, "rating");
+                    }
+                    QuestionKind::Slider {
+                        min,
+                        max,
+                        min_label,
+                        max_label,
+                    } => {
+                        let ends = [(json!(min), min_label), (json!(max), max_label)];
+                        let kind = "visual analogue scale, continuous: ";
+                        let what = (q.prompt.as_str(), kind, optional);
+                        range_entry(&mut entry, what, ends, "slider position");
+                    }
+                }
+            }
+            Column::Correct(i) => {
+                let q = &protocol.questions[*i];
+                let factor = q.correct_factor().unwrap_or_default();
+                let factor_column = protocol
+                    .factor(factor)
+                    .map_or(factor, |f| f.column.as_str());
+                put(
+                    "Description",
+                    json!(format!(
+                        "1 if {} equals {factor_column}, else 0; n/a when unanswered or when the trial has no `{factor}` level.",
+                        q.column
+                    )),
+                );
+                put("Levels", json!({"0": "incorrect", "1": "correct"}));
+            }
+            Column::ResponseTime(i) => {
+                let q = &protocol.questions[*i];
+                put(
+                    "Description",
+                    json!(format!(
+                        "Time from stimulus onset to the last answer to question `{}` ({}).",
+                        q.id, q.column
+                    )),
+                );
+                put("Units", json!("s"));
+            }
         }
-        _ => None,
-    });
-    put(
-        "response_emotion",
-        "Expression the participant chose.".into(),
-        response_levels.map(|v| ("Levels", v)),
-    );
-    put(
-        "correct",
-        "1 if response_emotion equals target_emotion, else 0.".into(),
-        Some(("Levels", json!({"0": "incorrect", "1": "correct"}))),
-    );
-    for q in &protocol.questions {
-        if let QuestionKind::Scale {
-            min,
-            max,
-            min_label,
-            max_label,
-        } = &q.kind
-        {
-            put(
-                &q.column,
-                format!("{} ({min} = {min_label}, {max} = {max_label}).", q.prompt),
-                Some(("Units", json!("rating"))),
-            );
-        }
+        out.insert(name.clone(), Value::Object(entry));
     }
-    put(
-        "rt_choice_s",
-        "Time from stimulus onset to the last expression choice.".into(),
-        seconds("s"),
-    );
-    put(
-        "rt_intensity_s",
-        "Time from stimulus onset to the last intensity rating.".into(),
-        seconds("s"),
-    );
-    put(
-        "rt_appeal_s",
-        "Time from stimulus onset to the last appeal rating.".into(),
-        seconds("s"),
-    );
-    put(
-        "stim_onset_s",
-        "Stimulus onset on the session's monotonic clock.".into(),
-        seconds("s"),
-    );
-    put(
-        "frames_expected",
-        "Frames the stimulus should show (1 for an image).".into(),
-        None,
-    );
-    put(
-        "frames_presented",
-        "Frames actually presented.".into(),
-        None,
-    );
-    put(
-        "trial_start_utc",
-        "Wall-clock start of the trial, RFC 3339 UTC.".into(),
-        None,
-    );
-    put(
-        "status",
-        "Whether the trial was answered.".into(),
-        Some((
-            "Levels",
-            json!({"completed": "all questions answered", "skipped": "skipped by the experimenter; no responses"}),
-        )),
-    );
-    Value::Object(columns)
+    Value::Object(out)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+/// A scale's or slider's entry: "prompt (kind anchors).optional", its units, range and anchor
+/// labels.
+fn range_entry(
+    entry: &mut Map<String, Value>,
+    (prompt, kind, optional): (&str, &str, &str),
+    ends: [(Value, &String); 2],
+    units: &str,
+) {
+    let [(min, min_label), (max, max_label)] = ends;
+    entry.insert(
+        "Description".into(),
+        json!(format!(
+            "{prompt} ({kind}{min} = {min_label}, {max} = {max_label}).{optional}"
+        )),
+    );
+    entry.insert("Units".into(), json!(units));
+    entry.insert(
+        "Anchors".into(),
+        json!({ min.to_string(): min_label, max.to_string(): max_label }),
+    );
+    entry.insert("MinValue".into(), min);
+    entry.insert("MaxValue".into(), max);
+}
 
-    fn example() -> TrialRecord {
-        TrialRecord {
-            study_id: "miencap".into(),
-            app_version: "0.1.0".into(),
-            protocol_sha256: "ab".repeat(32),
-            participant_id: "P01".into(),
-            session_id: "1".into(),
-            condition: "video".into(),
-            seed: 7,
-            is_practice: false,
-            trial_index: 3,
-            trial_number: 2,
-            stimulus_set: "human".into(),
-            stimulus_kind: "human".into(),
-            stimulus_id: "human_anger".into(),
-            stim_file: "clips/human_anger.mp4".into(),
-            stim_sha256: "cd".repeat(32),
-            character: None,
-            character_role: None,
-            method: None,
-            target_emotion: Some("anger".into()),
-            response_emotion: Some("disgust".into()),
-            correct: Some(0),
-            rating_intensity: Some(5),
-            rating_appeal: Some(3),
-            rt_choice_s: Some(1.25),
-            rt_intensity_s: Some(2.5),
-            rt_appeal_s: Some(3.75),
-            stim_onset_s: Some(12.0),
-            frames_expected: 84,
-            frames_presented: Some(84),
-            trial_start_utc: "2026-12-14T09:30:00.123Z".into(),
-            status: TrialStatus::Completed,
-        }
+/// `": description"`, or nothing for an empty one.
+fn explained(description: &str) -> String {
+    if description.is_empty() {
+        String::new()
+    } else {
+        format!(": {description}")
     }
+}
 
-    #[test]
-    fn header_lists_the_design_columns_in_order() {
-        let design = [
-            "study_id",
-            "app_version",
-            "protocol_sha256",
-            "participant_id",
-            "session_id",
-            "condition",
-            "seed",
-            "is_practice",
-            "trial_index",
-            "trial_number",
-            "stimulus_id",
-            "stim_file",
-            "stim_sha256",
-            "character",
-            "character_role",
-            "method",
-            "target_emotion",
-            "response_emotion",
-            "correct",
-            "rating_intensity",
-            "rating_appeal",
-            "rt_choice_s",
-            "rt_intensity_s",
-            "rt_appeal_s",
-            "stim_onset_s",
-            "frames_expected",
-            "frames_presented",
-            "trial_start_utc",
-            "status",
-        ];
-        for column in design {
-            assert!(COLUMNS.contains(&column), "{column} missing");
-        }
-        // The serialized header (from the struct's fields) is exactly COLUMNS.
-        let mut writer = csv::Writer::from_writer(Vec::new());
-        writer.serialize(example()).unwrap();
-        let text = String::from_utf8(writer.into_inner().unwrap()).unwrap();
-        assert_eq!(text.lines().next().unwrap(), csv_header());
-    }
-
-    #[test]
-    fn rows_round_trip_and_write_na_for_missing() {
-        let line = example().to_csv_line().unwrap();
-        assert!(line.contains(",n/a,n/a,n/a,anger,disgust,0,5,3,"), "{line}");
-        let text = format!("{}\n{line}\n", csv_header());
-        let mut reader = csv::Reader::from_reader(text.as_bytes());
-        let back: TrialRecord = reader.deserialize().next().unwrap().unwrap();
-        assert_eq!(back, example());
-    }
-
-    #[test]
-    fn sidecar_describes_every_column() {
-        let protocol = crate::miencap().unwrap();
-        let sidecar = sidecar(&protocol);
-        for column in COLUMNS {
-            assert!(sidecar[*column]["Description"].is_string(), "{column}");
-        }
-        assert_eq!(sidecar["response_emotion"]["Levels"]["other"], "Other");
-        assert_eq!(sidecar["condition"]["Levels"]["video"], "Video");
-        assert_eq!(sidecar.as_object().unwrap().len(), COLUMNS.len());
+fn metadata_description(column: &str) -> &'static str {
+    match column {
+        "study_id" => "Study identifier from the protocol file.",
+        "app_version" => "Version of the Mien study app that recorded the row.",
+        "protocol_sha256" => "SHA-256 of the protocol file the session ran.",
+        "participant_id" => "Participant identifier (letters, digits, - and _).",
+        "session_id" => "Session identifier within the participant.",
+        "seed" => "Study seed from which this participant's order was derived.",
+        "is_practice" => "true for practice trials, which analyses exclude.",
+        "trial_index" => "Position in the session, counting practice trials, from 0.",
+        "trial_number" => "Position within the phase (practice or main), from 1.",
+        "stimulus_set" => "Stimulus set of the protocol the trial came from.",
+        "stimulus_kind" => "What the stimulus shows.",
+        "stimulus_id" => "Stimulus identifier (stimuli manifest key).",
+        "stim_file" => "Stimulus file, relative to the stimulus folder.",
+        "stim_sha256" => "SHA-256 of the stimulus file as presented.",
+        "stim_onset_s" => "Stimulus onset on the session's monotonic clock.",
+        "frames_expected" => "Frames the stimulus should show (1 for an image).",
+        "frames_presented" => "Frames actually presented.",
+        "trial_start_utc" => "Wall-clock start of the trial, RFC 3339 UTC.",
+        _ => "Whether the trial was answered.",
     }
 }

@@ -27,6 +27,8 @@ pub enum Purpose {
     Order(u32),
     /// The condition order inside assignment block `index`.
     AssignmentBlock(u32),
+    /// The on-screen order of shuffled choice options for participant `index`.
+    OptionOrder(u32),
 }
 
 impl Purpose {
@@ -34,6 +36,8 @@ impl Purpose {
         match self {
             Self::Order(i) => u64::from(i) << 1,
             Self::AssignmentBlock(b) => (u64::from(b) << 1) | 1,
+            // Orders and blocks use stream numbers below 2^33; this range is disjoint.
+            Self::OptionOrder(i) => (1 << 62) | u64::from(i),
         }
     }
 }
@@ -60,6 +64,61 @@ impl Stream {
         let mut rng = ChaCha20Rng::from_seed(study_key(study_id, seed));
         rng.set_stream(purpose.stream());
         Self { rng }
+    }
+
+    /// The stream of simulated participant `index` (`study-app simulate`): ChaCha20 keyed by
+    /// the 32 bytes that rand_core 0.9's `seed_from_u64` makes from `seed ⊕ index·2³² ⊕
+    /// "SIMU"` (PCG32 output, written out here). Kept from the first simulator so that its
+    /// simulated studies reproduce byte for byte.
+    pub fn simulated_participant(seed: u64, index: u32) -> Self {
+        let mut state = seed ^ (u64::from(index) << 32) ^ 0x5349_4d55;
+        let mut key = [0u8; 32];
+        for chunk in key.chunks_exact_mut(4) {
+            const MUL: u64 = 6_364_136_223_846_793_005;
+            const INC: u64 = 11_634_580_027_462_260_723;
+            state = state.wrapping_mul(MUL).wrapping_add(INC);
+            let xorshifted = (((state >> 18) ^ state) >> 27) as u32;
+            let rotated = xorshifted.rotate_right((state >> 59) as u32);
+            chunk.copy_from_slice(&rotated.to_le_bytes());
+        }
+        Self {
+            rng: ChaCha20Rng::from_seed(key),
+        }
+    }
+
+    /// Uniform in `[0, 1)` with 53 random bits: the top 53 bits of a 64-bit word × 2⁻⁵³.
+    pub fn unit(&mut self) -> f64 {
+        (self.rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform in `[low, high)`: 52 random bits as a float in `[1, 2)`, minus 1, times
+    /// `high − low`, plus `low` (one word; rand 0.9's `UniformFloat::sample_single`).
+    pub fn uniform(&mut self, low: f64, high: f64) -> f64 {
+        let one_to_two = f64::from_bits((self.rng.next_u64() >> 12) | 0x3ff0_0000_0000_0000);
+        (one_to_two - 1.0) * (high - low) + low
+    }
+
+    /// Normal with mean 0 and standard deviation `sd`, by Box–Muller on two [`Stream::unit`]
+    /// draws (the cosine branch; the sine is not kept, so each call takes two words).
+    pub fn normal(&mut self, sd: f64) -> f64 {
+        let u1 = 1.0 - self.unit(); // (0, 1]: ln is finite
+        let u2 = self.unit();
+        sd * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    /// An index in `0..count` (`0 < count ≤ 2³²`) by widening multiplication of a 32-bit word
+    /// with one correction word when the low half falls in the biased zone (Canon's method, as
+    /// rand 0.9's `random_range` for `usize`). Used by simulated participants; schedules use
+    /// the exactly unbiased [`Stream::below`].
+    pub fn pick(&mut self, count: usize) -> usize {
+        let range = u32::try_from(count.max(1)).unwrap_or(u32::MAX);
+        let product = u64::from(self.rng.next_u32()) * u64::from(range);
+        let (mut high, low) = ((product >> 32) as u32, product as u32);
+        if low > range.wrapping_neg() {
+            let correction = ((u64::from(self.rng.next_u32()) * u64::from(range)) >> 32) as u32;
+            high += u32::from(low.checked_add(correction).is_none());
+        }
+        high as usize
     }
 
     /// Uniform integer in `0..bound` (`bound > 0`), by rejection sampling of 64-bit words:
@@ -99,6 +158,38 @@ mod tests {
         assert_ne!(base, first("miencap", 7, Purpose::AssignmentBlock(0)));
         assert_ne!(base, first("miencap", 8, Purpose::Order(0)));
         assert_ne!(base, first("other", 7, Purpose::Order(0)));
+    }
+
+    /// The hand-written draws equal rand 0.9's for the same generator state (rand is a
+    /// dev-dependency here only for this comparison).
+    #[test]
+    fn simulation_draws_equal_the_rand_algorithms_they_replace() {
+        use rand::Rng;
+        for (seed, index) in [(20240501, 0), (7, 3), (u64::MAX, 23)] {
+            let mut ours = Stream::simulated_participant(seed, index);
+            let mut theirs =
+                ChaCha20Rng::seed_from_u64(seed ^ (u64::from(index) << 32) ^ 0x5349_4d55);
+            for n in 1..200usize {
+                assert_eq!(ours.unit().to_bits(), theirs.random::<f64>().to_bits());
+                assert_eq!(
+                    ours.uniform(-1.5, 1.5).to_bits(),
+                    theirs.random_range(-1.5..1.5_f64).to_bits()
+                );
+                assert_eq!(ours.pick(n), theirs.random_range(0..n));
+                assert_eq!(ours.pick(7), theirs.random_range(0..7usize));
+            }
+        }
+    }
+
+    #[test]
+    fn normal_draws_have_the_asked_spread() {
+        let mut stream = Stream::new("t", 2, Purpose::OptionOrder(0));
+        let draws: Vec<f64> = (0..20_000).map(|_| stream.normal(2.0)).collect();
+        let mean = draws.iter().sum::<f64>() / draws.len() as f64;
+        let sd =
+            (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / draws.len() as f64).sqrt();
+        // Standard errors: 2/sqrt(20000) = 0.014 for the mean, about 0.01 for the SD.
+        assert!(mean.abs() < 0.07 && (sd - 2.0).abs() < 0.05, "{mean} {sd}");
     }
 
     #[test]

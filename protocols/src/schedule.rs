@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::design::{TrialSpec, attribute_of, phase_trials};
-use crate::model::{Assignment, Order, Protocol};
+use crate::model::{Assignment, Level, OptionOrder, Order, Protocol, Question, QuestionKind};
 use crate::rng::{ALGORITHM_VERSION, GENERATOR, Purpose, Stream};
 
 /// How a participant's condition was chosen, recorded so it can be checked and reproduced.
@@ -52,6 +52,72 @@ pub struct Schedule {
     /// Backtracking steps the constrained shuffle took (0 for an unconstrained one).
     pub search_steps: usize,
     pub trials: Vec<ScheduledTrial>,
+    /// Question id → this participant's on-screen option order, for every choice whose
+    /// options are shuffled (`order = "shuffle"`); absent when none are.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub option_orders: BTreeMap<String, Vec<String>>,
+}
+
+impl Schedule {
+    /// The options of question `question` in the order this participant sees them.
+    pub fn options_shown<'p>(&self, question: &'p Question) -> Vec<&'p Level> {
+        let QuestionKind::Choice { options, .. } = &question.kind else {
+            return Vec::new();
+        };
+        match self.option_orders.get(&question.id) {
+            Some(order) => order
+                .iter()
+                .filter_map(|name| options.iter().find(|o| &o.name == name))
+                .collect(),
+            None => options.iter().collect(),
+        }
+    }
+
+    /// Gives the session another between level (an experimenter's override): the condition
+    /// and every trial's stimulus file change; the order stays.
+    pub fn reassign_condition(
+        &mut self,
+        protocol: &Protocol,
+        condition: &str,
+    ) -> Result<(), String> {
+        let between = protocol.between.as_ref().ok_or_else(|| {
+            format!(
+                "study `{}` has no between factor to override",
+                protocol.study.id
+            )
+        })?;
+        if !between.levels.iter().any(|l| l.name == condition) {
+            return Err(format!(
+                "`{condition}` is not a level of `{}` ({})",
+                between.name,
+                between
+                    .levels
+                    .iter()
+                    .map(|l| l.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+        for trial in &mut self.trials {
+            let set = protocol.stimulus_set(&trial.stimulus_set).ok_or_else(|| {
+                format!(
+                    "stimulus set `{}` is not in the protocol",
+                    trial.stimulus_set
+                )
+            })?;
+            let spec = TrialSpec {
+                stimulus_set: set.id.clone(),
+                kind: set.kind,
+                levels: trial.levels.clone(),
+                stimulus_id: trial.stimulus_id.clone(),
+            };
+            trial.stim_file = spec.stimulus_file(protocol, condition).ok_or_else(|| {
+                format!("stimulus set `{}` has no file for `{condition}`", set.id)
+            })?;
+        }
+        self.condition = condition.to_owned();
+        Ok(())
+    }
 }
 
 /// Why no schedule could be made.
@@ -198,7 +264,35 @@ pub fn schedule(
         assignment,
         search_steps,
         trials,
+        option_orders: option_orders(protocol, seed, participant_index),
     })
+}
+
+/// Each shuffled choice's options in this participant's order, drawn in question order from
+/// the participant's option-order stream.
+fn option_orders(
+    protocol: &Protocol,
+    seed: u64,
+    participant_index: u32,
+) -> BTreeMap<String, Vec<String>> {
+    let mut stream = Stream::new(
+        &protocol.study.id,
+        seed,
+        Purpose::OptionOrder(participant_index),
+    );
+    let mut orders = BTreeMap::new();
+    for question in &protocol.questions {
+        if let QuestionKind::Choice {
+            order: OptionOrder::Shuffle,
+            ..
+        } = &question.kind
+        {
+            let mut names = question.option_names();
+            stream.shuffle(&mut names);
+            orders.insert(question.id.clone(), names);
+        }
+    }
+    orders
 }
 
 /// A random order of `trials` in which no attribute's value runs longer than its `max_run`.

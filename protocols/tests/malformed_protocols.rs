@@ -151,10 +151,13 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "unsupported format version",
-        find: "format_version = 1",
-        replace: "format_version = 2",
-        at: "2\n\n[study]",
-        says: &["unsupported format_version 2"],
+        find: "format_version = 2",
+        replace: "format_version = 3",
+        at: "3\n\n[study]",
+        says: &[
+            "unsupported format_version 3",
+            "reads format_version 1 and 2",
+        ],
     },
     Case {
         name: "TOML syntax error",
@@ -174,14 +177,103 @@ const CASES: &[Case] = &[
         ],
     },
     Case {
-        name: "question writing to an unknown column",
-        find: "column = \"rating_appeal\"",
-        replace: "column = \"rating_apeal\"",
-        at: "\"rating_apeal\"",
+        name: "two questions writing one column",
+        find: "column = \"rating_appeal\"\n",
+        replace: "column = \"rating_intensity\" \n",
+        at: "\"rating_intensity\" \n",
         says: &[
-            "cannot write to column `rating_apeal`",
-            "did you mean `rating_appeal`?",
+            "results column `rating_intensity` would hold both the answer to question `intensity` and the answer to question `appeal`",
         ],
+    },
+    Case {
+        name: "a question column that is a metadata column",
+        find: "rt_column = \"rt_appeal_s\"",
+        replace: "rt_column = \"status\"",
+        at: "\"status\"",
+        says: &["results column `status` would hold both a column Mien writes on every row"],
+    },
+    Case {
+        name: "a factor column that is not a name",
+        find: "column = \"target_emotion\"",
+        replace: "column = \"target emotion\"",
+        at: "\"target emotion\"",
+        says: &["results column `target emotion` (for factor `emotion`) is not a valid name"],
+    },
+    Case {
+        name: "an unknown key name",
+        find: "correct_column = \"correct\"\n",
+        replace: "correct_column = \"correct\"\nkeys = { neutral = \"ctrl\" }\n",
+        at: "\"ctrl\"",
+        says: &[
+            "unknown key `ctrl`",
+            "Enter and Escape belong to the session",
+        ],
+    },
+    Case {
+        name: "a key for an option that does not exist",
+        find: "correct_column = \"correct\"\n",
+        replace: "correct_column = \"correct\"\nkeys = { joy = \"j\" }\n",
+        at: "joy",
+        says: &["gives a key to `joy`, which is not one of its answers"],
+    },
+    Case {
+        name: "an unknown option order",
+        find: "correct_column = \"correct\"\n",
+        replace: "correct_column = \"correct\"\norder = \"random\"\n",
+        at: "\"random\"",
+        says: &["unknown option order `random`", "shuffle"],
+    },
+    Case {
+        name: "a scale with a fractional end",
+        find: "min = 1\n",
+        replace: "min = 1.5\n",
+        at: "1.5",
+        says: &["a scale's ends are whole numbers, found 1.5", "slider"],
+    },
+    Case {
+        name: "a scale with too many points",
+        find: "max = 7\n",
+        replace: "max = 700\n",
+        at: "700",
+        says: &["has 700 points; a scale has at most 101"],
+    },
+    Case {
+        name: "a simulated measure of an undeclared question",
+        find: "question = \"appeal\"",
+        replace: "question = \"apeal\"",
+        at: "\"apeal\"",
+        says: &[
+            "measure for question `apeal`, which is not declared",
+            "did you mean `appeal`?",
+        ],
+    },
+    Case {
+        name: "a simulated effect on an undeclared level",
+        find: "where = { method = \"blendshape\" }, shift = -0.45",
+        replace: "where = { method = \"blendshap\" }, shift = -0.45",
+        at: "\"blendshap\"",
+        says: &["level `blendshap` is not declared in `method`"],
+    },
+    Case {
+        name: "a simulated probability above 1",
+        find: "mean = 0.75",
+        replace: "mean = 1.75",
+        at: "1.75",
+        says: &["probability of the correct option, so 0 to 1, found 1.75"],
+    },
+    Case {
+        name: "a confusion with an undeclared option",
+        find: "confusions = { fear = \"surprise\"",
+        replace: "confusions = { fear = \"surprize\"",
+        at: "\"surprize\"",
+        says: &["option `surprize` is not declared in `expression`"],
+    },
+    Case {
+        name: "noise that is neither uniform nor normal",
+        find: "trial_noise = { uniform = 1.5 }",
+        replace: "trial_noise = { uniform = 1.5, normal = 1.0 }",
+        at: "{ uniform = 1.5, normal",
+        says: &["either { uniform = half-width } or { normal = sd }"],
     },
 ];
 
@@ -243,6 +335,22 @@ fn each_malformed_protocol_gets_its_own_located_message() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+/// A format 1 file may not use what format 2 added; the message names the key and the fix.
+#[test]
+fn format_2_keys_in_a_format_1_file_are_located() {
+    let text = MIENCAP_PROTOCOL_TOML.replacen("format_version = 2", "format_version = 1", 1);
+    let error = parse_bytes(Path::new("v1.toml"), text.as_bytes()).unwrap_err();
+    let message = error.to_string();
+    let (line, column) = line_column(&text, "\"target_emotion\"");
+    assert!(
+        message.contains(&format!(
+            "v1.toml:{line}:{column}: `column` needs format_version = 2"
+        )),
+        "{message}"
+    );
+    assert!(message.contains("set format_version = 2"), "{message}");
 }
 
 #[test]

@@ -5,12 +5,14 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use egui::{Align, Color32, Key, Layout, RichText, TextureHandle, TextureOptions};
+use egui::{Align, Color32, Layout, RichText, TextureHandle, TextureOptions};
 use protocols::Protocol;
-use protocols::model::QuestionKind;
+use protocols::model::{Question, QuestionKind};
+use protocols::record::ResponseValue;
 
-use crate::session::{Answer, Screen, Session, SessionInfo};
-use crate::storage::{self, SessionFile, Store, valid_id};
+use crate::launch::{LaunchRequest, Stimulus};
+use crate::session::{KeyOutcome, Screen, Session, digit_keys};
+use crate::storage::{self, Store, valid_id};
 
 /// What the experimenter fills in before the participant sits down.
 #[derive(Debug, Clone)]
@@ -339,113 +341,55 @@ impl StudyApp {
         }
     }
 
-    /// The schedule of a new session: the participant number's order and assigned condition,
-    /// or the overriding condition's stimulus files.
-    fn new_schedule(&self, setup: &Setup) -> Result<protocols::Schedule, String> {
-        let index = setup.participant_number.saturating_sub(1);
-        let mut schedule =
-            protocols::schedule(&self.protocol, self.seed, index).map_err(|e| e.to_string())?;
-        if let Some(condition) = &setup.override_condition {
-            schedule.condition = condition.clone();
-            for trial in &mut schedule.trials {
-                let spec = protocols::TrialSpec {
-                    stimulus_set: trial.stimulus_set.clone(),
-                    kind: if trial.kind == "human" {
-                        protocols::model::StimulusKind::Human
-                    } else {
-                        protocols::model::StimulusKind::Character
-                    },
-                    levels: trial.levels.clone(),
-                    stimulus_id: trial.stimulus_id.clone(),
-                };
-                trial.stim_file = spec
-                    .stimulus_file(&self.protocol, condition)
-                    .unwrap_or_else(|| trial.stim_file.clone());
-            }
-        }
-        Ok(schedule)
-    }
-
-    /// Opens (or resumes) the session and preloads every stimulus it will show.
+    /// Opens (or resumes) the session ([`crate::launch`]) and uploads its images.
     fn start(&self, setup: &Setup, ctx: &egui::Context) -> Result<Running, String> {
-        // An existing session resumes with its own schedule, whatever the number field says.
-        let existing = storage::existing_session(
-            &self.results,
-            &self.protocol.study.id,
-            &setup.participant_id,
-            &setup.session_id,
-        );
-        let schedule = match &existing {
-            Some(file) => file.schedule.clone(),
-            None => self.new_schedule(setup)?,
-        };
-        if let Some(other) = schedule
-            .trials
-            .iter()
-            .find(|t| !t.stim_file.ends_with(".png") && !t.stim_file.ends_with(".mp4"))
-        {
-            // Never record ratings of a stimulus the participant could not see.
-            return Err(format!(
-                "{}: the study app presents PNG images and H.264 MP4 clips; convert this stimulus",
-                other.stim_file
-            ));
-        }
-        let hashes = crate::stimuli::verify(&self.stimuli, &schedule)?;
-        let file = SessionFile {
-            study_id: self.protocol.study.id.clone(),
-            protocol_sha256: self.protocol.sha256.clone(),
-            app_version: crate::APP_VERSION.into(),
+        let request = LaunchRequest {
             participant_id: setup.participant_id.clone(),
             session_id: setup.session_id.clone(),
-            created_utc: utc_now(),
+            participant_number: setup.participant_number,
             condition_override: setup
                 .override_condition
-                .as_ref()
-                .map(|c| format!("{c}: {}", setup.override_reason.trim())),
+                .clone()
+                .map(|level| (level, setup.override_reason.clone())),
             pilot: self.pilot,
-            schedule,
+            now_utc: utc_now(),
         };
-        let store =
-            storage::open(&self.results, &self.protocol, file).map_err(|e| e.to_string())?;
-        let info = SessionInfo {
-            app_version: crate::APP_VERSION.into(),
-            participant_id: setup.participant_id.clone(),
-            session_id: setup.session_id.clone(),
-        };
-        let session = Session::new(
+        let launched = crate::launch::launch(
             &self.protocol,
-            store.session.schedule.clone(),
-            info,
-            store.next_trial(),
-        )
-        .with_stimulus_hashes(hashes);
+            self.seed,
+            &self.results,
+            &self.stimuli,
+            &request,
+        )?;
         let mut textures = Vec::new();
         let mut clips = Vec::new();
-        for trial in &store.session.schedule.trials {
-            let path = self.stimuli.join(&trial.stim_file);
-            if trial.stim_file.ends_with(".mp4") {
-                // Kept encoded (a decoded session would not fit in memory); decoded between
-                // trials, before the stimulus onset, never during a trial.
-                let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-                crate::clip::probe(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
-                clips.push(Some(bytes));
-                textures.push(None);
-                continue;
+        for (trial, stimulus) in launched
+            .store
+            .session
+            .schedule
+            .trials
+            .iter()
+            .zip(launched.stimuli)
+        {
+            match stimulus {
+                Stimulus::Clip(bytes) => {
+                    clips.push(Some(bytes));
+                    textures.push(None);
+                }
+                Stimulus::Image(image) => {
+                    let size = [image.width() as usize, image.height() as usize];
+                    textures.push(Some(ctx.load_texture(
+                        trial.stimulus_id.clone(),
+                        egui::ColorImage::from_rgba_unmultiplied(size, image.as_raw()),
+                        TextureOptions::LINEAR,
+                    )));
+                    clips.push(None);
+                }
             }
-            let image = image::open(&path)
-                .map_err(|e| format!("{}: {e}", path.display()))?
-                .to_rgba8();
-            let size = [image.width() as usize, image.height() as usize];
-            textures.push(Some(ctx.load_texture(
-                trial.stimulus_id.clone(),
-                egui::ColorImage::from_rgba_unmultiplied(size, image.as_raw()),
-                TextureOptions::LINEAR,
-            )));
-            clips.push(None);
         }
         Ok(Running {
-            session,
-            store,
+            session: launched.session,
+            store: launched.store,
             textures,
             clips,
             playing: None,
@@ -459,8 +403,26 @@ impl StudyApp {
             return;
         };
         let running = running.as_mut();
-        if ui.input(|i| i.key_pressed(Key::Escape)) {
-            running.session.request_pause();
+        // Keys are session events; the session decides what each one does on this screen.
+        let keys: Vec<String> = ui.input(|i| {
+            i.events
+                .iter()
+                .filter_map(|e| match e {
+                    egui::Event::Key {
+                        key,
+                        pressed: true,
+                        repeat: false,
+                        ..
+                    } => Some(key.name().to_owned()),
+                    _ => None,
+                })
+                .collect()
+        });
+        let mut continue_requested = false;
+        for key in &keys {
+            if running.session.key(key, now) == KeyOutcome::Continue {
+                continue_requested = true;
+            }
         }
         if running.session.pause_requested() {
             let mut end = false;
@@ -495,8 +457,23 @@ impl StudyApp {
             }
             Screen::Instructions => {
                 ui.heading("Instructions");
-                ui.label("You will see faces. For each one, choose the expression it shows, then rate how intense it is and how attractive the character is.");
-                ui.label("Use the mouse, or the number keys for the first unanswered question; Enter continues.");
+                // Until the protocol carries its own texts: what every protocol's trials share.
+                let count = protocol.questions.len();
+                ui.label(if count == 1 {
+                    "You will see faces. Answer the question below each one.".to_owned()
+                } else {
+                    format!("You will see faces. Answer the {count} questions below each one.")
+                });
+                let keys = protocol.questions.iter().any(|q| {
+                    digit_keys(q)
+                        || matches!(&q.kind, QuestionKind::Choice { keys, .. } if !keys.is_empty())
+                        || matches!(&q.kind, QuestionKind::Scale { keys, .. } if !keys.is_empty())
+                });
+                ui.label(if keys {
+                    "Use the mouse, or the keys shown beside the answers; Enter continues."
+                } else {
+                    "Use the mouse; Enter continues once you have answered."
+                });
                 if ui.button("Begin").clicked() {
                     running.session.begin();
                 }
@@ -514,7 +491,9 @@ impl StudyApp {
                     ui.heading("Thank you — the session is complete.");
                 });
             }
-            Screen::Trial { index } => trial_view(ui, &protocol, running, index, now),
+            Screen::Trial { index } => {
+                trial_view(ui, &protocol, running, index, now, continue_requested)
+            }
         }
     }
 }
@@ -525,6 +504,7 @@ fn trial_view(
     running: &mut Running,
     index: usize,
     now: f64,
+    continue_requested: bool,
 ) {
     let Some(trial) = running.session.current_trial().cloned() else {
         return;
@@ -600,27 +580,36 @@ fn trial_view(
             .session
             .frames_presented(playback.shown.len() as u32);
     }
-    for question in &protocol.questions {
+    let schedule = running.session.schedule().clone();
+    for (q, question) in protocol.questions.iter().enumerate() {
         ui.add_space(6.0);
-        ui.label(RichText::new(question.prompt.as_str()).strong());
+        let prompt = if question.required {
+            question.prompt.clone()
+        } else {
+            format!("{} (optional)", question.prompt)
+        };
+        ui.label(RichText::new(prompt).strong());
+        let current = running.session.answers()[q]
+            .as_ref()
+            .map(|a| a.value.clone());
+        let mut chosen: Option<ResponseValue> = None;
         match &question.kind {
-            QuestionKind::Choice { options, .. } => {
-                let chosen = running
-                    .session
-                    .answers()
-                    .expression
-                    .as_ref()
-                    .map(|a| a.value.clone());
+            QuestionKind::Choice { keys, .. } => {
                 ui.horizontal_wrapped(|ui| {
-                    for (i, option) in options.iter().enumerate() {
-                        let selected = chosen.as_deref() == Some(option.name.as_str());
-                        if ui
-                            .selectable_label(selected, format!("{} {}", i + 1, option.label))
-                            .clicked()
-                        {
-                            let _ = running
-                                .session
-                                .answer(Answer::Expression(option.name.clone()), now);
+                    for (i, option) in schedule.options_shown(question).into_iter().enumerate() {
+                        let key = keys
+                            .get(&option.name)
+                            .map(|k| k.to_uppercase())
+                            .or_else(|| {
+                                (digit_keys(question) && i < 9).then(|| (i + 1).to_string())
+                            });
+                        let text = match key {
+                            Some(key) => format!("{key} {}", option.label),
+                            None => option.label.clone(),
+                        };
+                        let selected = current == Some(ResponseValue::Option(option.name.clone()));
+                        if ui.selectable_label(selected, text).clicked() {
+                            chosen = Some(ResponseValue::Option(option.name.clone()));
                         }
                     }
                 });
@@ -630,66 +619,53 @@ fn trial_view(
                 max,
                 min_label,
                 max_label,
+                keys,
             } => {
-                let is_intensity = question.column == "rating_intensity";
-                let answers = running.session.answers();
-                let current = if is_intensity {
-                    answers.intensity.map(|a| a.value)
-                } else {
-                    answers.appeal.map(|a| a.value)
-                };
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label(min_label.as_str());
                     for v in *min..=*max {
-                        if ui
-                            .selectable_label(current == Some(v), v.to_string())
-                            .clicked()
-                        {
-                            let answer = if is_intensity {
-                                Answer::Intensity(v)
-                            } else {
-                                Answer::Appeal(v)
-                            };
-                            let _ = running.session.answer(answer, now);
+                        let text = match keys.get(&v) {
+                            Some(key) => format!("{v} ({})", key.to_uppercase()),
+                            None => v.to_string(),
+                        };
+                        let selected = current == Some(ResponseValue::Point(v));
+                        if ui.selectable_label(selected, text).clicked() {
+                            chosen = Some(ResponseValue::Point(v));
                         }
                     }
                     ui.label(max_label.as_str());
                 });
             }
+            QuestionKind::Slider {
+                min,
+                max,
+                min_label,
+                max_label,
+            } => {
+                let position = match current {
+                    Some(ResponseValue::Position(p)) => Some(p),
+                    _ => None,
+                };
+                if let Some(p) = slider(ui, question, *min, *max, min_label, max_label, position) {
+                    chosen = Some(ResponseValue::Position(p));
+                }
+            }
         }
-    }
-    // Number keys answer the first unanswered question.
-    let digit = ui.input(|i| {
-        (1..=9).find(|d| i.key_pressed(Key::from_name(&d.to_string()).unwrap_or(Key::Num0)))
-    });
-    if let Some(d) = digit {
-        let answers = running.session.answers().clone();
-        let options: Vec<String> = protocol.choice_names();
-        let answer = if answers.expression.is_none() {
-            options
-                .get(d as usize - 1)
-                .map(|o| Answer::Expression(o.clone()))
-        } else if answers.intensity.is_none() {
-            Some(Answer::Intensity(i64::from(d)))
-        } else {
-            Some(Answer::Appeal(i64::from(d)))
-        };
-        if let Some(answer) = answer {
-            let _ = running.session.answer(answer, now);
+        if let Some(value) = chosen {
+            let _ = running.session.answer(q, value, now);
         }
     }
     ui.add_space(10.0);
     if let Some(error) = running.session.write_error() {
         ui.colored_label(Color32::RED, format!("Could not save this answer: {error}. Nothing is lost; fix the problem and press Continue again."));
     }
-    let enter = ui.input(|i| i.key_pressed(Key::Enter));
     let clicked = ui
         .add_enabled(
             running.session.can_continue(),
             egui::Button::new("Continue"),
         )
         .clicked();
-    if (clicked || enter)
+    if (clicked || continue_requested)
         && running.session.can_continue()
         && let Ok(record) = running.session.finish_trial()
     {
@@ -698,6 +674,61 @@ fn trial_view(
             Err(e) => running.session.store_failed(e.to_string()),
         }
     }
+}
+
+/// A visual analogue scale: a line between two anchors; a click or drag anywhere on it sets
+/// the answer, and only an answer shows a marker (no default position to anchor on).
+fn slider(
+    ui: &mut egui::Ui,
+    question: &Question,
+    min: f64,
+    max: f64,
+    min_label: &str,
+    max_label: &str,
+    position: Option<f64>,
+) -> Option<f64> {
+    let mut chosen = None;
+    ui.horizontal(|ui| {
+        ui.label(min_label);
+        let width = (ui.available_width() - 200.0).clamp(200.0, 700.0);
+        let height = ui.text_style_height(&egui::TextStyle::Body) * 1.6;
+        let (rect, response) =
+            ui.allocate_exact_size(egui::vec2(width, height), egui::Sense::click_and_drag());
+        response.widget_info(|| {
+            egui::WidgetInfo::labeled(egui::Role::Slider, true, question.prompt.as_str())
+        });
+        let line_y = rect.center().y;
+        let stroke = ui.visuals().widgets.inactive.fg_stroke;
+        let painter = ui.painter();
+        painter.line_segment(
+            [
+                egui::pos2(rect.left(), line_y),
+                egui::pos2(rect.right(), line_y),
+            ],
+            egui::Stroke::new(2.0, stroke.color),
+        );
+        for x in [rect.left(), rect.right()] {
+            painter.line_segment(
+                [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
+                egui::Stroke::new(2.0, stroke.color),
+            );
+        }
+        if let Some(p) = position {
+            let x = rect.left() + ((p - min) / (max - min)) as f32 * rect.width();
+            painter.line_segment(
+                [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
+                egui::Stroke::new(4.0, ui.visuals().selection.bg_fill),
+            );
+        }
+        if (response.clicked() || response.dragged())
+            && let Some(pointer) = response.interact_pointer_pos()
+        {
+            let fraction = f64::from(((pointer.x - rect.left()) / rect.width()).clamp(0.0, 1.0));
+            chosen = Some(min + fraction * (max - min));
+        }
+        ui.label(max_label);
+    });
+    chosen
 }
 
 /// One more than the number of participant folders already in the study's results.

@@ -64,8 +64,8 @@ enum Command {
         #[arg(long)]
         pilot: bool,
     },
-    /// Simulated participants with planted effects (blendshape recognised less often, fear and
-    /// surprise confused), through the real session code and storage.
+    /// Simulated participants answering as the protocol's [simulation] table plants (without
+    /// one: at random), through the real session code and storage.
     Simulate {
         #[arg(long, default_value_t = 24)]
         participants: u32,
@@ -155,16 +155,17 @@ fn run(cli: Cli) -> Result<(), String> {
             trial_pause_ms,
         }) => {
             let seed = seed.unwrap_or(protocol.randomization.seed);
-            let plan = study_app::simulate::Plan {
-                trial_pause: std::time::Duration::from_millis(trial_pause_ms),
-                ..study_app::simulate::Plan::default()
-            };
+            if !protocol.simulation.declared {
+                eprintln!(
+                    "note: the protocol has no [simulation] table, so every answer is drawn uniformly at random (no planted effects)"
+                );
+            }
             let ids = study_app::simulate::simulate(
                 &protocol,
                 &out,
                 participants,
                 seed,
-                &plan,
+                std::time::Duration::from_millis(trial_pause_ms),
                 stimuli.as_deref(),
             )
             .map_err(|e| e.to_string())?;

@@ -3,8 +3,10 @@
 //! outside: the GUI (or the simulator) feeds events with monotonic timestamps and stores each
 //! finished trial's record before telling the session it is stored.
 
-use protocols::model::{Protocol, QuestionKind};
-use protocols::record::{TrialRecord, TrialStatus};
+use std::collections::BTreeMap;
+
+use protocols::model::{Protocol, Question, QuestionKind};
+use protocols::record::{Response, ResponseValue, TrialRecord, TrialStatus};
 use protocols::{Schedule, ScheduledTrial};
 
 /// Where the session is.
@@ -31,20 +33,17 @@ pub struct Timed<T> {
     pub at_s: f64,
 }
 
-/// The three answers of the current trial; each may be changed until Continue.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Answers {
-    pub expression: Option<Timed<String>>,
-    pub intensity: Option<Timed<i64>>,
-    pub appeal: Option<Timed<i64>>,
-}
-
-/// What a question is answered with.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Answer {
-    Expression(String),
-    Intensity(i64),
-    Appeal(i64),
+/// What a key press did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KeyOutcome {
+    /// It answered (or changed the answer to) question `question`.
+    Answered { question: usize },
+    /// Enter with every required question answered: the shell stores the record next.
+    Continue,
+    /// Escape: the session waits for the experimenter.
+    Pause,
+    /// Nothing: not a key of this screen, or not now.
+    Ignored,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -53,10 +52,12 @@ pub enum SessionError {
     NotInTrial,
     #[error("the stimulus has not been shown yet")]
     NoOnset,
-    #[error("`{0}` is not an answer to this question")]
-    InvalidAnswer(String),
-    #[error("all three questions must be answered before continuing")]
-    Unanswered,
+    #[error("the protocol has no question number {0}")]
+    NoSuchQuestion(usize),
+    #[error("`{answer}` is not an answer to question `{question}`")]
+    InvalidAnswer { question: String, answer: String },
+    #[error("question `{0}` must be answered before continuing")]
+    Unanswered(String),
     #[error("the session is paused")]
     Paused,
 }
@@ -71,14 +72,13 @@ pub struct SessionInfo {
 
 #[derive(Debug, Clone)]
 pub struct Session {
+    protocol: Protocol,
     schedule: Schedule,
     info: SessionInfo,
-    options: Vec<String>,
-    scale: (i64, i64),
     break_every: Option<usize>,
-    character_roles: Vec<(String, String)>,
     screen: Screen,
-    answers: Answers,
+    /// Per question of the protocol, the current trial's answer so far.
+    answers: Vec<Option<Timed<ResponseValue>>>,
     onset_s: Option<f64>,
     trial_start_utc: String,
     frames_presented: Option<u32>,
@@ -89,7 +89,7 @@ pub struct Session {
     /// Set when storing a record failed: the session waits, the answer is kept.
     write_error: Option<String>,
     /// stim_file → SHA-256 as verified against the manifest at start.
-    stimulus_hashes: std::collections::BTreeMap<String, String>,
+    stimulus_hashes: BTreeMap<String, String>,
 }
 
 impl Session {
@@ -101,27 +101,6 @@ impl Session {
         info: SessionInfo,
         resume_at: usize,
     ) -> Self {
-        let options = protocol.choice_names();
-        let scale = protocol
-            .questions
-            .iter()
-            .find_map(|q| match &q.kind {
-                QuestionKind::Scale { min, max, .. } => Some((*min, *max)),
-                _ => None,
-            })
-            .unwrap_or((1, 7));
-        let character_roles = protocol
-            .character_factor()
-            .map(|f| {
-                f.levels
-                    .iter()
-                    .filter_map(|l| {
-                        f.role_of(&l.name)
-                            .map(|r| (l.name.clone(), r.as_str().to_owned()))
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
         let screen = if resume_at == 0 {
             Screen::Consent
         } else if resume_at >= schedule.trials.len() {
@@ -130,29 +109,24 @@ impl Session {
             Screen::Trial { index: resume_at }
         };
         Self {
+            protocol: protocol.clone(),
             schedule,
             info,
-            options,
-            scale,
             break_every: protocol.breaks.as_ref().map(|b| b.every),
-            character_roles,
             screen,
-            answers: Answers::default(),
+            answers: vec![None; protocol.questions.len()],
             onset_s: None,
             trial_start_utc: String::new(),
             frames_presented: None,
             frames_expected: 1,
             pause_requested: false,
             write_error: None,
-            stimulus_hashes: std::collections::BTreeMap::new(),
+            stimulus_hashes: BTreeMap::new(),
         }
     }
 
     /// The verified hashes of the stimulus files, recorded in every row.
-    pub fn with_stimulus_hashes(
-        mut self,
-        hashes: std::collections::BTreeMap<String, String>,
-    ) -> Self {
+    pub fn with_stimulus_hashes(mut self, hashes: BTreeMap<String, String>) -> Self {
         self.stimulus_hashes = hashes;
         self
     }
@@ -165,7 +139,8 @@ impl Session {
         &self.schedule
     }
 
-    pub fn answers(&self) -> &Answers {
+    /// Per question of the protocol, the current trial's answer so far.
+    pub fn answers(&self) -> &[Option<Timed<ResponseValue>>] {
         &self.answers
     }
 
@@ -225,49 +200,139 @@ impl Session {
         self.frames_expected = frames;
     }
 
-    /// Records (or changes) an answer at monotonic time `at_s`.
-    pub fn answer(&mut self, answer: Answer, at_s: f64) -> Result<(), SessionError> {
+    /// Records (or changes) the answer to question `question` (its index in the protocol) at
+    /// monotonic time `at_s`.
+    pub fn answer(
+        &mut self,
+        question: usize,
+        value: ResponseValue,
+        at_s: f64,
+    ) -> Result<(), SessionError> {
         if self.pause_requested || self.write_error.is_some() {
             return Err(SessionError::Paused);
         }
         self.current_trial().ok_or(SessionError::NotInTrial)?;
         let onset = self.onset_s.ok_or(SessionError::NoOnset)?;
-        let since = (at_s - onset).max(0.0);
-        let (lo, hi) = self.scale;
-        match answer {
-            Answer::Expression(choice) => {
-                if !self.options.contains(&choice) {
-                    return Err(SessionError::InvalidAnswer(choice));
-                }
-                self.answers.expression = Some(Timed {
-                    value: choice,
-                    at_s: since,
-                });
+        let q = self
+            .protocol
+            .questions
+            .get(question)
+            .ok_or(SessionError::NoSuchQuestion(question))?;
+        let valid = match (&q.kind, &value) {
+            (QuestionKind::Choice { options, .. }, ResponseValue::Option(name)) => {
+                options.iter().any(|o| &o.name == name)
             }
-            Answer::Intensity(v) | Answer::Appeal(v) if !(lo..=hi).contains(&v) => {
-                return Err(SessionError::InvalidAnswer(v.to_string()));
+            (QuestionKind::Scale { min, max, .. }, ResponseValue::Point(point)) => {
+                (min..=max).contains(&point)
             }
-            Answer::Intensity(v) => {
-                self.answers.intensity = Some(Timed {
-                    value: v,
-                    at_s: since,
-                })
+            (QuestionKind::Slider { min, max, .. }, ResponseValue::Position(position)) => {
+                position.is_finite() && (min..=max).contains(&position)
             }
-            Answer::Appeal(v) => {
-                self.answers.appeal = Some(Timed {
-                    value: v,
-                    at_s: since,
-                })
-            }
+            _ => false,
+        };
+        if !valid {
+            return Err(SessionError::InvalidAnswer {
+                question: q.id.clone(),
+                answer: value.to_string(),
+            });
         }
+        self.answers[question] = Some(Timed {
+            value,
+            at_s: (at_s - onset).max(0.0),
+        });
         Ok(())
     }
 
+    /// The first required question without an answer, if any.
+    fn first_unanswered_required(&self) -> Option<&str> {
+        self.protocol
+            .questions
+            .iter()
+            .zip(&self.answers)
+            .find(|(q, a)| q.required && a.is_none())
+            .map(|(q, _)| q.id.as_str())
+    }
+
     pub fn can_continue(&self) -> bool {
-        self.answers.expression.is_some()
-            && self.answers.intensity.is_some()
-            && self.answers.appeal.is_some()
+        self.current_trial().is_some()
+            && self.first_unanswered_required().is_none()
             && !self.pause_requested
+    }
+
+    /// A key pressed at monotonic time `at_s`; `key` is a name of [`protocols::model::KEY_NAMES`], `enter` or
+    /// `escape` (case-insensitive).
+    ///
+    /// Escape asks for the experimenter. On a trial, Enter continues once every required
+    /// question is answered; a key the protocol binds answers its option or point (of the
+    /// first unanswered question binding it, else the first binding it); otherwise digits
+    /// 1–9 answer the first unanswered question that takes them: a choice without `keys`
+    /// (the n-th option shown) or a scale without `keys` starting at 1 with at most 9 points.
+    pub fn key(&mut self, key: &str, at_s: f64) -> KeyOutcome {
+        let key = key.to_ascii_lowercase();
+        if key == "escape" {
+            self.request_pause();
+            return KeyOutcome::Pause;
+        }
+        if self.pause_requested || self.write_error.is_some() || self.current_trial().is_none() {
+            return KeyOutcome::Ignored;
+        }
+        if key == "enter" {
+            return if self.can_continue() {
+                KeyOutcome::Continue
+            } else {
+                KeyOutcome::Ignored
+            };
+        }
+        let Some((question, value)) = self.key_answer(&key) else {
+            return KeyOutcome::Ignored;
+        };
+        match self.answer(question, value, at_s) {
+            Ok(()) => KeyOutcome::Answered { question },
+            Err(_) => KeyOutcome::Ignored,
+        }
+    }
+
+    /// Which question and answer `key` gives now, if any.
+    fn key_answer(&self, key: &str) -> Option<(usize, ResponseValue)> {
+        let unanswered = |q: &usize| self.answers[*q].is_none();
+        let mut bound: Vec<(usize, ResponseValue)> = Vec::new();
+        for (i, q) in self.protocol.questions.iter().enumerate() {
+            match &q.kind {
+                QuestionKind::Choice { keys, .. } => bound.extend(
+                    keys.iter()
+                        .filter(|(_, k)| k.as_str() == key)
+                        .map(|(option, _)| (i, ResponseValue::Option(option.clone()))),
+                ),
+                QuestionKind::Scale { keys, .. } => bound.extend(
+                    keys.iter()
+                        .filter(|(_, k)| k.as_str() == key)
+                        .map(|(point, _)| (i, ResponseValue::Point(*point))),
+                ),
+                QuestionKind::Slider { .. } => {}
+            }
+        }
+        if !bound.is_empty() {
+            let index = bound.iter().position(|(q, _)| unanswered(q)).unwrap_or(0);
+            return Some(bound.swap_remove(index));
+        }
+        let digit = key.parse::<usize>().ok().filter(|d| (1..=9).contains(d))?;
+        let question = (0..self.protocol.questions.len())
+            .filter(|q| unanswered(q))
+            .find(|&q| digit_keys(&self.protocol.questions[q]))?;
+        match &self.protocol.questions[question].kind {
+            QuestionKind::Choice { .. } => {
+                let shown = self
+                    .schedule
+                    .options_shown(&self.protocol.questions[question]);
+                let option = shown.get(digit - 1)?;
+                Some((question, ResponseValue::Option(option.name.clone())))
+            }
+            QuestionKind::Scale { max, .. } => {
+                let point = i64::try_from(digit).ok().filter(|p| p <= max)?;
+                Some((question, ResponseValue::Point(point)))
+            }
+            QuestionKind::Slider { .. } => None,
+        }
     }
 
     /// The finished trial's record, to be stored; the session does not advance until
@@ -277,22 +342,20 @@ impl Session {
             return Err(SessionError::Paused);
         }
         let trial = self.current_trial().ok_or(SessionError::NotInTrial)?;
-        let (Some(expression), Some(intensity), Some(appeal)) = (
-            &self.answers.expression,
-            &self.answers.intensity,
-            &self.answers.appeal,
-        ) else {
-            return Err(SessionError::Unanswered);
-        };
-        let character = trial.levels.get("character").cloned();
-        let target = trial.levels.get("emotion").cloned();
+        if let Some(id) = self.first_unanswered_required() {
+            return Err(SessionError::Unanswered(id.to_owned()));
+        }
         Ok(TrialRecord {
             study_id: self.schedule.study_id.clone(),
             app_version: self.info.app_version.clone(),
             protocol_sha256: self.schedule.protocol_sha256.clone(),
             participant_id: self.info.participant_id.clone(),
             session_id: self.info.session_id.clone(),
-            condition: self.schedule.condition.clone(),
+            condition: self
+                .protocol
+                .between
+                .as_ref()
+                .map(|_| self.schedule.condition.clone()),
             seed: self.schedule.study_seed,
             is_practice: trial.is_practice,
             trial_index: trial.trial_index,
@@ -306,22 +369,17 @@ impl Session {
                 .get(&trial.stim_file)
                 .cloned()
                 .unwrap_or_else(|| protocols::record::MISSING.to_owned()),
-            character_role: character.as_ref().and_then(|c| {
-                self.character_roles
-                    .iter()
-                    .find(|(n, _)| n == c)
-                    .map(|(_, r)| r.clone())
-            }),
-            character,
-            method: trial.levels.get("method").cloned(),
-            correct: target.as_ref().map(|t| u8::from(*t == expression.value)),
-            target_emotion: target,
-            response_emotion: Some(expression.value.clone()),
-            rating_intensity: Some(intensity.value),
-            rating_appeal: Some(appeal.value),
-            rt_choice_s: Some(expression.at_s),
-            rt_intensity_s: Some(intensity.at_s),
-            rt_appeal_s: Some(appeal.at_s),
+            levels: trial.levels.clone(),
+            responses: self
+                .answers
+                .iter()
+                .map(|a| {
+                    a.as_ref().map(|a| Response {
+                        value: a.value.clone(),
+                        rt_s: a.at_s,
+                    })
+                })
+                .collect(),
             stim_onset_s: self.onset_s,
             frames_expected: self.frames_expected,
             frames_presented: self.frames_presented,
@@ -337,7 +395,7 @@ impl Session {
             return;
         };
         self.write_error = None;
-        self.answers = Answers::default();
+        self.answers = vec![None; self.protocol.questions.len()];
         self.onset_s = None;
         self.frames_presented = None;
         self.frames_expected = 1;
@@ -380,5 +438,15 @@ impl Session {
 
     pub fn resume(&mut self) {
         self.pause_requested = false;
+    }
+}
+
+/// Whether digits 1–9 answer `question` by default: a choice or a scale starting at 1 with at
+/// most 9 points, without keys of its own.
+pub fn digit_keys(question: &Question) -> bool {
+    match &question.kind {
+        QuestionKind::Choice { keys, .. } => keys.is_empty(),
+        QuestionKind::Scale { min, max, keys, .. } => keys.is_empty() && *min == 1 && *max <= 9,
+        QuestionKind::Slider { .. } => false,
     }
 }

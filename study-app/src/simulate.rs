@@ -1,53 +1,17 @@
-//! Simulated participants: seeded answers with planted effects, driven through the real
-//! [`Session`] state machine and written through the real [`storage`](crate::storage), so a
-//! whole study's data can be made, checked and analysed without a lab.
+//! Simulated participants: the answers the protocol's `[simulation]` table plants
+//! ([`protocols::simulation`]), driven through the real [`Session`] state machine and written
+//! through the real [`storage`](crate::storage), so a whole study's data can be made, checked
+//! and analysed without a lab.
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::time::Duration;
 
 use protocols::Protocol;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha20Rng;
+use protocols::simulation::Participant;
 
-use crate::session::{Answer, Screen, Session, SessionInfo};
+use crate::session::{Screen, Session, SessionInfo};
 use crate::storage::{self, SessionFile, StorageError};
-
-/// The planted effects.
-#[derive(Debug, Clone)]
-pub struct Plan {
-    /// Probability of choosing the intended emotion, by method (`human` for human stimuli).
-    pub accuracy: BTreeMap<String, f64>,
-    /// Wrong answers to these emotions go to the paired one (e.g. fear ↔ surprise).
-    pub confusions: Vec<(String, String)>,
-    /// Mean intensity rating by method.
-    pub intensity: BTreeMap<String, f64>,
-    /// Real time to wait after each stored trial (zero: as fast as possible). Lets a crash
-    /// test kill a session at moments spread over its whole length.
-    pub trial_pause: std::time::Duration,
-}
-
-impl Default for Plan {
-    /// One method clearly worse (the blendshape baseline), fear and surprise confused.
-    fn default() -> Self {
-        let per = |h, b, n, r| {
-            BTreeMap::from([
-                ("human".to_owned(), h),
-                ("blendshape".to_owned(), b),
-                ("nrt".to_owned(), n),
-                ("rt".to_owned(), r),
-            ])
-        };
-        Self {
-            accuracy: per(0.85, 0.3, 0.75, 0.75),
-            confusions: vec![
-                ("fear".into(), "surprise".into()),
-                ("surprise".into(), "fear".into()),
-            ],
-            intensity: per(5.0, 3.0, 5.0, 5.0),
-            trial_pause: std::time::Duration::ZERO,
-        }
-    }
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
@@ -86,15 +50,17 @@ fn utc(seconds: f64) -> String {
 /// With `stimuli`, each schedule is checked against that folder's manifest before its session
 /// starts, exactly as a lab session is ([`crate::stimuli::verify`]), and every row records the
 /// verified SHA-256 of its stimulus; without it, `stim_sha256` is left empty.
+///
+/// `trial_pause` is real time to wait after each stored trial (zero: as fast as possible); it
+/// lets a crash test kill a session at moments spread over its whole length.
 pub fn simulate(
     protocol: &Protocol,
     results: &Path,
     participants: u32,
     seed: u64,
-    plan: &Plan,
+    trial_pause: Duration,
     stimuli: Option<&Path>,
 ) -> Result<Vec<String>, SimulateError> {
-    let options: Vec<String> = protocol.choice_names();
     // Every schedule and its stimuli are checked before any session is written, so a bad
     // stimulus folder leaves no partial study behind.
     // Participants of one condition see the same files: each set is hashed once.
@@ -119,6 +85,7 @@ pub fn simulate(
         };
         prepared.push((index, participant_id, schedule, hashes));
     }
+    let spec = &protocol.simulation;
     let mut ids = Vec::new();
     for (index, participant_id, schedule, hashes) in prepared {
         let session_file = SessionFile {
@@ -140,9 +107,7 @@ pub fn simulate(
         };
         let mut session =
             Session::new(protocol, schedule, info, store.next_trial()).with_stimulus_hashes(hashes);
-        // Each participant's answers from their own stream of the study seed.
-        let mut rng = ChaCha20Rng::seed_from_u64(seed ^ (u64::from(index) << 32) ^ 0x5349_4d55);
-        let skill: f64 = rng.random_range(-0.08..0.08);
+        let mut participant = Participant::new(protocol, seed, index);
         let mut clock = 0.0;
         session.accept_consent();
         session.begin();
@@ -150,7 +115,7 @@ pub fn simulate(
             match session.screen().clone() {
                 Screen::End => break,
                 Screen::Break { .. } => {
-                    clock += 30.0;
+                    clock += spec.break_s;
                     session.end_break();
                 }
                 Screen::Consent | Screen::Instructions => {
@@ -162,42 +127,21 @@ pub fn simulate(
                         .current_trial()
                         .cloned()
                         .ok_or(crate::session::SessionError::NotInTrial)?;
-                    clock += 1.0;
+                    clock += spec.iti_s;
                     session.stimulus_onset(clock, &utc(clock))?;
-                    let source = trial
-                        .levels
-                        .get("method")
-                        .cloned()
-                        .unwrap_or_else(|| "human".into());
-                    let target = trial.levels.get("emotion").cloned().unwrap_or_default();
-                    let p = plan.accuracy.get(&source).copied().unwrap_or(0.7) + skill;
-                    let choice = if rng.random::<f64>() < p {
-                        target.clone()
-                    } else if let Some((_, to)) =
-                        plan.confusions.iter().find(|(from, _)| *from == target)
-                    {
-                        to.clone()
-                    } else {
-                        let others: Vec<&String> =
-                            options.iter().filter(|o| **o != target).collect();
-                        others[rng.random_range(0..others.len().max(1))].clone()
-                    };
-                    let mean = plan.intensity.get(&source).copied().unwrap_or(4.0);
-                    let intensity =
-                        (mean + rng.random_range(-1.5..1.5)).round().clamp(1.0, 7.0) as i64;
-                    let appeal = (4.0 + rng.random_range(-2.0..2.0_f64))
-                        .round()
-                        .clamp(1.0, 7.0) as i64;
-                    let rt = rng.random_range(1.2..3.5);
-                    session.answer(Answer::Expression(choice), clock + rt)?;
-                    session.answer(Answer::Intensity(intensity), clock + rt + 0.9)?;
-                    session.answer(Answer::Appeal(appeal), clock + rt + 1.7)?;
-                    clock += rt + 2.0;
+                    let simulated = participant.trial(&trial);
+                    for (question, answer) in simulated.answers.into_iter().enumerate() {
+                        if let Some((value, after_first)) = answer {
+                            let at = clock + simulated.first_answer_s + after_first;
+                            session.answer(question, value, at)?;
+                        }
+                    }
+                    clock += simulated.first_answer_s + simulated.continue_s;
                     let record = session.finish_trial()?;
                     store.append(&record)?;
                     session.stored();
-                    if !plan.trial_pause.is_zero() {
-                        std::thread::sleep(plan.trial_pause);
+                    if !trial_pause.is_zero() {
+                        std::thread::sleep(trial_pause);
                     }
                 }
             }

@@ -10,7 +10,7 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use protocols::record::{TrialRecord, csv_header};
+use protocols::record::{RecordLayout, TrialRecord};
 use protocols::{Protocol, Schedule};
 use serde::{Deserialize, Serialize};
 
@@ -149,6 +149,8 @@ pub struct Store {
     pub recorded: Vec<TrialRecord>,
     /// Bytes of a torn last line that were set aside into `<trials>.torn`, if any.
     pub torn_bytes: usize,
+    /// The protocol's results columns.
+    pub layout: RecordLayout,
     file: File,
 }
 
@@ -166,8 +168,9 @@ pub fn open(
         &session.session_id,
     )?;
     std::fs::create_dir_all(&paths.dir).map_err(io(&paths.dir))?;
+    let layout = RecordLayout::new(protocol);
     if paths.trials.exists() {
-        return reopen(paths, session);
+        return reopen(paths, session, layout);
     }
     // A new session: session file and sidecar first, then the trials file, all fsynced. The
     // trials file appears last and atomically (written under a temporary name, then renamed),
@@ -191,7 +194,7 @@ pub fn open(
             .unwrap_or_default()
             .as_bytes(),
     )?;
-    write_new(&staging, format!("{}\n", csv_header()).as_bytes())?;
+    write_new(&staging, format!("{}\n", layout.csv_header()).as_bytes())?;
     if paths.trials.exists() {
         // Another start won the race; leave its files alone.
         return Err(StorageError::Io {
@@ -210,6 +213,7 @@ pub fn open(
         session,
         recorded: Vec::new(),
         torn_bytes: 0,
+        layout,
         file,
     })
 }
@@ -245,7 +249,11 @@ fn sync_dir(dir: &Path) -> Result<(), StorageError> {
     File::open(dir).and_then(|d| d.sync_all()).map_err(io(dir))
 }
 
-fn reopen(paths: SessionPaths, session: SessionFile) -> Result<Store, StorageError> {
+fn reopen(
+    paths: SessionPaths,
+    session: SessionFile,
+    layout: RecordLayout,
+) -> Result<Store, StorageError> {
     let existing: SessionFile = std::fs::read_to_string(&paths.session)
         .map_err(io(&paths.session))
         .and_then(|t| {
@@ -292,14 +300,25 @@ fn reopen(paths: SessionPaths, session: SessionFile) -> Result<Store, StorageErr
     }
     let text = String::from_utf8_lossy(&bytes[..complete_len]);
     let mut reader = csv::ReaderBuilder::new().from_reader(text.as_bytes());
-    let mut recorded = Vec::new();
-    for (i, row) in reader.deserialize::<TrialRecord>().enumerate() {
-        let row = row.map_err(|e| StorageError::Corrupt {
+    let corrupt = |line: usize, message: String| StorageError::Corrupt {
+        path: paths.trials.clone(),
+        line,
+        message,
+    };
+    let header = reader.headers().map_err(|e| corrupt(1, e.to_string()))?;
+    if header
+        .iter()
+        .ne(layout.columns().iter().map(String::as_str))
+    {
+        return Err(StorageError::Mismatch {
             path: paths.trials.clone(),
-            line: i + 2,
-            message: e.to_string(),
-        })?;
-        recorded.push(row);
+            what: "set of results columns",
+        });
+    }
+    let mut recorded = Vec::new();
+    for (i, row) in reader.records().enumerate() {
+        let row = row.map_err(|e| corrupt(i + 2, e.to_string()))?;
+        recorded.push(layout.parse(&row).map_err(|e| corrupt(i + 2, e))?);
     }
     if recorded.len() >= existing.schedule.trials.len() {
         return Err(StorageError::AlreadyComplete {
@@ -316,6 +335,7 @@ fn reopen(paths: SessionPaths, session: SessionFile) -> Result<Store, StorageErr
         session: existing,
         recorded,
         torn_bytes: torn.len(),
+        layout,
         file,
     })
 }
@@ -331,10 +351,13 @@ impl Store {
     /// half row in the middle of the file.
     pub fn append(&mut self, record: &TrialRecord) -> Result<(), StorageError> {
         let path = self.paths.trials.clone();
-        let line = record.to_csv_line().map_err(|e| StorageError::Io {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
+        let line = self
+            .layout
+            .to_csv_line(record)
+            .map_err(|e| StorageError::Io {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
         let before = self.file.metadata().map_err(io(&path))?.len();
         let written = self
             .file

@@ -76,3 +76,193 @@ fn a_bad_protocol_fails_with_its_location() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+fn example(name: &str) -> String {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../protocols/examples")
+        .join(name)
+        .to_string_lossy()
+        .into_owned()
+}
+
+/// A results CSV as a reader sees it: one map of column → value per row.
+fn rows(csv: &std::path::Path) -> Vec<std::collections::BTreeMap<String, String>> {
+    protocols::record::rows_by_column(&std::fs::read_to_string(csv).unwrap()).unwrap()
+}
+
+/// `study-app check` of a protocol that must pass; its summary.
+fn check(protocol: &str) -> String {
+    let out = study_app(&["check", "--protocol", protocol]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// The header line of a CSV file.
+fn header(csv: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(csv).unwrap();
+    text.lines().next().unwrap().to_owned()
+}
+
+/// `study-app simulate` of `participants` on an example protocol into `out`; each
+/// participant's rows.
+fn simulate(
+    protocol: &str,
+    study: &str,
+    participants: u32,
+    out: &std::path::Path,
+) -> Vec<Vec<std::collections::BTreeMap<String, String>>> {
+    let n = participants.to_string();
+    let out_arg = out.to_str().unwrap();
+    let args = [
+        "simulate",
+        "--protocol",
+        protocol,
+        "--participants",
+        &n,
+        "--out",
+        out_arg,
+    ];
+    let run = study_app(&args);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    (1..=participants)
+        .map(|p| rows(&out.join(format!("{study}/sub-S{p:02}/sub-S{p:02}_ses-1_trials.csv"))))
+        .collect()
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> f64 {
+    let values: Vec<f64> = values.collect();
+    values.iter().sum::<f64>() / values.len() as f64
+}
+
+/// The example without a between factor: checked, planned, and simulated with its own planted
+/// effects (photoreal faces eerier and more natural, toons recognised less often) and its
+/// inattentive participant 4 (one rating throughout, answered too fast).
+#[test]
+fn the_style_example_checks_plans_and_simulates_its_own_effects() {
+    let protocol = example("style-uncanny.toml");
+    let text = check(&protocol);
+    assert!(
+        text.contains("within  style      photoreal, stylized, toon"),
+        "{text}"
+    );
+    assert!(
+        text.contains("trials  0 practice + 12 main per participant"),
+        "{text}"
+    );
+    let plan = study_app(&["plan", "--protocol", &protocol, "--participants", "3"]);
+    assert!(plan.status.success());
+    assert!(
+        String::from_utf8(plan.stdout)
+            .unwrap()
+            .contains("participant   3  n/a    12 trials")
+    );
+
+    let out = std::env::temp_dir().join(format!("mien-cli-uncanny-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let sessions = simulate(&protocol, "style-uncanny", 16, &out);
+    assert_eq!(
+        header(&out.join("style-uncanny/sub-S01/sub-S01_ses-1_trials.csv")),
+        "study_id,app_version,protocol_sha256,participant_id,session_id,seed,is_practice,\
+trial_index,trial_number,stimulus_set,stimulus_kind,stimulus_id,stim_file,stim_sha256,style,\
+animation_source,technique,technique_correct,naturalness,eerie,rt_technique_s,rt_naturalness_s,\
+rt_eeriness_s,stim_onset_s,frames_expected,frames_presented,trial_start_utc,status"
+    );
+    let all: Vec<_> = sessions.into_iter().flatten().collect();
+    let attentive: Vec<_> = all
+        .iter()
+        .filter(|r| r["participant_id"] != "S04")
+        .collect();
+    let by_style = |style: &str, column: &str| {
+        mean(
+            attentive
+                .iter()
+                .filter(|r| r["style"] == style)
+                .map(|r| r[column].parse::<f64>().unwrap()),
+        )
+    };
+    assert!(by_style("photoreal", "eerie") > by_style("stylized", "eerie") + 25.0);
+    assert!(by_style("photoreal", "naturalness") > by_style("stylized", "naturalness") + 0.6);
+    assert!(
+        by_style("stylized", "technique_correct") > by_style("toon", "technique_correct") + 0.15
+    );
+    // Every slider answer is a position in 0..100, not a scale point.
+    assert!(attentive.iter().any(|r| r["eerie"].contains('.')));
+    let careless: Vec<_> = all
+        .iter()
+        .filter(|r| r["participant_id"] == "S04")
+        .collect();
+    assert_eq!(careless.len(), 12);
+    assert!(
+        careless
+            .iter()
+            .all(|r| r["naturalness"] == careless[0]["naturalness"])
+    );
+    assert!(careless.iter().all(|r| r["eerie"] == careless[0]["eerie"]));
+    assert!(
+        careless
+            .iter()
+            .all(|r| r["rt_technique_s"].parse::<f64>().unwrap() < 0.3)
+    );
+    // The same seed gives the same bytes.
+    let again = out.join("again");
+    simulate(&protocol, "style-uncanny", 16, &again);
+    let file = "style-uncanny/sub-S07/sub-S07_ses-1_trials.csv";
+    assert_eq!(
+        std::fs::read(out.join(file)).unwrap(),
+        std::fs::read(again.join(file)).unwrap()
+    );
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// The example with one 9-point question and three displays between participants: the
+/// displays alternate, the neutral expression is rated lower, as its table plants.
+#[test]
+fn the_display_example_checks_plans_and_simulates_its_own_effects() {
+    let protocol = example("display-intensity.toml");
+    let text = check(&protocol);
+    assert!(
+        text.contains("between display    monitor, headset, phone (alternating)"),
+        "{text}"
+    );
+    let out = std::env::temp_dir().join(format!("mien-cli-display-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let sessions = simulate(&protocol, "display-intensity", 9, &out);
+    assert_eq!(
+        header(&out.join("display-intensity/sub-S01/sub-S01_ses-1_trials.csv")),
+        "study_id,app_version,protocol_sha256,participant_id,session_id,condition,seed,\
+is_practice,trial_index,trial_number,stimulus_set,stimulus_kind,stimulus_id,stim_file,\
+stim_sha256,speaker,expression,intensity,rt_intensity_s,stim_onset_s,frames_expected,\
+frames_presented,trial_start_utc,status"
+    );
+    for (p, session) in sessions.iter().enumerate() {
+        let display = ["monitor", "headset", "phone"][p % 3];
+        assert!(session.iter().all(|r| r["condition"] == display));
+    }
+    let all: Vec<_> = sessions.into_iter().flatten().collect();
+    let by = |expression: &str| {
+        mean(
+            all.iter()
+                .filter(|r| r["expression"] == expression)
+                .map(|r| r["intensity"].parse::<f64>().unwrap()),
+        )
+    };
+    assert!(
+        by("smile") > by("neutral") + 3.0,
+        "{} {}",
+        by("smile"),
+        by("neutral")
+    );
+    assert!(
+        all.iter()
+            .all(|r| (1..=9).contains(&r["intensity"].parse::<i64>().unwrap()))
+    );
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -5,7 +5,7 @@
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use rand::{Rng, SeedableRng};
+use protocols::rng::{Purpose, Stream};
 
 #[test]
 fn fifty_sigkills_lose_no_trial_and_repeat_none() {
@@ -14,7 +14,7 @@ fn fifty_sigkills_lose_no_trial_and_repeat_none() {
     let protocol = protocols::miencap().unwrap();
     let schedule = protocols::schedule(&protocol, protocol.randomization.seed, 0).unwrap();
     let csv = results.join("miencap/sub-S01/sub-S01_ses-1_trials.csv");
-    let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(50);
+    let mut rng = Stream::new("crash-test", 50, Purpose::Order(0));
     let mut kills = 0;
     let mut runs = 0;
     let mut completed = false;
@@ -37,7 +37,7 @@ fn fifty_sigkills_lose_no_trial_and_repeat_none() {
             .unwrap();
         if kills < 50 {
             // A random moment: from the process start to well into the session.
-            std::thread::sleep(Duration::from_micros(rng.random_range(0..45_000)));
+            std::thread::sleep(Duration::from_micros(rng.below(45_000) as u64));
             if child.try_wait().unwrap().is_none() {
                 child.kill().unwrap(); // SIGKILL on Unix
                 kills += 1;
@@ -52,10 +52,11 @@ fn fifty_sigkills_lose_no_trial_and_repeat_none() {
         }
     }
     assert_eq!(kills, 50, "every kill landed before the session finished");
+    let layout = protocols::RecordLayout::new(&protocol);
     let rows: Vec<protocols::TrialRecord> = csv::Reader::from_path(&csv)
         .unwrap()
-        .deserialize()
-        .map(Result::unwrap)
+        .records()
+        .map(|r| layout.parse(&r.unwrap()).unwrap())
         .collect();
     let order: Vec<&str> = rows.iter().map(|r| r.stimulus_id.as_str()).collect();
     let expected: Vec<&str> = schedule

@@ -10,6 +10,17 @@ use egui_kittest::kittest::Queryable;
 use study_app::gui::StudyApp;
 use study_app::session::Screen;
 
+/// A results CSV as a reader sees it: one map of column → value per row.
+fn read_rows(csv: &std::path::Path) -> Vec<std::collections::BTreeMap<String, String>> {
+    protocols::record::rows_by_column(&std::fs::read_to_string(csv).unwrap()).unwrap()
+}
+
+/// The header line of a CSV file.
+fn header_of(csv: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(csv).unwrap();
+    text.lines().next().unwrap().to_owned()
+}
+
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("mien-gui-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -22,6 +33,12 @@ fn write_stimuli(dir: &std::path::Path, protocol: &protocols::Protocol) {
     let schedule = protocols::schedule(protocol, protocol.randomization.seed, 0).unwrap();
     let mut stimuli = Vec::new();
     for trial in &schedule.trials {
+        if stimuli
+            .iter()
+            .any(|s: &protocols::manifest::StimulusEntry| s.file == trial.stim_file)
+        {
+            continue; // a repeated stimulus is listed once
+        }
         let path = dir.join(&trial.stim_file);
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         image::RgbaImage::from_pixel(16, 16, image::Rgba([200, 180, 160, 255]))
@@ -50,7 +67,7 @@ fn write_manifest(
     let manifest = protocols::manifest::Manifest {
         generator: None,
         format_version: 1,
-        study_id: "miencap".into(),
+        study_id: protocol.study.id.clone(),
         protocol_sha256: protocol.sha256.clone(),
         stimuli,
     };
@@ -161,35 +178,35 @@ fn a_whole_session_clicked_by_label_writes_every_row_in_order() {
     let csv = results.join("miencap/sub-P01/sub-P01_ses-1_trials.csv");
     let text = std::fs::read_to_string(&csv).unwrap();
     assert_eq!(text.lines().count(), 93, "header + 92 rows");
-    let rows: Vec<protocols::TrialRecord> = csv::Reader::from_path(&csv)
-        .unwrap()
-        .deserialize()
-        .map(Result::unwrap)
-        .collect();
-    assert!(rows[0].is_practice && rows.iter().skip(1).all(|r| !r.is_practice));
+    let rows = read_rows(&csv);
+    assert!(
+        rows[0]["is_practice"] == "true"
+            && rows.iter().skip(1).all(|r| r["is_practice"] == "false")
+    );
     for (index, (r, trial)) in rows.iter().zip(&schedule.trials).enumerate() {
         // The schedule's order, the answers given, response times from the onset in the
         // order the questions were answered.
-        assert_eq!(r.trial_index, index);
-        assert_eq!(r.stimulus_id, trial.stimulus_id);
-        assert_eq!(r.response_emotion.as_ref(), trial.levels.get("emotion"));
-        assert_eq!(r.correct, Some(1));
-        assert_eq!(r.rating_intensity, Some((index % 7 + 1) as i64));
-        assert_eq!(r.rating_appeal, Some((7 - index % 7) as i64));
+        assert_eq!(r["trial_index"], index.to_string());
+        assert_eq!(r["stimulus_id"], trial.stimulus_id);
+        assert_eq!(r["response_emotion"], trial.levels["emotion"]);
+        assert_eq!(r["correct"], "1");
+        assert_eq!(r["rating_intensity"], (index % 7 + 1).to_string());
+        assert_eq!(r["rating_appeal"], (7 - index % 7).to_string());
+        let time = |c: &str| r[c].parse::<f64>().unwrap();
         let (choice, intensity, appeal) = (
-            r.rt_choice_s.unwrap(),
-            r.rt_intensity_s.unwrap(),
-            r.rt_appeal_s.unwrap(),
+            time("rt_choice_s"),
+            time("rt_intensity_s"),
+            time("rt_appeal_s"),
         );
         assert!(
             0.0 <= choice && choice <= intensity && intensity <= appeal,
             "{r:?}"
         );
-        assert!(r.stim_onset_s.is_some());
+        assert!(time("stim_onset_s") >= 0.0);
         // Each row carries the verified hash of the file it showed.
         assert_eq!(
-            r.stim_sha256,
-            study_app::stimuli::sha256_file(&stimuli.join(&r.stim_file)).unwrap()
+            r["stim_sha256"],
+            study_app::stimuli::sha256_file(&stimuli.join(&r["stim_file"])).unwrap()
         );
     }
     std::fs::remove_dir_all(&results).unwrap();
@@ -217,20 +234,14 @@ fn a_trial_can_be_answered_by_keyboard() {
         h.run();
     }
     assert_eq!(h.state().screen(), Some(&Screen::Trial { index: 1 }));
-    let row: protocols::TrialRecord =
-        csv::Reader::from_path(results.join("miencap/sub-P01/sub-P01_ses-1_trials.csv"))
-            .unwrap()
-            .deserialize()
-            .next()
-            .unwrap()
-            .unwrap();
+    let row = &read_rows(&results.join("miencap/sub-P01/sub-P01_ses-1_trials.csv"))[0];
     assert_eq!(
         (
-            row.response_emotion.as_deref(),
-            row.rating_intensity,
-            row.rating_appeal
+            row["response_emotion"].as_str(),
+            row["rating_intensity"].as_str(),
+            row["rating_appeal"].as_str()
         ),
-        (Some("happiness"), Some(4), Some(5))
+        ("happiness", "4", "5")
     );
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
@@ -310,12 +321,17 @@ fn an_incomplete_session_is_offered_and_resumed_in_the_same_order() {
     session.begin();
     for i in 0..3 {
         session.stimulus_onset(f64::from(i), "t").unwrap();
-        for answer in [
-            study_app::session::Answer::Expression("fear".into()),
-            study_app::session::Answer::Intensity(3),
-            study_app::session::Answer::Appeal(3),
-        ] {
-            session.answer(answer, f64::from(i) + 1.0).unwrap();
+        for (question, answer) in [
+            protocols::record::ResponseValue::Option("fear".into()),
+            protocols::record::ResponseValue::Point(3),
+            protocols::record::ResponseValue::Point(3),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            session
+                .answer(question, answer, f64::from(i) + 1.0)
+                .unwrap();
         }
         store.append(&session.finish_trial().unwrap()).unwrap();
         session.stored();
@@ -428,17 +444,13 @@ fn a_clip_session_plays_each_clip_and_records_its_frames() {
         }
     }
     let csv = results.join("miencap/sub-P02/sub-P02_ses-1_trials.csv");
-    let rows: Vec<protocols::TrialRecord> = csv::Reader::from_path(&csv)
-        .unwrap()
-        .deserialize()
-        .map(Result::unwrap)
-        .collect();
+    let rows = read_rows(&csv);
     assert_eq!(rows.len(), 3);
     for row in &rows {
-        assert_eq!(row.condition, "video");
-        assert!(row.stim_file.ends_with(".mp4"));
-        assert_eq!(row.frames_expected, 12);
-        let presented = row.frames_presented.unwrap();
+        assert_eq!(row["condition"], "video");
+        assert!(row["stim_file"].ends_with(".mp4"));
+        assert_eq!(row["frames_expected"], "12");
+        let presented: u32 = row["frames_presented"].parse().unwrap();
         assert!(
             (1..=12).contains(&presented),
             "{presented} frames presented"
@@ -537,16 +549,10 @@ fn a_full_disk_pauses_the_session_and_loses_nothing() {
     );
     assert!(h.query_by_label_contains("Could not save").is_none());
     assert_eq!(rows(&csv), index + 1);
-    let last: protocols::record::TrialRecord = csv::Reader::from_path(&csv)
-        .unwrap()
-        .deserialize()
-        .last()
-        .unwrap()
-        .unwrap();
-    assert_eq!(last.trial_index, index);
+    let last = read_rows(&csv).pop().unwrap();
+    assert_eq!(last["trial_index"], index.to_string());
     assert_eq!(
-        last.rating_intensity,
-        Some(4),
+        last["rating_intensity"], "4",
         "the answer given before the failure"
     );
     drop(h); // closes the trials file, so the disk can be unmounted
@@ -611,6 +617,153 @@ fn a_pilot_run_is_marked_as_pilot_and_the_id_is_reserved_otherwise() {
             .is_some()
     );
     drop(h);
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
+
+fn example(name: &str) -> protocols::Protocol {
+    protocols::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../protocols/examples")
+            .join(name),
+    )
+    .unwrap()
+}
+
+/// A protocol of another shape, clicked through like a participant would: no between factor,
+/// factors that are not character/emotion/method, a choice scored against `animation` with
+/// its options shuffled and lettered keys, a 5-point scale and a slider.
+#[test]
+fn a_study_with_a_slider_and_no_between_factor_is_clicked_through() {
+    let protocol = example("style-uncanny.toml");
+    let (results, stimuli) = (temp("uncanny"), temp("uncanny-stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    let schedule = protocols::schedule(&protocol, protocol.randomization.seed, 0).unwrap();
+    let mut h = window(&protocol, &results, &stimuli);
+    h.run();
+    start_and_begin(&mut h, "U01");
+    h.run();
+    let technique = &protocol.questions[0];
+    let n = schedule.trials.len();
+    for (index, trial) in schedule.trials.iter().enumerate() {
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
+        let target = &trial.levels["animation"];
+        let label = match target.as_str() {
+            "keyframed" => "K By hand",
+            _ => "C Motion capture",
+        };
+        h.get_by_label(label).click();
+        h.run();
+        h.get_all_by_label(&(index % 5 + 1).to_string())
+            .next()
+            .unwrap()
+            .click();
+        h.run();
+        h.get_by_label("Continue").click();
+        h.run();
+        assert_eq!(
+            h.state().screen(),
+            Some(&Screen::Trial { index }),
+            "the slider is required"
+        );
+        let slider =
+            h.get_by_role_and_label(egui::accesskit::Role::Slider, "How eerie was the face?");
+        let rect = slider.rect();
+        let fraction = (index + 1) as f32 / (n + 1) as f32;
+        let at = egui::pos2(rect.left() + fraction * rect.width(), rect.center().y);
+        h.hover_at(at);
+        h.drag_at(at);
+        h.drop_at(at);
+        h.run();
+        h.get_by_label("Continue").click();
+        h.run();
+    }
+    assert_eq!(h.state().screen(), Some(&Screen::End));
+    let csv = results.join("style-uncanny/sub-U01/sub-U01_ses-1_trials.csv");
+    assert_eq!(
+        header_of(&csv),
+        "study_id,app_version,protocol_sha256,participant_id,session_id,seed,is_practice,\
+trial_index,trial_number,stimulus_set,stimulus_kind,stimulus_id,stim_file,stim_sha256,style,\
+animation_source,technique,technique_correct,naturalness,eerie,rt_technique_s,rt_naturalness_s,\
+rt_eeriness_s,stim_onset_s,frames_expected,frames_presented,trial_start_utc,status"
+    );
+    let rows = read_rows(&csv);
+    assert_eq!(rows.len(), n);
+    for (index, (r, trial)) in rows.iter().zip(&schedule.trials).enumerate() {
+        assert_eq!(r["stimulus_id"], trial.stimulus_id);
+        assert_eq!(r["animation_source"], trial.levels["animation"]);
+        assert_eq!(r["technique"], trial.levels["animation"]);
+        assert_eq!(r["technique_correct"], "1");
+        assert_eq!(r["naturalness"], (index % 5 + 1).to_string());
+        let eerie: f64 = r["eerie"].parse().unwrap();
+        let expected = 100.0 * (index + 1) as f64 / (n + 1) as f64;
+        assert!((eerie - expected).abs() < 0.5, "{eerie} vs {expected}");
+        let time = |c: &str| r[c].parse::<f64>().unwrap();
+        assert!(time("rt_technique_s") <= time("rt_naturalness_s"));
+        assert!(time("rt_naturalness_s") <= time("rt_eeriness_s"));
+    }
+    // The participant's option order is in the session file.
+    let session: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(results.join("style-uncanny/sub-U01/sub-U01_ses-1_session.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        session["schedule"]["option_orders"]["technique"],
+        serde_json::json!(schedule.option_orders["technique"])
+    );
+    assert_eq!(technique.option_names().len(), 2);
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
+
+/// One 9-point question and a three-level between factor, by mouse and by digit keys.
+#[test]
+fn a_single_question_study_with_three_displays_is_clicked_through() {
+    let protocol = example("display-intensity.toml");
+    let (results, stimuli) = (temp("display"), temp("display-stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    let schedule = protocols::schedule(&protocol, protocol.randomization.seed, 0).unwrap();
+    assert_eq!(schedule.condition, "monitor");
+    let mut h = window(&protocol, &results, &stimuli);
+    h.run();
+    assert!(
+        h.query_by_label_contains("assigned by the protocol's balanced scheme: monitor")
+            .is_some()
+    );
+    start_and_begin(&mut h, "D01");
+    h.run();
+    for index in 0..schedule.trials.len() {
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
+        let rating = index % 9 + 1;
+        if index % 2 == 0 {
+            h.get_all_by_label(&rating.to_string())
+                .next()
+                .unwrap()
+                .click();
+            h.run();
+            h.get_by_label("Continue").click();
+        } else {
+            h.key_press(egui::Key::from_name(&rating.to_string()).unwrap());
+            h.run();
+            h.key_press(Key::Enter);
+        }
+        h.run();
+    }
+    assert_eq!(h.state().screen(), Some(&Screen::End));
+    let csv = results.join("display-intensity/sub-D01/sub-D01_ses-1_trials.csv");
+    assert_eq!(
+        header_of(&csv),
+        "study_id,app_version,protocol_sha256,participant_id,session_id,condition,seed,\
+is_practice,trial_index,trial_number,stimulus_set,stimulus_kind,stimulus_id,stim_file,\
+stim_sha256,speaker,expression,intensity,rt_intensity_s,stim_onset_s,frames_expected,\
+frames_presented,trial_start_utc,status"
+    );
+    for (index, r) in read_rows(&csv).iter().enumerate() {
+        assert_eq!(r["condition"], "monitor");
+        assert!(r["stim_file"].starts_with("monitor/"));
+        assert_eq!(r["intensity"], (index % 9 + 1).to_string());
+    }
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }

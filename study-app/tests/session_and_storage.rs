@@ -3,7 +3,8 @@
 
 use std::path::PathBuf;
 
-use study_app::session::{Answer, Screen, Session, SessionError, SessionInfo};
+use protocols::record::{RecordLayout, ResponseValue};
+use study_app::session::{KeyOutcome, Screen, Session, SessionError, SessionInfo};
 use study_app::storage::{self, SessionFile, StorageError};
 
 fn protocol() -> protocols::Protocol {
@@ -39,11 +40,21 @@ fn temp(name: &str) -> PathBuf {
     dir
 }
 
+/// A session of participant 1 (seed 3), resumed at its first main trial.
+fn at_first_main_trial(protocol: &protocols::Protocol) -> Session {
+    Session::new(
+        protocol,
+        protocols::schedule(protocol, 3, 0).unwrap(),
+        info(),
+        1,
+    )
+}
+
 fn answer_all(s: &mut Session, t: f64) {
-    s.answer(Answer::Expression("anger".into()), t + 1.0)
+    s.answer(0, ResponseValue::Option("anger".into()), t + 1.0)
         .unwrap();
-    s.answer(Answer::Intensity(5), t + 2.0).unwrap();
-    s.answer(Answer::Appeal(3), t + 3.0).unwrap();
+    s.answer(1, ResponseValue::Point(5), t + 2.0).unwrap();
+    s.answer(2, ResponseValue::Point(3), t + 3.0).unwrap();
 }
 
 #[test]
@@ -67,64 +78,141 @@ fn the_flow_is_consent_instructions_practice_then_trials() {
 #[test]
 fn continue_needs_all_three_answers_which_can_change_until_then() {
     let protocol = protocol();
-    let mut s = Session::new(
-        &protocol,
-        protocols::schedule(&protocol, 3, 0).unwrap(),
-        info(),
-        1,
-    );
+    let mut s = at_first_main_trial(&protocol);
     assert_eq!(
-        s.answer(Answer::Intensity(3), 1.0),
+        s.answer(1, ResponseValue::Point(3), 1.0),
         Err(SessionError::NoOnset)
     );
     s.stimulus_onset(10.0, "2026-12-14T10:00:00Z").unwrap();
-    s.answer(Answer::Expression("fear".into()), 11.0).unwrap();
-    s.answer(Answer::Intensity(2), 12.0).unwrap();
+    s.answer(0, ResponseValue::Option("fear".into()), 11.0)
+        .unwrap();
+    s.answer(1, ResponseValue::Point(2), 12.0).unwrap();
     assert!(!s.can_continue());
-    assert_eq!(s.finish_trial(), Err(SessionError::Unanswered));
     assert_eq!(
-        s.answer(Answer::Appeal(8), 12.5),
-        Err(SessionError::InvalidAnswer("8".into()))
+        s.finish_trial(),
+        Err(SessionError::Unanswered("appeal".into()))
     );
     assert_eq!(
-        s.answer(Answer::Expression("joy".into()), 12.5),
-        Err(SessionError::InvalidAnswer("joy".into()))
+        s.answer(2, ResponseValue::Point(8), 12.5),
+        Err(SessionError::InvalidAnswer {
+            question: "appeal".into(),
+            answer: "8".into()
+        })
     );
-    s.answer(Answer::Appeal(6), 13.0).unwrap();
-    s.answer(Answer::Expression("surprise".into()), 14.5)
+    assert_eq!(
+        s.answer(0, ResponseValue::Option("joy".into()), 12.5),
+        Err(SessionError::InvalidAnswer {
+            question: "expression".into(),
+            answer: "joy".into()
+        })
+    );
+    assert!(matches!(
+        s.answer(1, ResponseValue::Option("fear".into()), 12.5),
+        Err(SessionError::InvalidAnswer { .. })
+    ));
+    s.answer(2, ResponseValue::Point(6), 13.0).unwrap();
+    s.answer(0, ResponseValue::Option("surprise".into()), 14.5)
         .unwrap(); // changed
     assert!(s.can_continue());
     let record = s.finish_trial().unwrap();
-    assert_eq!(record.response_emotion.as_deref(), Some("surprise"));
+    let row = RecordLayout::new(&protocol).named_fields(&record);
+    assert_eq!(row["response_emotion"], "surprise");
     assert_eq!(
-        record.rt_choice_s,
-        Some(4.5),
+        row["rt_choice_s"], "4.5",
         "time of the last choice, from onset"
     );
-    assert_eq!(record.rt_intensity_s, Some(2.0));
-    assert_eq!(record.trial_index, 1);
-    assert_eq!(
-        record.correct,
-        Some(u8::from(
-            record.target_emotion.as_deref() == Some("surprise")
-        ))
-    );
+    assert_eq!(row["rt_intensity_s"], "2");
+    assert_eq!(row["trial_index"], "1");
+    let correct = if row["target_emotion"] == "surprise" {
+        "1"
+    } else {
+        "0"
+    };
+    assert_eq!(row["correct"], correct);
     // Nothing advances until the record is stored.
     assert_eq!(s.screen(), &Screen::Trial { index: 1 });
     s.stored();
     assert_eq!(s.screen(), &Screen::Trial { index: 2 });
-    assert_eq!(s.answers(), &Default::default());
+    assert!(s.answers().iter().all(Option::is_none));
+}
+
+/// Keys are session events: digits answer the first unanswered question that takes them,
+/// Enter continues only when every required question is answered, Escape pauses.
+#[test]
+fn keys_answer_in_order_and_enter_continues_only_when_done() {
+    let protocol = protocol();
+    let mut s = at_first_main_trial(&protocol);
+    s.stimulus_onset(0.0, "t").unwrap();
+    assert_eq!(s.key("Enter", 0.5), KeyOutcome::Ignored);
+    assert_eq!(s.key("6", 1.0), KeyOutcome::Answered { question: 0 });
+    assert_eq!(s.key("x", 1.5), KeyOutcome::Ignored);
+    assert_eq!(s.key("4", 2.0), KeyOutcome::Answered { question: 1 });
+    assert_eq!(s.key("enter", 2.5), KeyOutcome::Ignored);
+    assert_eq!(s.key("9", 2.7), KeyOutcome::Ignored, "appeal has 7 points");
+    assert_eq!(s.key("5", 3.0), KeyOutcome::Answered { question: 2 });
+    assert_eq!(s.key("Enter", 3.5), KeyOutcome::Continue);
+    let values: Vec<String> = s
+        .answers()
+        .iter()
+        .map(|a| a.as_ref().unwrap().value.to_string())
+        .collect();
+    assert_eq!(values, ["happiness", "4", "5"]);
+    assert_eq!(s.key("Escape", 4.0), KeyOutcome::Pause);
+    assert!(s.pause_requested());
+    assert_eq!(s.key("Enter", 4.5), KeyOutcome::Ignored);
+}
+
+/// A protocol's own keys, an optional question, a slider: Continue waits only for what is
+/// required; digits skip what they cannot answer.
+#[test]
+fn protocol_keys_optional_questions_and_sliders() {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../protocols/examples/style-uncanny.toml"),
+    )
+    .unwrap()
+    .replace("column = \"eerie\"", "column = \"eerie\"\nrequired = false");
+    let protocol = protocols::parse_bytes(std::path::Path::new("u.toml"), text.as_bytes()).unwrap();
+    let schedule = protocols::schedule(&protocol, 11, 0).unwrap();
+    let target = schedule.trials[0].levels["animation"].clone();
+    let mut s = Session::new(&protocol, schedule, info(), 0);
+    s.accept_consent();
+    s.begin();
+    s.stimulus_onset(0.0, "t").unwrap();
+    // The choice has keys of its own, so digits go to the 5-point scale.
+    assert_eq!(s.key("3", 0.5), KeyOutcome::Answered { question: 1 });
+    assert_eq!(s.key("K", 1.0), KeyOutcome::Answered { question: 0 });
+    assert_eq!(
+        s.answers()[0].as_ref().unwrap().value,
+        ResponseValue::Option("keyframed".into())
+    );
+    assert_eq!(s.key("c", 1.2), KeyOutcome::Answered { question: 0 });
+    assert!(s.can_continue(), "the slider is optional here");
+    assert!(matches!(
+        s.answer(2, ResponseValue::Position(100.5), 1.5),
+        Err(SessionError::InvalidAnswer { .. })
+    ));
+    s.answer(2, ResponseValue::Position(12.25), 2.0).unwrap();
+    let record = s.finish_trial().unwrap();
+    let row = RecordLayout::new(&protocol).named_fields(&record);
+    assert_eq!(row["technique"], "captured");
+    assert_eq!(
+        row["technique_correct"],
+        if target == "captured" { "1" } else { "0" }
+    );
+    assert_eq!(row["naturalness"], "3");
+    assert_eq!(row["eerie"], "12.25");
+    assert_eq!(row["rt_eeriness_s"], "2");
+    assert!(
+        !row.contains_key("condition"),
+        "no between factor, no condition column"
+    );
 }
 
 #[test]
 fn escape_pauses_and_a_write_failure_keeps_the_answers() {
     let protocol = protocol();
-    let mut s = Session::new(
-        &protocol,
-        protocols::schedule(&protocol, 3, 0).unwrap(),
-        info(),
-        1,
-    );
+    let mut s = at_first_main_trial(&protocol);
     s.stimulus_onset(0.0, "t").unwrap();
     answer_all(&mut s, 0.0);
     s.request_pause();
@@ -229,9 +317,9 @@ fn storage_writes_through_resumes_and_never_overwrites() {
 fn a_complete_session_is_refused() {
     let results = temp("complete");
     let protocol = protocol();
-    study_app::simulate::simulate(&protocol, &results, 1, 3, &Default::default(), None).unwrap();
-    let error = study_app::simulate::simulate(&protocol, &results, 1, 3, &Default::default(), None)
-        .unwrap_err();
+    let pause = std::time::Duration::ZERO;
+    study_app::simulate::simulate(&protocol, &results, 1, 3, pause, None).unwrap();
+    let error = study_app::simulate::simulate(&protocol, &results, 1, 3, pause, None).unwrap_err();
     assert!(
         error
             .to_string()
@@ -282,4 +370,64 @@ fn a_start_killed_before_the_trials_file_appeared_is_redone_with_its_leftovers_k
     let kept = std::fs::read(dir.join("sub-P09_ses-1_session.json.interrupted")).unwrap();
     assert_eq!(kept, b"{\"study_id\": \"mienc");
     let _ = std::fs::remove_dir_all(&results);
+}
+
+/// The reference study's simulated sessions are byte for byte what the simulator wrote before
+/// the record, the questions and the planted effects became data, in every column but
+/// `protocol_sha256` (the protocol file changed). Golden files: tests/golden/, made by
+/// make_miencap_golden.py from the earlier build.
+#[test]
+fn the_reference_simulation_reproduces_the_sessions_made_before_it_was_data() {
+    let results = temp("golden");
+    let protocol = protocol();
+    study_app::simulate::simulate(
+        &protocol,
+        &results,
+        24,
+        protocol.randomization.seed,
+        std::time::Duration::ZERO,
+        None,
+    )
+    .unwrap();
+    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    let hashes = std::fs::read_to_string(golden.join("miencap-simulated.sha256")).unwrap();
+    let mut differing = Vec::new();
+    for (p, line) in (1..=24).zip(hashes.lines()) {
+        let csv = results.join(format!("miencap/sub-S{p:02}/sub-S{p:02}_ses-1_trials.csv"));
+        let mut reader = csv::Reader::from_path(&csv).unwrap();
+        let header = reader.headers().unwrap().clone();
+        let drop = header.iter().position(|c| c == "protocol_sha256").unwrap();
+        let mut writer = csv::WriterBuilder::new()
+            .terminator(csv::Terminator::Any(b'\n'))
+            .from_writer(Vec::new());
+        for record in std::iter::once(Ok(header)).chain(reader.records()) {
+            let record = record.unwrap();
+            let kept: Vec<&str> = record
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != drop)
+                .map(|(_, f)| f)
+                .collect();
+            writer.write_record(kept).unwrap();
+        }
+        let text = String::from_utf8(writer.into_inner().unwrap()).unwrap();
+        if p <= 2 {
+            let expected =
+                std::fs::read_to_string(golden.join(format!("miencap-simulated-S{p:02}.csv")))
+                    .unwrap();
+            for (n, (ours, theirs)) in text.lines().zip(expected.lines()).enumerate() {
+                assert_eq!(ours, theirs, "S{p:02} line {}", n + 1);
+            }
+            assert_eq!(text.lines().count(), expected.lines().count());
+        }
+        let expected = line.split_whitespace().next().unwrap();
+        if protocols::hex_sha256(text.as_bytes()) != expected {
+            differing.push(p);
+        }
+    }
+    assert!(
+        differing.is_empty(),
+        "participants {differing:?} differ from the golden files"
+    );
+    std::fs::remove_dir_all(&results).unwrap();
 }

@@ -183,7 +183,8 @@ fn base() -> Base {
 
     // Trials: 24 simulated sessions through the real session code.
     let results = dir.join("base/results");
-    study_app::simulate::simulate(&protocol, &results, 24, 1, &Default::default(), None).unwrap();
+    study_app::simulate::simulate(&protocol, &results, 24, 1, std::time::Duration::ZERO, None)
+        .unwrap();
     let trials =
         std::fs::read_to_string(results.join("miencap/sub-S01/sub-S01_ses-1_trials.csv")).unwrap();
 
@@ -316,6 +317,66 @@ fn cases(base: &Base) -> Vec<Case> {
             ),
         )
         .at(line_of(p, "image = \"images/{stimulus_id}.png\"")),
+        case(
+            "protocol: two questions write one column",
+            ProtocolCheck,
+            "p.toml",
+            edit(
+                p,
+                "column = \"rating_appeal\"",
+                "column = \"rating_intensity\"",
+            ),
+        )
+        .at(line_of(p, "column = \"rating_appeal\""))
+        .says("would hold both"),
+        case(
+            "protocol: a key that is not a key",
+            ProtocolCheck,
+            "p.toml",
+            edit(
+                p,
+                "correct_column = \"correct\"",
+                "correct_column = \"correct\"\nkeys = { anger = \"ctrl+a\" }",
+            ),
+        )
+        .at(line_of(p, "correct_column = \"correct\"") + 1)
+        .says("unknown key `ctrl+a`"),
+        case(
+            "protocol: a slider without anchors",
+            ProtocolCheck,
+            "p.toml",
+            edit(
+                p,
+                "kind = \"scale\"\nprompt = \"How attractive",
+                "kind = \"slider\"\nprompt = \"How attractive",
+            )
+            .replace(
+                "min_label = \"Not at all\"\nmax_label = \"Extremely\"\n\n# The paper",
+                "\n# The paper",
+            ),
+        )
+        .at(line_of(p, "kind = \"scale\"\nprompt = \"How attractive"))
+        .says("needs anchor labels"),
+        case(
+            "protocol: a planted effect on an undeclared level",
+            ProtocolCheck,
+            "p.toml",
+            edit(
+                p,
+                "method = \"blendshape\" }, shift = -2.0",
+                "method = \"blendshap\" }, shift = -2.0",
+            ),
+        )
+        .at(line_of(p, "method = \"blendshape\" }, shift = -2.0"))
+        .says("did you mean `blendshape`?"),
+        case(
+            "protocol: a format 2 key in a format 1 file",
+            ProtocolCheck,
+            "p.toml",
+            edit(p, "format_version = 2", "format_version = 1"),
+        )
+        .at(line_of(p, "column = \"target_emotion\""))
+        .says("needs format_version = 2"),
         case("protocol: missing file", ProtocolCheck, "p.toml", "").without("p.toml"),
         case(
             "protocol through stimuli-gen render",
@@ -680,15 +741,13 @@ fn cases(base: &Base) -> Vec<Case> {
         )
         .at(5),
     ];
+    let layout = protocols::RecordLayout::new(&protocols::miencap().unwrap());
     assert_eq!(
-        protocols::record::COLUMNS[TARGET_EMOTION],
+        layout.columns()[TARGET_EMOTION],
         "target_emotion",
         "the field indices follow the record's column order"
     );
-    assert_eq!(
-        protocols::record::COLUMNS[RATING_INTENSITY],
-        "rating_intensity"
-    );
+    assert_eq!(layout.columns()[RATING_INTENSITY], "rating_intensity");
     all
 }
 

@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 
 use analysis::report::{Measure, Report, ReportOptions, run, trials::Mapping};
 use protocols::manifest::Manifest;
-use protocols::record::TrialRecord;
 
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("mien-e2e-{name}-{}", std::process::id()));
@@ -61,8 +60,8 @@ fn pipeline() -> Run {
     .unwrap();
     assert_eq!(rendered.stimuli, 92, "the whole protocol, nothing skipped");
     assert!(rendered.skipped.is_empty(), "{:?}", rendered.skipped);
-    let plan = study_app::simulate::Plan::default();
-    study_app::simulate::simulate(&protocol, &results, 24, 7, &plan, Some(&stimuli)).unwrap();
+    let pause = std::time::Duration::ZERO;
+    study_app::simulate::simulate(&protocol, &results, 24, 7, pause, Some(&stimuli)).unwrap();
     let options = ReportOptions {
         out: out.clone(),
         mapping: Mapping::default(),
@@ -98,28 +97,26 @@ fn rendered_stimuli_simulated_sessions_and_the_report_agree_and_reproduce() {
         let path = results.join(format!(
             "miencap/sub-S{participant:02}/sub-S{participant:02}_ses-1_trials.csv"
         ));
-        for row in csv::Reader::from_path(&path)
-            .unwrap()
-            .deserialize::<TrialRecord>()
-        {
-            let r = row.unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        for r in protocols::record::rows_by_column(&text).unwrap() {
             rows += 1;
             let entry = manifest
-                .entry_for_file(&r.stim_file)
-                .unwrap_or_else(|| panic!("{} is not in the manifest", r.stim_file));
-            assert_eq!(r.stim_sha256, entry.sha256, "{}", r.stim_file);
+                .entry_for_file(&r["stim_file"])
+                .unwrap_or_else(|| panic!("{} is not in the manifest", r["stim_file"]));
+            assert_eq!(r["stim_sha256"], entry.sha256, "{}", r["stim_file"]);
             assert_eq!(
                 protocols::hex_sha256(&std::fs::read(first.stimuli.join(&entry.file)).unwrap()),
                 entry.sha256,
                 "{}",
                 entry.file
             );
-            if !r.is_practice {
+            if r["is_practice"] == "false" {
+                let method = Some(&r["method"]).filter(|m| *m != "n/a");
                 log.push((
-                    r.condition,
-                    r.method.unwrap_or_else(|| "human".into()),
-                    r.target_emotion.unwrap(),
-                    r.response_emotion.unwrap(),
+                    r["condition"].clone(),
+                    method.map_or_else(|| "human".to_owned(), Clone::clone),
+                    r["target_emotion"].clone(),
+                    r["response_emotion"].clone(),
                 ));
             }
         }

@@ -2,13 +2,14 @@
 //! back into the same records, with the protocol's design on every row.
 #![allow(clippy::unwrap_used)] // Test helpers: a failed unwrap is a failed test.
 
-use protocols::record::{COLUMNS, TrialRecord, TrialStatus, csv_header};
+use protocols::record::{RecordLayout, Response, ResponseValue, TrialRecord, TrialStatus};
 
 #[test]
 fn a_whole_session_of_rows_round_trips_through_csv() {
     let protocol = protocols::miencap().unwrap();
+    let layout = RecordLayout::new(&protocol);
     let schedule = protocols::schedule(&protocol, 5, 3).unwrap();
-    let character = protocol.character_factor().unwrap();
+    let answer = |value, rt_s| Some(Response { value, rt_s });
     let rows: Vec<TrialRecord> = schedule
         .trials
         .iter()
@@ -18,7 +19,7 @@ fn a_whole_session_of_rows_round_trips_through_csv() {
             protocol_sha256: schedule.protocol_sha256.clone(),
             participant_id: "P04".into(),
             session_id: "1".into(),
-            condition: schedule.condition.clone(),
+            condition: Some(schedule.condition.clone()),
             seed: schedule.study_seed,
             is_practice: t.is_practice,
             trial_index: t.trial_index,
@@ -28,21 +29,12 @@ fn a_whole_session_of_rows_round_trips_through_csv() {
             stimulus_id: t.stimulus_id.clone(),
             stim_file: t.stim_file.clone(),
             stim_sha256: "0".repeat(64),
-            character: t.levels.get("character").cloned(),
-            character_role: t
-                .levels
-                .get("character")
-                .and_then(|c| character.role_of(c))
-                .map(|r| r.as_str().to_owned()),
-            method: t.levels.get("method").cloned(),
-            target_emotion: t.levels.get("emotion").cloned(),
-            response_emotion: Some("other".into()),
-            correct: Some(0),
-            rating_intensity: Some(4),
-            rating_appeal: Some(4),
-            rt_choice_s: Some(1.0),
-            rt_intensity_s: Some(2.0),
-            rt_appeal_s: Some(3.0),
+            levels: t.levels.clone(),
+            responses: vec![
+                answer(ResponseValue::Option("other".into()), 1.0),
+                answer(ResponseValue::Point(4), 2.0),
+                answer(ResponseValue::Point(4), 3.0),
+            ],
             stim_onset_s: Some(0.5),
             frames_expected: 1,
             frames_presented: Some(1),
@@ -50,22 +42,31 @@ fn a_whole_session_of_rows_round_trips_through_csv() {
             status: TrialStatus::Completed,
         })
         .collect();
-    let mut text = csv_header();
+    let mut text = layout.csv_header();
     text.push('\n');
     for row in &rows {
-        text += &row.to_csv_line().unwrap();
+        text += &layout.to_csv_line(row).unwrap();
         text.push('\n');
     }
     let mut reader = csv::Reader::from_reader(text.as_bytes());
     assert_eq!(
         reader.headers().unwrap().iter().collect::<Vec<_>>(),
-        COLUMNS
+        layout.columns()
     );
-    let back: Vec<TrialRecord> = reader.deserialize().collect::<Result<_, _>>().unwrap();
+    let back: Vec<TrialRecord> = reader
+        .records()
+        .map(|r| layout.parse(&r.unwrap()).unwrap())
+        .collect();
     assert_eq!(back, rows);
-    assert_eq!(
-        back.iter().filter(|r| r.character.is_none()).count(),
-        7,
-        "the 7 human trials have no character"
-    );
+    let character = layout
+        .columns()
+        .iter()
+        .position(|c| c == "character")
+        .unwrap();
+    let no_character = text
+        .lines()
+        .skip(1)
+        .filter(|line| line.split(',').nth(character) == Some("n/a"))
+        .count();
+    assert_eq!(no_character, 7, "the 7 human trials have no character");
 }

@@ -197,6 +197,14 @@ struct Design<'p> {
     appeal_scale: Option<(i64, i64)>,
 }
 
+/// The choice question scored against a factor: the one the confusion matrices show.
+pub(crate) fn scored_choice(protocol: &Protocol) -> Option<&protocols::model::Question> {
+    protocol
+        .questions
+        .iter()
+        .find(|q| q.correct_factor().is_some())
+}
+
 fn names(factor: &protocols::model::Factor) -> Vec<String> {
     factor.levels.iter().map(|l| l.name.clone()).collect()
 }
@@ -209,7 +217,8 @@ impl<'p> Design<'p> {
                 .ok_or(ReportError::MissingFactor(name))
         };
         let emotion = factor("emotion")?;
-        let responses = Some(protocol.choice_names())
+        let responses = scored_choice(protocol)
+            .map(protocols::model::Question::option_names)
             .filter(|o| !o.is_empty())
             .unwrap_or_else(|| names(emotion));
         let scale_of = |column: &str| {

@@ -60,8 +60,11 @@ fn label_of<'a>(protocol: &'a Protocol, factor: &str, level: &'a str) -> &'a str
 }
 
 fn response_label<'a>(protocol: &'a Protocol, level: &'a str) -> &'a str {
-    protocol
-        .choice_options()
+    let options = match super::scored_choice(protocol).map(|q| &q.kind) {
+        Some(protocols::model::QuestionKind::Choice { options, .. }) => options.as_slice(),
+        _ => &[],
+    };
+    options
         .iter()
         .find(|o| o.name == level)
         .map_or(level, |o| o.label.as_str())

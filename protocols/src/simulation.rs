@@ -1,0 +1,663 @@
+//! Simulated participants as data: the planted effects of a protocol's `[simulation]` table,
+//! and the pure answer generator that `study-app simulate` (and a power analysis) drives.
+//!
+//! Per question a *measure*: for a choice scored against a factor, the probability of the
+//! correct option; for a scale or slider, the mean answer. Each is `mean` plus the `shift` of
+//! every effect whose cell (`where = { factor = level, … }`, also `stimulus_set` and
+//! `stimulus_id`) matches the trial, plus a per-participant offset (`participant_noise`) and,
+//! for ratings, per-trial noise (`trial_noise`); noise is `{ uniform = w }` (on `[-w, w)`) or
+//! `{ normal = sd }`. A wrong choice goes to the option `confusions` names for the target, or
+//! to any other option. Scales round half away from zero and clamp to their ends; sliders
+//! clamp. Without a measure a question is answered uniformly at random. `[[inattentive]]`
+//! participants answer choices at random, give constant or random ratings, and/or answer too
+//! fast.
+//!
+//! Draws come from one [`Stream`] per participant, in a fixed order: participant offsets (in
+//! question order), then the inattentive participant's constants; per trial each question's
+//! draws in question order, then the time of the first answer.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use serde::Serialize;
+use toml::Spanned;
+
+use crate::ScheduledTrial;
+use crate::diagnostic::suggestion_help;
+use crate::format::{RawInattentive, RawMeasure, RawNoise, RawSimulation};
+use crate::load::Validator;
+use crate::model::{Protocol, QuestionKind, STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE};
+use crate::record::ResponseValue;
+use crate::rng::Stream;
+
+/// Random variation added to a measure.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Noise {
+    None,
+    /// Uniform on `[-w, w)`.
+    Uniform(f64),
+    /// Normal with this standard deviation.
+    Normal(f64),
+}
+
+impl Noise {
+    fn draw(self, stream: &mut Stream) -> f64 {
+        match self {
+            Self::None => 0.0,
+            Self::Uniform(w) => stream.uniform(-w, w),
+            Self::Normal(sd) => stream.normal(sd),
+        }
+    }
+}
+
+/// A shift of a measure on the trials of one cell.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Effect {
+    /// Attribute (a factor, `stimulus_set` or `stimulus_id`) → value; every one must match.
+    pub cell: BTreeMap<String, String>,
+    pub shift: f64,
+}
+
+/// What simulated participants answer to one question.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Measure {
+    /// Index of the question in the protocol.
+    pub question: usize,
+    /// Probability of the correct option (scored choice) or mean answer (scale, slider);
+    /// `None`: uniformly random answers.
+    pub mean: Option<f64>,
+    pub effects: Vec<Effect>,
+    pub participant_noise: Noise,
+    pub trial_noise: Noise,
+    /// Target level → the option wrong answers to it go to.
+    pub confusions: BTreeMap<String, String>,
+    /// Seconds after the first answer of the trial that this question is answered.
+    pub answer_s: f64,
+}
+
+/// How an inattentive participant answers choices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InattentiveChoices {
+    Random,
+    Attentive,
+}
+
+/// How an inattentive participant answers scales and sliders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InattentiveRatings {
+    /// One value per participant and question, drawn once, given on every trial.
+    Constant,
+    Random,
+    Attentive,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Inattentive {
+    /// 1-based participant numbers.
+    pub participants: BTreeSet<u32>,
+    pub choices: InattentiveChoices,
+    pub ratings: InattentiveRatings,
+    /// Replaces [`SimulationSpec::rt_s`] for these participants.
+    pub rt_s: Option<(f64, f64)>,
+}
+
+/// The protocol's `[simulation]` table, validated.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimulationSpec {
+    /// Whether the protocol declares one (otherwise these are the neutral defaults).
+    pub declared: bool,
+    /// Seconds from onset to the first answer, uniform on `[low, high)`.
+    pub rt_s: (f64, f64),
+    /// Seconds from the first answer to Continue.
+    pub continue_s: f64,
+    /// Seconds before each stimulus onset.
+    pub iti_s: f64,
+    pub break_s: f64,
+    /// In question order; questions without a measure are answered at random.
+    pub measures: Vec<Measure>,
+    pub inattentive: Vec<Inattentive>,
+}
+
+impl Default for SimulationSpec {
+    fn default() -> Self {
+        Self {
+            declared: false,
+            rt_s: (1.2, 3.5),
+            continue_s: 2.0,
+            iti_s: 1.0,
+            break_s: 30.0,
+            measures: Vec::new(),
+            inattentive: Vec::new(),
+        }
+    }
+}
+
+/// Seconds between the answers of successive questions when a measure names no `answer_s`.
+pub const DEFAULT_ANSWER_GAP_S: f64 = 0.8;
+
+/// One simulated trial. Times add up left to right from the onset: question `q` is answered
+/// at `onset + first_answer_s + answers[q].1`, Continue comes at `onset + (first_answer_s +
+/// continue_s)` (the order of the additions is part of the value-stable output).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulatedTrial {
+    /// Per question: the answer and its delay after the first answer; `None` if unanswered.
+    pub answers: Vec<Option<(ResponseValue, f64)>>,
+    /// Seconds from onset to the first answer.
+    pub first_answer_s: f64,
+    /// Seconds from the first answer to Continue.
+    pub continue_s: f64,
+}
+
+/// One simulated participant's answers, trial after trial.
+#[derive(Debug)]
+pub struct Participant<'p> {
+    protocol: &'p Protocol,
+    stream: Stream,
+    offsets: Vec<f64>,
+    inattentive: Option<&'p Inattentive>,
+    /// Per question: the constant answer of an inattentive participant.
+    constants: Vec<Option<ResponseValue>>,
+}
+
+impl<'p> Participant<'p> {
+    /// Participant `index` (0-based) of a simulated study with `seed`.
+    pub fn new(protocol: &'p Protocol, seed: u64, index: u32) -> Self {
+        let spec = &protocol.simulation;
+        let mut stream = Stream::simulated_participant(seed, index);
+        let offsets = (0..protocol.questions.len())
+            .map(|q| {
+                spec.measures
+                    .iter()
+                    .find(|m| m.question == q)
+                    .map_or(0.0, |m| m.participant_noise.draw(&mut stream))
+            })
+            .collect();
+        let number = index.saturating_add(1);
+        let inattentive = spec
+            .inattentive
+            .iter()
+            .find(|i| i.participants.contains(&number));
+        let constants = protocol
+            .questions
+            .iter()
+            .map(|q| match (&q.kind, inattentive.map(|i| i.ratings)) {
+                (QuestionKind::Choice { .. }, _) => None,
+                (kind, Some(InattentiveRatings::Constant)) => {
+                    Some(random_answer(kind, &mut stream))
+                }
+                _ => None,
+            })
+            .collect();
+        Self {
+            protocol,
+            stream,
+            offsets,
+            inattentive,
+            constants,
+        }
+    }
+
+    /// The answers to one trial.
+    pub fn trial(&mut self, trial: &ScheduledTrial) -> SimulatedTrial {
+        let spec = &self.protocol.simulation;
+        let mut answers = Vec::with_capacity(self.protocol.questions.len());
+        for (q, question) in self.protocol.questions.iter().enumerate() {
+            let measure = spec.measures.iter().find(|m| m.question == q);
+            let value = self.answer(q, &question.kind, measure, trial);
+            let at = measure.map_or(DEFAULT_ANSWER_GAP_S * q as f64, |m| m.answer_s);
+            answers.push(Some((value, at)));
+        }
+        let (low, high) = self.inattentive.and_then(|i| i.rt_s).unwrap_or(spec.rt_s);
+        SimulatedTrial {
+            answers,
+            first_answer_s: self.stream.uniform(low, high),
+            continue_s: spec.continue_s,
+        }
+    }
+
+    fn answer(
+        &mut self,
+        q: usize,
+        kind: &QuestionKind,
+        measure: Option<&Measure>,
+        trial: &ScheduledTrial,
+    ) -> ResponseValue {
+        let careless = self.inattentive.map(|i| (i.choices, i.ratings));
+        if let Some(constant) = &self.constants[q] {
+            return constant.clone();
+        }
+        let attentive = match (kind, careless) {
+            (QuestionKind::Choice { .. }, Some((InattentiveChoices::Random, _))) => false,
+            (QuestionKind::Choice { .. }, _) => true,
+            (_, Some((_, InattentiveRatings::Random))) => false,
+            _ => true,
+        };
+        let (Some(measure), true) = (measure, attentive) else {
+            return random_answer(kind, &mut self.stream);
+        };
+        let Some(mean) = measure.mean else {
+            return random_answer(kind, &mut self.stream);
+        };
+        let shifted = measure
+            .effects
+            .iter()
+            .filter(|e| {
+                e.cell
+                    .iter()
+                    .all(|(k, v)| trial_attribute(trial, k) == Some(v.as_str()))
+            })
+            .fold(mean, |acc, e| acc + e.shift)
+            + self.offsets[q];
+        match kind {
+            QuestionKind::Choice {
+                options,
+                correct_factor,
+                ..
+            } => {
+                let target = correct_factor
+                    .as_ref()
+                    .and_then(|f| trial.levels.get(f))
+                    .cloned()
+                    .unwrap_or_default();
+                if self.stream.unit() < shifted {
+                    return ResponseValue::Option(target);
+                }
+                if let Some(to) = measure.confusions.get(&target) {
+                    return ResponseValue::Option(to.clone());
+                }
+                let others: Vec<&str> = options
+                    .iter()
+                    .map(|o| o.name.as_str())
+                    .filter(|o| *o != target)
+                    .collect();
+                let pick = self.stream.pick(others.len());
+                ResponseValue::Option(others.get(pick).copied().unwrap_or_default().to_owned())
+            }
+            QuestionKind::Scale { min, max, .. } => {
+                let value = shifted + measure.trial_noise.draw(&mut self.stream);
+                ResponseValue::Point(value.round().clamp(*min as f64, *max as f64) as i64)
+            }
+            QuestionKind::Slider { min, max, .. } => {
+                let value = shifted + measure.trial_noise.draw(&mut self.stream);
+                ResponseValue::Position(value.clamp(*min, *max))
+            }
+        }
+    }
+}
+
+fn trial_attribute<'t>(trial: &'t ScheduledTrial, name: &str) -> Option<&'t str> {
+    match name {
+        STIMULUS_ID_ATTRIBUTE => Some(&trial.stimulus_id),
+        STIMULUS_SET_ATTRIBUTE => Some(&trial.stimulus_set),
+        factor => trial.levels.get(factor).map(String::as_str),
+    }
+}
+
+fn random_answer(kind: &QuestionKind, stream: &mut Stream) -> ResponseValue {
+    match kind {
+        QuestionKind::Choice { options, .. } => ResponseValue::Option(
+            options
+                .get(stream.pick(options.len()))
+                .map(|o| o.name.clone())
+                .unwrap_or_default(),
+        ),
+        QuestionKind::Scale { min, max, .. } => {
+            let points = usize::try_from(max - min + 1).unwrap_or(1);
+            ResponseValue::Point(min + stream.pick(points) as i64)
+        }
+        QuestionKind::Slider { min, max, .. } => {
+            ResponseValue::Position(stream.uniform(*min, *max))
+        }
+    }
+}
+
+impl Validator<'_> {
+    /// `[simulation]` against the loaded protocol.
+    pub(crate) fn simulation(
+        &mut self,
+        raw: &Spanned<RawSimulation>,
+        protocol: &Protocol,
+    ) -> Option<SimulationSpec> {
+        let errors_before = self.diagnostics.len();
+        let raw_spec = raw.get_ref();
+        let defaults = SimulationSpec::default();
+        let rt_s = match &raw_spec.rt_s {
+            Some(pair) => self.time_range(pair, "[simulation] rt_s")?,
+            None => defaults.rt_s,
+        };
+        let continue_s = self.seconds(&raw_spec.continue_s, "continue_s", defaults.continue_s);
+        let iti_s = self.seconds(&raw_spec.iti_s, "iti_s", defaults.iti_s);
+        let break_s = self.seconds(&raw_spec.break_s, "break_s", defaults.break_s);
+        let mut measures: Vec<Measure> = Vec::new();
+        for raw_measure in raw_spec.measures.iter().flat_map(|m| m.get_ref()) {
+            if let Some(measure) = self.measure(raw_measure, protocol) {
+                if measures.iter().any(|m| m.question == measure.question) {
+                    self.error(
+                        raw_measure.get_ref().question.span(),
+                        format!(
+                            "question `{}` has two [[simulation.measures]]",
+                            raw_measure.get_ref().question.get_ref()
+                        ),
+                        Some("one measure per question".to_owned()),
+                    );
+                    continue;
+                }
+                measures.push(measure);
+            }
+        }
+        measures.sort_by_key(|m| m.question);
+        let mut inattentive = Vec::new();
+        let mut numbered: BTreeSet<u32> = BTreeSet::new();
+        for raw_group in raw_spec.inattentive.iter().flat_map(|i| i.get_ref()) {
+            if let Some(group) = self.inattentive(raw_group.get_ref(), &mut numbered) {
+                inattentive.push(group);
+            }
+        }
+        (self.diagnostics.len() == errors_before).then_some(SimulationSpec {
+            declared: true,
+            rt_s,
+            continue_s,
+            iti_s,
+            break_s,
+            measures,
+            inattentive,
+        })
+    }
+
+    fn seconds(&mut self, value: &Option<Spanned<f64>>, what: &str, default: f64) -> f64 {
+        let Some(value) = value else { return default };
+        let v = *value.get_ref();
+        if !(v.is_finite() && v >= 0.0) {
+            self.error(
+                value.span(),
+                format!("{what} must be a non-negative number of seconds, found {v}"),
+                None,
+            );
+            return default;
+        }
+        v
+    }
+
+    fn time_range(&mut self, pair: &Spanned<Vec<Spanned<f64>>>, what: &str) -> Option<(f64, f64)> {
+        let values: Vec<f64> = pair.get_ref().iter().map(|v| *v.get_ref()).collect();
+        match values.as_slice() {
+            [low, high] if low.is_finite() && high.is_finite() && 0.0 <= *low && low < high => {
+                Some((*low, *high))
+            }
+            _ => {
+                self.error(
+                    pair.span(),
+                    format!("{what} must be [low, high] seconds with 0 <= low < high"),
+                    Some("e.g. rt_s = [1.2, 3.5]".to_owned()),
+                );
+                None
+            }
+        }
+    }
+
+    fn noise(&mut self, raw: &Option<Spanned<RawNoise>>, what: &str) -> Noise {
+        let Some(raw) = raw else { return Noise::None };
+        let (uniform, normal) = (&raw.get_ref().uniform, &raw.get_ref().normal);
+        let (value, noise): (&Spanned<f64>, fn(f64) -> Noise) = match (uniform, normal) {
+            (Some(w), None) => (w, Noise::Uniform),
+            (None, Some(sd)) => (sd, Noise::Normal),
+            _ => {
+                self.error(
+                    raw.span(),
+                    format!("{what} is either {{ uniform = half-width }} or {{ normal = sd }}"),
+                    Some("e.g. trial_noise = { normal = 0.8 }".to_owned()),
+                );
+                return Noise::None;
+            }
+        };
+        let v = *value.get_ref();
+        if !(v.is_finite() && v >= 0.0) {
+            self.error(
+                value.span(),
+                format!("{what} must be a non-negative number, found {v}"),
+                None,
+            );
+            return Noise::None;
+        }
+        noise(v)
+    }
+
+    fn measure(&mut self, raw: &Spanned<RawMeasure>, protocol: &Protocol) -> Option<Measure> {
+        let m = raw.get_ref();
+        let ids: Vec<&str> = protocol.questions.iter().map(|q| q.id.as_str()).collect();
+        let Some(question) = protocol
+            .questions
+            .iter()
+            .position(|q| &q.id == m.question.get_ref())
+        else {
+            self.error(
+                m.question.span(),
+                format!(
+                    "[simulation] measure for question `{}`, which is not declared",
+                    m.question.get_ref()
+                ),
+                Some(suggestion_help(m.question.get_ref(), &ids)),
+            );
+            return None;
+        };
+        let kind = &protocol.questions[question].kind;
+        let context = format!(
+            "the simulated measure of question `{}`",
+            m.question.get_ref()
+        );
+        let mean = m.mean.as_ref().map(|mean| (*mean.get_ref(), mean.span()));
+        match (kind, &mean) {
+            (
+                QuestionKind::Choice {
+                    correct_factor: None,
+                    ..
+                },
+                Some((_, span)),
+            ) => {
+                self.error(
+                    span.clone(),
+                    format!("{context} gives a `mean`, but the question has no correct_factor to be correct about"),
+                    Some("without correct_factor a choice is simulated uniformly at random; remove `mean`".to_owned()),
+                );
+            }
+            (QuestionKind::Choice { .. }, Some((p, span))) if !(0.0..=1.0).contains(p) => {
+                self.error(
+                    span.clone(),
+                    format!("{context}: a choice's `mean` is the probability of the correct option, so 0 to 1, found {p}"),
+                    None,
+                );
+            }
+            (_, Some((v, span))) if !v.is_finite() => {
+                self.error(
+                    span.clone(),
+                    format!("{context}: `mean` is not a finite number"),
+                    None,
+                );
+            }
+            _ => {}
+        }
+        let participant_noise = self.noise(&m.participant_noise, "participant_noise");
+        let trial_noise = self.noise(&m.trial_noise, "trial_noise");
+        if let (QuestionKind::Choice { .. }, Some(noise)) = (kind, &m.trial_noise) {
+            self.error(
+                noise.span(),
+                format!("{context}: trial_noise applies to scales and sliders"),
+                Some("a choice's trial-to-trial variation is its probability; use participant_noise for differences between participants".to_owned()),
+            );
+        }
+        let mut effects = Vec::new();
+        for raw_effect in m.effects.iter().flat_map(|e| e.get_ref()) {
+            let effect = raw_effect.get_ref();
+            let mut cell = BTreeMap::new();
+            for (name, level) in effect.cell.get_ref() {
+                if let Some(value) = self.cell_value(name, level, protocol) {
+                    cell.insert(name.get_ref().clone(), value);
+                }
+            }
+            if effect.cell.get_ref().is_empty() {
+                self.error(
+                    effect.cell.span(),
+                    format!("an effect of {context} has an empty `where`"),
+                    Some("name the cell, e.g. where = { method = \"blendshape\" }; a shift everywhere belongs in `mean`".to_owned()),
+                );
+            }
+            if !effect.shift.get_ref().is_finite() {
+                self.error(effect.shift.span(), "`shift` is not a finite number", None);
+            }
+            effects.push(Effect {
+                cell,
+                shift: *effect.shift.get_ref(),
+            });
+        }
+        let mut confusions = BTreeMap::new();
+        if let Some(raw_confusions) = &m.confusions {
+            let options = protocol.questions[question].option_names();
+            if options.is_empty() {
+                self.error(
+                    raw_confusions.span(),
+                    format!("{context}: confusions apply to a choice"),
+                    None,
+                );
+            }
+            let names: Vec<&str> = options.iter().map(String::as_str).collect();
+            for (from, to) in raw_confusions.get_ref() {
+                let mut ok = true;
+                for name in [from, to] {
+                    if !options.is_empty() && !names.contains(&name.get_ref().as_str()) {
+                        self.undeclared(name, "option", &protocol.questions[question].id, &names);
+                        ok = false;
+                    }
+                }
+                if ok {
+                    confusions.insert(from.get_ref().clone(), to.get_ref().clone());
+                }
+            }
+        }
+        let default_at = DEFAULT_ANSWER_GAP_S * question as f64;
+        let answer_s = self.seconds(&m.answer_s, "answer_s", default_at);
+        Some(Measure {
+            question,
+            mean: mean.map(|(v, _)| v),
+            effects,
+            participant_noise,
+            trial_noise,
+            confusions,
+            answer_s,
+        })
+    }
+
+    /// A `where` entry: a factor and one of its levels, or a stimulus set / stimulus id.
+    fn cell_value(
+        &mut self,
+        name: &crate::format::Str,
+        level: &crate::format::Str,
+        protocol: &Protocol,
+    ) -> Option<String> {
+        match name.get_ref().as_str() {
+            STIMULUS_SET_ATTRIBUTE => {
+                let ids: Vec<&str> = protocol
+                    .stimulus_sets
+                    .iter()
+                    .map(|s| s.id.as_str())
+                    .collect();
+                if !ids.contains(&level.get_ref().as_str()) {
+                    self.undeclared(level, "stimulus set", "stimulus_sets", &ids);
+                    return None;
+                }
+            }
+            STIMULUS_ID_ATTRIBUTE => {}
+            _ => {
+                let factor = self.factor_ref(name, &protocol.factors, "a simulated effect")?;
+                let levels: Vec<&str> = factor.level_names().collect();
+                if !levels.contains(&level.get_ref().as_str()) {
+                    let owner = factor.name.clone();
+                    self.undeclared(level, "level", &owner, &levels);
+                    return None;
+                }
+            }
+        }
+        Some(level.get_ref().clone())
+    }
+
+    fn inattentive(
+        &mut self,
+        raw: &RawInattentive,
+        numbered: &mut BTreeSet<u32>,
+    ) -> Option<Inattentive> {
+        let mut participants = BTreeSet::new();
+        for number in raw.participants.get_ref() {
+            match u32::try_from(*number.get_ref()) {
+                Ok(n) if n >= 1 => {
+                    if !numbered.insert(n) {
+                        self.error(
+                            number.span(),
+                            format!("participant {n} is listed as inattentive twice"),
+                            None,
+                        );
+                    }
+                    participants.insert(n);
+                }
+                _ => self.error(
+                    number.span(),
+                    format!(
+                        "participant numbers count from 1, found {}",
+                        number.get_ref()
+                    ),
+                    None,
+                ),
+            }
+        }
+        if raw.participants.get_ref().is_empty() {
+            self.error(
+                raw.participants.span(),
+                "an [[simulation.inattentive]] group lists no participants",
+                Some("e.g. participants = [3, 11]".to_owned()),
+            );
+        }
+        let choices = match raw
+            .choices
+            .as_ref()
+            .map(|c| (c.get_ref().as_str(), c.span()))
+        {
+            None | Some(("random", _)) => InattentiveChoices::Random,
+            Some(("attentive", _)) => InattentiveChoices::Attentive,
+            Some((other, span)) => {
+                self.error(
+                    span,
+                    format!("unknown choices behaviour `{other}`"),
+                    Some(suggestion_help(other, &["random", "attentive"])),
+                );
+                return None;
+            }
+        };
+        let ratings = match raw
+            .ratings
+            .as_ref()
+            .map(|c| (c.get_ref().as_str(), c.span()))
+        {
+            None | Some(("constant", _)) => InattentiveRatings::Constant,
+            Some(("random", _)) => InattentiveRatings::Random,
+            Some(("attentive", _)) => InattentiveRatings::Attentive,
+            Some((other, span)) => {
+                self.error(
+                    span,
+                    format!("unknown ratings behaviour `{other}`"),
+                    Some(suggestion_help(other, &["constant", "random", "attentive"])),
+                );
+                return None;
+            }
+        };
+        let rt_s = match &raw.rt_s {
+            Some(pair) => Some(self.time_range(pair, "inattentive rt_s")?),
+            None => None,
+        };
+        Some(Inattentive {
+            participants,
+            choices,
+            ratings,
+            rt_s,
+        })
+    }
+}

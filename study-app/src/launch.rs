@@ -1,0 +1,136 @@
+//! Starting (or resuming) a session, without any window: the schedule (the participant
+//! number's, an overriding condition's, or the existing session's own), the stimulus check
+//! against the manifest, storage, and every stimulus read and checked so that nothing is
+//! loaded from disk during a trial. The GUI only uploads what this returns.
+
+use std::path::Path;
+
+use protocols::Protocol;
+
+use crate::session::{Session, SessionInfo};
+use crate::storage::{self, SessionFile, Store};
+
+/// What the experimenter asked for on the setup screen.
+#[derive(Debug, Clone)]
+pub struct LaunchRequest {
+    pub participant_id: String,
+    pub session_id: String,
+    /// 1-based position in the balanced assignment sequence.
+    pub participant_number: u32,
+    /// `Some((level, reason))` overrides the assigned condition; the reason is logged.
+    pub condition_override: Option<(String, String)>,
+    pub pilot: bool,
+    /// RFC 3339 UTC time, recorded in a new session's file.
+    pub now_utc: String,
+}
+
+/// A stimulus as the session will show it.
+#[derive(Debug)]
+pub enum Stimulus {
+    /// Decoded RGBA pixels.
+    Image(image::RgbaImage),
+    /// The clip file's bytes (kept encoded: a decoded session would not fit in memory; it is
+    /// decoded between trials, before the stimulus onset, never during a trial).
+    Clip(Vec<u8>),
+}
+
+/// A started session: the state machine, its storage and one stimulus per trial.
+#[derive(Debug)]
+pub struct Launched {
+    pub session: Session,
+    pub store: Store,
+    pub stimuli: Vec<Stimulus>,
+}
+
+/// The schedule of a new session: the participant number's order and assigned condition, or
+/// the overriding condition's stimulus files.
+pub fn new_schedule(
+    protocol: &Protocol,
+    seed: u64,
+    request: &LaunchRequest,
+) -> Result<protocols::Schedule, String> {
+    let index = request.participant_number.saturating_sub(1);
+    let mut schedule = protocols::schedule(protocol, seed, index).map_err(|e| e.to_string())?;
+    if let Some((condition, _)) = &request.condition_override {
+        schedule.reassign_condition(protocol, condition)?;
+    }
+    Ok(schedule)
+}
+
+/// Opens (or resumes) the session and reads every stimulus it will show.
+pub fn launch(
+    protocol: &Protocol,
+    seed: u64,
+    results: &Path,
+    stimuli: &Path,
+    request: &LaunchRequest,
+) -> Result<Launched, String> {
+    // An existing session resumes with its own schedule, whatever the number field says.
+    let existing = storage::existing_session(
+        results,
+        &protocol.study.id,
+        &request.participant_id,
+        &request.session_id,
+    );
+    let schedule = match &existing {
+        Some(file) => file.schedule.clone(),
+        None => new_schedule(protocol, seed, request)?,
+    };
+    if let Some(other) = schedule
+        .trials
+        .iter()
+        .find(|t| !t.stim_file.ends_with(".png") && !t.stim_file.ends_with(".mp4"))
+    {
+        // Never record ratings of a stimulus the participant could not see.
+        return Err(format!(
+            "{}: the study app presents PNG images and H.264 MP4 clips; convert this stimulus",
+            other.stim_file
+        ));
+    }
+    let hashes = crate::stimuli::verify(stimuli, &schedule)?;
+    let file = SessionFile {
+        study_id: protocol.study.id.clone(),
+        protocol_sha256: protocol.sha256.clone(),
+        app_version: crate::APP_VERSION.into(),
+        participant_id: request.participant_id.clone(),
+        session_id: request.session_id.clone(),
+        created_utc: request.now_utc.clone(),
+        condition_override: request
+            .condition_override
+            .as_ref()
+            .map(|(level, reason)| format!("{level}: {}", reason.trim())),
+        pilot: request.pilot,
+        schedule,
+    };
+    let store = storage::open(results, protocol, file).map_err(|e| e.to_string())?;
+    let info = SessionInfo {
+        app_version: crate::APP_VERSION.into(),
+        participant_id: request.participant_id.clone(),
+        session_id: request.session_id.clone(),
+    };
+    let session = Session::new(
+        protocol,
+        store.session.schedule.clone(),
+        info,
+        store.next_trial(),
+    )
+    .with_stimulus_hashes(hashes);
+    let mut loaded = Vec::new();
+    for trial in &store.session.schedule.trials {
+        let path = stimuli.join(&trial.stim_file);
+        let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+        if trial.stim_file.ends_with(".mp4") {
+            let bytes = std::fs::read(&path).map_err(|e| located(&e))?;
+            crate::clip::probe(&bytes).map_err(|e| located(&e))?;
+            loaded.push(Stimulus::Clip(bytes));
+        } else {
+            let image = image::open(&path).map_err(|e| located(&e))?.to_rgba8();
+            loaded.push(Stimulus::Image(image));
+        }
+    }
+    Ok(Launched {
+        session,
+        store,
+        stimuli: loaded,
+    })
+}
