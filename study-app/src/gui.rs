@@ -621,7 +621,9 @@ fn trial_view(
                 max_label,
                 keys,
             } => {
-                ui.horizontal_wrapped(|ui| {
+                // Anchors centred on the buttons' row, not on its top edge.
+                let row = Layout::left_to_right(Align::Center).with_main_wrap(true);
+                ui.allocate_ui_with_layout(answer_row(ui), row, |ui| {
                     ui.label(min_label.as_str());
                     for v in *min..=*max {
                         let text = match keys.get(&v) {
@@ -676,6 +678,13 @@ fn trial_view(
     }
 }
 
+/// The size of one row of answers: the column's width, a button's height.
+fn answer_row(ui: &egui::Ui) -> egui::Vec2 {
+    let button =
+        ui.text_style_height(&egui::TextStyle::Button) + 2.0 * ui.spacing().button_padding.y;
+    egui::vec2(ui.available_width(), button)
+}
+
 /// A visual analogue scale: a line between two anchors; a click or drag anywhere on it sets
 /// the answer, and only an answer shows a marker (no default position to anchor on).
 fn slider(
@@ -688,7 +697,7 @@ fn slider(
     position: Option<f64>,
 ) -> Option<f64> {
     let mut chosen = None;
-    ui.horizontal(|ui| {
+    ui.allocate_ui_with_layout(answer_row(ui), Layout::left_to_right(Align::Center), |ui| {
         ui.label(min_label);
         let width = (ui.available_width() - 200.0).clamp(200.0, 700.0);
         let height = ui.text_style_height(&egui::TextStyle::Body) * 1.6;
