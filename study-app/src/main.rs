@@ -225,6 +225,44 @@ fn summary(protocol: &Protocol) -> String {
         practice.len(),
         main.len()
     );
+    for q in &protocol.questions {
+        use protocols::model::{OptionOrder, QuestionKind};
+        let what = match &q.kind {
+            QuestionKind::Choice {
+                options,
+                order,
+                correct_factor,
+                ..
+            } => format!(
+                "choice of {}{}{}",
+                options.len(),
+                if *order == OptionOrder::Shuffle {
+                    ", shuffled per participant"
+                } else {
+                    ""
+                },
+                correct_factor
+                    .as_ref()
+                    .map_or_else(String::new, |f| format!(", scored against {f}"))
+            ),
+            QuestionKind::Scale { min, max, .. } => format!("scale {min}–{max}"),
+            QuestionKind::Slider { min, max, .. } => format!("slider {min}–{max}"),
+        };
+        let optional = if q.required { "" } else { ", optional" };
+        out += &format!("question {:<10} {what}{optional} → {}\n", q.id, q.column);
+    }
+    let columns = protocols::RecordLayout::new(protocol).columns().len();
+    out += &format!("results {columns} columns per trial row\n");
+    out += &if protocol.simulation.declared {
+        format!(
+            "simulate planted effects on {} of {} questions, {} inattentive group(s)\n",
+            protocol.simulation.measures.len(),
+            protocol.questions.len(),
+            protocol.simulation.inattentive.len()
+        )
+    } else {
+        "simulate no [simulation] table: answers drawn at random\n".to_owned()
+    };
     out
 }
 
