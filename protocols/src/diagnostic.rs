@@ -74,6 +74,11 @@ impl<'a> SourceMap<'a> {
         Self { path, text }
     }
 
+    /// The file the offsets are in.
+    pub fn path(&self) -> &'a Path {
+        self.path
+    }
+
     pub fn line_column(&self, offset: usize) -> (usize, usize) {
         let offset = offset.min(self.text.len());
         // A span may start inside a multi-byte character only if the parser says so; step back

@@ -27,6 +27,10 @@ pub struct RawProtocol {
     pub randomization: Option<RawRandomization>,
     /// Planted effects for `study-app simulate` (format 2).
     pub simulation: Option<Spanned<RawSimulation>>,
+    /// Participant-facing texts and fonts (format 2; a consent text is required there).
+    pub texts: Option<Spanned<RawTexts>>,
+    /// The trial's time course (format 2).
+    pub timeline: Option<Spanned<RawTimeline>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -206,4 +210,45 @@ pub struct RawInattentive {
     pub ratings: Option<Str>,
     /// Response times replacing `[simulation] rt_s` (too-fast responders).
     pub rt_s: Option<Spanned<Vec<Spanned<f64>>>>,
+}
+
+/// `[texts]`: every participant-facing text (format 2).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawTexts {
+    pub consent_title: Option<Str>,
+    pub consent: Option<Str>,
+    pub agree: Option<Str>,
+    pub instructions_title: Option<Str>,
+    pub instructions: Option<Spanned<Vec<Str>>>,
+    pub next: Option<Str>,
+    pub begin: Option<Str>,
+    pub after_practice: Option<Str>,
+    #[serde(rename = "continue")]
+    pub continue_label: Option<Str>,
+    pub practice: Option<Str>,
+    pub optional: Option<Str>,
+    pub break_title: Option<Str>,
+    pub pause_title: Option<Str>,
+    pub pause: Option<Str>,
+    pub resume: Option<Str>,
+    pub end: Option<Str>,
+    pub enter_hint: Option<Str>,
+    pub progress: Option<Str>,
+    /// Font files relative to the protocol, drawing these texts.
+    pub fonts: Option<Spanned<Vec<Str>>>,
+}
+
+/// `[timeline]`: the time course of every trial (format 2).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawTimeline {
+    pub iti_ms: Option<Spanned<i64>>,
+    pub fixation_ms: Option<Spanned<i64>>,
+    pub stimulus_ms: Option<Spanned<i64>>,
+    /// `once` or `loop`.
+    pub clip: Option<Str>,
+    pub timeout_ms: Option<Spanned<i64>>,
+    /// `none`, `text` or `bar`.
+    pub progress: Option<Str>,
 }

@@ -21,6 +21,7 @@ pub mod record;
 pub mod rng;
 pub mod schedule;
 pub mod simulation;
+pub mod texts;
 
 pub use design::TrialSpec;
 pub use diagnostic::Diagnostic;

@@ -192,11 +192,16 @@ impl Validator<'_> {
 
     /// A key that format 2 added, found in a format 1 file.
     pub(crate) fn needs_format_2<T>(&mut self, value: &Option<Spanned<T>>, key: &str) {
+        self.needs_format_2_at(value.as_ref().map(Spanned::span), key);
+    }
+
+    /// [`Validator::needs_format_2`] for a key found at `span`.
+    pub(crate) fn needs_format_2_at(&mut self, span: Option<Range<usize>>, key: &str) {
         if self.format_version < 2
-            && let Some(value) = value
+            && let Some(span) = span
         {
             self.error(
-                value.span(),
+                span,
                 format!("`{key}` needs format_version = 2; this file declares format_version = 1"),
                 Some("set format_version = 2 at the top of the file (format 2 reads every format 1 key)".to_owned()),
             );
@@ -335,12 +340,35 @@ impl Validator<'_> {
         let factors = self.factors(&raw.factors);
         let between = raw.between.as_ref().and_then(|b| self.between(b, &factors));
         let questions = self.questions(&raw.questions, &factors);
+        let mut factors = factors;
+        if self.format_version < 2 {
+            // Format 1's record wrote the scored factor as `target_<factor>`.
+            for factor in &mut factors {
+                if questions
+                    .iter()
+                    .any(|q| q.correct_factor() == Some(&factor.name))
+                {
+                    factor.column = format!("target_{}", factor.name);
+                }
+            }
+        }
         let randomization = self.randomization(raw.randomization.as_ref(), &factors);
         if !self.diagnostics.is_empty() {
             return None;
         }
         self.results_columns(&raw, &factors, between.as_ref(), &questions);
         self.needs_format_2(&raw.simulation, "[simulation]");
+        let has_practice = raw
+            .practice
+            .as_ref()
+            .is_some_and(|p| !p.sets.get_ref().is_empty());
+        let texts = self.texts(
+            raw.texts.as_ref(),
+            self.map.path(),
+            &raw.study.description,
+            has_practice,
+        );
+        let timeline = self.timeline(raw.timeline.as_ref());
         if !self.diagnostics.is_empty() {
             return None;
         }
@@ -371,6 +399,8 @@ impl Validator<'_> {
             questions,
             breaks: None,
             randomization,
+            texts,
+            timeline,
             simulation: crate::simulation::SimulationSpec::default(),
             format_version: *raw.format_version.get_ref(),
             sha256,
@@ -969,7 +999,51 @@ impl Validator<'_> {
                 out.push(question);
             }
         }
+        self.keys_across_questions(raw.get_ref(), &out);
         out
+    }
+
+    /// A key answers one question: no key bound in two questions, and no digit 1–9 bound by
+    /// one question while another takes the default digits.
+    fn keys_across_questions(&mut self, raw: &[RawQuestion], questions: &[Question]) {
+        let digits_taken = questions.iter().find(|q| q.takes_default_digits());
+        let mut bound: BTreeMap<String, String> = BTreeMap::new();
+        for q in questions {
+            let Some(keys) = raw
+                .iter()
+                .find(|r| r.id.get_ref() == &q.id)
+                .and_then(|r| r.keys.as_ref())
+            else {
+                continue;
+            };
+            for key in keys.get_ref().values() {
+                let name = key.get_ref().to_lowercase();
+                if let Some(other) = bound.get(&name).filter(|other| **other != q.id) {
+                    self.error(
+                        key.span(),
+                        format!(
+                            "key `{name}` is bound by questions `{other}` and `{}`",
+                            q.id
+                        ),
+                        Some("each key answers one question".to_owned()),
+                    );
+                    continue;
+                }
+                let digit = name.len() == 1 && ("1"..="9").contains(&name.as_str());
+                if let Some(taker) = digits_taken.filter(|taker| digit && taker.id != q.id) {
+                    self.error(
+                        key.span(),
+                        format!(
+                            "key `{name}` is bound by question `{}`, but question `{}` answers digits 1–9 by default",
+                            q.id, taker.id
+                        ),
+                        Some(format!("give `{}` keys of its own, or bind `{}` to a letter", taker.id, q.id)),
+                    );
+                    continue;
+                }
+                bound.insert(name, q.id.clone());
+            }
+        }
     }
 
     fn forbid<T>(&mut self, field: &Option<Spanned<T>>, name: &str, kind: &str) {
@@ -1012,15 +1086,31 @@ impl Validator<'_> {
                 .column
                 .as_ref()
                 .map_or_else(|| id.clone(), |c| c.get_ref().clone()),
-            rt_column: q
-                .rt_column
-                .as_ref()
-                .map_or_else(|| format!("rt_{id}_s"), |c| c.get_ref().clone()),
+            rt_column: q.rt_column.as_ref().map_or_else(
+                || self.default_rt_column(&id, &kind, q.column.as_ref()),
+                |c| c.get_ref().clone(),
+            ),
             required: q.required.as_ref().is_none_or(|r| *r.get_ref()),
             prompt: q.prompt.get_ref().clone(),
             id,
             kind,
         })
+    }
+
+    /// `rt_<id>_s`; in format 1, whose record had fixed columns, the names it wrote:
+    /// `rt_choice_s` for the choice, `rt_<column without "rating_">_s` for a scale.
+    fn default_rt_column(&self, id: &str, kind: &QuestionKind, column: Option<&Str>) -> String {
+        if self.format_version >= 2 {
+            return format!("rt_{id}_s");
+        }
+        match (kind, column) {
+            (QuestionKind::Choice { .. }, _) => "rt_choice_s".to_owned(),
+            (_, Some(column)) => {
+                let column = column.get_ref();
+                format!("rt_{}_s", column.strip_prefix("rating_").unwrap_or(column))
+            }
+            _ => format!("rt_{id}_s"),
+        }
     }
 
     fn choice(
@@ -1084,7 +1174,11 @@ impl Validator<'_> {
         Some(QuestionKind::Choice {
             correct_column: correct_factor.as_ref().map(|_| {
                 q.correct_column.as_ref().map_or_else(
-                    || format!("{}_correct", q.id.get_ref()),
+                    // Format 1 had one scored choice and one correctness column.
+                    || match self.format_version {
+                        1 => "correct".to_owned(),
+                        _ => format!("{}_correct", q.id.get_ref()),
+                    },
                     |c| c.get_ref().clone(),
                 )
             }),
@@ -1138,6 +1232,14 @@ impl Validator<'_> {
                     key.span(),
                     format!("key `{name}` answers two things in {context}"),
                     Some(format!("it is already given on line {line}")),
+                );
+                continue;
+            }
+            if out.contains_key(&parsed) {
+                self.error(
+                    target.span(),
+                    format!("{context} gives `{}` a second key", target.get_ref()),
+                    Some("each option or point gets one key".to_owned()),
                 );
                 continue;
             }
@@ -1247,6 +1349,17 @@ impl Validator<'_> {
     fn slider(&mut self, q: &RawQuestion, context: &str) -> Option<QuestionKind> {
         self.forbid(&q.keys, "keys", "slider");
         let (min, max, min_label, max_label) = self.range(q, context)?;
+        for (value, bound) in [(min, &q.min), (max, &q.max)] {
+            // Within ±1e9 the positions a pointer gives are finite and distinct.
+            if value.abs() > 1e9 {
+                self.error(
+                    bound.as_ref().map_or(0..0, Spanned::span),
+                    format!("{context}: a slider's ends must lie within ±1e9, found {value}"),
+                    Some("rescale the slider, e.g. min = 0, max = 100".to_owned()),
+                );
+                return None;
+            }
+        }
         Some(QuestionKind::Slider {
             min,
             max,

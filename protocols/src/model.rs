@@ -23,6 +23,10 @@ pub struct Protocol {
     /// Offer a break after every this many main trials; `None` for no breaks.
     pub breaks: Option<Breaks>,
     pub randomization: Randomization,
+    /// Every participant-facing text, and the fonts that draw them.
+    pub texts: crate::texts::Texts,
+    /// The time course of a trial.
+    pub timeline: crate::texts::Timeline,
     /// What simulated participants answer: the protocol's `[simulation]` table, or neutral
     /// defaults (no planted effects) when it has none.
     pub simulation: crate::simulation::SimulationSpec,
@@ -260,6 +264,16 @@ impl Question {
                 options.iter().map(|o| o.name.clone()).collect()
             }
             _ => Vec::new(),
+        }
+    }
+
+    /// Whether digits 1–9 answer this question by default: a choice, or a scale starting at 1
+    /// with at most 9 points, that binds no keys of its own.
+    pub fn takes_default_digits(&self) -> bool {
+        match &self.kind {
+            QuestionKind::Choice { keys, .. } => keys.is_empty(),
+            QuestionKind::Scale { min, max, keys, .. } => keys.is_empty() && *min == 1 && *max <= 9,
+            QuestionKind::Slider { .. } => false,
         }
     }
 

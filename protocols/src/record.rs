@@ -32,6 +32,8 @@ pub enum TrialStatus {
     Completed,
     /// Skipped by the experimenter (logged with a reason in the session file); no responses.
     Skipped,
+    /// The response window (`[timeline] timeout_ms`) closed first; what was answered is kept.
+    TimedOut,
 }
 
 impl TrialStatus {
@@ -39,6 +41,7 @@ impl TrialStatus {
         match self {
             Self::Completed => "completed",
             Self::Skipped => "skipped",
+            Self::TimedOut => "timed_out",
         }
     }
 }
@@ -422,6 +425,7 @@ impl RecordLayout {
                         record.status = match text.as_str() {
                             "completed" => TrialStatus::Completed,
                             "skipped" => TrialStatus::Skipped,
+                            "timed_out" => TrialStatus::TimedOut,
                             other => {
                                 return Err(format!("column `{name}`: unknown status `{other}`"));
                             }
@@ -522,12 +526,12 @@ pub fn sidecar(protocol: &Protocol) -> Value {
                     "is_practice" => put("Levels", json!({"true": "practice", "false": "main"})),
                     "stimulus_kind" => put(
                         "Levels",
-                        json!({"human": "the human performance", "character": "a character driven by a capture method"}),
+                        json!({"human": "a recorded or rendered human performer", "character": "a character (rendered or authored)"}),
                     ),
                     "stim_onset_s" => put("Units", json!("s")),
                     "status" => put(
                         "Levels",
-                        json!({"completed": "every required question answered", "skipped": "skipped by the experimenter; no responses"}),
+                        json!({"completed": "every required question answered", "skipped": "skipped by the experimenter; no responses", "timed_out": "the response window closed first; unanswered questions are n/a"}),
                     ),
                     _ => {}
                 }
@@ -568,7 +572,7 @@ pub fn sidecar(protocol: &Protocol) -> Value {
                 );
                 put(
                     "Levels",
-                    json!({"primary": "the character the capture methods target", "secondary": "driven through the multi-character adaptation"}),
+                    json!({"primary": "the primary level (e.g. the character methods target directly)", "secondary": "a secondary level (e.g. driven through the primary)"}),
                 );
             }
             Column::Answer(i) => {

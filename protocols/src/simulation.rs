@@ -134,8 +134,11 @@ impl Default for SimulationSpec {
     }
 }
 
-/// Seconds between the answers of successive questions when a measure names no `answer_s`.
-pub const DEFAULT_ANSWER_GAP_S: f64 = 0.8;
+/// When question `question` of `count` is answered, after the first answer, if its measure
+/// names no `answer_s`: the questions spread evenly before Continue.
+pub fn default_answer_s(question: usize, count: usize, continue_s: f64) -> f64 {
+    continue_s * question as f64 / count.max(1) as f64
+}
 
 /// One simulated trial. Times add up left to right from the onset: question `q` is answered
 /// at `onset + first_answer_s + answers[q].1`, Continue comes at `onset + (first_answer_s +
@@ -206,7 +209,8 @@ impl<'p> Participant<'p> {
         for (q, question) in self.protocol.questions.iter().enumerate() {
             let measure = spec.measures.iter().find(|m| m.question == q);
             let value = self.answer(q, &question.kind, measure, trial);
-            let at = measure.map_or(DEFAULT_ANSWER_GAP_S * q as f64, |m| m.answer_s);
+            let count = self.protocol.questions.len();
+            let at = measure.map_or(default_answer_s(q, count, spec.continue_s), |m| m.answer_s);
             answers.push(Some((value, at)));
         }
         let (low, high) = self.inattentive.and_then(|i| i.rt_s).unwrap_or(spec.rt_s);
@@ -256,11 +260,14 @@ impl<'p> Participant<'p> {
                 correct_factor,
                 ..
             } => {
-                let target = correct_factor
+                // A trial without a level of the scored factor has no correct option.
+                let Some(target) = correct_factor
                     .as_ref()
                     .and_then(|f| trial.levels.get(f))
                     .cloned()
-                    .unwrap_or_default();
+                else {
+                    return random_answer(kind, &mut self.stream);
+                };
                 if self.stream.unit() < shifted {
                     return ResponseValue::Option(target);
                 }
@@ -332,7 +339,7 @@ impl Validator<'_> {
         let break_s = self.seconds(&raw_spec.break_s, "break_s", defaults.break_s);
         let mut measures: Vec<Measure> = Vec::new();
         for raw_measure in raw_spec.measures.iter().flat_map(|m| m.get_ref()) {
-            if let Some(measure) = self.measure(raw_measure, protocol) {
+            if let Some(measure) = self.measure(raw_measure, protocol, continue_s) {
                 if measures.iter().any(|m| m.question == measure.question) {
                     self.error(
                         raw_measure.get_ref().question.span(),
@@ -424,7 +431,12 @@ impl Validator<'_> {
         noise(v)
     }
 
-    fn measure(&mut self, raw: &Spanned<RawMeasure>, protocol: &Protocol) -> Option<Measure> {
+    fn measure(
+        &mut self,
+        raw: &Spanned<RawMeasure>,
+        protocol: &Protocol,
+        continue_s: f64,
+    ) -> Option<Measure> {
         let m = raw.get_ref();
         let ids: Vec<&str> = protocol.questions.iter().map(|q| q.id.as_str()).collect();
         let Some(question) = protocol
@@ -478,6 +490,21 @@ impl Validator<'_> {
             }
             _ => {}
         }
+        if mean.is_none() {
+            let given = [
+                m.effects.as_ref().map(Spanned::span),
+                m.participant_noise.as_ref().map(Spanned::span),
+                m.trial_noise.as_ref().map(Spanned::span),
+                m.confusions.as_ref().map(Spanned::span),
+            ];
+            if let Some(span) = given.into_iter().flatten().next() {
+                self.error(
+                    span,
+                    format!("{context} has effects, noise or confusions but no `mean` to apply them to"),
+                    Some("add mean = … (a scored choice: the probability of the correct option; a scale or slider: the mean answer)".to_owned()),
+                );
+            }
+        }
         let participant_noise = self.noise(&m.participant_noise, "participant_noise");
         let trial_noise = self.noise(&m.trial_noise, "trial_noise");
         if let (QuestionKind::Choice { .. }, Some(noise)) = (kind, &m.trial_noise) {
@@ -495,6 +522,19 @@ impl Validator<'_> {
                 if let Some(value) = self.cell_value(name, level, protocol) {
                     cell.insert(name.get_ref().clone(), value);
                 }
+            }
+            let trials = crate::design::phase_trials(protocol, &protocol.practice)
+                .into_iter()
+                .chain(crate::design::phase_trials(protocol, &protocol.main));
+            let matches = trials
+                .filter(|t| cell.iter().all(|(k, v)| t.attribute(k) == Some(v.as_str())))
+                .count();
+            if matches == 0 && cell.len() == effect.cell.get_ref().len() && !cell.is_empty() {
+                self.error(
+                    effect.cell.span(),
+                    format!("an effect of {context} matches no trial of the design"),
+                    Some("name levels that occur together in one stimulus set (and a stimulus_id the design has)".to_owned()),
+                );
             }
             if effect.cell.get_ref().is_empty() {
                 self.error(
@@ -530,13 +570,32 @@ impl Validator<'_> {
                         ok = false;
                     }
                 }
+                if ok && from.get_ref() == to.get_ref() {
+                    self.error(
+                        to.span(),
+                        format!(
+                            "a confusion of `{}` with itself is a correct answer",
+                            from.get_ref()
+                        ),
+                        Some("name the option wrong answers go to".to_owned()),
+                    );
+                    ok = false;
+                }
                 if ok {
                     confusions.insert(from.get_ref().clone(), to.get_ref().clone());
                 }
             }
         }
-        let default_at = DEFAULT_ANSWER_GAP_S * question as f64;
+        let default_at = default_answer_s(question, protocol.questions.len(), continue_s);
         let answer_s = self.seconds(&m.answer_s, "answer_s", default_at);
+        if answer_s > continue_s {
+            let span = m.answer_s.as_ref().map_or(m.question.span(), Spanned::span);
+            self.error(
+                span,
+                format!("{context} is answered {answer_s} s after the first answer, after Continue ({continue_s} s)"),
+                Some("make answer_s at most [simulation] continue_s".to_owned()),
+            );
+        }
         Some(Measure {
             question,
             mean: mean.map(|(v, _)| v),

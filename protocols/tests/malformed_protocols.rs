@@ -269,6 +269,50 @@ const CASES: &[Case] = &[
         says: &["option `surprize` is not declared in `expression`"],
     },
     Case {
+        name: "a digit bound while another question takes the digits",
+        find: "rt_column = \"rt_intensity_s\"\n",
+        replace: "rt_column = \"rt_intensity_s\"\nkeys = { \"1\" = \"1\" }\n",
+        at: "\"1\" }",
+        says: &[
+            "key `1` is bound by question `intensity`, but question `expression` answers digits 1–9 by default",
+        ],
+    },
+    Case {
+        name: "one scale point given two keys",
+        find: "rt_column = \"rt_appeal_s\"\n",
+        replace: "rt_column = \"rt_appeal_s\"\nkeys = { \"3\" = \"x\", \"03\" = \"y\" }\n",
+        at: "\"3\" = \"x\"",
+        says: &["gives `3` a second key"],
+    },
+    Case {
+        name: "effects without a mean",
+        find: "mean = 5.0\n",
+        replace: "",
+        at: "[{ where = { method = \"blendshape\" }, shift = -2.0 }]",
+        says: &["has effects, noise or confusions but no `mean`"],
+    },
+    Case {
+        name: "an answer after Continue",
+        find: "answer_s = 1.7",
+        replace: "answer_s = 2.7",
+        at: "2.7",
+        says: &["after Continue (2 s)"],
+    },
+    Case {
+        name: "a confusion with itself",
+        find: "surprise = \"fear\" }",
+        replace: "surprise = \"surprise\" }",
+        at: "\"surprise\" }",
+        says: &["a confusion of `surprise` with itself"],
+    },
+    Case {
+        name: "an effect on a cell no trial has",
+        find: "where = { stimulus_set = \"human\" }",
+        replace: "where = { stimulus_set = \"human\", method = \"nrt\" }",
+        at: "{ stimulus_set = \"human\", method",
+        says: &["matches no trial of the design"],
+    },
+    Case {
         name: "noise that is neither uniform nor normal",
         find: "trial_noise = { uniform = 1.5 }",
         replace: "trial_noise = { uniform = 1.5, normal = 1.0 }",
@@ -335,6 +379,59 @@ fn each_malformed_protocol_gets_its_own_located_message() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+/// Mistakes that take two edits: each still located and explained.
+#[test]
+fn mistakes_across_two_places_are_located() {
+    // (find/replace edits, where the error points, what it says)
+    type TwoEdits<'a> = (&'a [(&'a str, &'a str)], &'a str, &'a str);
+    let cases: &[TwoEdits] = &[
+        (
+            &[
+                (
+                    "correct_column = \"correct\"\n",
+                    "correct_column = \"correct\"\nkeys = { neutral = \"a\" }\n",
+                ),
+                (
+                    "rt_column = \"rt_intensity_s\"\n",
+                    "rt_column = \"rt_intensity_s\"\nkeys = { \"1\" = \"a\" }\n",
+                ),
+            ],
+            "\"a\" }\nmin",
+            "key `a` is bound by questions `expression` and `intensity`",
+        ),
+        (
+            &[
+                (
+                    "kind = \"scale\"\nprompt = \"How attractive",
+                    "kind = \"slider\"\nprompt = \"How attractive",
+                ),
+                (
+                    "rt_column = \"rt_appeal_s\"\nmin = 1\nmax = 7",
+                    "rt_column = \"rt_appeal_s\"\nmin = 1\nmax = 1e12",
+                ),
+            ],
+            "1e12",
+            "a slider's ends must lie within ±1e9, found 1000000000000",
+        ),
+    ];
+    for (edits, at, says) in cases {
+        let mut text = MIENCAP_PROTOCOL_TOML.to_owned();
+        for (find, replace) in *edits {
+            assert!(text.contains(find), "{find:?}");
+            text = text.replacen(find, replace, 1);
+        }
+        let message = parse_bytes(Path::new("two.toml"), text.as_bytes())
+            .unwrap_err()
+            .to_string();
+        let (line, column) = line_column(&text, at);
+        assert!(
+            message.contains(&format!("two.toml:{line}:{column}: ")),
+            "{message}"
+        );
+        assert!(message.contains(says), "{says:?} in {message}");
+    }
 }
 
 /// A format 1 file may not use what format 2 added; the message names the key and the fix.

@@ -67,7 +67,8 @@ fn row(protocol: &Protocol, participant: u32, trial: usize) -> TrialRecord {
                     ResponseValue::Position(min + (max - min) / 3.0)
                 }
             };
-            Some(Response {
+            // Every other trial leaves the last question unanswered (optional, or timed out).
+            (trial.is_multiple_of(2) || i + 1 < protocol.questions.len()).then_some(Response {
                 value,
                 rt_s: 1.25 + i as f64,
             })
@@ -95,10 +96,14 @@ fn row(protocol: &Protocol, participant: u32, trial: usize) -> TrialRecord {
         levels: t.levels.clone(),
         responses,
         stim_onset_s: Some(12.5),
-        frames_expected: 1,
-        frames_presented: None,
+        frames_expected: 24,
+        frames_presented: trial.is_multiple_of(3).then_some(23),
         trial_start_utc: "2026-12-14T09:30:00.123Z".into(),
-        status: TrialStatus::Completed,
+        status: if trial.is_multiple_of(2) {
+            TrialStatus::Completed
+        } else {
+            TrialStatus::TimedOut
+        },
     }
 }
 
@@ -140,6 +145,18 @@ fn rows_round_trip_with_n_a_for_what_a_trial_lacks() {
     assert_eq!(values["character_role"], "n/a");
     assert_eq!(values["method"], "n/a");
     assert_eq!(values["response_emotion"], "neutral");
+    // An answer without its time (or the reverse) is refused on reading, never half-read.
+    let line = layout.to_csv_line(&row(&protocol, 0, 0)).unwrap();
+    let text = format!(
+        "{}\n{}\n",
+        layout.csv_header(),
+        line.replacen(",2.25,", ",n/a,", 1)
+    );
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
+    let error = layout
+        .parse(&reader.records().next().unwrap().unwrap())
+        .unwrap_err();
+    assert!(error.contains("answer without a response time"), "{error}");
     assert_eq!(
         values["target_emotion"],
         schedule.trials[human].levels["emotion"]
@@ -212,7 +229,7 @@ fn the_sidecar_describes_every_column_from_the_protocol() {
 }
 
 /// The reference protocol as it was written in format 1 still loads, with the same design
-/// and the same participant orders; its results columns follow the format 2 defaults.
+/// and the same participant orders and the same results columns.
 #[test]
 fn a_format_1_protocol_still_loads_with_the_same_schedules() {
     let old = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/miencap-format1.toml"))
@@ -229,10 +246,10 @@ fn a_format_1_protocol_still_loads_with_the_same_schedules() {
         b.protocol_sha256.clear();
         assert_eq!(a, b);
     }
-    let columns = RecordLayout::new(&old).csv_header();
-    assert!(
-        columns.contains(",emotion,response_emotion,expression_correct,"),
-        "{columns}"
+    // Its sessions' columns, so a format 1 session in progress still resumes.
+    assert_eq!(
+        RecordLayout::new(&old).csv_header(),
+        RecordLayout::new(&new).csv_header()
     );
     assert!(!old.simulation.declared);
 }

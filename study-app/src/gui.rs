@@ -11,7 +11,9 @@ use protocols::model::{Question, QuestionKind};
 use protocols::record::ResponseValue;
 
 use crate::launch::{LaunchRequest, Stimulus};
-use crate::session::{KeyOutcome, Screen, Session, digit_keys};
+use protocols::texts::{ClipPlayback, Progress};
+
+use crate::session::{KeyOutcome, Screen, Session, Tick, TrialPhase};
 use crate::storage::{self, Store, valid_id};
 
 /// What the experimenter fills in before the participant sits down.
@@ -45,6 +47,8 @@ struct Running {
     clips: Vec<Option<Vec<u8>>>,
     /// The clip being shown: decoded and uploaded before its trial's stimulus onset.
     playing: Option<Playback>,
+    /// Whether this run's consent is in the session file.
+    consent_recorded: bool,
 }
 
 /// A clip on screen: its frames as textures and when each was first presented.
@@ -90,6 +94,8 @@ pub struct StudyApp {
     stage: Stage,
     /// Pilot mode: participant id `pilot`, sessions numbered on, data marked as pilot.
     pilot: bool,
+    /// Whether the protocol's fonts are installed in the egui context.
+    fonts_installed: bool,
 }
 
 impl std::fmt::Debug for StudyApp {
@@ -126,6 +132,7 @@ impl StudyApp {
             clock: Instant::now(),
             stage: Stage::Setup(setup),
             pilot: false,
+            fonts_installed: false,
         }
     }
 
@@ -166,6 +173,10 @@ impl StudyApp {
     }
 
     pub fn show(&mut self, ui: &mut egui::Ui) {
+        if !self.fonts_installed {
+            install_fonts(ui.ctx(), &self.protocol.texts.fonts);
+            self.fonts_installed = true;
+        }
         if matches!(self.stage, Stage::Running(_)) {
             // Participant screens: larger, calmer type than the experimenter's form, scaled
             // with the screen (24 px body text at 1080 lines, never under 18).
@@ -393,6 +404,7 @@ impl StudyApp {
             textures,
             clips,
             playing: None,
+            consent_recorded: false,
         })
     }
 
@@ -424,13 +436,27 @@ impl StudyApp {
                 continue_requested = true;
             }
         }
+        if running.session.consent_given() && !running.consent_recorded {
+            let texts = &protocol.texts;
+            let agreed = format!("{}\n{}", texts.consent, texts.agree);
+            match running
+                .store
+                .record_consent(&utc_now(), &protocols::hex_sha256(agreed.as_bytes()))
+            {
+                Ok(()) => running.consent_recorded = true,
+                // The next row's write will fail the same way and hold the session there.
+                Err(e) => eprintln!("could not record the consent: {e}"),
+            }
+        }
+        let _ = running.session.tick(now);
+        let texts = &protocol.texts;
         if running.session.pause_requested() {
             let mut end = false;
             ui.vertical_centered(|ui| {
                 ui.add_space(60.0);
-                ui.heading("Paused");
-                ui.label("Everything answered so far is saved.");
-                if ui.button("Resume").clicked() {
+                ui.heading(texts.pause_title.as_str());
+                ui.label(texts.pause.as_str());
+                if ui.button(texts.resume.as_str()).clicked() {
                     running.session.resume();
                 }
                 end = ui.button("End session (experimenter)").clicked();
@@ -445,50 +471,56 @@ impl StudyApp {
         }
         match running.session.screen().clone() {
             Screen::Consent => {
-                ui.heading("Consent");
-                // The protocol's text is wrapped for the file; let the window wrap it.
-                let description: Vec<&str> =
-                    protocol.study.description.split_whitespace().collect();
-                ui.label(description.join(" "));
-                ui.label("Your answers are stored under a code, never your name. You may stop at any time.");
-                if ui.button("I agree to take part").clicked() {
+                ui.heading(texts.consent_title.as_str());
+                paragraphs(ui, &texts.consent);
+                if enter_button(ui, &texts.agree, &texts.enter_hint) {
                     running.session.accept_consent();
                 }
             }
             Screen::Instructions => {
-                ui.heading("Instructions");
-                // Until the protocol carries its own texts: what every protocol's trials share.
-                let count = protocol.questions.len();
-                ui.label(if count == 1 {
-                    "You will see faces. Answer the question below each one.".to_owned()
-                } else {
-                    format!("You will see faces. Answer the {count} questions below each one.")
-                });
-                let keys = protocol.questions.iter().any(|q| {
-                    digit_keys(q)
-                        || matches!(&q.kind, QuestionKind::Choice { keys, .. } if !keys.is_empty())
-                        || matches!(&q.kind, QuestionKind::Scale { keys, .. } if !keys.is_empty())
-                });
-                ui.label(if keys {
-                    "Use the mouse, or the keys shown beside the answers; Enter continues."
-                } else {
-                    "Use the mouse; Enter continues once you have answered."
-                });
-                if ui.button("Begin").clicked() {
-                    running.session.begin();
+                ui.heading(texts.instructions_title.as_str());
+                let page = running.session.instruction_page();
+                paragraphs(ui, texts.instructions.get(page).map_or("", String::as_str));
+                let last = page + 1 >= texts.instructions.len();
+                let label = if last { &texts.begin } else { &texts.next };
+                if enter_button(ui, label, &texts.enter_hint) {
+                    running.session.next_page();
+                }
+            }
+            Screen::AfterPractice { .. } => {
+                paragraphs(ui, texts.after_practice.as_deref().unwrap_or_default());
+                if enter_button(ui, &texts.continue_label, &texts.enter_hint) {
+                    running.session.end_break();
                 }
             }
             Screen::Break { after_main, .. } => {
-                ui.heading(format!("Break — {after_main} trials done"));
-                ui.label(protocol.breaks.as_ref().map_or("", |b| b.message.as_str()));
-                if ui.button("Continue").clicked() {
+                let total = running
+                    .session
+                    .schedule()
+                    .trials
+                    .iter()
+                    .filter(|t| !t.is_practice)
+                    .count();
+                ui.heading(
+                    texts
+                        .break_title
+                        .replace("{done}", &after_main.to_string())
+                        .replace("{total}", &total.to_string()),
+                );
+                paragraphs(
+                    ui,
+                    protocol.breaks.as_ref().map_or("", |b| b.message.as_str()),
+                );
+                if enter_button(ui, &texts.continue_label, &texts.enter_hint) {
                     running.session.end_break();
                 }
             }
             Screen::End => {
                 ui.vertical_centered(|ui| {
                     ui.add_space(80.0);
-                    ui.heading("Thank you — the session is complete.");
+                    for paragraph in reflow(&texts.end) {
+                        ui.heading(paragraph);
+                    }
                 });
             }
             Screen::Trial { index } => {
@@ -496,6 +528,96 @@ impl StudyApp {
             }
         }
     }
+}
+
+/// The protocol's font files after egui's own (which draw Latin, Greek and Cyrillic), so
+/// any script its texts use has glyphs on every participant screen.
+fn install_fonts(ctx: &egui::Context, fonts: &[protocols::texts::FontFile]) {
+    if fonts.is_empty() {
+        return;
+    }
+    let mut definitions = egui::FontDefinitions::default();
+    for font in fonts {
+        definitions.font_data.insert(
+            font.name.clone(),
+            std::sync::Arc::new(egui::FontData::from_owned(font.bytes.clone())),
+        );
+        for family in [egui::FontFamily::Proportional, egui::FontFamily::Monospace] {
+            definitions
+                .families
+                .entry(family)
+                .or_default()
+                .push(font.name.clone());
+        }
+    }
+    ctx.set_fonts(definitions);
+}
+
+/// Trial k of n in the phase, as the protocol asks (text or a thin bar).
+fn progress(
+    ui: &mut egui::Ui,
+    protocol: &Protocol,
+    schedule: &protocols::Schedule,
+    trial: &protocols::ScheduledTrial,
+) {
+    let n = schedule
+        .trials
+        .iter()
+        .filter(|t| t.is_practice == trial.is_practice)
+        .count();
+    let k = trial.trial_number;
+    match protocol.timeline.progress {
+        Progress::None => {}
+        Progress::Text => {
+            let text = protocol
+                .texts
+                .progress
+                .replace("{k}", &k.to_string())
+                .replace("{n}", &n.to_string());
+            ui.weak(text);
+        }
+        Progress::Bar => {
+            let fraction = k.saturating_sub(1) as f32 / n.max(1) as f32;
+            ui.add(egui::ProgressBar::new(fraction).desired_height(6.0));
+        }
+    }
+}
+
+/// A fixation cross in the middle of the stimulus area.
+fn fixation_cross(ui: &egui::Ui, rect: egui::Rect) {
+    let arm = rect.width().min(rect.height()) * 0.06;
+    let stroke = egui::Stroke::new(arm * 0.25, ui.visuals().strong_text_color());
+    let c = rect.center();
+    let painter = ui.painter();
+    painter.line_segment([c - egui::vec2(arm, 0.0), c + egui::vec2(arm, 0.0)], stroke);
+    painter.line_segment([c - egui::vec2(0.0, arm), c + egui::vec2(0.0, arm)], stroke);
+}
+
+/// A protocol text as the window should wrap it: paragraphs split at blank lines, the line
+/// breaks inside a paragraph (from the file's layout) joined.
+fn reflow(text: &str) -> Vec<String> {
+    text.split("\n\n")
+        .map(|p| p.split_whitespace().collect::<Vec<_>>().join(" "))
+        .filter(|p| !p.is_empty())
+        .collect()
+}
+
+fn paragraphs(ui: &mut egui::Ui, text: &str) {
+    for paragraph in reflow(text) {
+        ui.label(paragraph);
+    }
+}
+
+/// A button that Enter also presses (the session handles the key), with the protocol's hint.
+fn enter_button(ui: &mut egui::Ui, label: &str, hint: &str) -> bool {
+    ui.horizontal(|ui| {
+        let clicked = ui.button(label).clicked();
+        if !hint.is_empty() {
+            ui.weak(hint);
+        }
+        clicked
+    })
+    .inner
 }
 
 fn trial_view(
@@ -509,8 +631,22 @@ fn trial_view(
     let Some(trial) = running.session.current_trial().cloned() else {
         return;
     };
+    let texts = &protocol.texts;
+    let timeline = &protocol.timeline;
+    if running.session.tick(now) == Tick::TimedOut {
+        // The response window closed: the row says so, and the session moves on.
+        if let Ok(record) = running.session.finish_timed_out() {
+            match running.store.append(&record) {
+                Ok(()) => running.session.stored(),
+                Err(e) => running.session.store_failed(e.to_string()),
+            }
+        }
+        ui.ctx().request_repaint();
+        return;
+    }
+    progress(ui, protocol, running.session.schedule(), &trial);
     if trial.is_practice {
-        ui.label(RichText::new("Practice trial").italics());
+        ui.label(RichText::new(texts.practice_label.as_str()).italics());
     }
     // A clip is decoded and uploaded before its onset, so the first frame shows on time.
     if running.playing.as_ref().is_none_or(|p| p.trial != index)
@@ -552,26 +688,58 @@ fn trial_view(
         ui.ctx().request_repaint();
         return;
     }
+    // The stimulus area keeps its place through the interval, the fixation and the blank.
+    let side = (ui.ctx().content_rect().height() * 0.45).clamp(240.0, 620.0);
+    let stimulus_size = egui::vec2(side, side);
+    match running.session.trial_phase(now) {
+        TrialPhase::Interval | TrialPhase::Fixation => {
+            let fixation = running.session.trial_phase(now) == TrialPhase::Fixation;
+            ui.with_layout(Layout::top_down(Align::Center), |ui| {
+                let (rect, _) = ui.allocate_exact_size(stimulus_size, egui::Sense::hover());
+                if fixation {
+                    fixation_cross(ui, rect);
+                }
+            });
+            ui.ctx().request_repaint();
+            return;
+        }
+        TrialPhase::Stimulus | TrialPhase::Blank => {}
+    }
     let _ = running.session.stimulus_onset(now, &utc_now());
+    let blank = running.session.trial_phase(now) == TrialPhase::Blank;
     ui.with_layout(Layout::top_down(Align::Center), |ui| {
         // The stimulus takes about 45 % of the screen height, leaving room for the questions.
-        let side = (ui.ctx().content_rect().height() * 0.45).clamp(240.0, 620.0);
-        let stimulus_size = egui::vec2(side, side);
         if let Some(playback) = running.playing.as_mut().filter(|p| p.trial == index) {
             let onset = running.session.onset_s().unwrap_or(now);
-            let due = crate::clip::frame_due(playback.frames.len(), playback.fps, onset, now);
+            let frames = playback.frames.len();
+            // A looping clip starts again from its first frame at the end of its duration.
+            let clock = match timeline.clip {
+                ClipPlayback::Loop if frames > 0 && playback.fps > 0.0 => {
+                    onset + (now - onset).max(0.0) % (frames as f64 / playback.fps)
+                }
+                _ => now,
+            };
+            let due = crate::clip::frame_due(frames, playback.fps, onset, clock);
             ui.add(egui::Image::new(&playback.frames[due]).max_size(stimulus_size));
             let first_time = !playback.shown.contains_key(&due);
             playback.shown.entry(due).or_insert(now);
-            if due + 1 < playback.frames.len() {
+            if due + 1 < frames || timeline.clip == ClipPlayback::Loop {
                 ui.ctx().request_repaint();
             } else if first_time {
                 eprintln!("{}", playback.timing_summary(&trial.stimulus_id, onset));
             }
+        } else if blank {
+            ui.allocate_exact_size(stimulus_size, egui::Sense::hover());
         } else if let Some(texture) = running.textures.get(index).and_then(Option::as_ref) {
             ui.add(egui::Image::new(texture).max_size(stimulus_size));
+            if timeline.stimulus_s.is_some() {
+                ui.ctx().request_repaint(); // to blank it on time
+            }
         }
     });
+    if timeline.timeout_s.is_some() {
+        ui.ctx().request_repaint(); // to end the trial on time
+    }
     if let Some(playback) = running.playing.as_ref().filter(|p| p.trial == index) {
         running
             .session
@@ -586,7 +754,7 @@ fn trial_view(
         let prompt = if question.required {
             question.prompt.clone()
         } else {
-            format!("{} (optional)", question.prompt)
+            format!("{} {}", question.prompt, texts.optional_label)
         };
         ui.label(RichText::new(prompt).strong());
         let current = running.session.answers()[q]
@@ -601,7 +769,8 @@ fn trial_view(
                             .get(&option.name)
                             .map(|k| k.to_uppercase())
                             .or_else(|| {
-                                (digit_keys(question) && i < 9).then(|| (i + 1).to_string())
+                                (question.takes_default_digits() && i < 9)
+                                    .then(|| (i + 1).to_string())
                             });
                         let text = match key {
                             Some(key) => format!("{key} {}", option.label),
@@ -664,7 +833,7 @@ fn trial_view(
     let clicked = ui
         .add_enabled(
             running.session.can_continue(),
-            egui::Button::new("Continue"),
+            egui::Button::new(texts.continue_label.as_str()),
         )
         .clicked();
     if (clicked || continue_requested)

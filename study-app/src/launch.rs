@@ -101,6 +101,7 @@ pub fn launch(
             .map(|(level, reason)| format!("{level}: {}", reason.trim())),
         pilot: request.pilot,
         schedule,
+        consent: None,
     };
     let store = storage::open(results, protocol, file).map_err(|e| e.to_string())?;
     let info = SessionInfo {

@@ -5,7 +5,7 @@
 
 use std::collections::BTreeMap;
 
-use protocols::model::{Protocol, Question, QuestionKind};
+use protocols::model::{Protocol, QuestionKind};
 use protocols::record::{Response, ResponseValue, TrialRecord, TrialStatus};
 use protocols::{Schedule, ScheduledTrial};
 
@@ -13,6 +13,7 @@ use protocols::{Schedule, ScheduledTrial};
 #[derive(Debug, Clone, PartialEq)]
 pub enum Screen {
     Consent,
+    /// The instruction pages ([`Session::instruction_page`] says which).
     Instructions,
     /// Trial `index` of the schedule (0-based, practice included).
     Trial {
@@ -21,6 +22,10 @@ pub enum Screen {
     /// A break after this many main trials.
     Break {
         after_main: usize,
+        next: usize,
+    },
+    /// The protocol's screen between the practice and the main trials.
+    AfterPractice {
         next: usize,
     },
     End,
@@ -33,6 +38,31 @@ pub struct Timed<T> {
     pub at_s: f64,
 }
 
+/// What a trial shows at a moment (the protocol's `[timeline]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrialPhase {
+    /// The blank inter-trial interval.
+    Interval,
+    /// The fixation cross.
+    Fixation,
+    /// The stimulus (from its onset; the questions are answerable).
+    Stimulus,
+    /// After an image's `stimulus_ms`: a blank where it was; still answerable.
+    Blank,
+}
+
+/// What time alone did to the session (see [`Session::tick`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tick {
+    Nothing,
+    /// The response window closed: store [`Session::finish_timed_out`]'s record.
+    TimedOut,
+}
+
+/// Seconds a break shows before Enter may end it, so a double press on the last trial
+/// cannot skip it.
+pub const BREAK_ENTER_DELAY_S: f64 = 1.0;
+
 /// What a key press did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum KeyOutcome {
@@ -42,6 +72,9 @@ pub enum KeyOutcome {
     Continue,
     /// Escape: the session waits for the experimenter.
     Pause,
+    /// Enter moved to another screen (consent given, next instruction page, a break or the
+    /// after-practice screen left).
+    Advanced,
     /// Nothing: not a key of this screen, or not now.
     Ignored,
 }
@@ -90,6 +123,13 @@ pub struct Session {
     write_error: Option<String>,
     /// stim_file → SHA-256 as verified against the manifest at start.
     stimulus_hashes: BTreeMap<String, String>,
+    instruction_page: usize,
+    /// Whether the participant agreed in this run.
+    consent_given: bool,
+    /// When the current trial or break screen was first ticked (monotonic seconds).
+    entered_s: Option<f64>,
+    /// Whether the current trial follows another in this run (and so gets the interval).
+    after_trial: bool,
 }
 
 impl Session {
@@ -122,6 +162,10 @@ impl Session {
             pause_requested: false,
             write_error: None,
             stimulus_hashes: BTreeMap::new(),
+            instruction_page: 0,
+            consent_given: false,
+            entered_s: None,
+            after_trial: false,
         }
     }
 
@@ -159,12 +203,37 @@ impl Session {
         }
     }
 
+    /// The participant agreed; the shell records it in the session file.
     pub fn accept_consent(&mut self) {
         if self.screen == Screen::Consent {
+            self.consent_given = true;
             self.screen = Screen::Instructions;
         }
     }
 
+    /// Whether consent was given in this run.
+    pub fn consent_given(&self) -> bool {
+        self.consent_given
+    }
+
+    /// The instruction page on screen (0-based).
+    pub fn instruction_page(&self) -> usize {
+        self.instruction_page
+    }
+
+    /// The next instruction page, or the trials after the last one.
+    pub fn next_page(&mut self) {
+        if self.screen != Screen::Instructions {
+            return;
+        }
+        if self.instruction_page + 1 < self.protocol.texts.instructions.len() {
+            self.instruction_page += 1;
+        } else {
+            self.begin();
+        }
+    }
+
+    /// From the instructions (any page) to the first trial.
     pub fn begin(&mut self) {
         if self.screen == Screen::Instructions {
             self.screen = if self.schedule.trials.is_empty() {
@@ -172,6 +241,49 @@ impl Session {
             } else {
                 Screen::Trial { index: 0 }
             };
+        }
+    }
+
+    /// Time passing: starts the current trial's (or break's) clock at its first tick, and ends
+    /// a trial whose response window (`timeout_ms`) has closed.
+    pub fn tick(&mut self, now_s: f64) -> Tick {
+        if !matches!(self.screen, Screen::Trial { .. } | Screen::Break { .. }) {
+            return Tick::Nothing;
+        }
+        self.entered_s.get_or_insert(now_s);
+        match (self.onset_s, self.protocol.timeline.timeout_s) {
+            (Some(onset), Some(timeout))
+                if now_s - onset >= timeout
+                    && !self.pause_requested
+                    && self.write_error.is_none() =>
+            {
+                Tick::TimedOut
+            }
+            _ => Tick::Nothing,
+        }
+    }
+
+    /// What the current trial shows at `now_s` (after [`Session::tick`] started its clock).
+    pub fn trial_phase(&self, now_s: f64) -> TrialPhase {
+        let timeline = &self.protocol.timeline;
+        if let Some(onset) = self.onset_s {
+            return match timeline.stimulus_s {
+                Some(duration) if now_s - onset >= duration => TrialPhase::Blank,
+                _ => TrialPhase::Stimulus,
+            };
+        }
+        let since = self.entered_s.map_or(0.0, |entered| now_s - entered);
+        let interval = if self.after_trial {
+            timeline.iti_s
+        } else {
+            0.0
+        };
+        if since < interval {
+            TrialPhase::Interval
+        } else if since < interval + timeline.fixation_s {
+            TrialPhase::Fixation
+        } else {
+            TrialPhase::Stimulus
         }
     }
 
@@ -273,7 +385,37 @@ impl Session {
             self.request_pause();
             return KeyOutcome::Pause;
         }
-        if self.pause_requested || self.write_error.is_some() || self.current_trial().is_none() {
+        if self.write_error.is_some() {
+            // Enter retries the write that failed, as Continue does; nothing else changes.
+            return if key == "enter" && self.can_continue() {
+                KeyOutcome::Continue
+            } else {
+                KeyOutcome::Ignored
+            };
+        }
+        if self.pause_requested {
+            return KeyOutcome::Ignored;
+        }
+        if key == "enter" {
+            let before = (self.screen.clone(), self.instruction_page);
+            match &before.0 {
+                Screen::Consent => self.accept_consent(),
+                Screen::Instructions => self.next_page(),
+                Screen::AfterPractice { .. } => self.end_break(),
+                Screen::Break { .. }
+                    if self
+                        .entered_s
+                        .is_some_and(|entered| at_s - entered >= BREAK_ENTER_DELAY_S) =>
+                {
+                    self.end_break();
+                }
+                _ => {}
+            }
+            if (self.screen.clone(), self.instruction_page) != before {
+                return KeyOutcome::Advanced;
+            }
+        }
+        if self.current_trial().is_none() {
             return KeyOutcome::Ignored;
         }
         if key == "enter" {
@@ -318,7 +460,7 @@ impl Session {
         let digit = key.parse::<usize>().ok().filter(|d| (1..=9).contains(d))?;
         let question = (0..self.protocol.questions.len())
             .filter(|q| unanswered(q))
-            .find(|&q| digit_keys(&self.protocol.questions[q]))?;
+            .find(|&q| self.protocol.questions[q].takes_default_digits())?;
         match &self.protocol.questions[question].kind {
             QuestionKind::Choice { .. } => {
                 let shown = self
@@ -341,10 +483,20 @@ impl Session {
         if self.pause_requested {
             return Err(SessionError::Paused);
         }
-        let trial = self.current_trial().ok_or(SessionError::NotInTrial)?;
         if let Some(id) = self.first_unanswered_required() {
             return Err(SessionError::Unanswered(id.to_owned()));
         }
+        self.record(TrialStatus::Completed)
+    }
+
+    /// The record of a trial whose response window closed: whatever was answered, status
+    /// `timed_out`.
+    pub fn finish_timed_out(&self) -> Result<TrialRecord, SessionError> {
+        self.record(TrialStatus::TimedOut)
+    }
+
+    fn record(&self, status: TrialStatus) -> Result<TrialRecord, SessionError> {
+        let trial = self.current_trial().ok_or(SessionError::NotInTrial)?;
         Ok(TrialRecord {
             study_id: self.schedule.study_id.clone(),
             app_version: self.info.app_version.clone(),
@@ -384,7 +536,7 @@ impl Session {
             frames_expected: self.frames_expected,
             frames_presented: self.frames_presented,
             trial_start_utc: self.trial_start_utc.clone(),
-            status: TrialStatus::Completed,
+            status,
         })
     }
 
@@ -399,14 +551,24 @@ impl Session {
         self.onset_s = None;
         self.frames_presented = None;
         self.frames_expected = 1;
+        self.entered_s = None;
+        self.after_trial = true;
         let next = index + 1;
         let main_done = self.schedule.trials[..next]
             .iter()
             .filter(|t| !t.is_practice)
             .count();
         let was_main = !self.schedule.trials[index].is_practice;
+        let practice_done = !was_main
+            && self
+                .schedule
+                .trials
+                .get(next)
+                .is_some_and(|t| !t.is_practice);
         self.screen = if next >= self.schedule.trials.len() {
             Screen::End
+        } else if practice_done && self.protocol.texts.after_practice.is_some() {
+            Screen::AfterPractice { next }
         } else if self
             .break_every
             .is_some_and(|every| was_main && main_done % every == 0)
@@ -425,9 +587,11 @@ impl Session {
         self.write_error = Some(message);
     }
 
+    /// Leaves a break or the after-practice screen for the next trial.
     pub fn end_break(&mut self) {
-        if let Screen::Break { next, .. } = self.screen {
+        if let Screen::Break { next, .. } | Screen::AfterPractice { next } = self.screen {
             self.screen = Screen::Trial { index: next };
+            self.entered_s = None;
         }
     }
 
@@ -438,15 +602,5 @@ impl Session {
 
     pub fn resume(&mut self) {
         self.pause_requested = false;
-    }
-}
-
-/// Whether digits 1–9 answer `question` by default: a choice or a scale starting at 1 with at
-/// most 9 points, without keys of its own.
-pub fn digit_keys(question: &Question) -> bool {
-    match &question.kind {
-        QuestionKind::Choice { keys, .. } => keys.is_empty(),
-        QuestionKind::Scale { min, max, keys, .. } => keys.is_empty() && *min == 1 && *max <= 9,
-        QuestionKind::Slider { .. } => false,
     }
 }

@@ -86,6 +86,7 @@ pub fn simulate(
         prepared.push((index, participant_id, schedule, hashes));
     }
     let spec = &protocol.simulation;
+    let timeline = &protocol.timeline;
     let mut ids = Vec::new();
     for (index, participant_id, schedule, hashes) in prepared {
         let session_file = SessionFile {
@@ -98,6 +99,7 @@ pub fn simulate(
             condition_override: None,
             pilot: false,
             schedule: schedule.clone(),
+            consent: None,
         };
         let mut store = storage::open(results, protocol, session_file)?;
         let info = SessionInfo {
@@ -118,6 +120,10 @@ pub fn simulate(
                     clock += spec.break_s;
                     session.end_break();
                 }
+                Screen::AfterPractice { .. } => {
+                    clock += spec.iti_s;
+                    session.end_break();
+                }
                 Screen::Consent | Screen::Instructions => {
                     session.accept_consent();
                     session.begin();
@@ -128,16 +134,32 @@ pub fn simulate(
                         .cloned()
                         .ok_or(crate::session::SessionError::NotInTrial)?;
                     clock += spec.iti_s;
+                    // The protocol's timeline before the onset (nothing in the reference).
+                    if trial.trial_index > 0 {
+                        clock += timeline.iti_s;
+                    }
+                    clock += timeline.fixation_s;
                     session.stimulus_onset(clock, &utc(clock))?;
+                    let onset = clock;
                     let simulated = participant.trial(&trial);
+                    let closes = timeline.timeout_s.map(|t| onset + t);
                     for (question, answer) in simulated.answers.into_iter().enumerate() {
                         if let Some((value, after_first)) = answer {
                             let at = clock + simulated.first_answer_s + after_first;
-                            session.answer(question, value, at)?;
+                            // Answers after the response window closed are never given.
+                            if closes.is_none_or(|closes| at < closes) {
+                                session.answer(question, value, at)?;
+                            }
                         }
                     }
                     clock += simulated.first_answer_s + simulated.continue_s;
-                    let record = session.finish_trial()?;
+                    let record = match closes {
+                        Some(closes) if clock >= closes => {
+                            clock = closes;
+                            session.finish_timed_out()?
+                        }
+                        _ => session.finish_trial()?,
+                    };
                     store.append(&record)?;
                     session.stored();
                     if !trial_pause.is_zero() {

@@ -29,6 +29,19 @@ pub struct SessionFile {
     #[serde(default)]
     pub pilot: bool,
     pub schedule: Schedule,
+    /// The participant's consent, once given (absent before, and in simulated sessions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub consent: Option<Consent>,
+}
+
+/// A participant's agreement, as recorded in the session file.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Consent {
+    /// RFC 3339 UTC time of the agreement.
+    pub given_utc: String,
+    /// SHA-256 of the consent text and the agreement shown (`texts.consent`, newline,
+    /// `texts.agree`), so the version agreed to can be proven.
+    pub text_sha256: String,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -341,6 +354,35 @@ fn reopen(
 }
 
 impl Store {
+    /// Records the participant's consent in the session file. The file is rewritten whole
+    /// under a temporary name, fsynced and renamed into place, so it is never half-written;
+    /// nothing else in it changes.
+    pub fn record_consent(
+        &mut self,
+        given_utc: &str,
+        text_sha256: &str,
+    ) -> Result<(), StorageError> {
+        let mut updated = self.session.clone();
+        updated.consent = Some(Consent {
+            given_utc: given_utc.to_owned(),
+            text_sha256: text_sha256.to_owned(),
+        });
+        let staging = self.paths.session.with_extension("json.updating");
+        if staging.exists() {
+            std::fs::remove_file(&staging).map_err(io(&staging))?;
+        }
+        write_new(
+            &staging,
+            serde_json::to_string_pretty(&updated)
+                .unwrap_or_default()
+                .as_bytes(),
+        )?;
+        std::fs::rename(&staging, &self.paths.session).map_err(io(&self.paths.session))?;
+        sync_dir(&self.paths.dir)?;
+        self.session = updated;
+        Ok(())
+    }
+
     /// The first trial index without a recorded row.
     pub fn next_trial(&self) -> usize {
         self.recorded.len()

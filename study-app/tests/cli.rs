@@ -195,6 +195,10 @@ rt_eeriness_s,stim_onset_s,frames_expected,frames_presented,trial_start_utc,stat
     );
     // Every slider answer is a position in 0..100, not a scale point.
     assert!(attentive.iter().any(|r| r["eerie"].contains('.')));
+    assert!(
+        all.iter()
+            .all(|r| (0.0..=100.0).contains(&r["eerie"].parse::<f64>().unwrap()))
+    );
     let careless: Vec<_> = all
         .iter()
         .filter(|r| r["participant_id"] == "S04")

@@ -309,6 +309,7 @@ fn an_incomplete_session_is_offered_and_resumed_in_the_same_order() {
         condition_override: None,
         pilot: false,
         schedule: schedule.clone(),
+        consent: None,
     };
     let mut store = study_app::storage::open(&results, &protocol, file).unwrap();
     let info = study_app::session::SessionInfo {
@@ -643,7 +644,6 @@ fn a_study_with_a_slider_and_no_between_factor_is_clicked_through() {
     h.run();
     start_and_begin(&mut h, "U01");
     h.run();
-    let technique = &protocol.questions[0];
     let n = schedule.trials.len();
     for (index, trial) in schedule.trials.iter().enumerate() {
         assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
@@ -712,7 +712,6 @@ rt_eeriness_s,stim_onset_s,frames_expected,frames_presented,trial_start_utc,stat
         session["schedule"]["option_orders"]["technique"],
         serde_json::json!(schedule.option_orders["technique"])
     );
-    assert_eq!(technique.option_names().len(), 2);
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }

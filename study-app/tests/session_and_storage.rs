@@ -31,6 +31,7 @@ fn session_file(participant: &str) -> SessionFile {
         condition_override: None,
         pilot: false,
         schedule: protocols::schedule(&protocol, 3, 0).unwrap(),
+        consent: None,
     }
 }
 

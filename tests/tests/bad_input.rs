@@ -351,8 +351,8 @@ fn cases(base: &Base) -> Vec<Case> {
                 "kind = \"slider\"\nprompt = \"How attractive",
             )
             .replace(
-                "min_label = \"Not at all\"\nmax_label = \"Extremely\"\n\n# The paper",
-                "\n# The paper",
+                "rt_column = \"rt_appeal_s\"\nmin = 1\nmax = 7\nmin_label = \"Not at all\"\nmax_label = \"Extremely\"\n",
+                "rt_column = \"rt_appeal_s\"\nmin = 1\nmax = 7\n",
             ),
         )
         .at(line_of(p, "kind = \"scale\"\nprompt = \"How attractive"))
