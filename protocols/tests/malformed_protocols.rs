@@ -313,6 +313,41 @@ const CASES: &[Case] = &[
         says: &["matches no trial of the design"],
     },
     Case {
+        name: "an unknown text",
+        find: "agree = \"I agree to take part\"",
+        replace: "agre = \"I agree to take part\"",
+        at: "agre",
+        says: &["unknown key `agre`", "did you mean `agree`?"],
+    },
+    Case {
+        name: "a font file that is not there",
+        find: "agree = \"I agree to take part\"",
+        replace: "agree = \"I agree to take part\"\nfonts = [\"fonts/missing.otf\"]",
+        at: "\"fonts/missing.otf\"",
+        says: &["cannot read font file", "relative to the protocol file"],
+    },
+    Case {
+        name: "a font path out of the protocol's folder",
+        find: "agree = \"I agree to take part\"",
+        replace: "agree = \"I agree to take part\"\nfonts = [\"../../etc/passwd\"]",
+        at: "\"../../etc/passwd\"",
+        says: &["is not inside the protocol's folder"],
+    },
+    Case {
+        name: "a negative fixation",
+        find: "[randomization]",
+        replace: "[timeline]\nfixation_ms = -500\n\n[randomization]",
+        at: "-500",
+        says: &["fixation_ms must be 0 or more milliseconds"],
+    },
+    Case {
+        name: "an unknown clip playback",
+        find: "[randomization]",
+        replace: "[timeline]\nclip = \"repeat\"\n\n[randomization]",
+        at: "\"repeat\"",
+        says: &["unknown clip playback `repeat`"],
+    },
+    Case {
         name: "noise that is neither uniform nor normal",
         find: "trial_noise = { uniform = 1.5 }",
         replace: "trial_noise = { uniform = 1.5, normal = 1.0 }",
@@ -432,6 +467,40 @@ fn mistakes_across_two_places_are_located() {
         );
         assert!(message.contains(says), "{says:?} in {message}");
     }
+}
+
+/// A format 2 protocol says what participants agree to: without a consent text it is refused.
+#[test]
+fn a_protocol_without_a_consent_text_is_refused() {
+    let start = MIENCAP_PROTOCOL_TOML.find("[texts]").unwrap();
+    let end = MIENCAP_PROTOCOL_TOML
+        .find("# The paper reports no breaks")
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        &MIENCAP_PROTOCOL_TOML[..start],
+        &MIENCAP_PROTOCOL_TOML[end..]
+    );
+    let message = parse_bytes(Path::new("c.toml"), text.as_bytes())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains("c.toml:1:1: the protocol has no consent text"),
+        "{message}"
+    );
+    assert!(
+        message.contains("must not be shown the study's description"),
+        "{message}"
+    );
+    let empty = MIENCAP_PROTOCOL_TOML.replacen(
+        "agree = \"I agree to take part\"\n",
+        "agree = \"I agree to take part\"\nconsent_title = \"\"\n",
+        1,
+    );
+    assert!(
+        parse_bytes(Path::new("c.toml"), empty.as_bytes()).is_ok(),
+        "an empty title is allowed"
+    );
 }
 
 /// A format 1 file may not use what format 2 added; the message names the key and the fix.

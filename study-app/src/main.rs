@@ -251,6 +251,42 @@ fn summary(protocol: &Protocol) -> String {
         let optional = if q.required { "" } else { ", optional" };
         out += &format!("question {:<10} {what}{optional} → {}\n", q.id, q.column);
     }
+    let timeline = &protocol.timeline;
+    let mut steps = Vec::new();
+    if timeline.iti_s > 0.0 {
+        steps.push(format!("interval {} ms", (timeline.iti_s * 1000.0).round()));
+    }
+    if timeline.fixation_s > 0.0 {
+        steps.push(format!(
+            "fixation {} ms",
+            (timeline.fixation_s * 1000.0).round()
+        ));
+    }
+    steps.push(match timeline.stimulus_s {
+        Some(s) => format!("image {} ms then blank", (s * 1000.0).round()),
+        None => "stimulus until answered".to_owned(),
+    });
+    steps.push(format!("clips {:?}", timeline.clip).to_lowercase());
+    if let Some(t) = timeline.timeout_s {
+        steps.push(format!("timeout {} ms", (t * 1000.0).round()));
+    }
+    out += &format!("trial   {}\n", steps.join(", "));
+    let texts = &protocol.texts;
+    let fonts: Vec<&str> = texts.fonts.iter().map(|f| f.name.as_str()).collect();
+    out += &format!(
+        "texts   {} instruction page(s){}{}\n",
+        texts.instructions.len(),
+        if texts.after_practice.is_some() {
+            ", a screen after the practice"
+        } else {
+            ""
+        },
+        if fonts.is_empty() {
+            String::new()
+        } else {
+            format!(", fonts {}", fonts.join(", "))
+        }
+    );
     let columns = protocols::RecordLayout::new(protocol).columns().len();
     out += &format!("results {columns} columns per trial row\n");
     out += &if protocol.simulation.declared {

@@ -270,3 +270,28 @@ frames_presented,trial_start_utc,status"
     );
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// The Chinese example's timeline in simulation: participant 3 answers too slowly, so every one
+/// of their trials ends with its response window and says `timed_out`; the others complete.
+#[test]
+fn a_simulated_timeout_writes_timed_out_rows() {
+    let protocol = example("zh-expression.toml");
+    let out = std::env::temp_dir().join(format!("mien-cli-zh-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let sessions = simulate(&protocol, "zh-expression", 4, &out);
+    for (p, session) in sessions.iter().enumerate() {
+        assert_eq!(session.len(), 9);
+        for r in session {
+            if p == 2 {
+                assert_eq!(r["status"], "timed_out", "{r:?}");
+                assert_eq!(r["recognised"], "n/a");
+                assert_eq!(r["rt_recognised_s"], "n/a");
+            } else {
+                assert_eq!(r["status"], "completed", "{r:?}");
+                let rt: f64 = r["rt_intensity_s"].parse().unwrap();
+                assert!(rt < 6.0, "answered inside the 6 s window: {rt}");
+            }
+        }
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}

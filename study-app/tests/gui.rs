@@ -89,12 +89,22 @@ fn enter_participant(h: &mut Harness<'static, StudyApp>, id: &str) {
 /// Enters the participant, starts the session and clicks through consent and instructions
 /// (the caller runs the frame that shows the first trial).
 fn start_and_begin(h: &mut Harness<'static, StudyApp>, id: &str) {
+    let texts = protocols::texts::Texts::default();
+    start_and_begin_in(h, id, &texts);
+}
+
+/// [`start_and_begin`] in the protocol's own words (one instruction page).
+fn start_and_begin_in(
+    h: &mut Harness<'static, StudyApp>,
+    id: &str,
+    texts: &protocols::texts::Texts,
+) {
     enter_participant(h, id);
     h.get_by_label("Start session").click();
     h.run();
-    h.get_by_label("I agree to take part").click();
+    h.get_by_label(&texts.agree).click();
     h.run();
-    h.get_by_label("Begin").click();
+    h.get_by_label(&texts.begin).click();
 }
 
 /// The session window on the protocol's own seed, writing to `results`.
@@ -730,7 +740,7 @@ fn a_single_question_study_with_three_displays_is_clicked_through() {
         h.query_by_label_contains("assigned by the protocol's balanced scheme: monitor")
             .is_some()
     );
-    start_and_begin(&mut h, "D01");
+    start_and_begin_in(&mut h, "D01", &protocol.texts);
     h.run();
     for index in 0..schedule.trials.len() {
         assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
@@ -741,7 +751,7 @@ fn a_single_question_study_with_three_displays_is_clicked_through() {
                 .unwrap()
                 .click();
             h.run();
-            h.get_by_label("Continue").click();
+            h.get_by_label(&protocol.texts.continue_label).click();
         } else {
             h.key_press(egui::Key::from_name(&rating.to_string()).unwrap());
             h.run();
@@ -763,6 +773,140 @@ frames_presented,trial_start_utc,status"
         assert!(r["stim_file"].starts_with("monitor/"));
         assert_eq!(r["intensity"], (index % 9 + 1).to_string());
     }
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
+
+/// Steps the window in real time until `done` holds (at most `limit` seconds).
+fn wait_until(
+    h: &mut Harness<'static, StudyApp>,
+    limit: f64,
+    done: impl Fn(&Harness<'static, StudyApp>) -> bool,
+) {
+    let started = std::time::Instant::now();
+    while !done(h) {
+        assert!(
+            started.elapsed().as_secs_f64() < limit,
+            "waited {limit} s in vain"
+        );
+        h.step();
+        std::thread::sleep(std::time::Duration::from_millis(15));
+    }
+    h.step();
+}
+
+/// The Chinese example, driven only by the keyboard from consent to the end: instruction
+/// pages, a fixation cross and an interval before each clip, looping clips, the screen after
+/// the practice, and a trial left unanswered until its response window closes.
+#[test]
+fn a_chinese_study_with_a_timeline_is_run_by_keyboard_alone() {
+    // The example's own timeline, with shorter waits so the test takes seconds.
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../protocols/examples/zh-expression.toml"),
+    )
+    .unwrap()
+    .replace("iti_ms = 800", "iti_ms = 300")
+    .replace("fixation_ms = 500", "fixation_ms = 300")
+    .replace("timeout_ms = 6000", "timeout_ms = 1500");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../protocols/examples/zh-expression.test.toml");
+    let protocol = protocols::parse_bytes(&path, text.as_bytes()).unwrap();
+    assert_eq!(
+        protocol.texts.fonts.len(),
+        1,
+        "the font is found next to the protocol"
+    );
+    let (results, stimuli) = (temp("zh"), temp("zh-stimuli"));
+    let schedule = protocols::schedule(&protocol, protocol.randomization.seed, 0).unwrap();
+    write_clips(&stimuli, &protocol, &schedule);
+    let mut h = window(&protocol, &results, &stimuli);
+    h.run();
+    enter_participant(&mut h, "Z01");
+    h.get_by_label("Start session").click(); // the experimenter's last click
+    h.run();
+    assert!(h.query_by_label("我同意参加").is_some());
+    h.key_press(Key::Enter);
+    h.run();
+    assert!(
+        h.query_by_label_contains("请注视十字").is_some(),
+        "instructions, page 1"
+    );
+    h.key_press(Key::Enter);
+    h.run();
+    assert!(
+        h.query_by_label_contains("每题限时六秒").is_some(),
+        "page 2"
+    );
+    h.key_press(Key::Enter);
+    h.step(); // trials keep repainting (timeline, clips): step, do not settle
+    let options = protocol.questions[0].option_names();
+    let unanswered = 4; // this trial's window closes
+    for (index, trial) in schedule.trials.iter().enumerate() {
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
+        // The interval and the fixation come first: no question yet.
+        assert!(h.query_by_label("这张脸表达的是哪种情绪？").is_none());
+        wait_until(&mut h, 5.0, |h| {
+            h.query_by_label("这张脸表达的是哪种情绪？").is_some()
+        });
+        if index == unanswered {
+            wait_until(&mut h, 5.0, |h| {
+                h.state().screen() != Some(&Screen::Trial { index })
+            });
+            continue;
+        }
+        let k = options
+            .iter()
+            .position(|o| o == &trial.levels["feeling"])
+            .unwrap();
+        for key in [format!("{}", k + 1), "3".to_owned()] {
+            h.key_press(Key::from_name(&key).unwrap());
+            h.step();
+        }
+        h.key_press(Key::Enter);
+        h.step();
+        h.step();
+        if trial.is_practice {
+            assert!(h.query_by_label("练习结束。正式实验现在开始。").is_some());
+            h.key_press(Key::Enter);
+            h.step();
+        }
+    }
+    wait_until(&mut h, 5.0, |h| h.state().screen() == Some(&Screen::End));
+    assert!(h.query_by_label("谢谢！实验结束。").is_some());
+    let rows = read_rows(&results.join("zh-expression/sub-Z01/sub-Z01_ses-1_trials.csv"));
+    assert_eq!(rows.len(), 9);
+    for (index, r) in rows.iter().enumerate() {
+        if index == unanswered {
+            assert_eq!(r["status"], "timed_out");
+            assert_eq!(
+                (r["recognised"].as_str(), r["intensity"].as_str()),
+                ("n/a", "n/a")
+            );
+        } else {
+            assert_eq!(r["status"], "completed", "{r:?}");
+            assert_eq!(r["recognised"], r["feeling"]);
+            assert_eq!(r["recognised_correct"], "1");
+            assert_eq!(r["intensity"], "3");
+        }
+    }
+    // The consent is in the session file, with the text agreed to.
+    let session: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(results.join("zh-expression/sub-Z01/sub-Z01_ses-1_session.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    let agreed = format!("{}\n{}", protocol.texts.consent, protocol.texts.agree);
+    assert_eq!(
+        session["consent"]["text_sha256"],
+        protocols::hex_sha256(agreed.as_bytes())
+    );
+    assert!(
+        session["consent"]["given_utc"]
+            .as_str()
+            .unwrap()
+            .starts_with("20")
+    );
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
