@@ -1,10 +1,15 @@
 //! Figures: confusion-matrix heatmaps in the paper's panel layout (Human and each method ×
 //! media) and bar charts of mean ± SD per method for each character. Drawn with plotters in
 //! pixel coordinates, the same code for PNG and SVG, with an embedded font (egui's Ubuntu
-//! Light) so the figures are identical on machines without system fonts.
+//! Light) so the figures are identical on machines without system fonts. A label with
+//! characters that font lacks (Chinese level labels, say) is drawn with the first of the
+//! protocol's `[texts] fonts` that has them all.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Once;
+
+use ab_glyph::{Font, FontRef};
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -24,6 +29,98 @@ fn register_fonts() {
             let _ = plotters::style::register_font(FONT, style, epaint_default_fonts::UBUNTU_LIGHT);
         }
     });
+}
+
+/// Families registered for protocol fonts, by the font file's SHA-256 (plotters' registry
+/// is process-wide and wants `'static` bytes, so each file is leaked once per process).
+static PROTOCOL_FAMILIES: std::sync::Mutex<BTreeMap<String, (&'static str, FontRef<'static>)>> =
+    std::sync::Mutex::new(BTreeMap::new());
+
+thread_local! {
+    /// The fallback fonts of the figures being drawn on this thread, in the protocol's order.
+    static LABEL_FONTS: std::cell::RefCell<Vec<(&'static str, FontRef<'static>)>> =
+        const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Makes the protocol's fonts the fallbacks of the labels drawn next on this thread.
+pub(crate) fn use_protocol_fonts(protocol: &Protocol) {
+    register_fonts();
+    let mut families = PROTOCOL_FAMILIES
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let fonts = protocol
+        .texts
+        .fonts
+        .iter()
+        .filter_map(|font| {
+            let key = protocols::hex_sha256(&font.bytes);
+            if let Some(known) = families.get(&key) {
+                return Some(known.clone());
+            }
+            let bytes: &'static [u8] = Box::leak(font.bytes.clone().into_boxed_slice());
+            let family: &'static str =
+                Box::leak(format!("protocol-{}", &key[..16]).into_boxed_str());
+            // Checked to be a TrueType/OpenType file at load; one ab_glyph cannot read is
+            // left out, and its labels fall back to the built-in font.
+            let parsed = FontRef::try_from_slice(bytes).ok()?;
+            plotters::style::register_font(family, FontStyle::Normal, bytes).ok()?;
+            families.insert(key, (family, parsed.clone()));
+            Some((family, parsed))
+        })
+        .collect();
+    LABEL_FONTS.with(|l| *l.borrow_mut() = fonts);
+}
+
+/// The family that has a glyph for every character of `label`: the built-in font if it does,
+/// else the protocol font that has the most of them (the first of equals).
+fn family_for(label: &str) -> &'static str {
+    static BUILT_IN: std::sync::OnceLock<Option<FontRef<'static>>> = std::sync::OnceLock::new();
+    let missing = |font: &FontRef<'_>| {
+        label
+            .chars()
+            .filter(|c| !c.is_whitespace() && font.glyph_id(*c).0 == 0)
+            .count()
+    };
+    let built_in =
+        BUILT_IN.get_or_init(|| FontRef::try_from_slice(epaint_default_fonts::UBUNTU_LIGHT).ok());
+    let built_in_missing = built_in.as_ref().map_or(0, missing);
+    if built_in_missing == 0 {
+        return FONT;
+    }
+    LABEL_FONTS.with(|fonts| {
+        fonts
+            .borrow()
+            .iter()
+            .map(|(family, font)| (missing(font), *family))
+            .filter(|(count, _)| *count < built_in_missing)
+            .min_by_key(|(count, _)| *count)
+            .map_or(FONT, |(_, family)| family)
+    })
+}
+
+/// `area.draw_text`, in the family that draws `label` (see [`family_for`]).
+fn draw_label<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    label: &str,
+    style: &TextStyle<'_>,
+    pos: (i32, i32),
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let family = family_for(label);
+    if family == FONT {
+        return area.draw_text(label, style, pos);
+    }
+    let font = FontDesc::new(
+        FontFamily::Name(family),
+        style.font.get_size(),
+        FontStyle::Normal,
+    )
+    .transform(style.font.get_transform());
+    let style = TextStyle {
+        font,
+        color: style.color,
+        pos: style.pos,
+    };
+    area.draw_text(label, &style, pos)
 }
 
 type DrawResult = Result<(), String>;
@@ -91,7 +188,8 @@ fn heatmap_panel<DB: DrawingBackend>(
 ) -> DrawResult {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     let (width, _) = panel_size(m);
-    area.draw_text(
+    draw_label(
+        area,
         title,
         &centered(18.0).pos(Pos::new(HPos::Center, VPos::Center)),
         (width / 2, TITLE_H / 2),
@@ -99,7 +197,8 @@ fn heatmap_panel<DB: DrawingBackend>(
     .map_err(e)?;
     for (r, row) in m.rows.iter().enumerate() {
         let y0 = TITLE_H + CELL_H * r as i32;
-        area.draw_text(
+        draw_label(
+            area,
             label_of(protocol, "emotion", row),
             &text(14.0).pos(Pos::new(HPos::Right, VPos::Center)),
             (ROW_LABEL_W - 8, y0 + CELL_H / 2),
@@ -124,7 +223,8 @@ fn heatmap_panel<DB: DrawingBackend>(
             } else {
                 format!("{value:.0}")
             };
-            area.draw_text(
+            draw_label(
+                area,
                 &shown,
                 &centered(14.0).color(&colour),
                 (x0 + CELL_W / 2, y0 + CELL_H / 2),
@@ -139,8 +239,13 @@ fn heatmap_panel<DB: DrawingBackend>(
         let style = text(13.0)
             .transform(FontTransform::Rotate270)
             .pos(Pos::new(HPos::Right, VPos::Center));
-        area.draw_text(response_label(protocol, column), &style, (x, bottom + 6))
-            .map_err(e)?;
+        draw_label(
+            area,
+            response_label(protocol, column),
+            &style,
+            (x, bottom + 6),
+        )
+        .map_err(e)?;
     }
     Ok(())
 }
@@ -171,7 +276,8 @@ fn colour_bar<DB: DrawingBackend>(
         let ty = y + height - height * tick / 100;
         area.draw(&PathElement::new(vec![(x + 22, ty), (x + 28, ty)], BLACK))
             .map_err(e)?;
-        area.draw_text(
+        draw_label(
+            area,
             &format!("{tick}"),
             &text(13.0).pos(Pos::new(HPos::Left, VPos::Center)),
             (x + 31, ty),
@@ -181,7 +287,8 @@ fn colour_bar<DB: DrawingBackend>(
     let style = text(14.0)
         .transform(FontTransform::Rotate270)
         .pos(Pos::new(HPos::Center, VPos::Center));
-    area.draw_text(
+    draw_label(
+        area,
         "% of trials per intended emotion",
         &style,
         (x + 70, y + height / 2),
@@ -206,7 +313,8 @@ fn confusion_figure<DB: DrawingBackend>(
     };
     let (pw, ph) = panel_size(first);
     let top = 60;
-    root.draw_text(
+    draw_label(
+        &root,
         title,
         &centered(22.0),
         (pw * media.len() as i32 / 2 + 20, 18),
@@ -214,7 +322,8 @@ fn confusion_figure<DB: DrawingBackend>(
     .map_err(e)?;
     let subtitle =
         "rows: intended emotion · columns: chosen expression · cells: % of the row's trials";
-    root.draw_text(
+    draw_label(
+        &root,
         subtitle,
         &centered(14.0).color(&RGBColor(80, 80, 80)),
         (pw * media.len() as i32 / 2 + 20, 42),
@@ -293,7 +402,8 @@ fn bar_chart<DB: DrawingBackend>(
         .as_ref()
         .and_then(|b| b.levels.iter().find(|l| l.name == media))
         .map_or(media, |l| l.label.as_str());
-    root.draw_text(
+    draw_label(
+        &root,
         &format!(
             "{} · {media_label} (mean ± SD, n = {})",
             measure.title(),
@@ -328,7 +438,8 @@ fn bar_chart<DB: DrawingBackend>(
         } else {
             format!("{t:.0}")
         };
-        root.draw_text(
+        draw_label(
+            &root,
             &label,
             &text(14.0).pos(Pos::new(HPos::Right, VPos::Center)),
             (left - 8, y),
@@ -345,7 +456,8 @@ fn bar_chart<DB: DrawingBackend>(
         Measure::Intensity => "Intensity (1–7)",
         Measure::Appeal => "Appeal (1–7)",
     };
-    root.draw_text(
+    draw_label(
+        &root,
         axis_label,
         &text(15.0)
             .transform(FontTransform::Rotate270)
@@ -361,13 +473,15 @@ fn bar_chart<DB: DrawingBackend>(
             .factor("character")
             .and_then(|f| f.role_of(&character.name))
             .map_or("", |r| r.as_str());
-        root.draw_text(
+        draw_label(
+            &root,
             &character.label,
             &centered(15.0),
             (gx + (group_w - 30) / 2, bottom + 18),
         )
         .map_err(e)?;
-        root.draw_text(
+        draw_label(
+            &root,
             &format!("({role})"),
             &centered(12.0).color(&RGBColor(90, 90, 90)),
             (gx + (group_w - 30) / 2, bottom + 36),
@@ -418,7 +532,8 @@ fn bar_chart<DB: DrawingBackend>(
             colour.filled(),
         ))
         .map_err(e)?;
-        root.draw_text(
+        draw_label(
+            &root,
             &method.label,
             &text(14.0).pos(Pos::new(HPos::Left, VPos::Center)),
             (lx + 24, height - 25),
@@ -456,7 +571,7 @@ pub fn write_figures(
     report: &Report,
     dir: &Path,
 ) -> Result<Vec<String>, ReportError> {
-    register_fonts();
+    use_protocol_fonts(protocol);
     let mut files = Vec::new();
     let media: Vec<String> = report.participants_by_media.keys().cloned().collect();
     let declared: Vec<String> = protocol
@@ -536,4 +651,25 @@ pub fn write_figures(
         }
     }
     Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Labels the built-in font cannot draw go to the protocol's font; others stay put.
+    #[test]
+    fn labels_fall_back_to_the_protocols_fonts_per_label() {
+        let zh = protocols::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples/zh-expression.toml"),
+        )
+        .expect("the Chinese example loads");
+        use_protocol_fonts(&zh);
+        assert!(family_for("高兴").starts_with("protocol-"));
+        assert!(family_for("第 1 题").starts_with("protocol-"));
+        assert_eq!(family_for("Anger · Ärger · Гнев · Θυμός"), FONT);
+        // Without the protocol's font there is nothing better than the built-in one.
+        use_protocol_fonts(&protocols::miencap().expect("the reference loads"));
+        assert_eq!(family_for("高兴"), FONT);
+    }
 }

@@ -15,8 +15,9 @@ from fontTools.ttLib import TTCollection
 
 here = Path(__file__).parent
 protocol = (here.parent / "zh-expression.toml").read_text(encoding="utf-8")
-# Everything outside ASCII, which egui's built-in fonts already draw.
-text = "".join(sorted({c for c in protocol if ord(c) > 0x7F}))
+# Every character outside ASCII, and printable ASCII too, so a label mixing both (such as
+# "第 1 题") can be drawn by this one font where a renderer takes one font per label.
+text = "".join(sorted({c for c in protocol if ord(c) > 0x7F} | {chr(c) for c in range(0x20, 0x7F)}))
 collection = TTCollection("/usr/share/fonts/opentype/noto/NotoSansCJK-Regular.ttc")
 font = next(f for f in collection.fonts if f["name"].getDebugName(1) == "Noto Sans CJK SC")
 options = subset.Options()
