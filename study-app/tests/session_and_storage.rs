@@ -4,7 +4,9 @@
 use std::path::PathBuf;
 
 use protocols::record::{RecordLayout, ResponseValue};
-use study_app::session::{KeyOutcome, Screen, Session, SessionError, SessionInfo};
+use study_app::session::{
+    KeyOutcome, Screen, Session, SessionError, SessionInfo, Tick, TrialPhase,
+};
 use study_app::storage::{self, SessionFile, StorageError};
 
 fn protocol() -> protocols::Protocol {
@@ -431,4 +433,84 @@ fn the_reference_simulation_reproduces_the_sessions_made_before_it_was_data() {
         "participants {differing:?} differ from the golden files"
     );
     std::fs::remove_dir_all(&results).unwrap();
+}
+
+/// The timeline as a function of the timestamps the session is given: the interval only
+/// between trials, the fixation, an image for `stimulus_ms` then a blank, the response window
+/// closing into a `timed_out` record; and Enter on every participant screen, a break's only
+/// after a second.
+#[test]
+fn the_timeline_and_every_screen_follow_the_clock_and_the_keyboard() {
+    let text = protocols::MIENCAP_PROTOCOL_TOML
+        .replace("# [breaks]\n# every = 46", "[breaks]\nevery = 2")
+        .replace(
+            "[randomization]",
+            "[timeline]\niti_ms = 500\nfixation_ms = 250\nstimulus_ms = 1000\ntimeout_ms = 3000\n\n[randomization]",
+        )
+        .replace(
+            "end = \"Thank you",
+            "after_practice = \"Now the real trials.\"\nend = \"Thank you",
+        )
+        .replace("instructions = [\"\"\"", "instructions = [\"Page one.\", \"\"\"");
+    let protocol = protocols::parse_bytes(std::path::Path::new("t.toml"), text.as_bytes()).unwrap();
+    let mut s = Session::new(
+        &protocol,
+        protocols::schedule(&protocol, 3, 0).unwrap(),
+        info(),
+        0,
+    );
+    assert_eq!(s.key("enter", 0.0), KeyOutcome::Advanced);
+    assert!(s.consent_given());
+    assert_eq!(
+        (s.screen(), s.instruction_page()),
+        (&Screen::Instructions, 0)
+    );
+    assert_eq!(s.key("enter", 0.1), KeyOutcome::Advanced);
+    assert_eq!(s.instruction_page(), 1);
+    assert_eq!(s.key("enter", 0.2), KeyOutcome::Advanced);
+    assert_eq!(s.screen(), &Screen::Trial { index: 0 });
+    // The session's first trial: no interval, the fixation, then the stimulus.
+    s.tick(10.0);
+    assert_eq!(s.trial_phase(10.1), TrialPhase::Fixation);
+    assert_eq!(s.trial_phase(10.3), TrialPhase::Stimulus);
+    s.stimulus_onset(10.3, "t").unwrap();
+    assert_eq!(s.trial_phase(11.2), TrialPhase::Stimulus);
+    assert_eq!(
+        s.trial_phase(11.4),
+        TrialPhase::Blank,
+        "the image is gone after 1 s"
+    );
+    answer_all(&mut s, 10.3);
+    assert_eq!(s.tick(12.0), Tick::Nothing);
+    s.finish_trial().unwrap();
+    s.stored();
+    assert_eq!(s.screen(), &Screen::AfterPractice { next: 1 });
+    assert_eq!(s.key("Enter", 13.0), KeyOutcome::Advanced);
+    // Later trials: the interval first.
+    s.tick(20.0);
+    assert_eq!(s.trial_phase(20.4), TrialPhase::Interval);
+    assert_eq!(s.trial_phase(20.6), TrialPhase::Fixation);
+    assert_eq!(s.trial_phase(20.8), TrialPhase::Stimulus);
+    s.stimulus_onset(20.8, "t").unwrap();
+    s.answer(0, ResponseValue::Option("fear".into()), 21.0)
+        .unwrap();
+    assert_eq!(s.tick(23.7), Tick::Nothing);
+    assert_eq!(s.tick(23.8), Tick::TimedOut, "3 s after the onset");
+    let record = s.finish_timed_out().unwrap();
+    let row = RecordLayout::new(&protocol).named_fields(&record);
+    assert_eq!(row["status"], "timed_out");
+    assert_eq!(row["response_emotion"], "fear", "what was answered is kept");
+    assert_eq!(row["rating_intensity"], "n/a");
+    s.stored();
+    // Two main trials later, a break: Enter ends it only after a second.
+    s.tick(30.0);
+    s.stimulus_onset(30.8, "t").unwrap();
+    answer_all(&mut s, 30.8);
+    s.finish_trial().unwrap();
+    s.stored();
+    assert!(matches!(s.screen(), Screen::Break { after_main: 2, .. }));
+    s.tick(40.0);
+    assert_eq!(s.key("enter", 40.5), KeyOutcome::Ignored);
+    assert_eq!(s.key("enter", 41.0), KeyOutcome::Advanced);
+    assert_eq!(s.screen(), &Screen::Trial { index: 3 });
 }
