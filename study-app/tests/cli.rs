@@ -236,6 +236,13 @@ fn the_display_example_checks_plans_and_simulates_its_own_effects() {
         text.contains("between display    monitor, headset, phone (alternating)"),
         "{text}"
     );
+    let plan = study_app(&["plan", "--protocol", &protocol, "--participants", "3"]);
+    assert!(plan.status.success());
+    let plan = String::from_utf8(plan.stdout).unwrap();
+    for (n, display) in ["monitor", "headset", "phone"].iter().enumerate() {
+        let line = format!("participant {:>3}  {display:<6} 12 trials", n + 1);
+        assert!(plan.contains(&line), "{line:?} in {plan}");
+    }
     let out = std::env::temp_dir().join(format!("mien-cli-display-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let sessions = simulate(&protocol, "display-intensity", 9, &out);
