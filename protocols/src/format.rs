@@ -235,6 +235,7 @@ pub struct RawTexts {
     pub end: Option<Str>,
     pub enter_hint: Option<Str>,
     pub progress: Option<Str>,
+    pub write_error: Option<Str>,
     /// Font files relative to the protocol, drawing these texts.
     pub fonts: Option<Spanned<Vec<Str>>>,
 }

@@ -387,6 +387,7 @@ impl Validator<'_> {
         if !self.diagnostics.is_empty() {
             return None;
         }
+        self.timeline_fits_stimuli(raw.timeline.as_ref(), &timeline, &stimulus_sets);
 
         let (practice, main, randomization) = (practice?, main?, randomization?);
         let mut protocol = Protocol {
@@ -429,6 +430,42 @@ impl Validator<'_> {
             }
         }
         Some(protocol)
+    }
+
+    /// `stimulus_ms` needs images and `clip = "loop"` needs clips among the stimulus files;
+    /// otherwise the setting would silently do nothing.
+    fn timeline_fits_stimuli(
+        &mut self,
+        raw: Option<&Spanned<crate::format::RawTimeline>>,
+        timeline: &crate::texts::Timeline,
+        sets: &[StimulusSet],
+    ) {
+        let Some(raw) = raw else { return };
+        let templates: Vec<&str> = sets
+            .iter()
+            .flat_map(|s| s.files.values())
+            .map(|t| t.0.as_str())
+            .collect();
+        let clips = templates.iter().any(|t| t.ends_with(".mp4"));
+        let images = templates.iter().any(|t| !t.ends_with(".mp4"));
+        if let (Some(_), false, Some(ms)) =
+            (timeline.stimulus_s, images, &raw.get_ref().stimulus_ms)
+        {
+            self.error(
+                ms.span(),
+                "stimulus_ms limits how long an image shows, but every stimulus is a clip",
+                Some("remove stimulus_ms (a clip plays once or loops: `clip`)".to_owned()),
+            );
+        }
+        if let (crate::texts::ClipPlayback::Loop, false, Some(clip)) =
+            (timeline.clip, clips, &raw.get_ref().clip)
+        {
+            self.error(
+                clip.span(),
+                "clip = \"loop\" loops clips, but every stimulus is an image",
+                Some("remove `clip`, or name .mp4 files in the stimulus sets".to_owned()),
+            );
+        }
     }
 
     fn factors(&mut self, raw: &Spanned<Vec<RawFactor>>) -> Vec<Factor> {

@@ -47,6 +47,9 @@ pub struct Texts {
     pub enter_hint: String,
     /// The progress text; `{k}` and `{n}` are the trial number and count of the phase.
     pub progress: String,
+    /// Shown on a trial whose answer could not be saved; `{error}` is the reason, `{continue}`
+    /// the Continue button's label.
+    pub write_error: String,
     /// Font files (absolute paths, resolved next to the protocol) drawing these texts, in
     /// fallback order after the built-in fonts.
     pub fonts: Vec<FontFile>,
@@ -100,6 +103,7 @@ impl Default for Texts {
             end: "Thank you — the session is complete.".into(),
             enter_hint: "or press Enter".into(),
             progress: "{k} / {n}".into(),
+            write_error: "Could not save this answer: {error}. Nothing is lost; fix the problem and press {continue} again.".into(),
             fonts: Vec::new(),
         }
     }
@@ -214,6 +218,16 @@ impl Validator<'_> {
         set(&mut texts.end, &t.end);
         set(&mut texts.enter_hint, &t.enter_hint);
         set(&mut texts.progress, &t.progress);
+        set(&mut texts.write_error, &t.write_error);
+        for (value, allowed) in [
+            (&t.break_title, &["done", "total"][..]),
+            (&t.progress, &["k", "n"][..]),
+            (&t.write_error, &["error", "continue"][..]),
+        ] {
+            if let Some(value) = value {
+                self.placeholders(value, allowed);
+            }
+        }
         if let Some(pages) = &t.instructions {
             if pages.get_ref().is_empty() {
                 self.error(
@@ -256,6 +270,32 @@ impl Validator<'_> {
         texts
     }
 
+    /// A text's `{…}` placeholders are among `allowed` (otherwise they would show literally).
+    fn placeholders(&mut self, value: &Str, allowed: &[&str]) {
+        let template = crate::model::Template(value.get_ref().clone());
+        let names = match template.placeholders() {
+            Ok(names) => names,
+            Err(_) => {
+                self.error(
+                    value.span(),
+                    "unclosed `{` in a text",
+                    Some("close it, or write the brace out of the text".to_owned()),
+                );
+                return;
+            }
+        };
+        for name in names {
+            if !allowed.contains(&name) {
+                let list: Vec<String> = allowed.iter().map(|a| format!("{{{a}}}")).collect();
+                self.error(
+                    value.span(),
+                    format!("`{{{name}}}` is not a placeholder of this text"),
+                    Some(format!("this text may use {}", list.join(" and "))),
+                );
+            }
+        }
+    }
+
     fn font(&mut self, name: &Str, base: &Path) -> Option<FontFile> {
         let relative = Path::new(name.get_ref());
         if relative.is_absolute()
@@ -282,13 +322,14 @@ impl Validator<'_> {
                 return None;
             }
         };
-        // TrueType, OpenType (CFF) or a collection: what egui and the report's plots draw.
-        let magic = bytes.get(..4).unwrap_or_default();
-        if ![&[0, 1, 0, 0][..], b"OTTO", b"true", b"ttcf"].contains(&magic) {
+        // TrueType or OpenType (CFF), parsed whole: what egui and the report's plots draw.
+        if ttf_parser::Face::parse(&bytes, 0).is_err() {
             self.error(
                 name.span(),
                 format!("{} is not a TrueType or OpenType font", path.display()),
-                Some("use a .ttf or .otf file (WOFF must be decompressed first)".to_owned()),
+                Some(
+                    "use a complete .ttf or .otf file (WOFF must be decompressed first)".to_owned(),
+                ),
             );
             return None;
         }

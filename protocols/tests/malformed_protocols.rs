@@ -348,6 +348,13 @@ const CASES: &[Case] = &[
         says: &["unknown clip playback `repeat`"],
     },
     Case {
+        name: "a placeholder a text does not have",
+        find: "agree = \"I agree to take part\"",
+        replace: "agree = \"I agree to take part\"\nprogress = \"{trial} of {n}\"",
+        at: "\"{trial} of {n}\"",
+        says: &["`{trial}` is not a placeholder of this text", "{k} and {n}"],
+    },
+    Case {
         name: "noise that is neither uniform nor normal",
         find: "trial_noise = { uniform = 1.5 }",
         replace: "trial_noise = { uniform = 1.5, normal = 1.0 }",

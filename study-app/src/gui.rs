@@ -49,6 +49,16 @@ struct Running {
     playing: Option<Playback>,
     /// Whether this run's consent is in the session file.
     consent_recorded: bool,
+    /// Why recording the consent failed, shown on the consent screen.
+    consent_error: Option<String>,
+}
+
+/// Appends `record` and moves on, or keeps it in the session to be stored again.
+fn store(running: &mut Running, record: protocols::TrialRecord) {
+    match running.store.append(&record) {
+        Ok(()) => running.session.stored(),
+        Err(e) => running.session.store_failed(e.to_string(), record),
+    }
 }
 
 /// A clip on screen: its frames as textures and when each was first presented.
@@ -405,6 +415,7 @@ impl StudyApp {
             clips,
             playing: None,
             consent_recorded: false,
+            consent_error: None,
         })
     }
 
@@ -415,6 +426,15 @@ impl StudyApp {
             return;
         };
         let running = running.as_mut();
+        // Time first, so a key in the frame the response window closes cannot answer late.
+        if running.session.tick(now) == Tick::TimedOut {
+            // The row says `timed_out`, with what was answered; the session moves on.
+            if let Ok(record) = running.session.finish_timed_out() {
+                store(running, record);
+            }
+            ui.ctx().request_repaint();
+            return;
+        }
         // Keys are session events; the session decides what each one does on this screen.
         let keys: Vec<String> = ui.input(|i| {
             i.events
@@ -443,12 +463,17 @@ impl StudyApp {
                 .store
                 .record_consent(&utc_now(), &protocols::hex_sha256(agreed.as_bytes()))
             {
-                Ok(()) => running.consent_recorded = true,
-                // The next row's write will fail the same way and hold the session there.
-                Err(e) => eprintln!("could not record the consent: {e}"),
+                Ok(()) => {
+                    running.consent_recorded = true;
+                    running.consent_error = None;
+                }
+                // No trial without a recorded agreement: back to the consent screen.
+                Err(e) => {
+                    running.session.consent_unrecorded();
+                    running.consent_error = Some(e.to_string());
+                }
             }
         }
-        let _ = running.session.tick(now);
         let texts = &protocol.texts;
         if running.session.pause_requested() {
             let mut end = false;
@@ -473,6 +498,13 @@ impl StudyApp {
             Screen::Consent => {
                 ui.heading(texts.consent_title.as_str());
                 paragraphs(ui, &texts.consent);
+                if let Some(error) = &running.consent_error {
+                    // For the experimenter: the agreement could not be saved.
+                    ui.colored_label(
+                        Color32::RED,
+                        format!("Could not record the consent: {error}"),
+                    );
+                }
                 if enter_button(ui, &texts.agree, &texts.enter_hint) {
                     running.session.accept_consent();
                 }
@@ -633,17 +665,6 @@ fn trial_view(
     };
     let texts = &protocol.texts;
     let timeline = &protocol.timeline;
-    if running.session.tick(now) == Tick::TimedOut {
-        // The response window closed: the row says so, and the session moves on.
-        if let Ok(record) = running.session.finish_timed_out() {
-            match running.store.append(&record) {
-                Ok(()) => running.session.stored(),
-                Err(e) => running.session.store_failed(e.to_string()),
-            }
-        }
-        ui.ctx().request_repaint();
-        return;
-    }
     progress(ui, protocol, running.session.schedule(), &trial);
     if trial.is_practice {
         ui.label(RichText::new(texts.practice_label.as_str()).italics());
@@ -725,7 +746,9 @@ fn trial_view(
             playback.shown.entry(due).or_insert(now);
             if due + 1 < frames || timeline.clip == ClipPlayback::Loop {
                 ui.ctx().request_repaint();
-            } else if first_time {
+            }
+            // Once, when the last frame first shows (a looping clip's first pass).
+            if first_time && due + 1 == frames {
                 eprintln!("{}", playback.timing_summary(&trial.stimulus_id, onset));
             }
         } else if blank {
@@ -828,21 +851,30 @@ fn trial_view(
     }
     ui.add_space(10.0);
     if let Some(error) = running.session.write_error() {
-        ui.colored_label(Color32::RED, format!("Could not save this answer: {error}. Nothing is lost; fix the problem and press Continue again."));
+        ui.colored_label(
+            Color32::RED,
+            texts
+                .write_error
+                .replace("{error}", error)
+                .replace("{continue}", &texts.continue_label),
+        );
     }
+    // After a failed write, Continue stores the kept record again (a timed-out one too).
+    let retry = running.session.failed_record().cloned();
     let clicked = ui
         .add_enabled(
-            running.session.can_continue(),
+            retry.is_some() || running.session.can_continue(),
             egui::Button::new(texts.continue_label.as_str()),
         )
         .clicked();
-    if (clicked || continue_requested)
-        && running.session.can_continue()
-        && let Ok(record) = running.session.finish_trial()
-    {
-        match running.store.append(&record) {
-            Ok(()) => running.session.stored(),
-            Err(e) => running.session.store_failed(e.to_string()),
+    if clicked || continue_requested {
+        let record = match retry {
+            Some(record) => Some(record),
+            None if running.session.can_continue() => running.session.finish_trial().ok(),
+            None => None,
+        };
+        if let Some(record) = record {
+            store(running, record);
         }
     }
 }

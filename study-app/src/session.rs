@@ -59,9 +59,9 @@ pub enum Tick {
     TimedOut,
 }
 
-/// Seconds a break shows before Enter may end it, so a double press on the last trial
-/// cannot skip it.
-pub const BREAK_ENTER_DELAY_S: f64 = 1.0;
+/// Seconds a screen (consent, an instruction page, the after-practice screen, a break) shows
+/// before Enter may leave it, so a double press cannot skip it unread.
+pub const SCREEN_ENTER_DELAY_S: f64 = 0.5;
 
 /// What a key press did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -93,6 +93,8 @@ pub enum SessionError {
     Unanswered(String),
     #[error("the session is paused")]
     Paused,
+    #[error("the trial's response window has closed")]
+    WindowClosed,
 }
 
 /// Fixed facts of the session that every record repeats.
@@ -126,8 +128,16 @@ pub struct Session {
     instruction_page: usize,
     /// Whether the participant agreed in this run.
     consent_given: bool,
-    /// When the current trial or break screen was first ticked (monotonic seconds).
+    /// When the current screen (and instruction page) was first ticked (monotonic seconds).
     entered_s: Option<f64>,
+    /// The screen and page `entered_s` belongs to.
+    entered_for: Option<(Screen, usize)>,
+    /// When the current pause began, while paused on a trial.
+    paused_since: Option<f64>,
+    /// Seconds the current trial has been paused: its response window is extended by them.
+    paused_s: f64,
+    /// The record whose storing failed, stored again as it is on the next Continue.
+    failed_record: Option<TrialRecord>,
     /// Whether the current trial follows another in this run (and so gets the interval).
     after_trial: bool,
 }
@@ -165,6 +175,10 @@ impl Session {
             instruction_page: 0,
             consent_given: false,
             entered_s: None,
+            entered_for: None,
+            paused_since: None,
+            paused_s: 0.0,
+            failed_record: None,
             after_trial: false,
         }
     }
@@ -244,23 +258,42 @@ impl Session {
         }
     }
 
-    /// Time passing: starts the current trial's (or break's) clock at its first tick, and ends
-    /// a trial whose response window (`timeout_ms`) has closed.
+    /// Time passing: starts each screen's clock at its first tick, counts paused time, and
+    /// ends a trial whose response window (`timeout_ms`, extended by any pause) has closed.
+    /// The shell ticks every frame before it hands the session any key.
     pub fn tick(&mut self, now_s: f64) -> Tick {
-        if !matches!(self.screen, Screen::Trial { .. } | Screen::Break { .. }) {
+        let here = (self.screen.clone(), self.instruction_page);
+        if self.entered_for.as_ref() != Some(&here) {
+            self.entered_for = Some(here);
+            self.entered_s = Some(now_s);
+        }
+        if self.pause_requested {
+            self.paused_since.get_or_insert(now_s);
             return Tick::Nothing;
         }
-        self.entered_s.get_or_insert(now_s);
-        match (self.onset_s, self.protocol.timeline.timeout_s) {
-            (Some(onset), Some(timeout))
-                if now_s - onset >= timeout
-                    && !self.pause_requested
-                    && self.write_error.is_none() =>
-            {
-                Tick::TimedOut
-            }
-            _ => Tick::Nothing,
+        if let Some(since) = self.paused_since.take() {
+            self.paused_s += now_s - since;
         }
+        if self.write_error.is_none() && self.window_closed(now_s) {
+            Tick::TimedOut
+        } else {
+            Tick::Nothing
+        }
+    }
+
+    /// Whether the current trial's response window is closed at `at_s`.
+    fn window_closed(&self, at_s: f64) -> bool {
+        match (self.onset_s, self.protocol.timeline.timeout_s) {
+            (Some(onset), Some(timeout)) => at_s - onset - self.paused_s >= timeout,
+            _ => false,
+        }
+    }
+
+    /// Whether a screen left by Enter has shown long enough (see [`SCREEN_ENTER_DELAY_S`]);
+    /// without ticks (simulation, tests of the pure machine) there is no clock to wait on.
+    fn shown_long_enough(&self, at_s: f64) -> bool {
+        self.entered_s
+            .is_none_or(|entered| at_s - entered >= SCREEN_ENTER_DELAY_S)
     }
 
     /// What the current trial shows at `now_s` (after [`Session::tick`] started its clock).
@@ -325,6 +358,9 @@ impl Session {
         }
         self.current_trial().ok_or(SessionError::NotInTrial)?;
         let onset = self.onset_s.ok_or(SessionError::NoOnset)?;
+        if self.window_closed(at_s) {
+            return Err(SessionError::WindowClosed);
+        }
         let q = self
             .protocol
             .questions
@@ -387,7 +423,7 @@ impl Session {
         }
         if self.write_error.is_some() {
             // Enter retries the write that failed, as Continue does; nothing else changes.
-            return if key == "enter" && self.can_continue() {
+            return if key == "enter" && (self.failed_record.is_some() || self.can_continue()) {
                 KeyOutcome::Continue
             } else {
                 KeyOutcome::Ignored
@@ -396,19 +432,15 @@ impl Session {
         if self.pause_requested {
             return KeyOutcome::Ignored;
         }
-        if key == "enter" {
+        if key == "enter" && self.current_trial().is_none() {
             let before = (self.screen.clone(), self.instruction_page);
+            if !self.shown_long_enough(at_s) {
+                return KeyOutcome::Ignored;
+            }
             match &before.0 {
                 Screen::Consent => self.accept_consent(),
                 Screen::Instructions => self.next_page(),
-                Screen::AfterPractice { .. } => self.end_break(),
-                Screen::Break { .. }
-                    if self
-                        .entered_s
-                        .is_some_and(|entered| at_s - entered >= BREAK_ENTER_DELAY_S) =>
-                {
-                    self.end_break();
-                }
+                Screen::AfterPractice { .. } | Screen::Break { .. } => self.end_break(),
                 _ => {}
             }
             if (self.screen.clone(), self.instruction_page) != before {
@@ -547,6 +579,9 @@ impl Session {
             return;
         };
         self.write_error = None;
+        self.failed_record = None;
+        self.paused_s = 0.0;
+        self.paused_since = None;
         self.answers = vec![None; self.protocol.questions.len()];
         self.onset_s = None;
         self.frames_presented = None;
@@ -582,9 +617,26 @@ impl Session {
         };
     }
 
-    /// Storing failed: stay on the trial, keep the answers, show the message.
-    pub fn store_failed(&mut self, message: String) {
+    /// Storing `record` failed: stay on the trial, keep it (the next Continue stores this
+    /// same record, a timed-out one included), show the message.
+    pub fn store_failed(&mut self, message: String, record: TrialRecord) {
         self.write_error = Some(message);
+        self.failed_record = Some(record);
+    }
+
+    /// The record waiting to be stored again after a failed write.
+    pub fn failed_record(&self) -> Option<&TrialRecord> {
+        self.failed_record.as_ref()
+    }
+
+    /// The consent could not be written to the session file: back to the consent screen,
+    /// so no trial runs without a recorded agreement.
+    pub fn consent_unrecorded(&mut self) {
+        if self.consent_given && self.screen == Screen::Instructions {
+            self.consent_given = false;
+            self.instruction_page = 0;
+            self.screen = Screen::Consent;
+        }
     }
 
     /// Leaves a break or the after-practice screen for the next trial.

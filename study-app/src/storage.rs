@@ -1,5 +1,6 @@
 //! Write-through session storage: every trial's row is appended, flushed and fsynced before
-//! the next stimulus is shown; nothing is ever overwritten; an interrupted session resumes at
+//! the next stimulus is shown; no row is ever overwritten (the session file alone is
+//! rewritten, whole and atomically, once, to add the participant's consent); an interrupted session resumes at
 //! its first unanswered trial, with a torn last line (power cut mid-write) set aside, not lost.
 //!
 //! Layout (BIDS-like): `results/<study>/sub-<id>/sub-<id>_ses-<session>_trials.csv`, its
@@ -362,6 +363,10 @@ impl Store {
         given_utc: &str,
         text_sha256: &str,
     ) -> Result<(), StorageError> {
+        if self.session.consent.is_some() {
+            // A session resumed before its first trial: the first agreement stands.
+            return Ok(());
+        }
         let mut updated = self.session.clone();
         updated.consent = Some(Consent {
             given_utc: given_utc.to_owned(),

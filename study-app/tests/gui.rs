@@ -826,19 +826,36 @@ fn a_chinese_study_with_a_timeline_is_run_by_keyboard_alone() {
     h.get_by_label("Start session").click(); // the experimenter's last click
     h.run();
     assert!(h.query_by_label("我同意参加").is_some());
-    h.key_press(Key::Enter);
+    // Enter leaves a screen once it has shown half a second (no double-press skipping).
+    let read = |h: &mut Harness<'static, StudyApp>| {
+        let shown = std::time::Instant::now();
+        let before = h.state().screen().cloned();
+        h.key_press(Key::Enter);
+        h.step();
+        assert_eq!(
+            h.state().screen(),
+            before.as_ref(),
+            "an early Enter is ignored"
+        );
+        while shown.elapsed().as_secs_f64() < 0.55 {
+            h.step();
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        h.key_press(Key::Enter);
+    };
+    read(&mut h);
     h.run();
     assert!(
         h.query_by_label_contains("请注视十字").is_some(),
         "instructions, page 1"
     );
-    h.key_press(Key::Enter);
+    read(&mut h);
     h.run();
     assert!(
         h.query_by_label_contains("每题限时六秒").is_some(),
         "page 2"
     );
-    h.key_press(Key::Enter);
+    read(&mut h);
     h.step(); // trials keep repainting (timeline, clips): step, do not settle
     let options = protocol.questions[0].option_names();
     let unanswered = 4; // this trial's window closes
@@ -868,7 +885,7 @@ fn a_chinese_study_with_a_timeline_is_run_by_keyboard_alone() {
         h.step();
         if trial.is_practice {
             assert!(h.query_by_label("练习结束。正式实验现在开始。").is_some());
-            h.key_press(Key::Enter);
+            read(&mut h);
             h.step();
         }
     }

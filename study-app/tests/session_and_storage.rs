@@ -222,8 +222,9 @@ fn escape_pauses_and_a_write_failure_keeps_the_answers() {
     assert_eq!(s.finish_trial(), Err(SessionError::Paused));
     s.resume();
     let record = s.finish_trial().unwrap();
-    s.store_failed("disk full".into());
+    s.store_failed("disk full".into(), record.clone());
     assert_eq!(s.write_error(), Some("disk full"));
+    assert_eq!(s.failed_record(), Some(&record));
     assert_eq!(s.screen(), &Screen::Trial { index: 1 });
     assert_eq!(
         s.finish_trial().unwrap(),
@@ -445,7 +446,7 @@ fn the_timeline_and_every_screen_follow_the_clock_and_the_keyboard() {
         .replace("# [breaks]\n# every = 46", "[breaks]\nevery = 2")
         .replace(
             "[randomization]",
-            "[timeline]\niti_ms = 500\nfixation_ms = 250\nstimulus_ms = 1000\ntimeout_ms = 3000\n\n[randomization]",
+            "[timeline]\niti_ms = 500\nfixation_ms = 250\nstimulus_ms = 1000\ntimeout_ms = 3500\n\n[randomization]",
         )
         .replace(
             "end = \"Thank you",
@@ -494,8 +495,8 @@ fn the_timeline_and_every_screen_follow_the_clock_and_the_keyboard() {
     s.stimulus_onset(20.8, "t").unwrap();
     s.answer(0, ResponseValue::Option("fear".into()), 21.0)
         .unwrap();
-    assert_eq!(s.tick(23.7), Tick::Nothing);
-    assert_eq!(s.tick(23.8), Tick::TimedOut, "3 s after the onset");
+    assert_eq!(s.tick(24.2), Tick::Nothing);
+    assert_eq!(s.tick(24.3), Tick::TimedOut, "3.5 s after the onset");
     let record = s.finish_timed_out().unwrap();
     let row = RecordLayout::new(&protocol).named_fields(&record);
     assert_eq!(row["status"], "timed_out");
@@ -510,7 +511,37 @@ fn the_timeline_and_every_screen_follow_the_clock_and_the_keyboard() {
     s.stored();
     assert!(matches!(s.screen(), Screen::Break { after_main: 2, .. }));
     s.tick(40.0);
-    assert_eq!(s.key("enter", 40.5), KeyOutcome::Ignored);
-    assert_eq!(s.key("enter", 41.0), KeyOutcome::Advanced);
+    assert_eq!(
+        s.key("enter", 40.3),
+        KeyOutcome::Ignored,
+        "not yet half a second"
+    );
+    assert_eq!(s.key("enter", 40.6), KeyOutcome::Advanced);
     assert_eq!(s.screen(), &Screen::Trial { index: 3 });
+    // A pause does not use up the response window: paused 10 s, the window closes 10 s later.
+    s.tick(50.0);
+    s.stimulus_onset(50.8, "t").unwrap();
+    s.request_pause();
+    s.tick(51.0);
+    s.resume();
+    s.tick(61.0);
+    assert_eq!(s.tick(64.2), Tick::Nothing);
+    s.answer(0, ResponseValue::Option("fear".into()), 64.2)
+        .unwrap();
+    assert_eq!(s.tick(64.3), Tick::TimedOut);
+    assert_eq!(
+        s.answer(1, ResponseValue::Point(2), 64.3),
+        Err(SessionError::WindowClosed),
+        "no answer after the window closed"
+    );
+    // A timed-out record that cannot be stored stays, and Enter stores that same record.
+    let record = s.finish_timed_out().unwrap();
+    s.store_failed("disk full".into(), record.clone());
+    assert_eq!(
+        s.tick(64.0),
+        Tick::Nothing,
+        "no second timeout while the write is pending"
+    );
+    assert_eq!(s.key("enter", 64.9), KeyOutcome::Continue);
+    assert_eq!(s.failed_record(), Some(&record));
 }

@@ -2,8 +2,9 @@
 //! media) and bar charts of mean ± SD per method for each character. Drawn with plotters in
 //! pixel coordinates, the same code for PNG and SVG, with an embedded font (egui's Ubuntu
 //! Light) so the figures are identical on machines without system fonts. A label with
-//! characters that font lacks (Chinese level labels, say) is drawn with the first of the
-//! protocol's `[texts] fonts` that has them all.
+//! characters that font lacks (Chinese level labels, say) is drawn whole with the protocol
+//! font (`[texts] fonts`) that lacks fewest of them: one font per label, as plotters draws, so
+//! a protocol font for another script should carry ASCII too (the example's subset does).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -33,8 +34,9 @@ fn register_fonts() {
 
 /// Families registered for protocol fonts, by the font file's SHA-256 (plotters' registry
 /// is process-wide and wants `'static` bytes, so each file is leaked once per process).
-static PROTOCOL_FAMILIES: std::sync::Mutex<BTreeMap<String, (&'static str, FontRef<'static>)>> =
-    std::sync::Mutex::new(BTreeMap::new());
+/// `None` records a file that could not be used, so it is tried (and leaked) at most once.
+type Families = BTreeMap<String, Option<(&'static str, FontRef<'static>)>>;
+static PROTOCOL_FAMILIES: std::sync::Mutex<Families> = std::sync::Mutex::new(BTreeMap::new());
 
 thread_local! {
     /// The fallback fonts of the figures being drawn on this thread, in the protocol's order.
@@ -55,17 +57,21 @@ pub(crate) fn use_protocol_fonts(protocol: &Protocol) {
         .filter_map(|font| {
             let key = protocols::hex_sha256(&font.bytes);
             if let Some(known) = families.get(&key) {
-                return Some(known.clone());
+                return known.clone();
             }
-            let bytes: &'static [u8] = Box::leak(font.bytes.clone().into_boxed_slice());
-            let family: &'static str =
-                Box::leak(format!("protocol-{}", &key[..16]).into_boxed_str());
-            // Checked to be a TrueType/OpenType file at load; one ab_glyph cannot read is
-            // left out, and its labels fall back to the built-in font.
-            let parsed = FontRef::try_from_slice(bytes).ok()?;
-            plotters::style::register_font(family, FontStyle::Normal, bytes).ok()?;
-            families.insert(key, (family, parsed.clone()));
-            Some((family, parsed))
+            // Parsed at load; one ab_glyph still cannot read is left out (and remembered), and
+            // its labels fall back to the built-in font. Only a usable font is leaked.
+            let usable = FontRef::try_from_slice(&font.bytes).is_ok().then(|| {
+                let bytes: &'static [u8] = Box::leak(font.bytes.clone().into_boxed_slice());
+                let family: &'static str =
+                    Box::leak(format!("protocol-{}", &key[..16]).into_boxed_str());
+                let parsed = FontRef::try_from_slice(bytes).ok()?;
+                plotters::style::register_font(family, FontStyle::Normal, bytes).ok()?;
+                Some((family, parsed))
+            });
+            let usable = usable.flatten();
+            families.insert(key, usable.clone());
+            usable
         })
         .collect();
     LABEL_FONTS.with(|l| *l.borrow_mut() = fonts);
