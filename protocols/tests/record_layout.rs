@@ -224,7 +224,7 @@ fn the_sidecar_describes_every_column_from_the_protocol() {
         "Performance capture"
     );
     let display = sidecar(&example("display-intensity.toml"));
-    assert_eq!(display["condition"]["Levels"]["headset"], "headset");
+    assert_eq!(display["condition"]["Levels"]["headset"], "VR-Brille");
     assert_eq!(display["intensity"]["MinValue"], 1);
 }
 
