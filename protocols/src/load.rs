@@ -30,6 +30,9 @@ pub const FORMAT_VERSION: i64 = 2;
 pub const READABLE_FORMAT_VERSIONS: &[i64] = &[1, 2];
 /// The results column of the between factor when the protocol names none.
 pub const DEFAULT_BETWEEN_COLUMN: &str = "condition";
+/// The most trials one session (or one stimulus set) may have: far beyond any lab session,
+/// and small enough that a schedule is built in milliseconds.
+pub const MAX_TRIALS_PER_SESSION: usize = 10_000;
 /// The most points a rating scale may have (each is a button on screen).
 pub const MAX_SCALE_POINTS: i64 = 101;
 /// The study seed when a protocol names none.
@@ -406,6 +409,11 @@ impl Validator<'_> {
             format_version: *raw.format_version.get_ref(),
             sha256,
         };
+        // Sizes are counted before any trial list is built, so an absurd design is a message,
+        // not an allocation failure.
+        if !self.design_sizes(&raw, &protocol) {
+            return None;
+        }
         self.trial_counts(&raw, &protocol);
         if self.diagnostics.is_empty()
             && let Some(simulation) = &raw.simulation
@@ -943,6 +951,71 @@ impl Validator<'_> {
             Some(r) => self.positive(r, "repeat")?,
         };
         Some(Phase { sets: out, repeat })
+    }
+
+    /// Every stimulus set and phase within [`MAX_TRIALS_PER_SESSION`], counted by
+    /// multiplication (checked) before anything is expanded. False when one is not.
+    fn design_sizes(&mut self, raw: &RawProtocol, protocol: &Protocol) -> bool {
+        let errors_before = self.diagnostics.len();
+        let set_size = |set: &StimulusSet| -> Option<usize> {
+            set.cross.iter().try_fold(1usize, |n, name| {
+                n.checked_mul(protocol.factor(name).map_or(1, |f| f.levels.len()))
+            })
+        };
+        for (set, raw_set) in protocol
+            .stimulus_sets
+            .iter()
+            .zip(raw.stimulus_sets.get_ref())
+        {
+            let size = set_size(set);
+            if size.is_none_or(|n| n > MAX_TRIALS_PER_SESSION) {
+                let levels: Vec<String> = set
+                    .cross
+                    .iter()
+                    .filter_map(|name| protocol.factor(name))
+                    .map(|f| f.levels.len().to_string())
+                    .collect();
+                self.error(
+                    raw_set.cross.as_ref().map_or(raw_set.id.span(), Spanned::span),
+                    format!(
+                        "stimulus set `{}` crosses {} levels, {} stimuli; a session has at most {MAX_TRIALS_PER_SESSION} trials",
+                        set.id,
+                        levels.join(" × "),
+                        size.map_or_else(|| "more than 2^64".to_owned(), |n| n.to_string())
+                    ),
+                    Some("cross fewer factors or levels, or split the study".to_owned()),
+                );
+            }
+        }
+        if self.diagnostics.len() > errors_before {
+            return false;
+        }
+        let phases = [
+            ("main", Some(&raw.main), &protocol.main),
+            ("practice", raw.practice.as_ref(), &protocol.practice),
+        ];
+        for (name, raw_phase, phase) in phases {
+            let Some(raw_phase) = raw_phase else { continue };
+            let one_pass: usize = phase
+                .sets
+                .iter()
+                .filter_map(|id| protocol.stimulus_set(id))
+                .filter_map(set_size)
+                .sum();
+            let total = one_pass.checked_mul(phase.repeat);
+            if total.is_none_or(|n| n > MAX_TRIALS_PER_SESSION) {
+                self.error(
+                    raw_phase.repeat.as_ref().map_or(raw_phase.sets.span(), Spanned::span),
+                    format!(
+                        "the {name} phase would have {} trials ({one_pass} × {} repeats); a session has at most {MAX_TRIALS_PER_SESSION}",
+                        total.map_or_else(|| "more than 2^64".to_owned(), |n| n.to_string()),
+                        phase.repeat
+                    ),
+                    Some("lower `repeat`, or use fewer stimuli per phase".to_owned()),
+                );
+            }
+        }
+        self.diagnostics.len() == errors_before
     }
 
     fn trial_counts(&mut self, raw_protocol: &RawProtocol, protocol: &Protocol) {

@@ -355,6 +355,15 @@ const CASES: &[Case] = &[
         says: &["`{trial}` is not a placeholder of this text", "{k} and {n}"],
     },
     Case {
+        name: "a design too large to run",
+        find: "sets = [\"human\", \"characters\"]\n",
+        replace: "sets = [\"human\", \"characters\"]\nrepeat = 50000000\n",
+        at: "50000000",
+        says: &[
+            "the main phase would have 4550000000 trials (91 × 50000000 repeats); a session has at most 10000",
+        ],
+    },
+    Case {
         name: "noise that is neither uniform nor normal",
         find: "trial_noise = { uniform = 1.5 }",
         replace: "trial_noise = { uniform = 1.5, normal = 1.0 }",
