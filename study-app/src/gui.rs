@@ -771,7 +771,13 @@ fn trial_view(
             .session
             .frames_presented(playback.shown.len() as u32);
     }
-    let schedule = running.session.schedule().clone();
+    // Each choice's options in this participant's order (borrowed from the protocol, so the
+    // schedule is not copied every frame).
+    let shown: Vec<Vec<&protocols::model::Level>> = protocol
+        .questions
+        .iter()
+        .map(|q| running.session.schedule().options_shown(q))
+        .collect();
     for (q, question) in protocol.questions.iter().enumerate() {
         ui.add_space(6.0);
         let prompt = if question.required {
@@ -787,7 +793,7 @@ fn trial_view(
         match &question.kind {
             QuestionKind::Choice { keys, .. } => {
                 ui.horizontal_wrapped(|ui| {
-                    for (i, option) in schedule.options_shown(question).into_iter().enumerate() {
+                    for (i, option) in shown[q].iter().enumerate() {
                         let key = keys
                             .get(&option.name)
                             .map(|k| k.to_uppercase())
