@@ -13,10 +13,10 @@ use clap::{Parser, Subcommand};
     version,
     about = "Repeated-measures ANOVA, post-hoc tests and assumption checks for Mien (or any long-format) CSVs",
     after_help = "Example (the reference study's intensity ratings, image condition):\n  \
-        analysis anova results.csv --subject participant_id --within character,emotion,method \\\n    \
+        analysis anova results.csv --subject participant_id --within character,target_emotion,method \\\n    \
         --dv rating_intensity --where condition=image --where is_practice=false\n\
         Mixed design with media between participants, as JSON:\n  \
-        analysis anova results.csv --subject participant_id --within character,emotion,method \\\n    \
+        analysis anova results.csv --subject participant_id --within character,target_emotion,method \\\n    \
         --dv rating_intensity --between condition --where is_practice=false --json\n\
         The whole study report from a results folder:\n  \
         analysis report results/miencap --out report/"
@@ -57,7 +57,12 @@ struct ReportArgs {
     /// Keep only rows where the file's COLUMN equals VALUE (e.g. jsPsych trial_type); repeatable.
     #[arg(long = "where", value_name = "COLUMN=VALUE", value_parser = parse_pair)]
     filters: Vec<(String, String)>,
-    /// Also draw a confusion-matrix figure per character.
+    /// Also a confusion-matrix figure per level of this factor (e.g. `character`), besides
+    /// the protocol's `[[confusions]] per`.
+    #[arg(long, value_name = "FACTOR")]
+    confusion_per: Option<String>,
+    /// Also a confusion-matrix figure per level of the protocol's character factor (the
+    /// factor with roles): `--confusion-per` with that factor.
     #[arg(long)]
     per_character: bool,
     /// Analyse despite participants with missing design cells (a session ended early):
@@ -177,6 +182,24 @@ fn report(args: ReportArgs) -> Result<(), String> {
         None => protocols::miencap(),
     }
     .map_err(|e| e.to_string())?;
+    let mut confusion_per = args.confusion_per;
+    if let Some(name) = &confusion_per
+        && protocol.factor(name).is_none()
+    {
+        let names: Vec<&str> = protocol.factors.iter().map(|f| f.name.as_str()).collect();
+        return Err(format!(
+            "--confusion-per {name}: the protocol has no factor `{name}`\n  help: its factors are {}",
+            names.join(", ")
+        ));
+    }
+    if args.per_character {
+        match protocol.character_factor() {
+            Some(f) => confusion_per = Some(f.name.clone()),
+            None => {
+                return Err("--per-character: the protocol has no character factor (a factor with `roles`)\n  help: name the factor with --confusion-per FACTOR".to_owned());
+            }
+        }
+    }
     let options = analysis::report::ReportOptions {
         out: args.out.clone(),
         mapping: analysis::report::trials::Mapping {
@@ -184,13 +207,30 @@ fn report(args: ReportArgs) -> Result<(), String> {
             levels: args.recode.into_iter().collect(),
             filters: args.filters,
         },
-        per_character: args.per_character,
-        progress: !args.quiet,
+        confusion_per,
         allow_incomplete: args.allow_incomplete,
     };
     let started = std::time::Instant::now();
-    let report =
-        analysis::report::run(&protocol, &args.inputs, &options).map_err(|e| e.to_string())?;
+    // The progress line lives here, in the shell; the library only reports each step.
+    let bar = (!args.quiet).then(|| {
+        let bar = indicatif::ProgressBar::new_spinner();
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {elapsed_precise} {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+        );
+        bar
+    });
+    let mut progress = |message: &str| {
+        if let Some(bar) = &bar {
+            bar.set_message(message.to_owned());
+            bar.tick();
+        }
+    };
+    let result = analysis::report::run(&protocol, &args.inputs, &options, &mut progress);
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    let report = result.map_err(|e| e.to_string())?;
     eprintln!(
         "report: {} participants, {} analyses, {} confusion matrices → {} ({:.2} s)",
         report.participants,

@@ -25,14 +25,14 @@ fn confusion_matrices_equal_scikit_learn() {
     let options = ReportOptions {
         out: out.clone(),
         mapping: Mapping::default(),
-        per_character: false,
-        progress: false,
+        confusion_per: None,
         allow_incomplete: false,
     };
     let report = run(
         &protocols::miencap().unwrap(),
         &[fixture("confusion_trials.csv")],
         &options,
+        &mut |_| {},
     )
     .unwrap();
     let expected: serde_json::Value =
@@ -44,7 +44,7 @@ fn confusion_matrices_equal_scikit_learn() {
         let m = report
             .confusion
             .iter()
-            .find(|m| m.media == x["media"] && m.source == x["source"] && m.character.is_none())
+            .find(|m| m.group == x["media"] && m.panel == x["source"] && m.split.is_none())
             .unwrap();
         assert_eq!(
             m.columns,
@@ -60,8 +60,8 @@ fn confusion_matrices_equal_scikit_learn() {
                 assert!(
                     (value - e.as_f64().unwrap()).abs() < 1e-9,
                     "{} {}: {value} vs {e}",
-                    m.media,
-                    m.source
+                    m.group,
+                    m.panel
                 );
             }
         }
@@ -132,14 +132,14 @@ fn report_of(file: &Path, mapping: Mapping, out: &str) -> analysis::report::Repo
     let options = ReportOptions {
         out: out.clone(),
         mapping,
-        per_character: false,
-        progress: false,
+        confusion_per: None,
         allow_incomplete: false,
     };
     let report = run(
         &protocols::miencap().unwrap(),
         &[file.to_path_buf()],
         &options,
+        &mut |_| {},
     )
     .unwrap_or_else(|e| panic!("{e}"));
     std::fs::remove_dir_all(&out).unwrap();
@@ -195,18 +195,31 @@ fn mien_format(dir: &Path) -> PathBuf {
     )
 }
 
+/// Whole reports: every analysis (none missing: lengths first), its effects, pairwise tests,
+/// descriptives and assumption checks, and every confusion matrix.
 fn assert_same_report(a: &analysis::report::Report, b: &analysis::report::Report) {
     assert_eq!(a.participants, b.participants);
     assert_eq!(a.main_rows, b.main_rows);
+    assert_eq!(a.participants_by_group, b.participants_by_group);
     assert_eq!(a.confusion, b.confusion);
+    assert_eq!(a.analyses.len(), b.analyses.len());
+    assert!(!a.analyses.is_empty());
     for (x, y) in a.analyses.iter().zip(&b.analyses) {
         // Debug text, so that an undefined (NaN) statistic compares equal to itself.
-        assert!(
-            format!("{:?}", x.effects) == format!("{:?}", y.effects),
-            "{} {} differ",
-            x.media,
-            x.measure.name()
-        );
+        let what = |r: &analysis::report::Analysis| {
+            format!(
+                "{} {} {:?} {:?} {:?} {:?} {:?} {}",
+                r.group,
+                r.measure.name,
+                r.effects,
+                r.pairwise,
+                r.descriptives,
+                r.shapiro_wilk,
+                r.corrections,
+                r.n
+            )
+        };
+        assert!(what(x) == what(y), "{} {} differ", x.group, x.measure.name);
     }
 }
 
@@ -396,7 +409,7 @@ fn an_unknown_level_is_refused_with_the_fix() {
     let file = write(
         &dir,
         "x_trials.csv",
-        "participant_id,condition,character,method,target_emotion,response_emotion",
+        "participant_id,condition,character,method,target_emotion,response_emotion,rating_intensity,rating_appeal",
         rows.iter().map(|r| {
             let method = if r["method"] == "rt" {
                 "realtime".to_owned()
@@ -411,13 +424,15 @@ fn an_unknown_level_is_refused_with_the_fix() {
                 }
             };
             format!(
-                "{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{}",
                 r["participant"],
                 r["media"],
                 na(&r["character"]),
                 na(&method),
                 r["emotion"],
-                r["response"]
+                r["response"],
+                r["intensity"],
+                r["appeal"]
             )
         }),
     );
@@ -425,13 +440,17 @@ fn an_unknown_level_is_refused_with_the_fix() {
     let options = ReportOptions {
         out: out.clone(),
         mapping: Mapping::default(),
-        per_character: false,
-        progress: false,
+        confusion_per: None,
         allow_incomplete: false,
     };
-    let error = run(&protocols::miencap().unwrap(), &[file], &options)
-        .unwrap_err()
-        .to_string();
+    let error = run(
+        &protocols::miencap().unwrap(),
+        &[file],
+        &options,
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
     assert!(
         error.contains("method `realtime`") && error.contains("--recode realtime=LEVEL"),
         "{error}"

@@ -31,6 +31,44 @@ pub struct RawProtocol {
     pub texts: Option<Spanned<RawTexts>>,
     /// The trial's time course (format 2).
     pub timeline: Option<Spanned<RawTimeline>>,
+    /// What `analysis report` runs (format 2); defaults from the design when absent.
+    pub analyses: Option<Spanned<Vec<Spanned<RawAnalysis>>>>,
+    /// The report's confusion-matrix figures (format 2).
+    pub confusions: Option<Spanned<Vec<Spanned<RawConfusion>>>>,
+}
+
+/// `[[analyses]]`: one repeated-measures design of the report (format 2).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawAnalysis {
+    pub id: Option<Str>,
+    pub sets: Option<Spanned<Vec<Str>>>,
+    pub within: Option<Spanned<Vec<Str>>>,
+    pub measures: Option<Spanned<Vec<Str>>>,
+    /// `none`, `separate`, `mixed` or `both`.
+    pub between: Option<Str>,
+    /// `mauchly`, `greenhouse-geisser` or `huynh-feldt`.
+    pub sphericity: Option<Str>,
+    /// `bonferroni` or `holm`.
+    pub adjust: Option<Str>,
+    pub descriptives: Option<Spanned<Vec<Spanned<Vec<Str>>>>>,
+    pub bars: Option<Spanned<RawBars>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBars {
+    pub groups: Option<Str>,
+    pub bars: Str,
+}
+
+/// `[[confusions]]`: one confusion-matrix figure (format 2).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawConfusion {
+    pub question: Option<Str>,
+    pub rows: Option<Str>,
+    pub per: Option<Str>,
 }
 
 #[derive(Debug, Deserialize)]

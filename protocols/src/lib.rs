@@ -11,6 +11,7 @@
 //! This crate does no I/O beyond reading the files it is given, and knows nothing of windows,
 //! GPUs or data frames.
 
+pub mod analyses;
 pub mod design;
 pub mod diagnostic;
 mod format;

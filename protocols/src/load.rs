@@ -406,6 +406,7 @@ impl Validator<'_> {
             texts,
             timeline,
             simulation: crate::simulation::SimulationSpec::default(),
+            report: crate::analyses::ReportPlan::default(),
             format_version: *raw.format_version.get_ref(),
             sha256,
         };
@@ -420,6 +421,12 @@ impl Validator<'_> {
             && let Some(spec) = self.simulation(simulation, &protocol)
         {
             protocol.simulation = spec;
+        }
+        if self.diagnostics.is_empty()
+            && let Some(plan) =
+                self.report_plan(raw.analyses.as_ref(), raw.confusions.as_ref(), &protocol)
+        {
+            protocol.report = plan;
         }
         if let Some(breaks) = &raw.breaks {
             let main_count = phase_trials(&protocol, &protocol.main).len();

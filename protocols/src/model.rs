@@ -30,6 +30,8 @@ pub struct Protocol {
     /// What simulated participants answer: the protocol's `[simulation]` table, or neutral
     /// defaults (no planted effects) when it has none.
     pub simulation: crate::simulation::SimulationSpec,
+    /// What `analysis report` runs: `[[analyses]]`/`[[confusions]]`, or the defaults.
+    pub report: crate::analyses::ReportPlan,
     /// The protocol file's `format_version` (1 or 2; both are read).
     pub format_version: i64,
     /// SHA-256 (hex) of the protocol file's bytes, recorded with every session.

@@ -370,6 +370,66 @@ const CASES: &[Case] = &[
         at: "{ uniform = 1.5, normal",
         says: &["either { uniform = half-width } or { normal = sd }"],
     },
+    Case {
+        name: "analysis: unknown within factor",
+        find: "within = [\"character\", \"emotion\", \"method\"]",
+        replace: "within = [\"character\", \"emotion\", \"methd\"]",
+        at: "\"methd\"",
+        says: &[
+            "factor `methd` is not declared in `[[factors]]`",
+            "did you mean `method`?",
+        ],
+    },
+    Case {
+        name: "analysis: a set outside the main phase",
+        find: "sets = [\"characters\"]\nwithin",
+        replace: "sets = [\"practice\"]\nwithin",
+        at: "\"practice\"]\nwithin",
+        says: &["stimulus set `practice` is not declared in `[main] sets`"],
+    },
+    Case {
+        name: "analysis: a within factor a set does not cross",
+        find: "sets = [\"characters\"]\nwithin",
+        replace: "sets = [\"human\", \"characters\"]\nwithin",
+        at: "\"character\", \"emotion\", \"method\"]\nmeasures",
+        says: &[
+            "factors `character`, `method` are not crossed by every set of the analysis (human, characters)",
+            "`cross`, not `fixed`",
+        ],
+    },
+    Case {
+        name: "analysis: unknown measure",
+        find: "measures = [\"expression\"",
+        replace: "measures = [\"expresion\"",
+        at: "\"expresion\"",
+        says: &[
+            "question `expresion` is not declared",
+            "did you mean `expression`?",
+        ],
+    },
+    Case {
+        name: "analysis: unknown sphericity rule",
+        find: "sphericity = \"mauchly\"",
+        replace: "sphericity = \"mauchley\"",
+        at: "\"mauchley\"",
+        says: &["unknown sphericity rule `mauchley`", "greenhouse-geisser"],
+    },
+    Case {
+        name: "analysis: descriptives over a factor outside the analysis",
+        find: "descriptives = [[\"method\"]",
+        replace: "descriptives = [[\"media\"]",
+        at: "\"media\"]",
+        says: &[
+            "factor `media` is not a within factor of this analysis (character, emotion, method)",
+        ],
+    },
+    Case {
+        name: "confusion: panels by the scored factor",
+        find: "rows = \"method\"",
+        replace: "rows = \"emotion\"",
+        at: "\"emotion\"\n\n[texts]",
+        says: &["the factor the answers are scored against"],
+    },
 ];
 
 fn line_column(text: &str, marker: &str) -> (usize, usize) {

@@ -10,7 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use analysis::report::{Measure, Report, ReportOptions, run, trials::Mapping};
+use analysis::report::{Report, ReportOptions, run, trials::Mapping};
 use protocols::manifest::Manifest;
 
 fn temp(name: &str) -> PathBuf {
@@ -65,11 +65,16 @@ fn pipeline() -> Run {
     let options = ReportOptions {
         out: out.clone(),
         mapping: Mapping::default(),
-        per_character: true,
-        progress: false,
+        confusion_per: Some("character".to_owned()),
         allow_incomplete: false,
     };
-    let report = run(&protocol, std::slice::from_ref(&results), &options).unwrap();
+    let report = run(
+        &protocol,
+        std::slice::from_ref(&results),
+        &options,
+        &mut |_| {},
+    )
+    .unwrap();
     Run {
         stimuli,
         results,
@@ -127,7 +132,7 @@ fn rendered_stimuli_simulated_sessions_and_the_report_agree_and_reproduce() {
     assert_eq!(report.participants, 24);
     assert_eq!(report.practice_rows_excluded, 24);
     assert_eq!(
-        report.participants_by_media,
+        report.participants_by_group,
         BTreeMap::from([("image".to_owned(), 12), ("video".to_owned(), 12)])
     );
 
@@ -136,7 +141,7 @@ fn rendered_stimuli_simulated_sessions_and_the_report_agree_and_reproduce() {
         let a = report
             .analyses
             .iter()
-            .find(|a| a.measure == Measure::Recognition && a.media == media)
+            .find(|a| a.measure.name == "expression" && a.group == media)
             .unwrap();
         assert_eq!(a.n, if media == "all" { 24 } else { 12 });
         let method = a.effects.iter().find(|e| e.effect == "method").unwrap();
@@ -152,8 +157,8 @@ fn rendered_stimuli_simulated_sessions_and_the_report_agree_and_reproduce() {
             })
             .unwrap();
         assert!(pair.mean_diff < -0.3 && pair.p_bonf < 0.001, "{pair:?}");
-        let by_method: BTreeMap<&str, f64> = a
-            .by_method
+        let by_method: BTreeMap<&str, f64> = a.descriptives[0]
+            .rows
             .iter()
             .map(|d| (d.levels["method"].as_str(), d.mean))
             .collect();
@@ -171,12 +176,12 @@ fn rendered_stimuli_simulated_sessions_and_the_report_agree_and_reproduce() {
     }
 
     // Confusion cells carry exactly the planted responses, counted here independently.
-    for m in report.confusion.iter().filter(|m| m.character.is_none()) {
+    for m in report.confusion.iter().filter(|m| m.split.is_none()) {
         for (r, target) in m.rows.iter().enumerate() {
             let trials: Vec<_> = log
                 .iter()
                 .filter(|(media, source, t, _)| {
-                    media == &m.media && source == &m.source && t == target
+                    media == &m.group && source == &m.panel && t == target
                 })
                 .collect();
             for (c, response) in m.columns.iter().enumerate() {
@@ -185,8 +190,8 @@ fn rendered_stimuli_simulated_sessions_and_the_report_agree_and_reproduce() {
                 assert!(
                     (m.percent[r][c] - expected).abs() < 1e-12,
                     "{} {} {target}->{response}",
-                    m.media,
-                    m.source
+                    m.group,
+                    m.panel
                 );
             }
         }
@@ -217,8 +222,8 @@ fn rendered_stimuli_simulated_sessions_and_the_report_agree_and_reproduce() {
         }
         tables += 1;
     }
-    // 9 analyses × 4 tables + 8 overall and 24 per-character confusion tables.
-    assert_eq!(tables, 9 * 4 + 8 + 24);
+    // 9 analyses × 4 tables + 8 overall and 24 per-character confusion tables + the stimuli.
+    assert_eq!(tables, 9 * 4 + 8 + 24 + 1);
     let figures: Vec<PathBuf> = std::fs::read_dir(out.join("figures"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -226,9 +231,9 @@ fn rendered_stimuli_simulated_sessions_and_the_report_agree_and_reproduce() {
     for stem in [
         "confusion",
         "confusion_mira",
-        "bars_recognition_image",
-        "bars_intensity_video",
-        "bars_appeal_image",
+        "bars_image_expression",
+        "bars_video_intensity",
+        "bars_image_appeal",
     ] {
         let png = std::fs::read(out.join(format!("figures/{stem}.png"))).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png");

@@ -1,13 +1,15 @@
-//! APA-style numbers and sentences, in the manner the MienCap paper reports its results:
+//! APA-style numbers and sentences, in the manner perception papers report results:
 //! "the main effect of method was significant, F(2, 22) = 26.53, p < .001, ηp² = .71", with
-//! Greenhouse-Geisser-corrected df marked `*`.
+//! sphericity-corrected df marked `*`.
+
+use protocols::Protocol;
+use protocols::analyses::Adjust;
 
 use crate::anova::EffectResult;
 use crate::design::CellMeans;
 use crate::posthoc::Pairwise;
-use protocols::model::Factor;
 
-use super::{ALPHA, Measure};
+use super::{ALPHA, Correction, Measure};
 
 /// A number with `digits` decimals (F, df, means and SDs of ratings).
 pub fn decimal(x: f64, digits: usize) -> String {
@@ -41,19 +43,35 @@ pub fn p_cell(p: f64) -> String {
     }
 }
 
-/// The p-value to report: Greenhouse-Geisser's when sphericity cannot be assumed.
-pub fn reported_p(e: &EffectResult) -> f64 {
-    match (&e.corrected, e.gg_applied) {
-        (Some(c), true) => c.gg.p,
-        _ => e.p,
+/// The corrected test an effect reports under `correction`, where it has one.
+fn corrected_test(
+    e: &EffectResult,
+    correction: Correction,
+) -> Option<&crate::anova::CorrectedTest> {
+    let c = e.corrected.as_ref()?;
+    match correction {
+        Correction::None => None,
+        Correction::GreenhouseGeisser => Some(&c.gg),
+        Correction::HuynhFeldt => Some(&c.hf),
     }
 }
 
-pub fn df_text(e: &EffectResult) -> String {
-    match (&e.corrected, e.gg_applied) {
-        (Some(c), true) => format!("{}, {}", decimal(c.gg.df1, 3), decimal(c.gg.df2, 3)),
-        _ => format!("{}, {}", e.df1, e.df2),
+/// The p-value to report under the analysis's sphericity rule.
+pub fn reported_p(e: &EffectResult, correction: Correction) -> f64 {
+    corrected_test(e, correction).map_or(e.p, |t| t.p)
+}
+
+/// The df to report: corrected df with three decimals, or the integers.
+pub fn df_text(e: &EffectResult, correction: Correction) -> String {
+    match corrected_test(e, correction) {
+        Some(t) => format!("{}, {}", decimal(t.df1, 3), decimal(t.df2, 3)),
+        None => format!("{}, {}", e.df1, e.df2),
     }
+}
+
+/// The (df1, df2) to report.
+pub fn reported_df(e: &EffectResult, correction: Correction) -> (f64, f64) {
+    corrected_test(e, correction).map_or((e.df1 as f64, e.df2 as f64), |t| (t.df1, t.df2))
 }
 
 fn effect_words(effect: &str) -> String {
@@ -65,42 +83,49 @@ fn effect_words(effect: &str) -> String {
     }
 }
 
-fn capitalise(s: &str) -> String {
-    let mut chars = s.chars();
-    chars.next().map_or(String::new(), |c| {
-        c.to_uppercase().collect::<String>() + chars.as_str()
-    })
-}
+use super::capitalise;
 
-/// One sentence per effect, then the Bonferroni comparisons of significant effects.
+/// One sentence per effect, then the adjusted comparisons of significant effects.
 pub fn sentences(
+    protocol: &Protocol,
     effects: &[EffectResult],
+    corrections: &[Correction],
     comparisons: &[Pairwise],
     data: &CellMeans,
-    method: &Factor,
-    measure: Measure,
+    measure: &Measure,
+    adjust: Adjust,
 ) -> Vec<String> {
+    let adjustment = super::compute::adjustment(adjust);
     let mut out = Vec::new();
-    for e in effects {
-        let p = reported_p(e);
+    for (e, &correction) in effects.iter().zip(corrections) {
+        let p = reported_p(e, correction);
         let verdict = if p < ALPHA {
             "was significant"
         } else {
             "was not significant"
         };
-        let star = if e.gg_applied { "*" } else { "" };
+        let star = if correction == Correction::None {
+            ""
+        } else {
+            "*"
+        };
         out.push(format!(
             "{} {verdict}, F({}) = {}, p {}{star}, ηp² = {}.",
             capitalise(&effect_words(&e.effect)),
-            df_text(e),
+            df_text(e, correction),
             decimal(e.f, 2),
             p_value(p),
             bounded(e.partial_eta_sq, 2)
         ));
         if let Some(note) = &e.mauchly_note {
             out.push(format!(
-                "Mauchly's test for {} is {note}; the Greenhouse-Geisser correction is reported.",
-                e.effect
+                "Mauchly's test for {} is {note}; the {} correction is reported.",
+                e.effect,
+                if correction == Correction::HuynhFeldt {
+                    "Huynh-Feldt"
+                } else {
+                    "Greenhouse-Geisser"
+                }
             ));
         } else if let Some(m) = &e.mauchly
             && m.p < ALPHA
@@ -132,18 +157,13 @@ pub fn sentences(
                 .map_or(f64::NAN, |i| means.column(i).mean())
         };
         let name_of = |level: &str| {
-            if factor.name == method.name {
-                method
-                    .levels
-                    .iter()
-                    .find(|l| l.name == level)
-                    .map_or(level.to_owned(), |l| l.label.clone())
-            } else {
-                level.to_owned()
-            }
+            protocol
+                .factor(&factor.name)
+                .and_then(|f| f.levels.iter().find(|l| l.name == level))
+                .map_or(level.to_owned(), |l| l.label.clone())
         };
         let mean_text = |x: f64| {
-            if measure == Measure::Recognition {
+            if measure.is_proportion() {
                 bounded(x, 3)
             } else {
                 decimal(x, 2)
@@ -152,7 +172,7 @@ pub fn sentences(
         let parts: Vec<String> = pairs
             .iter()
             .map(|p| {
-                let relation = if p.p_bonf < ALPHA {
+                let relation = if p.p_adjusted(adjustment) < ALPHA {
                     if p.mean_diff < 0.0 {
                         "was significantly lower than"
                     } else {
@@ -167,22 +187,23 @@ pub fn sentences(
                     mean_text(mean_of(&p.a)),
                     name_of(&p.b),
                     mean_text(mean_of(&p.b)),
-                    p_value(p.p_bonf)
+                    p_value(p.p_adjusted(adjustment))
                 )
             })
             .collect();
         out.push(format!(
-            "Bonferroni post-hoc comparisons of {}: {}.",
+            "{} post-hoc comparisons of {}: {}.",
+            adjust.name(),
             factor.name,
             parts.join("; ")
         ));
     }
     let simple = comparisons
         .iter()
-        .filter(|p| p.within_level_of.is_some() && p.p_bonf < ALPHA)
+        .filter(|p| p.within_level_of.is_some() && p.p_adjusted(adjustment) < ALPHA)
         .count();
     if simple > 0 {
-        out.push(format!("Simple-effects comparisons (Bonferroni within each level) found {simple} significant pair(s); see the pairwise table."));
+        out.push(format!("Simple-effects comparisons ({} within each level) found {simple} significant pair(s); see the pairwise table.", adjust.name()));
     }
     out
 }

@@ -1,5 +1,5 @@
-//! Confusion matrices of perceived expression: rows the intended emotion, columns the chosen
-//! response (including `other`), cells row percentages (as scikit-learn's
+//! Confusion matrices of a scored choice: rows the levels of the factor it is scored against
+//! (the intended answer), columns the options, cells row percentages (as scikit-learn's
 //! `confusion_matrix(..., normalize="true")` × 100).
 
 use serde::Serialize;
@@ -8,30 +8,43 @@ use super::trials::Trial;
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ConfusionMatrix {
-    pub media: String,
-    /// `human` or a method level.
-    pub source: String,
+    /// The choice question's id.
+    pub question: String,
+    /// The factor the answers are scored against (the rows).
+    pub target_factor: String,
+    /// The between level, or `all`.
+    pub group: String,
+    /// The panel: a stimulus set's id, or a level of the plan's `rows` factor.
+    pub panel: String,
     /// Display title, e.g. "NRT MienCap".
     pub title: String,
-    /// Set for a per-character matrix.
-    pub character: Option<String>,
-    /// Intended emotions (row labels).
+    /// For a split matrix: the `per` factor and its level.
+    pub split: Option<(String, String)>,
+    /// Levels of the target factor (row labels).
     pub rows: Vec<String>,
-    /// Response options (column labels).
+    /// Options (column labels).
     pub columns: Vec<String>,
     pub counts: Vec<Vec<u64>>,
     /// Row percentages; a row without trials is all zeros.
     pub percent: Vec<Vec<f64>>,
-    /// Trials without a response, or whose response is not an option (not counted above).
+    /// Trials without an answer (not counted above).
     pub unanswered: u64,
+    /// Prefix of the file stem (the question's id when a protocol has several figures).
+    #[serde(skip)]
+    pub prefix: String,
 }
 
 impl ConfusionMatrix {
+    #[allow(clippy::too_many_arguments)] // One call site; every argument is a plain label.
     pub fn of(
-        media: &str,
-        source: &str,
+        question: &str,
+        question_index: usize,
+        target_factor: &str,
+        prefix: &str,
+        group: &str,
+        panel: &str,
         title: &str,
-        character: Option<&str>,
+        split: Option<(&str, &str)>,
         trials: &[&Trial],
         rows: &[String],
         columns: &[String],
@@ -39,9 +52,11 @@ impl ConfusionMatrix {
         let mut counts = vec![vec![0u64; columns.len()]; rows.len()];
         let mut unanswered = 0;
         for t in trials {
-            let row = rows.iter().position(|r| r == &t.target);
-            let column = t
-                .response
+            let row = t
+                .levels
+                .get(target_factor)
+                .and_then(|level| rows.iter().position(|r| r == level));
+            let column = t.answers[question_index]
                 .as_ref()
                 .and_then(|r| columns.iter().position(|c| c == r));
             match (row, column) {
@@ -65,22 +80,28 @@ impl ConfusionMatrix {
             })
             .collect();
         Self {
-            media: media.to_owned(),
-            source: source.to_owned(),
+            question: question.to_owned(),
+            target_factor: target_factor.to_owned(),
+            group: group.to_owned(),
+            panel: panel.to_owned(),
             title: title.to_owned(),
-            character: character.map(str::to_owned),
+            split: split.map(|(f, l)| (f.to_owned(), l.to_owned())),
             rows: rows.to_vec(),
             columns: columns.to_vec(),
             counts,
             percent,
             unanswered,
+            prefix: prefix.to_owned(),
         }
     }
 
     pub fn file_stem(&self) -> String {
-        match &self.character {
-            None => format!("confusion_{}_{}", self.media, self.source),
-            Some(c) => format!("confusion_{}_{}_{c}", self.media, self.source),
+        match &self.split {
+            None => format!("confusion_{}{}_{}", self.prefix, self.group, self.panel),
+            Some((_, level)) => format!(
+                "confusion_{}{}_{}_{level}",
+                self.prefix, self.group, self.panel
+            ),
         }
     }
 }

@@ -1,5 +1,6 @@
-//! Figures: confusion-matrix heatmaps in the paper's panel layout (Human and each method ×
-//! media) and bar charts of mean ± SD per method for each character. Drawn with plotters in
+//! Figures: confusion-matrix heatmaps in the plan's panel layout (panels down by stimulus set
+//! or a factor's levels, across by the between levels) and bar charts of mean ± SD per level
+//! of the plan's bar factor, grouped by another, on each measure's own range. Drawn with plotters in
 //! pixel coordinates, the same code for PNG and SVG, with an embedded font (egui's Ubuntu
 //! Light) so the figures are identical on machines without system fonts. A label with
 //! characters that font lacks (Chinese level labels, say) is drawn whole with the protocol
@@ -18,7 +19,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use protocols::Protocol;
 
 use super::confusion::ConfusionMatrix;
-use super::{Measure, Report, ReportError};
+use super::{ALL, Analysis, Report, ReportError};
 
 const FONT: &str = "sans-serif";
 static FONTS: Once = Once::new();
@@ -146,8 +147,8 @@ fn blue(percent: f64) -> RGBColor {
     RGBColor(mix(247, 8), mix(251, 48), mix(255, 107))
 }
 
-/// Method colours (colour-blind safe, Okabe-Ito), cycled if a protocol has more methods.
-const METHOD_COLOURS: [RGBColor; 5] = [
+/// Bar colours (colour-blind safe, Okabe-Ito), cycled if a factor has more levels.
+const BAR_COLOURS: [RGBColor; 5] = [
     RGBColor(230, 159, 0),
     RGBColor(0, 114, 178),
     RGBColor(0, 158, 115),
@@ -162,8 +163,8 @@ fn label_of<'a>(protocol: &'a Protocol, factor: &str, level: &'a str) -> &'a str
         .map_or(level, |l| l.label.as_str())
 }
 
-fn response_label<'a>(protocol: &'a Protocol, level: &'a str) -> &'a str {
-    let options = match super::scored_choice(protocol).map(|q| &q.kind) {
+fn response_label<'a>(protocol: &'a Protocol, question: &str, level: &'a str) -> &'a str {
+    let options = match protocol.question(question).map(|q| &q.kind) {
         Some(protocols::model::QuestionKind::Choice { options, .. }) => options.as_slice(),
         _ => &[],
     };
@@ -205,7 +206,7 @@ fn heatmap_panel<DB: DrawingBackend>(
         let y0 = TITLE_H + CELL_H * r as i32;
         draw_label(
             area,
-            label_of(protocol, "emotion", row),
+            label_of(protocol, &m.target_factor, row),
             &text(14.0).pos(Pos::new(HPos::Right, VPos::Center)),
             (ROW_LABEL_W - 8, y0 + CELL_H / 2),
         )
@@ -247,7 +248,7 @@ fn heatmap_panel<DB: DrawingBackend>(
             .pos(Pos::new(HPos::Right, VPos::Center));
         draw_label(
             area,
-            response_label(protocol, column),
+            response_label(protocol, &m.question, column),
             &style,
             (x, bottom + 6),
         )
@@ -261,6 +262,7 @@ fn colour_bar<DB: DrawingBackend>(
     x: i32,
     y: i32,
     height: i32,
+    caption: &str,
 ) -> DrawResult {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     let steps = 100;
@@ -293,23 +295,17 @@ fn colour_bar<DB: DrawingBackend>(
     let style = text(14.0)
         .transform(FontTransform::Rotate270)
         .pos(Pos::new(HPos::Center, VPos::Center));
-    draw_label(
-        area,
-        "% of trials per intended emotion",
-        &style,
-        (x + 70, y + height / 2),
-    )
-    .map_err(e)?;
+    draw_label(area, caption, &style, (x + 70, y + height / 2)).map_err(e)?;
     Ok(())
 }
 
-/// The confusion figure: a row per source (Human, then each method), a column per media.
+/// The confusion figure: a row of panels per panel name, a column per group.
 fn confusion_figure<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     protocol: &Protocol,
     matrices: &[&ConfusionMatrix],
-    media: &[String],
-    sources: &[String],
+    groups: &[String],
+    panels: &[String],
     title: &str,
 ) -> DrawResult {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
@@ -319,134 +315,150 @@ fn confusion_figure<DB: DrawingBackend>(
     };
     let (pw, ph) = panel_size(first);
     let top = 60;
+    let centre = root.dim_in_pixel().0 as i32 / 2;
+    draw_label(&root, title, &centered(22.0), (centre, 18)).map_err(e)?;
+    let target = protocol
+        .factor(&first.target_factor)
+        .map_or(first.target_factor.as_str(), |f| f.name.as_str());
+    let subtitle = format!(
+        "rows: {target} · columns: the answer to {} · cells: % of the row's trials",
+        first.question
+    );
     draw_label(
         &root,
-        title,
-        &centered(22.0),
-        (pw * media.len() as i32 / 2 + 20, 18),
-    )
-    .map_err(e)?;
-    let subtitle =
-        "rows: intended emotion · columns: chosen expression · cells: % of the row's trials";
-    draw_label(
-        &root,
-        subtitle,
+        &subtitle,
         &centered(14.0).color(&RGBColor(80, 80, 80)),
-        (pw * media.len() as i32 / 2 + 20, 42),
+        (centre, 42),
     )
     .map_err(e)?;
-    for (r, source) in sources.iter().enumerate() {
-        for (c, m) in media.iter().enumerate() {
+    for (r, panel) in panels.iter().enumerate() {
+        for (c, group) in groups.iter().enumerate() {
             let Some(matrix) = matrices
                 .iter()
-                .find(|x| &x.media == m && &x.source == source)
+                .find(|x| &x.group == group && &x.panel == panel)
             else {
                 continue;
             };
             let x0 = 20 + pw * c as i32;
             let y0 = top + ph * r as i32;
-            let panel = root.clone().shrink((x0, y0), (pw, ph));
-            let media_label = protocol
-                .between
-                .as_ref()
-                .and_then(|b| b.levels.iter().find(|l| &l.name == m))
-                .map_or(m.as_str(), |l| l.label.as_str());
-            heatmap_panel(
-                &panel,
-                protocol,
-                matrix,
-                &format!("{} · {media_label}", matrix.title),
-            )?;
+            let area = root.clone().shrink((x0, y0), (pw, ph));
+            let title = if group == ALL {
+                matrix.title.clone()
+            } else {
+                let group_label = protocol
+                    .between
+                    .as_ref()
+                    .and_then(|b| b.levels.iter().find(|l| &l.name == group))
+                    .map_or(group.as_str(), |l| l.label.as_str());
+                format!("{} · {group_label}", matrix.title)
+            };
+            heatmap_panel(&area, protocol, matrix, &title)?;
         }
     }
     colour_bar(
         &root,
-        20 + pw * media.len() as i32 + 10,
+        20 + pw * groups.len() as i32 + 10,
         top + TITLE_H,
-        ph * sources.len() as i32 - TITLE_H - COLUMN_LABEL_H,
+        ph * panels.len() as i32 - TITLE_H - COLUMN_LABEL_H,
+        &format!("% of trials per {target} level"),
     )?;
     root.present().map_err(e)
 }
 
-fn confusion_size(first: &ConfusionMatrix, media: usize, sources: usize) -> (u32, u32) {
+/// Wide enough for the panels and the colour bar, and for the title over a single panel.
+fn confusion_size(first: &ConfusionMatrix, groups: usize, panels: usize) -> (u32, u32) {
     let (pw, ph) = panel_size(first);
     (
-        (20 + pw * media as i32 + 130) as u32,
-        (60 + ph * sources as i32 + 10) as u32,
+        (20 + pw * groups as i32 + 130).max(720) as u32,
+        (60 + ph * panels as i32 + 10) as u32,
     )
 }
 
-/// A bar chart of mean ± SD per method (bars) for each character (groups).
+/// Ticks of a measure's axis: every point of an integer scale of up to 11 points, else six
+/// evenly spaced values.
+fn ticks(analysis: &Analysis) -> Vec<f64> {
+    let (lo, hi) = analysis.measure.range;
+    match analysis.measure.points {
+        Some((a, b)) if b - a <= 10 => (a..=b).map(|x| x as f64).collect(),
+        _ => (0..=5)
+            .map(|i| lo + (hi - lo) * f64::from(i) / 5.0)
+            .collect(),
+    }
+}
+
+fn tick_label(value: f64) -> String {
+    if value.fract() == 0.0 {
+        format!("{value:.0}")
+    } else if value.abs() < 10.0 {
+        format!("{value:.1}")
+    } else {
+        format!("{value:.0}")
+    }
+}
+
+/// A bar chart of mean ± SD per level of the plan's bar factor, grouped by another.
 fn bar_chart<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     protocol: &Protocol,
-    report: &Report,
-    measure: Measure,
-    media: &str,
+    analysis: &Analysis,
+    bars_factor: &str,
+    groups_factor: Option<&str>,
 ) -> DrawResult {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     root.fill(&WHITE).map_err(e)?;
     let (width, height) = root.dim_in_pixel();
     let (width, height) = (width as i32, height as i32);
-    let Some(analysis) = report
-        .analyses
-        .iter()
-        .find(|a| a.measure == measure && a.media == media)
-    else {
+    let Some(bar_factor) = protocol.factor(bars_factor) else {
         return Ok(());
     };
-    let characters: Vec<&protocols::model::Level> = protocol
-        .factor("character")
-        .map(|f| f.levels.iter().collect())
-        .unwrap_or_default();
-    let methods: Vec<&protocols::model::Level> = protocol
-        .factor("method")
-        .map(|f| f.levels.iter().collect())
-        .unwrap_or_default();
-    let media_label = protocol
-        .between
-        .as_ref()
-        .and_then(|b| b.levels.iter().find(|l| l.name == media))
-        .map_or(media, |l| l.label.as_str());
+    let group_factor = groups_factor.and_then(|g| protocol.factor(g));
+    let wanted: Vec<&str> = std::iter::once(bars_factor).chain(groups_factor).collect();
+    let Some(table) = analysis.descriptives.iter().find(|t| {
+        t.factors.len() == wanted.len() && wanted.iter().all(|w| t.factors.iter().any(|f| f == w))
+    }) else {
+        return Ok(());
+    };
+    let group_levels: Vec<Option<&protocols::model::Level>> = match group_factor {
+        Some(f) => f.levels.iter().map(Some).collect(),
+        None => vec![None],
+    };
+    let group_text = if analysis.group == ALL {
+        String::new()
+    } else {
+        let label = protocol
+            .between
+            .as_ref()
+            .and_then(|b| b.levels.iter().find(|l| l.name == analysis.group))
+            .map_or(analysis.group.as_str(), |l| l.label.as_str());
+        format!(" · {label}")
+    };
     draw_label(
         &root,
         &format!(
-            "{} · {media_label} (mean ± SD, n = {})",
-            measure.title(),
-            analysis.n
+            "{}{group_text} (mean ± SD, n = {})",
+            analysis.measure.title, analysis.n
         ),
         &centered(20.0),
         (width / 2, 22),
     )
     .map_err(e)?;
     let (left, right, top, bottom) = (80, width - 20, 60, height - 90);
-    let (_, hi) = measure.range();
-    // Bars start at zero on both scales, so their lengths compare.
-    let scale_lo = 0.0;
+    let (lo, hi) = analysis.measure.range;
+    // Bars start at zero where the range holds it, else at the range's low end.
+    let baseline = 0.0_f64.clamp(lo, hi);
     let y_of = |v: f64| {
-        bottom - ((v - scale_lo) / (hi - scale_lo) * f64::from(bottom - top)).round() as i32
+        bottom - ((v.clamp(lo, hi) - lo) / (hi - lo) * f64::from(bottom - top)).round() as i32
     };
-    // Axes and grid.
-    let ticks: Vec<f64> = if measure == Measure::Recognition {
-        (0..=5).map(|i| f64::from(i) * 0.2).collect()
-    } else {
-        (0..=7).map(f64::from).collect()
-    };
-    for t in &ticks {
-        let y = y_of(*t);
+    for t in ticks(analysis) {
+        let y = y_of(t);
         root.draw(&PathElement::new(
             vec![(left, y), (right, y)],
             RGBColor(225, 225, 225),
         ))
         .map_err(e)?;
-        let label = if measure == Measure::Recognition {
-            format!("{t:.1}")
-        } else {
-            format!("{t:.0}")
-        };
         draw_label(
             &root,
-            &label,
+            &tick_label(t),
             &text(14.0).pos(Pos::new(HPos::Right, VPos::Center)),
             (left - 8, y),
         )
@@ -457,82 +469,74 @@ fn bar_chart<DB: DrawingBackend>(
         BLACK,
     ))
     .map_err(e)?;
-    let axis_label = match measure {
-        Measure::Recognition => "Proportion recognised",
-        Measure::Intensity => "Intensity (1–7)",
-        Measure::Appeal => "Appeal (1–7)",
-    };
     draw_label(
         &root,
-        axis_label,
+        &analysis.measure.title,
         &text(15.0)
             .transform(FontTransform::Rotate270)
             .pos(Pos::new(HPos::Center, VPos::Center)),
         (22, (top + bottom) / 2),
     )
     .map_err(e)?;
-    let group_w = (right - left) / characters.len().max(1) as i32;
-    let bar_w = (group_w - 30) / methods.len().max(1) as i32;
-    for (g, character) in characters.iter().enumerate() {
+    let group_w = (right - left) / group_levels.len().max(1) as i32;
+    let bar_w = (group_w - 30) / bar_factor.levels.len().max(1) as i32;
+    for (g, group) in group_levels.iter().enumerate() {
         let gx = left + group_w * g as i32 + 15;
-        let role = protocol
-            .factor("character")
-            .and_then(|f| f.role_of(&character.name))
-            .map_or("", |r| r.as_str());
-        draw_label(
-            &root,
-            &character.label,
-            &centered(15.0),
-            (gx + (group_w - 30) / 2, bottom + 18),
-        )
-        .map_err(e)?;
-        draw_label(
-            &root,
-            &format!("({role})"),
-            &centered(12.0).color(&RGBColor(90, 90, 90)),
-            (gx + (group_w - 30) / 2, bottom + 36),
-        )
-        .map_err(e)?;
-        for (b, method) in methods.iter().enumerate() {
-            let Some(d) = analysis.by_method_character.iter().find(|d| {
-                d.levels.get("method") == Some(&method.name)
-                    && d.levels.get("character") == Some(&character.name)
+        if let (Some(level), Some(factor)) = (group, group_factor) {
+            draw_label(
+                &root,
+                &level.label,
+                &centered(15.0),
+                (gx + (group_w - 30) / 2, bottom + 18),
+            )
+            .map_err(e)?;
+            if let Some(role) = factor.role_of(&level.name) {
+                draw_label(
+                    &root,
+                    &format!("({})", role.as_str()),
+                    &centered(12.0).color(&RGBColor(90, 90, 90)),
+                    (gx + (group_w - 30) / 2, bottom + 36),
+                )
+                .map_err(e)?;
+            }
+        }
+        for (b, bar) in bar_factor.levels.iter().enumerate() {
+            let Some(d) = table.rows.iter().find(|d| {
+                d.levels.get(bars_factor) == Some(&bar.name)
+                    && match (group, groups_factor) {
+                        (Some(level), Some(f)) => d.levels.get(f) == Some(&level.name),
+                        _ => true,
+                    }
             }) else {
                 continue;
             };
             let x0 = gx + bar_w * b as i32;
-            let colour = METHOD_COLOURS[b % METHOD_COLOURS.len()];
+            let colour = BAR_COLOURS[b % BAR_COLOURS.len()];
+            let (y_mean, y_base) = (y_of(d.mean), y_of(baseline));
             root.draw(&Rectangle::new(
-                [(x0 + 2, y_of(d.mean)), (x0 + bar_w - 2, bottom)],
+                [
+                    (x0 + 2, y_mean.min(y_base)),
+                    (x0 + bar_w - 2, y_mean.max(y_base)),
+                ],
                 colour.filled(),
             ))
             .map_err(e)?;
             let cx = x0 + bar_w / 2;
-            let (y_hi, y_lo) = (
-                y_of((d.mean + d.sd).min(hi)),
-                y_of((d.mean - d.sd).max(scale_lo)),
-            );
-            root.draw(&PathElement::new(
+            let (y_hi, y_lo) = (y_of(d.mean + d.sd), y_of(d.mean - d.sd));
+            for path in [
                 vec![(cx, y_hi), (cx, y_lo)],
-                BLACK.stroke_width(2),
-            ))
-            .map_err(e)?;
-            root.draw(&PathElement::new(
                 vec![(cx - 6, y_hi), (cx + 6, y_hi)],
-                BLACK.stroke_width(2),
-            ))
-            .map_err(e)?;
-            root.draw(&PathElement::new(
                 vec![(cx - 6, y_lo), (cx + 6, y_lo)],
-                BLACK.stroke_width(2),
-            ))
-            .map_err(e)?;
+            ] {
+                root.draw(&PathElement::new(path, BLACK.stroke_width(2)))
+                    .map_err(e)?;
+            }
         }
     }
     // Legend, below the axis.
     let mut lx = left;
-    for (b, method) in methods.iter().enumerate() {
-        let colour = METHOD_COLOURS[b % METHOD_COLOURS.len()];
+    for (b, bar) in bar_factor.levels.iter().enumerate() {
+        let colour = BAR_COLOURS[b % BAR_COLOURS.len()];
         root.draw(&Rectangle::new(
             [(lx, height - 34), (lx + 18, height - 16)],
             colour.filled(),
@@ -540,12 +544,12 @@ fn bar_chart<DB: DrawingBackend>(
         .map_err(e)?;
         draw_label(
             &root,
-            &method.label,
+            &bar.label,
             &text(14.0).pos(Pos::new(HPos::Left, VPos::Center)),
             (lx + 24, height - 25),
         )
         .map_err(e)?;
-        lx += 40 + 8 * method.label.chars().count() as i32;
+        lx += 40 + 8 * bar.label.chars().count() as i32;
     }
     root.present().map_err(e)
 }
@@ -579,84 +583,114 @@ pub fn write_figures(
 ) -> Result<Vec<String>, ReportError> {
     use_protocol_fonts(protocol);
     let mut files = Vec::new();
-    let media: Vec<String> = report.participants_by_media.keys().cloned().collect();
-    let declared: Vec<String> = protocol
-        .between
-        .as_ref()
-        .map(|b| {
-            b.levels
-                .iter()
-                .map(|l| l.name.clone())
-                .filter(|l| media.contains(l))
-                .collect()
-        })
-        .unwrap_or_default();
-    let media = if declared.is_empty() { media } else { declared };
-    let mut sources = vec!["human".to_owned()];
-    sources.extend(
-        protocol
-            .factor("method")
-            .map(|f| f.levels.iter().map(|l| l.name.clone()).collect::<Vec<_>>())
-            .unwrap_or_default(),
-    );
-    let overall: Vec<&ConfusionMatrix> = report
-        .confusion
-        .iter()
-        .filter(|m| m.character.is_none())
-        .collect();
-    if let Some(first) = overall.first() {
-        let size = confusion_size(first, media.len(), sources.len());
-        files.push(figure!(dir, "confusion", size, |root| confusion_figure(
-            root,
-            protocol,
-            &overall,
-            &media,
-            &sources,
-            "Perceived expression (% of trials per intended emotion)"
-        )));
-    }
-    let characters: Vec<String> = report
-        .confusion
-        .iter()
-        .filter_map(|m| m.character.clone())
-        .fold(Vec::new(), |mut acc, c| {
-            if !acc.contains(&c) {
-                acc.push(c);
-            }
-            acc
-        });
-    for character in &characters {
-        let matrices: Vec<&ConfusionMatrix> = report
+    let groups: Vec<String> = match &protocol.between {
+        Some(b) => b
+            .levels
+            .iter()
+            .map(|l| l.name.clone())
+            .filter(|l| report.participants_by_group.get(l).is_some_and(|n| *n > 0))
+            .collect(),
+        None => vec![ALL.to_owned()],
+    };
+    let several = report.plan.confusions.len() > 1;
+    for spec in &report.plan.confusions {
+        let prefix = if several {
+            format!("_{}", spec.question)
+        } else {
+            String::new()
+        };
+        let title = |q: &str| {
+            protocol
+                .question(q)
+                .and_then(|q| q.correct_factor())
+                .map_or_else(
+                    || format!("Answers to {q}"),
+                    |f| format!("Answers to {q} (% of trials per {f} level)"),
+                )
+        };
+        let mine: Vec<&ConfusionMatrix> = report
             .confusion
             .iter()
-            .filter(|m| m.character.as_ref() == Some(character))
+            .filter(|m| m.question == spec.question)
             .collect();
-        let Some(first) = matrices.first() else {
-            continue;
-        };
-        let size = confusion_size(first, media.len(), sources.len() - 1);
-        let title = format!(
-            "Perceived expression · {}",
-            label_of(protocol, "character", character)
-        );
-        files.push(figure!(
-            dir,
-            format!("confusion_{character}"),
-            size,
-            |root| confusion_figure(root, protocol, &matrices, &media, &sources[1..], &title)
-        ));
-    }
-    for measure in Measure::ALL {
-        for m in &media {
+        let overall: Vec<&ConfusionMatrix> =
+            mine.iter().copied().filter(|m| m.split.is_none()).collect();
+        let panels = unique(overall.iter().map(|m| m.panel.clone()));
+        if let Some(first) = overall.first() {
+            let size = confusion_size(first, groups.len(), panels.len());
+            files.push(figure!(dir, format!("confusion{prefix}"), size, |root| {
+                confusion_figure(
+                    root,
+                    protocol,
+                    &overall,
+                    &groups,
+                    &panels,
+                    &title(&spec.question),
+                )
+            }));
+        }
+        let splits = unique(mine.iter().filter_map(|m| m.split.clone()));
+        for (factor, level) in &splits {
+            let matrices: Vec<&ConfusionMatrix> = mine
+                .iter()
+                .copied()
+                .filter(|m| m.split.as_ref() == Some(&(factor.clone(), level.clone())))
+                .collect();
+            let panels = unique(matrices.iter().map(|m| m.panel.clone()));
+            let Some(first) = matrices.first() else {
+                continue;
+            };
+            let size = confusion_size(first, groups.len(), panels.len());
+            let title = format!(
+                "{} · {}",
+                title(&spec.question),
+                label_of(protocol, factor, level)
+            );
             files.push(figure!(
                 dir,
-                format!("bars_{}_{m}", measure.name()),
-                (900, 520),
-                |root| bar_chart(root, protocol, report, measure, m)
+                format!("confusion{prefix}_{level}"),
+                size,
+                |root| confusion_figure(root, protocol, &matrices, &groups, &panels, &title)
             ));
         }
     }
+    for analysis in report.analyses.iter().filter(|a| !a.mixed) {
+        let Some(spec) = report
+            .plan
+            .analyses
+            .iter()
+            .find(|s| s.id == analysis.analysis)
+        else {
+            continue;
+        };
+        if spec.bars.bars.is_empty() {
+            continue;
+        }
+        files.push(figure!(
+            dir,
+            format!("bars_{}", analysis.stem),
+            (900, 520),
+            |root| bar_chart(
+                root,
+                protocol,
+                analysis,
+                &spec.bars.bars,
+                spec.bars.groups.as_deref()
+            )
+        ));
+    }
     Ok(files)
+}
+
+/// The distinct items, in order of first appearance.
+fn unique<T: PartialEq>(items: impl Iterator<Item = T>) -> Vec<T> {
+    let mut out = Vec::new();
+    for item in items {
+        if !out.contains(&item) {
+            out.push(item);
+        }
+    }
+    out
 }
 
 #[cfg(test)]

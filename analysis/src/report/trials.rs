@@ -1,39 +1,37 @@
 //! Reading trial CSVs — Mien's own, or other tools' through a column and level mapping — into
-//! plain [`Trial`] rows.
+//! plain [`Trial`] rows laid out by the protocol: its between factor, its factors and its
+//! questions, each under the column the protocol names (`--map` maps those names to another
+//! tool's). Every value is checked as it is read — declared levels, options, a scale's points,
+//! a slider's range — and refused with its file, line and column, so no row is silently
+//! dropped or misread.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
+use protocols::Protocol;
+use protocols::model::QuestionKind;
 
 use crate::load::{ROW, ScanError, scan_text_csv};
 
-/// The columns the report reads, by their Mien (`protocols::record`) names.
-pub const REQUIRED: &[&str] = &[
-    "participant_id",
-    "condition",
-    "target_emotion",
-    "response_emotion",
-];
-pub const OPTIONAL: &[&str] = &[
+/// Mien's metadata columns the report reads where a file has them.
+const PARTICIPANT: &str = "participant_id";
+const OPTIONAL_METADATA: &[&str] = &[
     "is_practice",
-    "stimulus_kind",
-    "character",
-    "method",
-    "correct",
-    "rating_intensity",
-    "rating_appeal",
     "session_id",
     "trial_index",
+    "stimulus_set",
+    "stimulus_id",
 ];
 
 /// How another tool's file maps onto Mien's columns and levels.
 #[derive(Debug, Clone, Default)]
 pub struct Mapping {
-    /// Mien column → the file's column, e.g. `participant_id` → `subject_nr`.
+    /// Mien column (as the protocol names it) → the file's column, e.g. `participant_id` →
+    /// `subject_nr`.
     pub columns: BTreeMap<String, String>,
-    /// The file's level → Mien's level, applied to every design column, e.g. `happy` →
-    /// `happiness`.
+    /// The file's level → Mien's level, applied to every design and answer column, e.g.
+    /// `happy` → `happiness`.
     pub levels: BTreeMap<String, String>,
     /// Keep only rows whose (file) column equals the value, e.g. jsPsych's
     /// `trial_type=html-button-response`; applied before anything else.
@@ -44,18 +42,23 @@ pub struct Mapping {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trial {
     pub participant: String,
-    pub condition: String,
+    pub session: String,
+    /// The participant's level of the between factor; `None` when the protocol has none.
+    pub group: Option<String>,
     pub is_practice: bool,
-    /// True for the human stimuli (no character, no method).
-    pub is_human: bool,
-    pub character: Option<String>,
-    pub method: Option<String>,
-    pub target: String,
-    pub response: Option<String>,
-    /// 1.0 when the response matched the target (taken from `correct`, or computed).
-    pub correct: Option<f64>,
-    pub intensity: Option<f64>,
-    pub appeal: Option<f64>,
+    /// The stimulus set: the file's `stimulus_set`, or the one set whose factors the row's
+    /// levels match.
+    pub stimulus_set: String,
+    pub stimulus_id: Option<String>,
+    /// Factor name → level, for the factors the row has a level of.
+    pub levels: BTreeMap<String, String>,
+    /// Per question of the protocol (in its order): the answer as written (a choice's option).
+    pub answers: Vec<Option<String>>,
+    /// Per question: a scale's or slider's answer as a number.
+    pub values: Vec<Option<f64>>,
+    /// Per question: 1/0 for a choice scored against a factor (taken from its correct
+    /// column, or computed from the answer and the level).
+    pub correct: Vec<Option<f64>>,
     /// Where the row is: its file and 1-based line, for messages.
     pub file: PathBuf,
     pub line: usize,
@@ -79,10 +82,11 @@ pub enum TrialsError {
         "{0}: no trial CSVs found (looked for *_trials.csv, and *.csv given by name)\n  help: pass a results folder such as results/miencap, or the CSV files"
     )]
     NoFiles(PathBuf),
-    #[error("{path}:1: no column `{column}`{}\n  help: the file's columns are: {available}; map another column with --map {column}=THEIRS", suggestion.as_ref().map_or(String::new(), |s| format!("; did you mean `{s}`?")))]
+    #[error("{path}:1: no column `{column}`{}\n  help: the file's columns are: {available}; map another column with --map {ours}=THEIRS", suggestion.as_ref().map_or(String::new(), |s| format!("; did you mean `{s}`?")))]
     MissingColumn {
         path: PathBuf,
         column: String,
+        ours: String,
         suggestion: Option<String>,
         available: String,
     },
@@ -105,8 +109,34 @@ pub enum TrialsError {
         column: String,
         column_number: usize,
         value: String,
-        expected: &'static str,
+        expected: String,
     },
+    #[error(
+        "{place}: {what} `{value}` is not a level of the protocol's `{factor}` ({declared})\n  help: map it with --recode {value}=LEVEL, or pass the protocol the data were collected with (--protocol)"
+    )]
+    UnknownLevel {
+        what: String,
+        value: String,
+        place: String,
+        factor: String,
+        declared: String,
+    },
+    #[error(
+        "{place}: {column} = {value} is outside the protocol's {kind} {min}–{max}\n  help: the answers must be the {kind}'s {points}; check the file, or pass the protocol the data were collected with (--protocol)"
+    )]
+    OutOfScale {
+        place: String,
+        column: String,
+        value: f64,
+        kind: &'static str,
+        points: &'static str,
+        min: f64,
+        max: f64,
+    },
+    #[error(
+        "{place}: the row's levels ({levels}) match no stimulus set of the protocol\n  help: a row has a level of exactly the factors its set crosses or fixes; add a stimulus_set column, or check the mapping (--map, --recode)"
+    )]
+    NoSet { place: String, levels: String },
 }
 
 /// The trial files under `inputs`: folders are searched recursively for `*_trials.csv`;
@@ -166,6 +196,7 @@ fn read_frame(path: &Path, filters: &[(String, String)]) -> Result<DataFrame, Tr
             return Err(TrialsError::MissingColumn {
                 path: path.to_path_buf(),
                 column: column.clone(),
+                ours: column.clone(),
                 suggestion: None,
                 available: columns.join(", "),
             });
@@ -179,17 +210,83 @@ fn read_frame(path: &Path, filters: &[(String, String)]) -> Result<DataFrame, Tr
 ///
 /// Where the files have a `trial_index` column, a (participant, session, trial_index) seen twice
 /// — in one file or across files — is refused: counting a trial twice would bias every mean.
-pub fn read_trials(files: &[PathBuf], mapping: &Mapping) -> Result<Vec<Trial>, TrialsError> {
+pub fn read_trials(
+    files: &[PathBuf],
+    protocol: &Protocol,
+    mapping: &Mapping,
+) -> Result<Vec<Trial>, TrialsError> {
     let mut trials = Vec::new();
     let mut seen: BTreeMap<(String, String, String), String> = BTreeMap::new();
     for path in files {
-        read_file(path, mapping, &mut trials, &mut seen)?;
+        read_file(path, protocol, mapping, &mut trials, &mut seen)?;
     }
     Ok(trials)
 }
 
+/// What a column of the protocol's record is read for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Role {
+    Metadata,
+    Between,
+    Factor(usize),
+    Answer(usize),
+    Correct(usize),
+}
+
+fn suggestion(names: &[String], wanted: &str) -> Option<String> {
+    names
+        .iter()
+        .map(|c| {
+            (
+                strsim::normalized_damerau_levenshtein(&c.to_lowercase(), &wanted.to_lowercase()),
+                c,
+            )
+        })
+        .filter(|(s, _)| *s >= 0.5)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c.clone())
+}
+
+/// The columns to read: (Mien name, role, required).
+fn wanted_columns(protocol: &Protocol) -> Vec<(String, Role, bool)> {
+    let mut out = vec![(PARTICIPANT.to_owned(), Role::Metadata, true)];
+    out.extend(
+        OPTIONAL_METADATA
+            .iter()
+            .map(|c| ((*c).to_owned(), Role::Metadata, false)),
+    );
+    if let Some(b) = &protocol.between {
+        out.push((b.column.clone(), Role::Between, true));
+    }
+    for (i, f) in protocol.factors.iter().enumerate() {
+        out.push((f.column.clone(), Role::Factor(i), true));
+    }
+    for (i, q) in protocol.questions.iter().enumerate() {
+        // A question the report analyses must be in the file; another (an unscored choice)
+        // is read where present.
+        let measured = !matches!(
+            q.kind,
+            QuestionKind::Choice {
+                correct_factor: None,
+                ..
+            }
+        );
+        out.push((q.column.clone(), Role::Answer(i), measured));
+        if let QuestionKind::Choice {
+            correct_column: Some(c),
+            correct_factor: Some(_),
+            ..
+        } = &q.kind
+        {
+            out.push((c.clone(), Role::Correct(i), false));
+        }
+    }
+    out
+}
+
 fn read_file(
     path: &Path,
+    protocol: &Protocol,
     mapping: &Mapping,
     out: &mut Vec<Trial>,
     seen: &mut BTreeMap<(String, String, String), String>,
@@ -205,19 +302,19 @@ fn read_file(
         .map(|n| n.to_string())
         .filter(|n| n != ROW)
         .collect();
-    let file_column = |ours: &str| -> Option<(usize, String)> {
-        let theirs = mapping.columns.get(ours).map_or(ours, String::as_str);
-        names
-            .iter()
-            .position(|n| n == theirs)
-            .map(|i| (i, names[i].clone()))
-    };
-    let mut columns: BTreeMap<&str, (usize, Vec<Option<String>>)> = BTreeMap::new();
-    for &name in REQUIRED.iter().chain(OPTIONAL) {
-        match file_column(name) {
-            Some((index, raw)) => {
+    // Mien name → (1-based column number, the file's name, values).
+    type Column = (usize, String, Vec<Option<String>>);
+    let mut columns: BTreeMap<String, Column> = BTreeMap::new();
+    for (ours, _, required) in wanted_columns(protocol) {
+        let theirs = mapping
+            .columns
+            .get(&ours)
+            .cloned()
+            .unwrap_or_else(|| ours.clone());
+        match names.iter().position(|n| n == &theirs) {
+            Some(index) => {
                 let values = frame
-                    .column(&raw)
+                    .column(&names[index])
                     .map_err(err)?
                     .str()
                     .map_err(err)?
@@ -233,28 +330,14 @@ fn read_file(
                         })
                     })
                     .collect();
-                columns.insert(name, (index + 1, values));
+                columns.insert(ours, (index + 1, theirs, values));
             }
-            None if REQUIRED.contains(&name) => {
-                let wanted = mapping.columns.get(name).map_or(name, String::as_str);
-                let suggestion = names
-                    .iter()
-                    .map(|c| {
-                        (
-                            strsim::normalized_damerau_levenshtein(
-                                &c.to_lowercase(),
-                                &wanted.to_lowercase(),
-                            ),
-                            c,
-                        )
-                    })
-                    .filter(|(s, _)| *s >= 0.5)
-                    .max_by(|a, b| a.0.total_cmp(&b.0))
-                    .map(|(_, c)| c.clone());
+            None if required => {
                 return Err(TrialsError::MissingColumn {
                     path: path.to_path_buf(),
-                    column: wanted.to_owned(),
-                    suggestion,
+                    suggestion: suggestion(&names, &theirs),
+                    column: theirs,
+                    ours,
                     available: names.join(", "),
                 });
             }
@@ -263,26 +346,24 @@ fn read_file(
     }
     let rows = frame.height();
     let get = |name: &str, row: usize| -> Option<&str> {
-        columns.get(name).and_then(|(_, v)| v[row].as_deref())
+        columns.get(name).and_then(|(_, _, v)| v[row].as_deref())
     };
     // The header is line 1; rows start at line 2 (filters keep the original row numbers).
+    let row_numbers = frame.column(ROW).ok().and_then(|c| c.u32().ok().cloned());
     let line_of = |row: usize| {
-        frame
-            .column(ROW)
-            .ok()
-            .and_then(|c| c.u32().ok())
+        row_numbers
+            .as_ref()
             .and_then(|c| c.get(row))
             .map_or(row, |r| r as usize)
             + 2
     };
-    let bad = |name: &str, row: usize, expected: &'static str| TrialsError::BadValue {
+    let place = |row: usize| format!("{}:{}", path.display(), line_of(row));
+    let bad = |name: &str, row: usize, expected: String| TrialsError::BadValue {
         path: path.to_path_buf(),
         line: line_of(row),
-        column: mapping
-            .columns
+        column: columns
             .get(name)
-            .cloned()
-            .unwrap_or_else(|| name.to_owned()),
+            .map_or_else(|| name.to_owned(), |c| c.1.clone()),
         column_number: columns.get(name).map_or(0, |c| c.0),
         value: get(name, row).unwrap_or("").to_owned(),
         expected,
@@ -292,72 +373,242 @@ fn read_file(
             None => Ok(None),
             Some(text) => text
                 .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
                 .map(Some)
-                .map_err(|_| bad(name, row, "a number")),
+                .ok_or_else(|| bad(name, row, "a number".to_owned())),
         }
     };
+    let practice_sets: Vec<&str> = protocol.practice.sets.iter().map(String::as_str).collect();
     for row in 0..rows {
         let is_practice = match get("is_practice", row) {
             None => false,
             Some("true" | "TRUE" | "True" | "1") => true,
             Some("false" | "FALSE" | "False" | "0") => false,
-            Some(_) => return Err(bad("is_practice", row, "true or false")),
+            Some(_) => return Err(bad("is_practice", row, "true or false".to_owned())),
         };
-        let character = get("character", row).map(str::to_owned);
-        let is_human = match get("stimulus_kind", row) {
-            Some("human") => true,
-            Some("character") => false,
-            Some(_) => return Err(bad("stimulus_kind", row, "human or character")),
-            None => character.is_none(),
+        let Some(participant) = get(PARTICIPANT, row) else {
+            return Err(bad(PARTICIPANT, row, "a participant id".to_owned()));
         };
-        let Some(participant) = get("participant_id", row) else {
-            return Err(bad("participant_id", row, "a participant id"));
+        let group = match &protocol.between {
+            None => None,
+            Some(b) => {
+                let Some(level) = get(&b.column, row) else {
+                    return Err(bad(&b.column, row, format!("a level of `{}`", b.name)));
+                };
+                if !b.levels.iter().any(|l| l.name == level) {
+                    return Err(TrialsError::UnknownLevel {
+                        what: format!("{} level", b.name),
+                        value: level.to_owned(),
+                        place: place(row),
+                        factor: b.name.clone(),
+                        declared: b
+                            .levels
+                            .iter()
+                            .map(|l| l.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                    });
+                }
+                Some(level.to_owned())
+            }
         };
-        let Some(condition) = get("condition", row) else {
-            return Err(bad("condition", row, "a condition"));
+        let mut levels = BTreeMap::new();
+        for f in &protocol.factors {
+            let Some(level) = get(&f.column, row) else {
+                continue;
+            };
+            if !f.levels.iter().any(|l| l.name == level) {
+                return Err(TrialsError::UnknownLevel {
+                    what: f.name.clone(),
+                    value: level.to_owned(),
+                    place: place(row),
+                    factor: f.name.clone(),
+                    declared: f.level_names().collect::<Vec<_>>().join(", "),
+                });
+            }
+            levels.insert(f.name.clone(), level.to_owned());
+        }
+        let stimulus_set = match get("stimulus_set", row) {
+            Some(id) => {
+                if protocol.stimulus_set(id).is_none() {
+                    return Err(bad(
+                        "stimulus_set",
+                        row,
+                        "a stimulus set of the protocol".to_owned(),
+                    ));
+                }
+                id.to_owned()
+            }
+            None => infer_set(protocol, &levels, is_practice, &practice_sets).ok_or_else(|| {
+                TrialsError::NoSet {
+                    place: place(row),
+                    levels: if levels.is_empty() {
+                        "none".to_owned()
+                    } else {
+                        levels
+                            .iter()
+                            .map(|(k, v)| format!("{k}={v}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    },
+                }
+            })?,
         };
-        let Some(target) = get("target_emotion", row) else {
-            return Err(bad("target_emotion", row, "an emotion"));
-        };
-        let response = get("response_emotion", row).map(str::to_owned);
-        let correct = match number("correct", row)? {
-            Some(c) if c == 0.0 || c == 1.0 => Some(c),
-            Some(_) => return Err(bad("correct", row, "0 or 1")),
-            None => response
-                .as_ref()
-                .map(|r| if r == target { 1.0 } else { 0.0 }),
-        };
+        let mut answers = Vec::with_capacity(protocol.questions.len());
+        let mut values = Vec::with_capacity(protocol.questions.len());
+        let mut correct = Vec::with_capacity(protocol.questions.len());
+        for q in &protocol.questions {
+            let answer = get(&q.column, row);
+            let (value, scored) = match &q.kind {
+                QuestionKind::Choice {
+                    options,
+                    correct_factor,
+                    correct_column,
+                    ..
+                } => {
+                    if let Some(a) = answer
+                        && !options.iter().any(|o| o.name == a)
+                    {
+                        return Err(bad(
+                            &q.column,
+                            row,
+                            format!(
+                                "an option of `{}` ({}); map others with --recode",
+                                q.id,
+                                options
+                                    .iter()
+                                    .map(|o| o.name.as_str())
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            ),
+                        ));
+                    }
+                    let scored = match correct_factor {
+                        None => None,
+                        Some(factor) => {
+                            let given = match correct_column {
+                                Some(c) => match number(c, row)? {
+                                    Some(x) if x == 0.0 || x == 1.0 => Some(x),
+                                    Some(_) => return Err(bad(c, row, "0 or 1".to_owned())),
+                                    None => None,
+                                },
+                                None => None,
+                            };
+                            given.or_else(|| {
+                                let target = levels.get(factor)?;
+                                answer.map(|a| if a == target { 1.0 } else { 0.0 })
+                            })
+                        }
+                    };
+                    (None, scored)
+                }
+                QuestionKind::Scale { .. } | QuestionKind::Slider { .. } => {
+                    let value = number(&q.column, row)?;
+                    if let (Some(v), Some((lo, hi, kind, points))) = (value, answer_range(&q.kind))
+                        && !(v >= lo && v <= hi && (kind != "scale" || v.fract() == 0.0))
+                    {
+                        return Err(TrialsError::OutOfScale {
+                            place: place(row),
+                            column: columns
+                                .get(&q.column)
+                                .map_or_else(|| q.column.clone(), |c| c.1.clone()),
+                            value: v,
+                            kind,
+                            points,
+                            min: lo,
+                            max: hi,
+                        });
+                    }
+                    (value, None)
+                }
+            };
+            answers.push(answer.map(str::to_owned));
+            values.push(value);
+            correct.push(scored);
+        }
         let line = line_of(row);
+        let session = get("session_id", row).unwrap_or("1").to_owned();
         if let Some(index) = get("trial_index", row) {
-            let session = get("session_id", row).unwrap_or("1");
-            let key = (participant.to_owned(), session.to_owned(), index.to_owned());
-            let place = format!("{}:{line}", path.display());
+            let key = (participant.to_owned(), session.clone(), index.to_owned());
+            let here = format!("{}:{line}", path.display());
             if let Some(first) = seen.get(&key) {
                 return Err(TrialsError::Duplicate {
-                    place,
+                    place: here,
                     first: first.clone(),
                     participant: key.0,
                     session: key.1,
                     trial_index: key.2,
                 });
             }
-            seen.insert(key, place);
+            seen.insert(key, here);
         }
         out.push(Trial {
             file: path.to_path_buf(),
             line,
             participant: participant.to_owned(),
-            condition: condition.to_owned(),
+            session,
+            group,
             is_practice,
-            is_human,
-            character,
-            method: get("method", row).map(str::to_owned),
-            target: target.to_owned(),
-            response,
+            stimulus_set,
+            stimulus_id: get("stimulus_id", row).map(str::to_owned),
+            levels,
+            answers,
+            values,
             correct,
-            intensity: number("rating_intensity", row)?,
-            appeal: number("rating_appeal", row)?,
         });
     }
     Ok(())
+}
+
+/// A scale's or slider's (low, high) end, its kind and what its answers are.
+fn answer_range(kind: &QuestionKind) -> Option<(f64, f64, &'static str, &'static str)> {
+    match kind {
+        QuestionKind::Scale { min, max, .. } => {
+            Some((*min as f64, *max as f64, "scale", "integer points"))
+        }
+        QuestionKind::Slider { min, max, .. } => Some((
+            min.min(*max),
+            max.max(*min),
+            "slider",
+            "positions between its ends",
+        )),
+        QuestionKind::Choice { .. } => None,
+    }
+}
+
+/// The stimulus set whose factors (crossed and fixed) are exactly the row's, with its fixed
+/// levels; of several, one of the row's phase (practice or main) first, then the first
+/// declared.
+fn infer_set(
+    protocol: &Protocol,
+    levels: &BTreeMap<String, String>,
+    is_practice: bool,
+    practice_sets: &[&str],
+) -> Option<String> {
+    let matches = |set: &protocols::model::StimulusSet| {
+        let mut factors: Vec<&str> = set
+            .cross
+            .iter()
+            .map(String::as_str)
+            .chain(set.fixed.keys().map(String::as_str))
+            .collect();
+        factors.sort_unstable();
+        let present: Vec<&str> = levels.keys().map(String::as_str).collect();
+        factors == present
+            && set
+                .fixed
+                .iter()
+                .all(|(f, l)| levels.get(f).is_some_and(|x| x == l))
+    };
+    let candidates: Vec<&protocols::model::StimulusSet> = protocol
+        .stimulus_sets
+        .iter()
+        .filter(|s| matches(s))
+        .collect();
+    candidates
+        .iter()
+        .find(|s| practice_sets.contains(&s.id.as_str()) == is_practice)
+        .or(candidates.first())
+        .map(|s| s.id.clone())
 }

@@ -1,0 +1,594 @@
+//! Writing a computed [`Report`]: tidy CSV tables, `results.json`, the figures, `report.md`
+//! and a self-contained `report.html` made from the Markdown (pulldown-cmark) with the
+//! figures inlined. Every file goes to a temporary file in the output folder, is fsynced and
+//! renamed over its name, so an interrupted report leaves no half-written file.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::Path;
+
+use protocols::Protocol;
+use protocols::analyses::{BetweenUse, Sphericity};
+
+use super::{ALL, Analysis, Correction, Report, ReportError, apa, plots};
+
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+    let fail = |e: std::io::Error| ReportError::Write {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let dir = path.parent().unwrap_or_else(|| Path::new("."));
+    let mut file = tempfile::NamedTempFile::new_in(dir).map_err(fail)?;
+    file.write_all(bytes).map_err(fail)?;
+    file.as_file().sync_all().map_err(fail)?;
+    file.persist(path).map_err(|e| fail(e.error))?;
+    Ok(())
+}
+
+fn csv_text(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> String {
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    let _ = writer.write_record(header);
+    for row in rows {
+        let _ = writer.write_record(&row);
+    }
+    String::from_utf8(writer.into_inner().unwrap_or_default()).unwrap_or_default()
+}
+
+fn number(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x}")
+    } else {
+        "n/a".into()
+    }
+}
+
+fn label_of<'a>(protocol: &'a Protocol, factor: &str, level: &'a str) -> &'a str {
+    protocol
+        .factor(factor)
+        .and_then(|f| f.levels.iter().find(|l| l.name == level))
+        .map_or(level, |l| l.label.as_str())
+}
+
+fn group_label<'a>(protocol: &'a Protocol, group: &'a str) -> &'a str {
+    protocol
+        .between
+        .as_ref()
+        .and_then(|b| b.levels.iter().find(|l| l.name == group))
+        .map_or(group, |l| l.label.as_str())
+}
+
+fn effects_table(a: &Analysis) -> String {
+    let effects = a.effects.iter().zip(&a.corrections).map(|(e, &c)| {
+        let gg = e.corrected.as_ref().map(|c| &c.gg);
+        let (df1, df2) = apa::reported_df(e, c);
+        vec![
+            e.effect.clone(),
+            e.df1.to_string(),
+            e.df2.to_string(),
+            number(e.ss_effect),
+            number(e.ss_error),
+            number(e.f),
+            number(e.p),
+            number(e.partial_eta_sq),
+            number(e.generalized_eta_sq),
+            e.mauchly.as_ref().map_or("n/a".into(), |m| number(m.w)),
+            e.mauchly.as_ref().map_or("n/a".into(), |m| number(m.p)),
+            e.epsilon.as_ref().map_or("n/a".into(), |x| number(x.gg)),
+            e.epsilon.as_ref().map_or("n/a".into(), |x| number(x.hf)),
+            gg.map_or("n/a".into(), |g| number(g.df1)),
+            gg.map_or("n/a".into(), |g| number(g.df2)),
+            gg.map_or("n/a".into(), |g| number(g.p)),
+            e.gg_applied.to_string(),
+            c.name().to_owned(),
+            number(df1),
+            number(df2),
+            number(apa::reported_p(e, c)),
+        ]
+    });
+    let header = [
+        "effect",
+        "df1",
+        "df2",
+        "ss_effect",
+        "ss_error",
+        "F",
+        "p",
+        "partial_eta_sq",
+        "generalized_eta_sq",
+        "mauchly_W",
+        "mauchly_p",
+        "epsilon_gg",
+        "epsilon_hf",
+        "gg_df1",
+        "gg_df2",
+        "gg_p",
+        "gg_applied",
+        "correction",
+        "reported_df1",
+        "reported_df2",
+        "reported_p",
+    ];
+    csv_text(&header, effects)
+}
+
+fn pairwise_table(a: &Analysis) -> String {
+    let pairs = a.pairwise.iter().map(|p| {
+        let within = p
+            .within_level_of
+            .as_ref()
+            .map(|w| {
+                w.iter()
+                    .map(|(k, v)| format!("{k}={v}"))
+                    .collect::<Vec<_>>()
+                    .join(";")
+            })
+            .unwrap_or_else(|| "n/a".into());
+        vec![
+            p.factor.clone(),
+            within,
+            p.a.clone(),
+            p.b.clone(),
+            number(p.mean_diff),
+            number(p.se),
+            number(p.t),
+            p.df.to_string(),
+            number(p.p_unc),
+            number(p.p_bonf),
+            number(p.p_holm),
+            number(p.ci_low),
+            number(p.ci_high),
+        ]
+    });
+    let header = [
+        "factor",
+        "within_level_of",
+        "a",
+        "b",
+        "mean_diff",
+        "se",
+        "t",
+        "df",
+        "p_unc",
+        "p_bonf",
+        "p_holm",
+        "ci_low",
+        "ci_high",
+    ];
+    csv_text(&header, pairs)
+}
+
+/// Every marginal table of the analysis in one tidy file: a column per factor that any of
+/// them is over (in first-use order), `all` where a row's table is not over it.
+fn descriptives_table(a: &Analysis) -> String {
+    let mut factors: Vec<&str> = Vec::new();
+    for t in &a.descriptives {
+        for f in &t.factors {
+            if !factors.contains(&f.as_str()) {
+                factors.push(f);
+            }
+        }
+    }
+    let rows = a.descriptives.iter().flat_map(|t| &t.rows).map(|d| {
+        let mut row: Vec<String> = factors
+            .iter()
+            .map(|f| d.levels.get(*f).cloned().unwrap_or_else(|| ALL.into()))
+            .collect();
+        row.extend([d.n.to_string(), number(d.mean), number(d.sd)]);
+        row
+    });
+    let mut header = factors.clone();
+    header.extend(["n", "mean", "sd"]);
+    csv_text(&header, rows)
+}
+
+fn shapiro_table(a: &Analysis) -> String {
+    let sw = a.shapiro_wilk.iter().map(|s| {
+        let cell = s
+            .cell
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect::<Vec<_>>()
+            .join(";");
+        vec![
+            cell,
+            s.n.to_string(),
+            s.w.map_or("n/a".into(), number),
+            s.p.map_or("n/a".into(), number),
+            s.note.clone().unwrap_or_else(|| "n/a".into()),
+        ]
+    });
+    csv_text(&["cell", "n", "W", "p", "note"], sw)
+}
+
+fn stimulus_table(report: &Report) -> String {
+    let mut measures: Vec<&str> = Vec::new();
+    for row in &report.stimuli {
+        for m in row.means.keys() {
+            if !measures.contains(&m.as_str()) {
+                measures.push(m);
+            }
+        }
+    }
+    let mut header = vec!["stimulus_set", "stimulus_id", "group", "trials"];
+    header.extend(measures.iter().copied());
+    let rows = report.stimuli.iter().map(|r| {
+        let mut row = vec![
+            r.stimulus_set.clone(),
+            r.stimulus_id.clone(),
+            r.group.clone(),
+            r.trials.to_string(),
+        ];
+        row.extend(
+            measures
+                .iter()
+                .map(|m| r.means.get(*m).map_or_else(|| "n/a".into(), |x| number(*x))),
+        );
+        row
+    });
+    csv_text(&header, rows)
+}
+
+pub(super) fn write_outputs(
+    protocol: &Protocol,
+    report: &Report,
+    out: &Path,
+) -> Result<(), ReportError> {
+    let mkdir = |p: &Path| {
+        std::fs::create_dir_all(p).map_err(|e| ReportError::Write {
+            path: p.to_path_buf(),
+            message: e.to_string(),
+        })
+    };
+    let tables = out.join("tables");
+    let figures = out.join("figures");
+    mkdir(&tables)?;
+    mkdir(&figures)?;
+    let json = serde_json::to_string_pretty(report).map_err(|e| ReportError::Write {
+        path: out.join("results.json"),
+        message: e.to_string(),
+    })?;
+    write_file(&out.join("results.json"), json.as_bytes())?;
+    for a in &report.analyses {
+        let stem = &a.stem;
+        write_file(
+            &tables.join(format!("anova_{stem}.csv")),
+            effects_table(a).as_bytes(),
+        )?;
+        write_file(
+            &tables.join(format!("pairwise_{stem}.csv")),
+            pairwise_table(a).as_bytes(),
+        )?;
+        write_file(
+            &tables.join(format!("descriptives_{stem}.csv")),
+            descriptives_table(a).as_bytes(),
+        )?;
+        write_file(
+            &tables.join(format!("shapiro_{stem}.csv")),
+            shapiro_table(a).as_bytes(),
+        )?;
+    }
+    for m in &report.confusion {
+        let mut header = vec![
+            protocol
+                .factor(&m.target_factor)
+                .map_or_else(|| m.target_factor.clone(), |f| f.column.clone()),
+        ];
+        header.extend(m.columns.iter().cloned());
+        header.push("n".into());
+        let header: Vec<&str> = header.iter().map(String::as_str).collect();
+        let rows = m.rows.iter().enumerate().map(|(i, target)| {
+            let mut row = vec![target.clone()];
+            row.extend(m.percent[i].iter().map(|p| number(*p)));
+            row.push(m.counts[i].iter().sum::<u64>().to_string());
+            row
+        });
+        write_file(
+            &tables.join(format!("{}.csv", m.file_stem())),
+            csv_text(&header, rows).as_bytes(),
+        )?;
+    }
+    if !report.stimuli.is_empty() {
+        write_file(
+            &tables.join("stimuli.csv"),
+            stimulus_table(report).as_bytes(),
+        )?;
+    }
+    let figure_files = plots::write_figures(protocol, report, &figures)?;
+    let markdown = render_markdown(protocol, report, &figure_files);
+    write_file(&out.join("report.md"), markdown.as_bytes())?;
+    let html = render_html(report, &markdown, &figures)?;
+    write_file(&out.join("report.html"), html.as_bytes())?;
+    Ok(())
+}
+
+fn plan_text(protocol: &Protocol, report: &Report) -> String {
+    let mut md = String::new();
+    let plan = &report.plan;
+    let _ = writeln!(
+        md,
+        "## Analysis plan\n\n{}\n",
+        if plan.declared {
+            "As the protocol declares (`[[analyses]]`)."
+        } else {
+            "The protocol declares no `[[analyses]]`; these are the defaults derived from its design."
+        }
+    );
+    for a in &plan.analyses {
+        let between = match (a.between, &protocol.between) {
+            (_, None) | (BetweenUse::None, _) => "none".to_owned(),
+            (BetweenUse::Separate, Some(b)) => format!("one ANOVA per level of `{}`", b.name),
+            (BetweenUse::Mixed, Some(b)) => format!("the mixed ANOVA with `{}`", b.name),
+            (BetweenUse::Both, Some(b)) => {
+                format!("one ANOVA per level of `{}`, and the mixed ANOVA", b.name)
+            }
+        };
+        let sphericity = match a.sphericity {
+            Sphericity::MauchlyThenGg => {
+                "Greenhouse-Geisser where Mauchly's test rejects sphericity (p < .05) or is undefined"
+            }
+            Sphericity::Gg => "Greenhouse-Geisser for every effect with df1 > 1",
+            Sphericity::Hf => "Huynh-Feldt for every effect with df1 > 1",
+        };
+        let _ = writeln!(
+            md,
+            "- `{}`: sets {}; within {}; measures {}; between: {between}; sphericity: {sphericity}; post-hoc: {}.",
+            a.id,
+            a.sets
+                .iter()
+                .map(|s| format!("`{s}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            a.within
+                .iter()
+                .map(|s| format!("`{s}`"))
+                .collect::<Vec<_>>()
+                .join(" × "),
+            a.measures
+                .iter()
+                .map(|s| format!("`{s}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            a.adjust.name()
+        );
+    }
+    for c in &plan.confusions {
+        let _ = writeln!(
+            md,
+            "- Confusion matrices of `{}`: panels {}{}.",
+            c.question,
+            c.rows
+                .as_ref()
+                .map_or("per stimulus set".to_owned(), |r| format!("by `{r}`")),
+            c.per
+                .as_ref()
+                .map_or(String::new(), |p| format!(", and per level of `{p}`"))
+        );
+    }
+    md.push('\n');
+    md
+}
+
+fn analysis_title(protocol: &Protocol, report: &Report, a: &Analysis) -> String {
+    let prefix = if report.plan.analyses.len() > 1 {
+        format!("{}: ", a.analysis)
+    } else {
+        String::new()
+    };
+    let between = protocol.between.as_ref().map(|b| b.name.as_str());
+    match (a.mixed, between) {
+        (true, Some(b)) => format!(
+            "{prefix}{} — mixed ANOVA ({b} between participants)",
+            a.measure.title
+        ),
+        (_, Some(_)) if a.group != ALL => format!(
+            "{prefix}{} — {}",
+            a.measure.title,
+            group_label(protocol, &a.group)
+        ),
+        _ => format!("{prefix}{} — all participants", a.measure.title),
+    }
+}
+
+fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# {} — results report\n", protocol.study.title);
+    let _ = writeln!(
+        md,
+        "Study `{}` v{}, protocol SHA-256 `{}`.\n",
+        protocol.study.id, protocol.study.version, protocol.sha256
+    );
+    let groups: Vec<String> = report
+        .participants_by_group
+        .iter()
+        .filter(|(g, _)| g.as_str() != ALL)
+        .map(|(g, n)| format!("{}: {n}", group_label(protocol, g)))
+        .collect();
+    let _ = writeln!(
+        md,
+        "{} participants{}, {} main trials from {} file(s); {} practice rows excluded{}.\n",
+        report.participants,
+        if groups.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", groups.join(", "))
+        },
+        report.main_rows,
+        report.files.len(),
+        report.practice_rows_excluded,
+        if report.pilot_rows_excluded > 0 {
+            format!(
+                "; {} rows of pilot sessions (participant `pilot`) excluded",
+                report.pilot_rows_excluded
+            )
+        } else {
+            String::new()
+        }
+    );
+    md.push_str(&plan_text(protocol, report));
+    for a in &report.analyses {
+        let _ = writeln!(md, "## {}\n", analysis_title(protocol, report, a));
+        let _ = writeln!(
+            md,
+            "n = {}.{}\n",
+            a.n,
+            if a.excluded.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " Excluded: {}.",
+                    a.excluded
+                        .iter()
+                        .map(|e| format!("{} ({})", e.participant, e.reason))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                )
+            }
+        );
+        let stat = |x: f64| {
+            if a.measure.is_proportion() {
+                apa::bounded(x, 3)
+            } else {
+                apa::decimal(x, 2)
+            }
+        };
+        for table in &a.descriptives {
+            let _ = writeln!(
+                md,
+                "| {} | M | SD |\n|---|---|---|",
+                table.factors.join(" × ")
+            );
+            for d in &table.rows {
+                let cell: Vec<&str> = table
+                    .factors
+                    .iter()
+                    .map(|f| d.levels.get(f).map_or("", |l| label_of(protocol, f, l)))
+                    .collect();
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {} |",
+                    cell.join(" × "),
+                    stat(d.mean),
+                    stat(d.sd)
+                );
+            }
+            md.push('\n');
+        }
+        let _ = writeln!(
+            md,
+            "| effect | df | F | p | ηp² | ηG² | Mauchly W (p) | ε GG | ε HF |\n|---|---|---|---|---|---|---|---|---|"
+        );
+        for (e, &c) in a.effects.iter().zip(&a.corrections) {
+            let mauchly = match (&e.mauchly, &e.mauchly_note) {
+                (Some(m), _) => format!("{} ({})", apa::bounded(m.w, 3), apa::p_cell(m.p)),
+                (None, Some(_)) => "undefined".into(),
+                _ => "—".into(),
+            };
+            let _ = writeln!(
+                md,
+                "| {}{} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                e.effect,
+                if c == Correction::None { "" } else { "\\*" },
+                apa::df_text(e, c),
+                apa::decimal(e.f, 3),
+                apa::p_cell(apa::reported_p(e, c)),
+                apa::bounded(e.partial_eta_sq, 3),
+                apa::bounded(e.generalized_eta_sq, 3),
+                mauchly,
+                e.epsilon
+                    .as_ref()
+                    .map_or("—".into(), |x| apa::bounded(x.gg, 3)),
+                e.epsilon
+                    .as_ref()
+                    .map_or("—".into(), |x| apa::bounded(x.hf, 3))
+            );
+        }
+        let note = match a.sphericity {
+            Sphericity::MauchlyThenGg => {
+                "Greenhouse-Geisser corrected (sphericity violated, or untestable because the covariance is singular)"
+            }
+            Sphericity::Gg => {
+                "Greenhouse-Geisser corrected (the plan corrects every effect with df1 > 1)"
+            }
+            Sphericity::Hf => "Huynh-Feldt corrected (the plan corrects every effect with df1 > 1)",
+        };
+        let _ = writeln!(md, "\n\\* {note}.\n");
+        for s in &a.sentences {
+            let _ = writeln!(md, "{s}");
+        }
+        let tested: Vec<_> = a.shapiro_wilk.iter().filter(|s| s.p.is_some()).collect();
+        let violations = tested
+            .iter()
+            .filter(|s| s.p.is_some_and(|p| p < 0.05))
+            .count();
+        let outliers: usize = a
+            .outliers
+            .iter()
+            .map(|o| o.outliers.len() + o.extreme.len())
+            .sum();
+        let _ = writeln!(
+            md,
+            "\nAssumptions: Shapiro-Wilk p < .05 in {violations} of {} cells ({} undefined); {outliers} boxplot outlier value(s) across cells.\n",
+            tested.len(),
+            a.shapiro_wilk.len() - tested.len()
+        );
+    }
+    if !report.stimuli.is_empty() {
+        let _ = writeln!(
+            md,
+            "## Stimuli\n\nAccuracy and mean answers per stimulus: `tables/stimuli.csv` ({} rows).\n",
+            report.stimuli.len()
+        );
+    }
+    let _ = writeln!(md, "## Figures\n");
+    for f in figures {
+        let _ = writeln!(md, "![{f}](figures/{f})\n");
+    }
+    md
+}
+
+/// The Markdown as HTML (pulldown-cmark, tables on), each figure inlined as a data URL so the
+/// file stands alone.
+fn render_html(report: &Report, markdown: &str, figure_dir: &Path) -> Result<String, ReportError> {
+    use base64::Engine as _;
+    use pulldown_cmark::{CowStr, Event, Options, Parser, Tag};
+    let mut failure = None;
+    let events = Parser::new_ext(markdown, Options::ENABLE_TABLES).map(|event| match event {
+        Event::Start(Tag::Image {
+            link_type,
+            dest_url,
+            title,
+            id,
+        }) => {
+            let path = figure_dir.join(dest_url.trim_start_matches("figures/"));
+            let url = match std::fs::read(&path) {
+                Ok(bytes) => format!(
+                    "data:image/png;base64,{}",
+                    base64::engine::general_purpose::STANDARD.encode(bytes)
+                ),
+                Err(e) => {
+                    failure.get_or_insert(ReportError::Write {
+                        path,
+                        message: e.to_string(),
+                    });
+                    String::new()
+                }
+            };
+            Event::Start(Tag::Image {
+                link_type,
+                dest_url: CowStr::from(url),
+                title,
+                id,
+            })
+        }
+        other => other,
+    });
+    let mut body = String::new();
+    pulldown_cmark::html::push_html(&mut body, events);
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    Ok(format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{} report</title>\n<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:.2em .6em}}th{{background:#f4f4f4}}img{{max-width:100%}}</style></head><body>\n{body}</body></html>\n",
+        report.study_id
+    ))
+}

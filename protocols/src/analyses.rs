@@ -1,0 +1,712 @@
+//! What the study report analyses, as data: the `[[analyses]]` and `[[confusions]]` tables
+//! (format 2), or the defaults derived from the design when a protocol declares none.
+//!
+//! An *analysis* is one repeated-measures design: the main-phase stimulus sets whose trials
+//! enter, the within factors (every set must cross each one), the measures (question ids: a
+//! scale or slider is its mean answer, a choice with `correct_factor` its proportion correct),
+//! how the between factor enters (one ANOVA per level, the mixed ANOVA, both, or none), the
+//! sphericity rule, the post-hoc adjustment, the marginal tables and the bar chart's layout.
+//! A *confusion* is the matrix figure of one scored choice: panels down by the levels of
+//! `rows` (trials of a set without that factor get a panel of their own), across by the
+//! between levels, and optionally one more figure per level of `per`.
+//!
+//! Defaults (written into the report, so a reader sees what ran): the main sets crossing the
+//! most factors, those factors as within factors in the protocol's order, every measure, the
+//! between factor both ways when there is one, Mauchly then Greenhouse-Geisser (SPSS),
+//! Bonferroni, each within factor's marginal means, bars of the last factor grouped by the
+//! first; one confusion figure per scored choice with a panel per main set.
+
+use serde::Serialize;
+use toml::Spanned;
+
+use crate::format::{RawAnalysis, RawConfusion, Str};
+use crate::load::Validator;
+use crate::model::{Protocol, QuestionKind};
+
+/// How the between factor enters an analysis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BetweenUse {
+    /// No between factor (the protocol has none, or the analysis pools everyone).
+    None,
+    /// One within-participants ANOVA per between level.
+    Separate,
+    /// The mixed ANOVA, the between factor as a factor.
+    Mixed,
+    /// Both.
+    Both,
+}
+
+impl BetweenUse {
+    pub fn separate(self) -> bool {
+        matches!(self, Self::Separate | Self::Both)
+    }
+    pub fn mixed(self) -> bool {
+        matches!(self, Self::Mixed | Self::Both)
+    }
+}
+
+/// Which sphericity correction the reported test uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sphericity {
+    /// Greenhouse-Geisser where Mauchly's test rejects sphericity (p < .05) or cannot be
+    /// computed; uncorrected otherwise (SPSS's usual reading).
+    MauchlyThenGg,
+    /// Greenhouse-Geisser for every effect with more than one df.
+    Gg,
+    /// Huynh-Feldt for every effect with more than one df.
+    Hf,
+}
+
+/// The adjustment of post-hoc p-values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Adjust {
+    Bonferroni,
+    Holm,
+}
+
+impl Adjust {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bonferroni => "Bonferroni",
+            Self::Holm => "Holm",
+        }
+    }
+}
+
+/// Bars of one within factor, grouped by another (or one group).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Bars {
+    pub groups: Option<String>,
+    pub bars: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AnalysisSpec {
+    pub id: String,
+    pub sets: Vec<String>,
+    pub within: Vec<String>,
+    /// Question ids.
+    pub measures: Vec<String>,
+    pub between: BetweenUse,
+    pub sphericity: Sphericity,
+    pub adjust: Adjust,
+    /// Marginal tables: each a list of within factors.
+    pub descriptives: Vec<Vec<String>>,
+    pub bars: Bars,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConfusionSpec {
+    /// A choice question with `correct_factor`.
+    pub question: String,
+    /// Panels down the figure by this factor's levels.
+    pub rows: Option<String>,
+    /// One more figure per level of this factor.
+    pub per: Option<String>,
+}
+
+/// Everything `analysis report` runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct ReportPlan {
+    pub analyses: Vec<AnalysisSpec>,
+    pub confusions: Vec<ConfusionSpec>,
+    /// Whether the protocol declared `[[analyses]]` (otherwise they are the defaults).
+    pub declared: bool,
+}
+
+/// The questions that are measures: scales, sliders and choices scored against a factor.
+fn is_measure(kind: &QuestionKind) -> bool {
+    match kind {
+        QuestionKind::Scale { .. } | QuestionKind::Slider { .. } => true,
+        QuestionKind::Choice { correct_factor, .. } => correct_factor.is_some(),
+    }
+}
+
+impl Validator<'_> {
+    pub(crate) fn report_plan(
+        &mut self,
+        analyses: Option<&Spanned<Vec<Spanned<RawAnalysis>>>>,
+        confusions: Option<&Spanned<Vec<Spanned<RawConfusion>>>>,
+        protocol: &Protocol,
+    ) -> Option<ReportPlan> {
+        self.needs_format_2_at(analyses.map(Spanned::span), "[[analyses]]");
+        self.needs_format_2_at(confusions.map(Spanned::span), "[[confusions]]");
+        let errors_before = self.diagnostics.len();
+        let mut plan = ReportPlan {
+            declared: analyses.is_some(),
+            ..ReportPlan::default()
+        };
+        match analyses {
+            Some(raw) => {
+                if raw.get_ref().is_empty() {
+                    self.error(
+                        raw.span(),
+                        "`analyses` is an empty list",
+                        Some("declare at least one [[analyses]] table, or leave the key out for the default analysis".to_owned()),
+                    );
+                }
+                for (index, a) in raw.get_ref().iter().enumerate() {
+                    if let Some(spec) = self.analysis(a, index, raw.get_ref().len(), protocol) {
+                        if let Some(first) = plan.analyses.iter().find(|x| x.id == spec.id) {
+                            let span = a.get_ref().id.as_ref().map_or(a.span(), Spanned::span);
+                            self.error(
+                                span,
+                                format!("two analyses have the id `{}`", first.id),
+                                Some("give each [[analyses]] table its own `id` (it names the tables and figures)".to_owned()),
+                            );
+                            continue;
+                        }
+                        plan.analyses.push(spec);
+                    }
+                }
+            }
+            None => plan.analyses.extend(default_analysis(protocol)),
+        }
+        match confusions {
+            Some(raw) => {
+                for c in raw.get_ref() {
+                    if let Some(spec) = self.confusion(c, protocol) {
+                        plan.confusions.push(spec);
+                    }
+                }
+            }
+            None => plan.confusions = default_confusions(protocol),
+        }
+        (self.diagnostics.len() == errors_before).then_some(plan)
+    }
+
+    fn analysis(
+        &mut self,
+        raw: &Spanned<RawAnalysis>,
+        index: usize,
+        count: usize,
+        protocol: &Protocol,
+    ) -> Option<AnalysisSpec> {
+        let table = raw.span();
+        let raw = raw.get_ref();
+        let errors_before = self.diagnostics.len();
+        let context = format!("[[analyses]] #{}", index + 1);
+        let main_sets: Vec<&str> = protocol.main.sets.iter().map(String::as_str).collect();
+        let sets: Vec<String> = match &raw.sets {
+            Some(list) => {
+                for set in list.get_ref() {
+                    if !main_sets.contains(&set.get_ref().as_str()) {
+                        self.undeclared(set, "stimulus set", "[main] sets", &main_sets);
+                    }
+                }
+                list.get_ref().iter().map(|s| s.get_ref().clone()).collect()
+            }
+            None => Vec::new(),
+        };
+        let crossed_by_all = |sets: &[String]| -> Vec<String> {
+            protocol
+                .factors
+                .iter()
+                .filter(|f| {
+                    !sets.is_empty()
+                        && sets.iter().all(|s| {
+                            protocol
+                                .stimulus_set(s)
+                                .is_some_and(|set| set.cross.contains(&f.name))
+                        })
+                })
+                .map(|f| f.name.clone())
+                .collect()
+        };
+        let within: Vec<String> = match &raw.within {
+            Some(list) => {
+                let names: Vec<&str> = protocol.factors.iter().map(|f| f.name.as_str()).collect();
+                let mut out = Vec::new();
+                for factor in list.get_ref() {
+                    if !names.contains(&factor.get_ref().as_str()) {
+                        self.undeclared(factor, "factor", "[[factors]]", &names);
+                    } else if out.contains(factor.get_ref()) {
+                        self.error(
+                            factor.span(),
+                            format!("factor `{}` is listed twice", factor.get_ref()),
+                            None,
+                        );
+                    } else {
+                        out.push(factor.get_ref().clone());
+                    }
+                }
+                if out.is_empty() && self.diagnostics.len() == errors_before {
+                    self.error(
+                        list.span(),
+                        format!("{context}: `within` is empty"),
+                        Some("list at least one within-participants factor".to_owned()),
+                    );
+                }
+                out
+            }
+            None => default_within(protocol, &sets),
+        };
+        if self.diagnostics.len() != errors_before {
+            return None;
+        }
+        // The sets: as given, or every main set crossing all the within factors.
+        let sets = if sets.is_empty() {
+            main_sets
+                .iter()
+                .filter(|s| {
+                    protocol
+                        .stimulus_set(s)
+                        .is_some_and(|set| within.iter().all(|f| set.cross.contains(f)))
+                })
+                .map(|s| (*s).to_owned())
+                .collect()
+        } else {
+            sets
+        };
+        if sets.is_empty() {
+            let span = raw
+                .within
+                .as_ref()
+                .map_or_else(|| table.clone(), Spanned::span);
+            self.error(
+                span,
+                format!(
+                    "{context}: no main-phase stimulus set crosses every one of {}",
+                    within.join(", ")
+                ),
+                Some("an analysis needs trials in every cell of its within factors; name sets that `cross` them all".to_owned()),
+            );
+            return None;
+        }
+        let crossed = crossed_by_all(&sets);
+        let uncrossed: Vec<&String> = within.iter().filter(|f| !crossed.contains(f)).collect();
+        if let Some(first) = uncrossed.first() {
+            let span = raw
+                .within
+                .as_ref()
+                .and_then(|w| w.get_ref().iter().find(|f| f.get_ref() == *first))
+                .map_or_else(|| table.clone(), Spanned::span);
+            let names: Vec<String> = uncrossed.iter().map(|f| format!("`{f}`")).collect();
+            self.error(
+                span,
+                format!(
+                    "{context}: {} {} not crossed by every set of the analysis ({})",
+                    if names.len() == 1 { "factor" } else { "factors" },
+                    names.join(", ") + if names.len() == 1 { " is" } else { " are" },
+                    sets.join(", ")
+                ),
+                Some("a within factor must vary inside each set (`cross`, not `fixed`); drop the factor or the set".to_owned()),
+            );
+        }
+        let measures = match &raw.measures {
+            Some(list) => {
+                let ids: Vec<&str> = protocol.questions.iter().map(|q| q.id.as_str()).collect();
+                let mut out = Vec::new();
+                for id in list.get_ref() {
+                    match protocol.question(id.get_ref()) {
+                        None => self.undeclared(id, "question", "[[questions]]", &ids),
+                        Some(q) if !is_measure(&q.kind) => self.error(
+                            id.span(),
+                            format!("question `{}` is a choice without `correct_factor`, so it has no accuracy to analyse", q.id),
+                            Some("give the question a `correct_factor`, or leave it out of `measures`".to_owned()),
+                        ),
+                        Some(q) if out.contains(&q.id) => self.error(
+                            id.span(),
+                            format!("question `{}` is listed twice", q.id),
+                            None,
+                        ),
+                        Some(q) => out.push(q.id.clone()),
+                    }
+                }
+                out
+            }
+            None => default_measures(protocol),
+        };
+        if measures.is_empty() && self.diagnostics.len() == errors_before {
+            let span = raw
+                .measures
+                .as_ref()
+                .map_or_else(|| table.clone(), Spanned::span);
+            self.error(
+                span,
+                format!(
+                    "{context} has no measure: the protocol has no scale, slider or scored choice"
+                ),
+                Some("add a question to analyse, or give a choice a `correct_factor`".to_owned()),
+            );
+        }
+        let between = match &raw.between {
+            None => default_between(protocol),
+            Some(value) => {
+                let chosen = match value.get_ref().as_str() {
+                    "none" => Some(BetweenUse::None),
+                    "separate" => Some(BetweenUse::Separate),
+                    "mixed" => Some(BetweenUse::Mixed),
+                    "both" => Some(BetweenUse::Both),
+                    _ => {
+                        self.error(
+                            value.span(),
+                            format!("unknown between `{}`", value.get_ref()),
+                            Some(
+                                "use `separate` (one ANOVA per level), `mixed`, `both` or `none`"
+                                    .to_owned(),
+                            ),
+                        );
+                        None
+                    }
+                };
+                if let Some(b) = chosen
+                    && b != BetweenUse::None
+                    && protocol.between.is_none()
+                {
+                    self.error(
+                        value.span(),
+                        format!(
+                            "between = \"{}\" but the protocol has no [between] factor",
+                            value.get_ref()
+                        ),
+                        Some("use between = \"none\", or declare a [between] table".to_owned()),
+                    );
+                }
+                if chosen.is_some_and(BetweenUse::mixed)
+                    && protocol
+                        .between
+                        .as_ref()
+                        .is_some_and(|b| b.levels.len() < 2)
+                {
+                    self.error(
+                        value.span(),
+                        "a mixed ANOVA needs a between factor with at least two levels",
+                        Some("use between = \"separate\"".to_owned()),
+                    );
+                }
+                chosen.unwrap_or(BetweenUse::None)
+            }
+        };
+        let sphericity = match &raw.sphericity {
+            None => Sphericity::MauchlyThenGg,
+            Some(value) => match value.get_ref().as_str() {
+                "mauchly" => Sphericity::MauchlyThenGg,
+                "greenhouse-geisser" => Sphericity::Gg,
+                "huynh-feldt" => Sphericity::Hf,
+                _ => {
+                    self.error(
+                        value.span(),
+                        format!("unknown sphericity rule `{}`", value.get_ref()),
+                        Some("use `mauchly` (Greenhouse-Geisser where Mauchly's test rejects, as SPSS is usually read), `greenhouse-geisser` or `huynh-feldt` (always)".to_owned()),
+                    );
+                    Sphericity::MauchlyThenGg
+                }
+            },
+        };
+        let adjust = match &raw.adjust {
+            None => Adjust::Bonferroni,
+            Some(value) => match value.get_ref().as_str() {
+                "bonferroni" => Adjust::Bonferroni,
+                "holm" => Adjust::Holm,
+                _ => {
+                    self.error(
+                        value.span(),
+                        format!("unknown adjustment `{}`", value.get_ref()),
+                        Some("use `bonferroni` or `holm`".to_owned()),
+                    );
+                    Adjust::Bonferroni
+                }
+            },
+        };
+        let within_factor = |v: &mut Self, name: &Str| -> Option<String> {
+            if within.contains(name.get_ref()) {
+                Some(name.get_ref().clone())
+            } else {
+                let declared: Vec<&str> = within.iter().map(String::as_str).collect();
+                v.error(
+                    name.span(),
+                    format!(
+                        "factor `{}` is not a within factor of this analysis ({})",
+                        name.get_ref(),
+                        within.join(", ")
+                    ),
+                    Some(crate::diagnostic::suggestion_help(
+                        name.get_ref(),
+                        &declared,
+                    )),
+                );
+                None
+            }
+        };
+        let descriptives = match &raw.descriptives {
+            None => default_descriptives(&within),
+            Some(tables) => {
+                let mut out = Vec::new();
+                for table in tables.get_ref() {
+                    let factors: Vec<String> = table
+                        .get_ref()
+                        .iter()
+                        .filter_map(|f| within_factor(self, f))
+                        .collect();
+                    if table.get_ref().is_empty() {
+                        self.error(
+                            table.span(),
+                            "an empty marginal table",
+                            Some("list the factors of the table, e.g. [\"a\", \"b\"]".to_owned()),
+                        );
+                    }
+                    out.push(factors);
+                }
+                out
+            }
+        };
+        let bars = match &raw.bars {
+            None => default_bars(&within),
+            Some(b) => {
+                let bars = within_factor(self, &b.get_ref().bars);
+                let groups = b
+                    .get_ref()
+                    .groups
+                    .as_ref()
+                    .and_then(|g| within_factor(self, g));
+                if groups.is_some() && groups == bars {
+                    self.error(
+                        b.span(),
+                        "the bars and their groups are the same factor",
+                        Some(
+                            "group the bars by another within factor, or leave `groups` out"
+                                .to_owned(),
+                        ),
+                    );
+                }
+                Bars {
+                    groups,
+                    bars: bars.unwrap_or_default(),
+                }
+            }
+        };
+        let id = match &raw.id {
+            Some(id) => {
+                self.identifier(id, "analysis id");
+                id.get_ref().clone()
+            }
+            None if count == 1 => "main".to_owned(),
+            None => {
+                self.error(
+                    table.clone(),
+                    format!("{context} has no `id`; with several analyses each needs one"),
+                    Some("add id = \"…\" (it names the analysis's tables and figures)".to_owned()),
+                );
+                String::new()
+            }
+        };
+        (self.diagnostics.len() == errors_before).then_some(AnalysisSpec {
+            id,
+            sets,
+            within,
+            measures,
+            between,
+            sphericity,
+            adjust,
+            descriptives,
+            bars,
+        })
+    }
+
+    fn confusion(
+        &mut self,
+        raw: &Spanned<RawConfusion>,
+        protocol: &Protocol,
+    ) -> Option<ConfusionSpec> {
+        let table = raw.span();
+        let raw = raw.get_ref();
+        let errors_before = self.diagnostics.len();
+        let scored: Vec<&str> = protocol
+            .questions
+            .iter()
+            .filter(|q| q.correct_factor().is_some())
+            .map(|q| q.id.as_str())
+            .collect();
+        let question = match &raw.question {
+            Some(id) if scored.contains(&id.get_ref().as_str()) => id.get_ref().clone(),
+            Some(id) => {
+                self.undeclared(id, "scored choice question", "[[questions]]", &scored);
+                return None;
+            }
+            None => match scored.as_slice() {
+                [only] => (*only).to_owned(),
+                _ => {
+                    self.error(
+                        table.clone(),
+                        format!(
+                            "a [[confusions]] table needs `question` (the protocol has {} scored choices)",
+                            scored.len()
+                        ),
+                        Some("name a choice question with a `correct_factor`".to_owned()),
+                    );
+                    return None;
+                }
+            },
+        };
+        let target = protocol
+            .question(&question)
+            .and_then(|q| q.correct_factor())
+            .unwrap_or_default()
+            .to_owned();
+        let names: Vec<&str> = protocol.factors.iter().map(|f| f.name.as_str()).collect();
+        let factor = |v: &mut Self, name: &Option<Str>, key: &str| -> Option<String> {
+            let name = name.as_ref()?;
+            if !names.contains(&name.get_ref().as_str()) {
+                v.undeclared(name, "factor", "[[factors]]", &names);
+                return None;
+            }
+            if name.get_ref() == &target {
+                v.error(
+                    name.span(),
+                    format!("`{key}` is `{target}`, the factor the answers are scored against (already the matrix's rows)"),
+                    Some("split the panels by another factor".to_owned()),
+                );
+                return None;
+            }
+            Some(name.get_ref().clone())
+        };
+        let rows = factor(self, &raw.rows, "rows");
+        let per = factor(self, &raw.per, "per");
+        if rows.is_some()
+            && rows == per
+            && let Some(p) = &raw.per
+        {
+            self.error(
+                p.span(),
+                "`per` and `rows` are the same factor",
+                Some("leave one out".to_owned()),
+            );
+        }
+        (self.diagnostics.len() == errors_before).then_some(ConfusionSpec {
+            question,
+            rows,
+            per,
+        })
+    }
+}
+
+/// The factors crossed by every given set, or (no sets given) by the main sets that cross
+/// the most factors; in the protocol's factor order.
+fn default_within(protocol: &Protocol, sets: &[String]) -> Vec<String> {
+    let crossed = |id: &str| -> Vec<&str> {
+        protocol
+            .stimulus_set(id)
+            .map(|s| s.cross.iter().map(String::as_str).collect())
+            .unwrap_or_default()
+    };
+    let chosen: Vec<&str> = if sets.is_empty() {
+        let most = protocol
+            .main
+            .sets
+            .iter()
+            .map(|s| crossed(s).len())
+            .max()
+            .unwrap_or(0);
+        protocol
+            .main
+            .sets
+            .iter()
+            .filter(|s| crossed(s).len() == most)
+            .map(String::as_str)
+            .collect()
+    } else {
+        sets.iter().map(String::as_str).collect()
+    };
+    protocol
+        .factors
+        .iter()
+        .filter(|f| {
+            !chosen.is_empty() && chosen.iter().all(|s| crossed(s).contains(&f.name.as_str()))
+        })
+        .map(|f| f.name.clone())
+        .collect()
+}
+
+fn default_measures(protocol: &Protocol) -> Vec<String> {
+    protocol
+        .questions
+        .iter()
+        .filter(|q| is_measure(&q.kind))
+        .map(|q| q.id.clone())
+        .collect()
+}
+
+fn default_between(protocol: &Protocol) -> BetweenUse {
+    match &protocol.between {
+        None => BetweenUse::None,
+        Some(b) if b.levels.len() < 2 => BetweenUse::Separate,
+        Some(_) => BetweenUse::Both,
+    }
+}
+
+fn default_descriptives(within: &[String]) -> Vec<Vec<String>> {
+    let mut out: Vec<Vec<String>> = within.iter().map(|f| vec![f.clone()]).collect();
+    if let (Some(first), Some(last)) = (within.first(), within.last())
+        && first != last
+    {
+        out.push(vec![last.clone(), first.clone()]);
+    }
+    out
+}
+
+fn default_bars(within: &[String]) -> Bars {
+    match within {
+        [] => Bars {
+            groups: None,
+            bars: String::new(),
+        },
+        [only] => Bars {
+            groups: None,
+            bars: only.clone(),
+        },
+        [first, .., last] => Bars {
+            groups: Some(first.clone()),
+            bars: last.clone(),
+        },
+    }
+}
+
+fn default_analysis(protocol: &Protocol) -> Option<AnalysisSpec> {
+    let within = default_within(protocol, &[]);
+    if within.is_empty() {
+        return None;
+    }
+    let measures = default_measures(protocol);
+    if measures.is_empty() {
+        return None;
+    }
+    let sets = protocol
+        .main
+        .sets
+        .iter()
+        .filter(|s| {
+            protocol
+                .stimulus_set(s)
+                .is_some_and(|set| within.iter().all(|f| set.cross.contains(f)))
+        })
+        .cloned()
+        .collect();
+    Some(AnalysisSpec {
+        id: "main".to_owned(),
+        sets,
+        descriptives: default_descriptives(&within),
+        bars: default_bars(&within),
+        within,
+        measures,
+        between: default_between(protocol),
+        sphericity: Sphericity::MauchlyThenGg,
+        adjust: Adjust::Bonferroni,
+    })
+}
+
+fn default_confusions(protocol: &Protocol) -> Vec<ConfusionSpec> {
+    protocol
+        .questions
+        .iter()
+        .filter(|q| q.correct_factor().is_some())
+        .map(|q| ConfusionSpec {
+            question: q.id.clone(),
+            rows: None,
+            per: None,
+        })
+        .collect()
+}

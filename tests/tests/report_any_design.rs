@@ -1,0 +1,271 @@
+//! `analysis report` on designs other than the reference: each example protocol, simulated
+//! with its planted effects through the real session code, gives a report that finds them,
+//! whose measures carry each question's own range (the figures' axes), and whose confusion
+//! matrices equal a count made here with the csv crate. The example without a between factor
+//! needs no flag.
+#![allow(clippy::unwrap_used)] // Test code: a failed unwrap is a failed test.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use analysis::report::{Analysis, Report, ReportOptions, run, trials::Mapping};
+use protocols::model::QuestionKind;
+
+fn example(name: &str) -> protocols::Protocol {
+    protocols::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../protocols/examples/{name}.toml")),
+    )
+    .unwrap()
+}
+
+struct Study {
+    protocol: protocols::Protocol,
+    results: PathBuf,
+    out: PathBuf,
+    report: Report,
+}
+
+fn simulate_and_report(name: &str, participants: u32) -> Study {
+    let protocol = example(name);
+    let root = std::env::temp_dir().join(format!("mien-any-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let results = root.join("results");
+    study_app::simulate::simulate(
+        &protocol,
+        &results,
+        participants,
+        protocol.randomization.seed,
+        std::time::Duration::ZERO,
+        None,
+    )
+    .unwrap();
+    let out = root.join("report");
+    let options = ReportOptions {
+        out: out.clone(),
+        mapping: Mapping::default(),
+        confusion_per: None,
+        allow_incomplete: false,
+    };
+    let report = run(
+        &protocol,
+        std::slice::from_ref(&results),
+        &options,
+        &mut |_| {},
+    )
+    .unwrap_or_else(|e| panic!("{name}: {e}"));
+    Study {
+        protocol,
+        results,
+        out,
+        report,
+    }
+}
+
+fn analysis<'r>(report: &'r Report, measure: &str, group: &str, mixed: bool) -> &'r Analysis {
+    report
+        .analyses
+        .iter()
+        .find(|a| a.measure.name == measure && a.group == group && a.mixed == mixed)
+        .unwrap_or_else(|| panic!("no {measure} analysis for {group} (mixed: {mixed})"))
+}
+
+fn p_of(a: &Analysis, effect: &str) -> f64 {
+    let (i, e) = a
+        .effects
+        .iter()
+        .enumerate()
+        .find(|(_, e)| e.effect == effect)
+        .unwrap_or_else(|| panic!("no effect {effect}"));
+    analysis::report::apa::reported_p(e, a.corrections[i])
+}
+
+/// Every measure's range is its question's: 0–1 for accuracy, a scale's points, a slider's
+/// ends — what the bar charts' axes span.
+fn ranges_are_the_questions(study: &Study) {
+    for a in &study.report.analyses {
+        let q = study.protocol.question(&a.measure.name).unwrap();
+        let expected = match &q.kind {
+            QuestionKind::Choice { .. } => (0.0, 1.0),
+            QuestionKind::Scale { min, max, .. } => (*min as f64, *max as f64),
+            QuestionKind::Slider { min, max, .. } => (*min, *max),
+        };
+        assert_eq!(a.measure.range, expected, "{}", a.measure.name);
+    }
+}
+
+/// Every confusion matrix equals a count of the trial files' (target, answer) pairs per
+/// group and stimulus set, made here from the CSVs.
+fn confusions_equal_an_independent_count(study: &Study) {
+    let protocol = &study.protocol;
+    let mut files = Vec::new();
+    let mut stack = vec![study.results.clone()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.to_string_lossy().ends_with("_trials.csv") {
+                files.push(path);
+            }
+        }
+    }
+    assert!(!files.is_empty());
+    assert!(!study.report.confusion.is_empty());
+    for m in &study.report.confusion {
+        let q = protocol.question(&m.question).unwrap();
+        let target = protocol.factor(&m.target_factor).unwrap();
+        let group_column = protocol.between.as_ref().map(|b| b.column.clone());
+        let mut counts: BTreeMap<(String, String), u64> = BTreeMap::new();
+        for file in &files {
+            let mut reader = csv::Reader::from_path(file).unwrap();
+            let header = reader.headers().unwrap().clone();
+            let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+            for record in reader.records() {
+                let r = record.unwrap();
+                if &r[col("is_practice")] == "true" || r[col("stimulus_set")] != *m.panel {
+                    continue;
+                }
+                if let Some(g) = &group_column
+                    && r[col(g)] != *m.group
+                {
+                    continue;
+                }
+                let answer = &r[col(&q.column)];
+                if answer == "n/a" {
+                    continue;
+                }
+                *counts
+                    .entry((r[col(&target.column)].to_owned(), answer.to_owned()))
+                    .or_default() += 1;
+            }
+        }
+        for (i, row) in m.rows.iter().enumerate() {
+            let total: u64 = m
+                .columns
+                .iter()
+                .map(|c| counts.get(&(row.clone(), c.clone())).copied().unwrap_or(0))
+                .sum();
+            assert!(total > 0, "{} {row}: no trials", m.file_stem());
+            for (j, column) in m.columns.iter().enumerate() {
+                let n = counts
+                    .get(&(row.clone(), column.clone()))
+                    .copied()
+                    .unwrap_or(0);
+                assert_eq!(m.counts[i][j], n, "{} {row}->{column}", m.file_stem());
+                let percent = 100.0 * n as f64 / total as f64;
+                assert!((m.percent[i][j] - percent).abs() < 1e-9);
+            }
+        }
+    }
+}
+
+fn figures_and_tables_written(study: &Study) {
+    for a in study.report.analyses.iter().filter(|a| !a.mixed) {
+        let png = study.out.join(format!("figures/bars_{}.png", a.stem));
+        assert!(png.exists(), "{}", png.display());
+        assert!(
+            study
+                .out
+                .join(format!("tables/anova_{}.csv", a.stem))
+                .exists()
+        );
+    }
+    let md = std::fs::read_to_string(study.out.join("report.md")).unwrap();
+    assert!(md.contains("## Analysis plan"));
+    let html = std::fs::read_to_string(study.out.join("report.html")).unwrap();
+    assert!(html.contains("<table>") && html.contains("<code>"));
+    assert!(
+        !html.contains('`'),
+        "inline code is rendered, not shown as backticks"
+    );
+}
+
+#[test]
+fn a_study_without_a_between_factor_finds_its_planted_effects() {
+    let study = simulate_and_report("style-uncanny", 12);
+    let r = &study.report;
+    assert_eq!(r.between, None);
+    assert_eq!(r.participants, 12);
+    // One within-participants ANOVA per measure over everyone, none per group, no mixed.
+    assert_eq!(r.analyses.len(), 3);
+    assert!(r.analyses.iter().all(|a| a.group == "all" && !a.mixed));
+    for measure in ["technique", "naturalness", "eeriness"] {
+        let a = analysis(r, measure, "all", false);
+        assert_eq!(a.n, 12);
+        let p = p_of(a, "style");
+        assert!(p < 0.01, "{measure}: style p = {p}");
+    }
+    // The planted toon × keyframed drop in naturalness is an interaction.
+    let naturalness = analysis(r, "naturalness", "all", false);
+    assert!(p_of(naturalness, "style:animation") < 0.05);
+    ranges_are_the_questions(&study);
+    assert_eq!(
+        analysis(r, "eeriness", "all", false).measure.range,
+        (0.0, 100.0)
+    );
+    confusions_equal_an_independent_count(&study);
+    figures_and_tables_written(&study);
+}
+
+#[test]
+fn a_three_level_between_factor_gives_three_analyses_and_the_mixed_one() {
+    let study = simulate_and_report("display-intensity", 12);
+    let r = &study.report;
+    assert_eq!(
+        r.participants_by_group,
+        BTreeMap::from([
+            ("headset".to_owned(), 4),
+            ("monitor".to_owned(), 4),
+            ("phone".to_owned(), 4)
+        ])
+    );
+    for group in ["monitor", "headset", "phone"] {
+        let a = analysis(r, "intensity", group, false);
+        assert_eq!(a.n, 4);
+        assert!(p_of(a, "expression") < 0.001, "{group}");
+    }
+    let mixed = analysis(r, "intensity", "all", true);
+    assert_eq!(mixed.n, 12);
+    assert!(p_of(mixed, "expression") < 0.001);
+    assert!(p_of(mixed, "speaker:expression") < 0.05);
+    // The between factor is an effect of the mixed ANOVA; nothing was planted on it.
+    assert!(mixed.effects.iter().any(|e| e.effect == "display"));
+    assert_eq!(mixed.measure.range, (1.0, 9.0));
+    ranges_are_the_questions(&study);
+    // No scored choice: no confusion matrices, and the report says what it ran.
+    assert!(r.confusion.is_empty());
+    figures_and_tables_written_without_confusions(&study);
+}
+
+fn figures_and_tables_written_without_confusions(study: &Study) {
+    for a in study.report.analyses.iter().filter(|a| !a.mixed) {
+        assert!(
+            study
+                .out
+                .join(format!("figures/bars_{}.png", a.stem))
+                .exists()
+        );
+    }
+    assert!(!study.out.join("figures/confusion.png").exists());
+}
+
+#[test]
+fn a_chinese_study_with_a_timed_out_participant() {
+    let study = simulate_and_report("zh-expression", 40);
+    let r = &study.report;
+    let recognised = analysis(r, "recognised", "all", false);
+    // Participant 3's every window closed before an answer: excluded listwise, and listed.
+    assert_eq!(recognised.n, 39);
+    assert_eq!(recognised.excluded.len(), 1);
+    assert!(p_of(recognised, "feeling") < 0.05);
+    let intensity = analysis(r, "intensity", "all", false);
+    assert!(p_of(intensity, "feeling") < 0.001);
+    // The planted surprised → happy confusion.
+    let m = &r.confusion[0];
+    let surprised = m.rows.iter().position(|x| x == "surprised").unwrap();
+    let happy = m.columns.iter().position(|x| x == "happy").unwrap();
+    assert!(m.percent[surprised][happy] > 25.0, "{:?}", m.percent);
+    ranges_are_the_questions(&study);
+    confusions_equal_an_independent_count(&study);
+    figures_and_tables_written(&study);
+}
