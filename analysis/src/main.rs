@@ -70,6 +70,10 @@ struct ReportArgs {
     /// data are refused.
     #[arg(long)]
     allow_incomplete: bool,
+    /// Keep every participant and trial: list who the protocol's `[exclusions]` rules would
+    /// leave out, and why, without leaving them out.
+    #[arg(long)]
+    no_exclusions: bool,
     /// No progress line on stderr.
     #[arg(long)]
     quiet: bool,
@@ -209,6 +213,7 @@ fn report(args: ReportArgs) -> Result<(), String> {
         },
         confusion_per,
         allow_incomplete: args.allow_incomplete,
+        no_exclusions: args.no_exclusions,
     };
     let started = std::time::Instant::now();
     // The progress line lives here, in the shell; the library only reports each step.

@@ -27,6 +27,7 @@ fn confusion_matrices_equal_scikit_learn() {
         mapping: Mapping::default(),
         confusion_per: None,
         allow_incomplete: false,
+        no_exclusions: false,
     };
     let report = run(
         &protocols::miencap().unwrap(),
@@ -134,6 +135,7 @@ fn report_of(file: &Path, mapping: Mapping, out: &str) -> analysis::report::Repo
         mapping,
         confusion_per: None,
         allow_incomplete: false,
+        no_exclusions: false,
     };
     let report = run(
         &protocols::miencap().unwrap(),
@@ -442,6 +444,7 @@ fn an_unknown_level_is_refused_with_the_fix() {
         mapping: Mapping::default(),
         confusion_per: None,
         allow_incomplete: false,
+        no_exclusions: false,
     };
     let error = run(
         &protocols::miencap().unwrap(),

@@ -19,7 +19,7 @@
 use serde::Serialize;
 use toml::Spanned;
 
-use crate::format::{RawAnalysis, RawConfusion, Str};
+use crate::format::{RawAnalysis, RawConfusion, RawExclusions, Str};
 use crate::load::Validator;
 use crate::model::{Protocol, QuestionKind};
 
@@ -108,11 +108,53 @@ pub struct ConfusionSpec {
     pub per: Option<String>,
 }
 
+/// Participants who failed the attention checks: their accuracy on the check sets (trials
+/// with a known answer) below the threshold.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AttentionRule {
+    pub sets: Vec<String>,
+    /// A choice with `correct_factor`.
+    pub question: String,
+    pub min_accuracy: f64,
+}
+
+/// Trials answered faster than `min_s` or slower than `max_s` (the first answer, from the
+/// onset) are left out; a participant with more than `max_share_outside` of their answered
+/// trials outside is excluded.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ResponseTimeRule {
+    pub min_s: f64,
+    pub max_s: f64,
+    pub max_share_outside: f64,
+}
+
+/// `[exclusions]`: which participants and trials the report leaves out. Applied in this order
+/// and listed with every reason that applies; `analysis report --no-exclusions` shows the data
+/// without them.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct Exclusions {
+    pub attention: Option<AttentionRule>,
+    pub response_time: Option<ResponseTimeRule>,
+    /// A participant who answered fewer than this share of the main trials (every required
+    /// question answered) is excluded.
+    pub min_answered_share: Option<f64>,
+    /// A participant who gave one point of a scale question on more than this share of the
+    /// trials they answered it on is excluded.
+    pub straight_lining_max_share: Option<f64>,
+}
+
+impl Exclusions {
+    pub fn is_empty(&self) -> bool {
+        self == &Self::default()
+    }
+}
+
 /// Everything `analysis report` runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct ReportPlan {
     pub analyses: Vec<AnalysisSpec>,
     pub confusions: Vec<ConfusionSpec>,
+    pub exclusions: Exclusions,
     /// Whether the protocol declared `[[analyses]]` (otherwise they are the defaults).
     pub declared: bool,
 }
@@ -130,10 +172,12 @@ impl Validator<'_> {
         &mut self,
         analyses: Option<&Spanned<Vec<Spanned<RawAnalysis>>>>,
         confusions: Option<&Spanned<Vec<Spanned<RawConfusion>>>>,
+        exclusions: Option<&Spanned<RawExclusions>>,
         protocol: &Protocol,
     ) -> Option<ReportPlan> {
         self.needs_format_2_at(analyses.map(Spanned::span), "[[analyses]]");
         self.needs_format_2_at(confusions.map(Spanned::span), "[[confusions]]");
+        self.needs_format_2_at(exclusions.map(Spanned::span), "[exclusions]");
         let errors_before = self.diagnostics.len();
         let mut plan = ReportPlan {
             declared: analyses.is_some(),
@@ -175,7 +219,156 @@ impl Validator<'_> {
             }
             None => plan.confusions = default_confusions(protocol),
         }
+        if let Some(raw) = exclusions {
+            plan.exclusions = self.exclusions(raw.get_ref(), protocol);
+        }
         (self.diagnostics.len() == errors_before).then_some(plan)
+    }
+
+    /// The choice with `correct_factor` a table names, or the protocol's only one.
+    fn scored_question(
+        &mut self,
+        given: Option<&Str>,
+        table: std::ops::Range<usize>,
+        protocol: &Protocol,
+        what: &str,
+    ) -> Option<String> {
+        let scored: Vec<&str> = protocol
+            .questions
+            .iter()
+            .filter(|q| q.correct_factor().is_some())
+            .map(|q| q.id.as_str())
+            .collect();
+        match given {
+            Some(id) if scored.contains(&id.get_ref().as_str()) => Some(id.get_ref().clone()),
+            Some(id) => {
+                self.undeclared(id, "scored choice question", "[[questions]]", &scored);
+                None
+            }
+            None if scored.len() == 1 => Some(scored[0].to_owned()),
+            None => {
+                self.error(
+                    table,
+                    format!(
+                        "{what} needs `question` (the protocol has {} scored choices)",
+                        scored.len()
+                    ),
+                    Some("name a choice question with a `correct_factor`".to_owned()),
+                );
+                None
+            }
+        }
+    }
+
+    /// A share in [0, 1].
+    fn share(&mut self, value: &Spanned<f64>, what: &str) -> f64 {
+        let x = *value.get_ref();
+        if !(0.0..=1.0).contains(&x) {
+            self.error(
+                value.span(),
+                format!("{what} = {x} is not a share between 0 and 1"),
+                Some("write a proportion, e.g. 0.75 for 75 %".to_owned()),
+            );
+        }
+        x
+    }
+
+    fn exclusions(&mut self, raw: &RawExclusions, protocol: &Protocol) -> Exclusions {
+        let mut out = Exclusions::default();
+        if let Some(a) = &raw.attention {
+            let a_span = a.span();
+            let a = a.get_ref();
+            let main: Vec<&str> = protocol.main.sets.iter().map(String::as_str).collect();
+            let question = self.scored_question(
+                a.question.as_ref(),
+                a_span.clone(),
+                protocol,
+                "the attention check",
+            );
+            let target = question
+                .as_deref()
+                .and_then(|q| protocol.question(q))
+                .and_then(|q| q.correct_factor())
+                .map(str::to_owned);
+            for set in a.sets.get_ref() {
+                match protocol.stimulus_set(set.get_ref()) {
+                    Some(s) if main.contains(&s.id.as_str()) => {
+                        if let Some(t) = &target
+                            && !s.cross.contains(t)
+                            && !s.fixed.contains_key(t)
+                        {
+                            self.error(
+                                set.span(),
+                                format!("check set `{}` has no level of `{t}`, so its answers are not known", s.id),
+                                Some(format!("a check set crosses or fixes `{t}`, the factor the question is scored against")),
+                            );
+                        }
+                    }
+                    _ => self.undeclared(set, "stimulus set", "[main] sets", &main),
+                }
+            }
+            if a.sets.get_ref().is_empty() {
+                self.error(
+                    a.sets.span(),
+                    "the attention check names no set",
+                    Some("list the stimulus sets whose answers are known".to_owned()),
+                );
+            }
+            let min_accuracy = self.share(&a.min_accuracy, "min_accuracy");
+            if let Some(question) = question {
+                out.attention = Some(AttentionRule {
+                    sets: a
+                        .sets
+                        .get_ref()
+                        .iter()
+                        .map(|s| s.get_ref().clone())
+                        .collect(),
+                    question,
+                    min_accuracy,
+                });
+            }
+        }
+        if let Some(rt) = &raw.response_time {
+            let span = rt.span();
+            let rt = rt.get_ref();
+            let min_s = rt.min_s.as_ref().map_or(0.0, |v| *v.get_ref());
+            let max_s = rt.max_s.as_ref().map_or(f64::INFINITY, |v| *v.get_ref());
+            if !(min_s >= 0.0 && min_s < max_s) {
+                self.error(
+                    span,
+                    format!("response_time bounds {min_s}–{max_s} s are not an interval"),
+                    Some("give 0 ≤ min_s < max_s, in seconds from the onset".to_owned()),
+                );
+            }
+            let max_share_outside = match &rt.max_share_outside {
+                Some(v) => self.share(v, "max_share_outside"),
+                None => 1.0,
+            };
+            out.response_time = Some(ResponseTimeRule {
+                min_s,
+                max_s,
+                max_share_outside,
+            });
+        }
+        if let Some(v) = &raw.min_answered_share {
+            out.min_answered_share = Some(self.share(v, "min_answered_share"));
+        }
+        if let Some(v) = &raw.straight_lining {
+            let share = self.share(&v.get_ref().max_share, "straight_lining.max_share");
+            if !protocol
+                .questions
+                .iter()
+                .any(|q| matches!(q.kind, QuestionKind::Scale { .. }))
+            {
+                self.error(
+                    v.span(),
+                    "a straight-lining rule but the protocol has no scale question",
+                    Some("remove the rule, or add a scale".to_owned()),
+                );
+            }
+            out.straight_lining_max_share = Some(share);
+        }
+        out
     }
 
     fn analysis(
@@ -515,33 +708,12 @@ impl Validator<'_> {
         let table = raw.span();
         let raw = raw.get_ref();
         let errors_before = self.diagnostics.len();
-        let scored: Vec<&str> = protocol
-            .questions
-            .iter()
-            .filter(|q| q.correct_factor().is_some())
-            .map(|q| q.id.as_str())
-            .collect();
-        let question = match &raw.question {
-            Some(id) if scored.contains(&id.get_ref().as_str()) => id.get_ref().clone(),
-            Some(id) => {
-                self.undeclared(id, "scored choice question", "[[questions]]", &scored);
-                return None;
-            }
-            None => match scored.as_slice() {
-                [only] => (*only).to_owned(),
-                _ => {
-                    self.error(
-                        table.clone(),
-                        format!(
-                            "a [[confusions]] table needs `question` (the protocol has {} scored choices)",
-                            scored.len()
-                        ),
-                        Some("name a choice question with a `correct_factor`".to_owned()),
-                    );
-                    return None;
-                }
-            },
-        };
+        let question = self.scored_question(
+            raw.question.as_ref(),
+            table.clone(),
+            protocol,
+            "a [[confusions]] table",
+        )?;
         let target = protocol
             .question(&question)
             .and_then(|q| q.correct_factor())

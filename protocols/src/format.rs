@@ -35,6 +35,40 @@ pub struct RawProtocol {
     pub analyses: Option<Spanned<Vec<Spanned<RawAnalysis>>>>,
     /// The report's confusion-matrix figures (format 2).
     pub confusions: Option<Spanned<Vec<Spanned<RawConfusion>>>>,
+    /// Which participants and trials the report leaves out, and why (format 2).
+    pub exclusions: Option<Spanned<RawExclusions>>,
+}
+
+/// `[exclusions]` (format 2).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawExclusions {
+    pub attention: Option<Spanned<RawAttention>>,
+    pub response_time: Option<Spanned<RawResponseTime>>,
+    pub min_answered_share: Option<Spanned<f64>>,
+    pub straight_lining: Option<Spanned<RawStraightLining>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawAttention {
+    pub sets: Spanned<Vec<Str>>,
+    pub question: Option<Str>,
+    pub min_accuracy: Spanned<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawResponseTime {
+    pub min_s: Option<Spanned<f64>>,
+    pub max_s: Option<Spanned<f64>>,
+    pub max_share_outside: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawStraightLining {
+    pub max_share: Spanned<f64>,
 }
 
 /// `[[analyses]]`: one repeated-measures design of the report (format 2).

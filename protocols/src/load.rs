@@ -423,8 +423,12 @@ impl Validator<'_> {
             protocol.simulation = spec;
         }
         if self.diagnostics.is_empty()
-            && let Some(plan) =
-                self.report_plan(raw.analyses.as_ref(), raw.confusions.as_ref(), &protocol)
+            && let Some(plan) = self.report_plan(
+                raw.analyses.as_ref(),
+                raw.confusions.as_ref(),
+                raw.exclusions.as_ref(),
+                &protocol,
+            )
         {
             protocol.report = plan;
         }

@@ -430,6 +430,20 @@ const CASES: &[Case] = &[
         at: "\"emotion\"\n\n[texts]",
         says: &["the factor the answers are scored against"],
     },
+    Case {
+        name: "exclusions: a share above 1",
+        find: "\n[texts]",
+        replace: "\n[exclusions]\nmin_answered_share = 1.5\n\n[texts]",
+        at: "1.5",
+        says: &["min_answered_share = 1.5 is not a share between 0 and 1"],
+    },
+    Case {
+        name: "exclusions: an attention set without the scored factor",
+        find: "\n[texts]",
+        replace: "\n[exclusions]\nattention = { sets = [\"human\", \"nope\"], min_accuracy = 0.8 }\n\n[texts]",
+        at: "\"nope\"",
+        says: &["stimulus set `nope` is not declared in `[main] sets`"],
+    },
 ];
 
 fn line_column(text: &str, marker: &str) -> (usize, usize) {

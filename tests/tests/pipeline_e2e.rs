@@ -67,6 +67,7 @@ fn pipeline() -> Run {
         mapping: Mapping::default(),
         confusion_per: Some("character".to_owned()),
         allow_incomplete: false,
+        no_exclusions: false,
     };
     let report = run(
         &protocol,

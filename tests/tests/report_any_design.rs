@@ -26,6 +26,10 @@ struct Study {
 }
 
 fn simulate_and_report(name: &str, participants: u32) -> Study {
+    simulate_and_report_with(name, participants, false)
+}
+
+fn simulate_and_report_with(name: &str, participants: u32, no_exclusions: bool) -> Study {
     let protocol = example(name);
     let root = std::env::temp_dir().join(format!("mien-any-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
@@ -45,6 +49,7 @@ fn simulate_and_report(name: &str, participants: u32) -> Study {
         mapping: Mapping::default(),
         confusion_per: None,
         allow_incomplete: false,
+        no_exclusions,
     };
     let report = run(
         &protocol,
@@ -268,4 +273,68 @@ fn a_chinese_study_with_a_timed_out_participant() {
     ranges_are_the_questions(&study);
     confusions_equal_an_independent_count(&study);
     figures_and_tables_written(&study);
+}
+
+/// One simulated participant per rule breaks it: exactly those four are excluded, each with
+/// its reason, in report.md and results.json; the ANOVA n drops by four; `--no-exclusions`
+/// keeps them and still lists who the rules would exclude.
+#[test]
+fn declared_exclusions_leave_out_exactly_the_inattentive_participants() {
+    let expected = [
+        ("S02", "attention checks: 2 of 8 correct"),
+        (
+            "S04",
+            "response times: 32 of 32 answered trials outside 0.2–10 s",
+        ),
+        ("S06", "answered 29 of 32 main trials"),
+        ("S08", "straight-lining: `intensity` = "),
+    ];
+    let check_list = |report: &Report| {
+        let excluded = &report.exclusions.participants;
+        assert_eq!(
+            excluded
+                .iter()
+                .map(|e| e.participant.as_str())
+                .collect::<Vec<_>>(),
+            expected.iter().map(|e| e.0).collect::<Vec<_>>()
+        );
+        for (e, (_, reason)) in excluded.iter().zip(expected) {
+            assert_eq!(e.reasons.len(), 1, "{e:?}");
+            assert!(e.reasons[0].starts_with(reason), "{e:?}");
+        }
+    };
+    let applied = simulate_and_report_with("catch-trials", 16, false);
+    assert!(applied.report.exclusions.applied);
+    check_list(&applied.report);
+    assert_eq!(applied.report.participants, 12);
+    let kept = simulate_and_report_with("catch-trials", 16, true);
+    assert!(!kept.report.exclusions.applied);
+    check_list(&kept.report);
+    assert_eq!(kept.report.participants, 16);
+    for measure in ["emotion_choice", "intensity"] {
+        let with = analysis(&applied.report, measure, "all", false);
+        let without = analysis(&kept.report, measure, "all", false);
+        assert_eq!((with.n, without.n), (12, 16), "{measure}");
+        assert!(
+            p_of(with, "emotion") < 0.001,
+            "{measure}: the planted neutral effect"
+        );
+    }
+    let md = std::fs::read_to_string(applied.out.join("report.md")).unwrap();
+    for (participant, reason) in expected {
+        assert!(
+            md.lines()
+                .any(|l| l.starts_with(&format!("| {participant} | {reason}"))),
+            "{participant} in report.md"
+        );
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(applied.out.join("results.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        json["exclusions"]["participants"].as_array().unwrap().len(),
+        4
+    );
+    let md = std::fs::read_to_string(kept.out.join("report.md")).unwrap();
+    assert!(md.contains("Not applied (`--no-exclusions`)"));
 }

@@ -48,6 +48,7 @@ fn the_reference_report_equals_the_golden_tables() {
         mapping: Mapping::default(),
         confusion_per: Some("character".to_owned()),
         allow_incomplete: false,
+        no_exclusions: false,
     };
     run(&protocol, &[results], &options, &mut |_| {}).unwrap();
     let golden = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("golden/miencap-report");

@@ -10,8 +10,8 @@ use protocols::analyses::{Adjust, AnalysisSpec, ConfusionSpec, Sphericity};
 use super::confusion::ConfusionMatrix;
 use super::trials::Trial;
 use super::{
-    ALL, ALPHA, Analysis, Correction, Descriptive, DescriptiveTable, Measure, Report, ReportError,
-    ReportOptions, StimulusRow, apa,
+    ALL, ALPHA, Analysis, Correction, Descriptive, DescriptiveTable, ExcludedParticipant,
+    ExclusionSummary, Measure, Report, ReportError, ReportOptions, StimulusRow, apa,
 };
 use crate::anova::{EffectResult, rm_anova};
 use crate::design::{CellMeans, Observation, WithinFactor};
@@ -495,6 +495,137 @@ fn stimulus_table(measures: &[Measure], main: &[&Trial], by_group: bool) -> Vec<
         .collect()
 }
 
+fn percent(x: f64) -> String {
+    format!("{:.0} %", 100.0 * x)
+}
+
+/// The protocol's `[exclusions]` over the main trials: who is left out and why (every reason
+/// that applies, in the rules' order), and which trials fall outside the response-time bounds.
+fn exclusions(protocol: &Protocol, main: &[&Trial]) -> (Vec<ExcludedParticipant>, Vec<bool>) {
+    let rules = &protocol.report.exclusions;
+    let mut reasons: BTreeMap<&str, Vec<String>> = BTreeMap::new();
+    let mut by_participant: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    for (i, t) in main.iter().enumerate() {
+        by_participant
+            .entry(t.participant.as_str())
+            .or_default()
+            .push(i);
+    }
+    let mut rt_outside = vec![false; main.len()];
+    for (participant, rows) in &by_participant {
+        let mut why = Vec::new();
+        if let Some(rule) = &rules.attention
+            && let Some(q) = protocol
+                .questions
+                .iter()
+                .position(|q| q.id == rule.question)
+        {
+            let checks: Vec<&Trial> = rows
+                .iter()
+                .map(|&i| main[i])
+                .filter(|t| rule.sets.contains(&t.stimulus_set))
+                .collect();
+            // An unanswered check counts as failed: attention is what it checks.
+            let right = checks.iter().filter(|t| t.correct[q] == Some(1.0)).count();
+            if !checks.is_empty() {
+                let accuracy = right as f64 / checks.len() as f64;
+                if accuracy < rule.min_accuracy {
+                    why.push(format!(
+                        "attention checks: {right} of {} correct ({}), below {}",
+                        checks.len(),
+                        percent(accuracy),
+                        percent(rule.min_accuracy)
+                    ));
+                }
+            }
+        }
+        if let Some(rule) = &rules.response_time {
+            let timed: Vec<usize> = rows
+                .iter()
+                .copied()
+                .filter(|&i| main[i].first_rt_s.is_some())
+                .collect();
+            let outside: Vec<usize> = timed
+                .iter()
+                .copied()
+                .filter(|&i| {
+                    main[i]
+                        .first_rt_s
+                        .is_some_and(|rt| rt < rule.min_s || rt > rule.max_s)
+                })
+                .collect();
+            for &i in &outside {
+                rt_outside[i] = true;
+            }
+            if !timed.is_empty() {
+                let share = outside.len() as f64 / timed.len() as f64;
+                if share > rule.max_share_outside {
+                    why.push(format!(
+                        "response times: {} of {} answered trials outside {}–{} s ({}), more than {}",
+                        outside.len(),
+                        timed.len(),
+                        rule.min_s,
+                        rule.max_s,
+                        percent(share),
+                        percent(rule.max_share_outside)
+                    ));
+                }
+            }
+        }
+        if let Some(min) = rules.min_answered_share {
+            let answered = rows.iter().filter(|&&i| main[i].answered).count();
+            let share = answered as f64 / rows.len() as f64;
+            if share < min {
+                why.push(format!(
+                    "answered {answered} of {} main trials ({}), fewer than {}",
+                    rows.len(),
+                    percent(share),
+                    percent(min)
+                ));
+            }
+        }
+        if let Some(max) = rules.straight_lining_max_share {
+            for (q, question) in protocol.questions.iter().enumerate() {
+                if !matches!(question.kind, protocols::model::QuestionKind::Scale { .. }) {
+                    continue;
+                }
+                let mut points: BTreeMap<i64, usize> = BTreeMap::new();
+                let mut answered = 0;
+                for &i in rows {
+                    if let Some(v) = main[i].values[q] {
+                        *points.entry(v as i64).or_default() += 1;
+                        answered += 1;
+                    }
+                }
+                if let Some((point, count)) = points.iter().max_by_key(|(_, c)| **c)
+                    && answered > 0
+                {
+                    let share = *count as f64 / answered as f64;
+                    if share > max {
+                        why.push(format!(
+                            "straight-lining: `{}` = {point} on {count} of {answered} trials ({}), more than {}",
+                            question.id,
+                            percent(share),
+                            percent(max)
+                        ));
+                    }
+                }
+            }
+        }
+        if !why.is_empty() {
+            reasons.insert(participant, why);
+        }
+    }
+    let excluded = reasons
+        .into_iter()
+        .map(|(p, reasons)| ExcludedParticipant {
+            participant: p.to_owned(),
+            reasons,
+        })
+        .collect();
+    (excluded, rt_outside)
+}
+
 /// Computes the whole report from trials (no files written).
 pub fn compute(
     protocol: &Protocol,
@@ -512,9 +643,30 @@ pub fn compute(
     }
     let is_pilot = |t: &Trial| t.participant == protocols::record::PILOT_PARTICIPANT_ID;
     let pilot_rows = trials.iter().filter(|t| is_pilot(t)).count();
-    let main: Vec<&Trial> = trials
+    let all_main: Vec<&Trial> = trials
         .iter()
         .filter(|t| !t.is_practice && !is_pilot(t))
+        .collect();
+    let (excluded, rt_outside) = exclusions(protocol, &all_main);
+    let apply = !options.no_exclusions;
+    let is_excluded = |t: &Trial| excluded.iter().any(|e| e.participant == t.participant);
+    let mut response_time_trials = 0;
+    let main: Vec<&Trial> = all_main
+        .iter()
+        .zip(&rt_outside)
+        .filter(|(t, outside)| {
+            if !apply {
+                return true;
+            }
+            if is_excluded(t) {
+                return false;
+            }
+            if **outside {
+                response_time_trials += 1;
+            }
+            !**outside
+        })
+        .map(|(t, _)| *t)
         .collect();
     let count = |rows: &[&Trial]| {
         rows.iter()
@@ -648,11 +800,16 @@ pub fn compute(
         study_id: protocol.study.id.clone(),
         files: files.iter().map(|f| f.display().to_string()).collect(),
         participants: count(&main),
-        practice_rows_excluded: trials.len() - pilot_rows - main.len(),
+        practice_rows_excluded: trials.len() - pilot_rows - all_main.len(),
         pilot_rows_excluded: pilot_rows,
         main_rows: main.len(),
         between: protocol.between.as_ref().map(|b| b.name.clone()),
         participants_by_group,
+        exclusions: ExclusionSummary {
+            applied: apply,
+            participants: excluded,
+            response_time_trials,
+        },
         plan: plan.clone(),
         analyses,
         confusion: matrices,

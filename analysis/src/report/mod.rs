@@ -207,6 +207,23 @@ pub struct StimulusRow {
     pub means: BTreeMap<String, f64>,
 }
 
+/// A participant the protocol's `[exclusions]` leave out, with every reason that applies.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExcludedParticipant {
+    pub participant: String,
+    pub reasons: Vec<String>,
+}
+
+/// What the `[exclusions]` rules left out.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct ExclusionSummary {
+    /// False with `--no-exclusions` (then `participants` lists who the rules would exclude).
+    pub applied: bool,
+    pub participants: Vec<ExcludedParticipant>,
+    /// Main trials of included participants outside the response-time bounds, left out.
+    pub response_time_trials: usize,
+}
+
 /// Everything the report computed; `results.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
@@ -221,6 +238,7 @@ pub struct Report {
     pub between: Option<String>,
     /// Participants per between level (or [`ALL`]).
     pub participants_by_group: BTreeMap<String, usize>,
+    pub exclusions: ExclusionSummary,
     /// What ran: the protocol's declared plan, or the defaults.
     pub plan: ReportPlan,
     pub analyses: Vec<Analysis>,
@@ -279,6 +297,8 @@ pub struct ReportOptions {
     /// Analyse despite participants with missing design cells (excluded listwise from each
     /// ANOVA and listed in the report) instead of refusing.
     pub allow_incomplete: bool,
+    /// Report who the `[exclusions]` rules would leave out, but keep everyone.
+    pub no_exclusions: bool,
 }
 
 /// Reads the inputs, computes the report and writes every file into `options.out`.

@@ -59,6 +59,11 @@ pub struct Trial {
     /// Per question: 1/0 for a choice scored against a factor (taken from its correct
     /// column, or computed from the answer and the level).
     pub correct: Vec<Option<f64>>,
+    /// Seconds from the onset to the first answer (the smallest of the questions' response
+    /// times the file has).
+    pub first_rt_s: Option<f64>,
+    /// Every required question answered.
+    pub answered: bool,
     /// Where the row is: its file and 1-based line, for messages.
     pub file: PathBuf,
     pub line: usize,
@@ -231,6 +236,7 @@ enum Role {
     Factor(usize),
     Answer(usize),
     Correct(usize),
+    ResponseTime,
 }
 
 fn suggestion(names: &[String], wanted: &str) -> Option<String> {
@@ -280,6 +286,7 @@ fn wanted_columns(protocol: &Protocol) -> Vec<(String, Role, bool)> {
         {
             out.push((c.clone(), Role::Correct(i), false));
         }
+        out.push((q.rt_column.clone(), Role::ResponseTime, false));
     }
     out
 }
@@ -527,6 +534,17 @@ fn read_file(
             values.push(value);
             correct.push(scored);
         }
+        let mut first_rt_s: Option<f64> = None;
+        for q in &protocol.questions {
+            if let Some(rt) = number(&q.rt_column, row)? {
+                first_rt_s = Some(first_rt_s.map_or(rt, |f| f.min(rt)));
+            }
+        }
+        let answered = protocol
+            .questions
+            .iter()
+            .zip(&answers)
+            .all(|(q, a)| !q.required || a.is_some());
         let line = line_of(row);
         let session = get("session_id", row).unwrap_or("1").to_owned();
         if let Some(index) = get("trial_index", row) {
@@ -556,6 +574,8 @@ fn read_file(
             answers,
             values,
             correct,
+            first_rt_s,
+            answered,
         });
     }
     Ok(())

@@ -368,6 +368,65 @@ fn plan_text(protocol: &Protocol, report: &Report) -> String {
     md
 }
 
+fn exclusions_text(report: &Report) -> String {
+    let rules = &report.plan.exclusions;
+    if rules.is_empty() {
+        return String::new();
+    }
+    let mut md = String::from("## Exclusions\n\n");
+    let mut declared = Vec::new();
+    if let Some(a) = &rules.attention {
+        declared.push(format!(
+            "attention checks (sets {}, `{}`) at least {:.0} % correct",
+            a.sets.join(", "),
+            a.question,
+            100.0 * a.min_accuracy
+        ));
+    }
+    if let Some(r) = &rules.response_time {
+        declared.push(format!(
+            "first answers within {}–{} s (trials outside left out; participants with more than {:.0} % outside excluded)",
+            r.min_s,
+            r.max_s,
+            100.0 * r.max_share_outside
+        ));
+    }
+    if let Some(m) = rules.min_answered_share {
+        declared.push(format!(
+            "at least {:.0} % of main trials answered",
+            100.0 * m
+        ));
+    }
+    if let Some(m) = rules.straight_lining_max_share {
+        declared.push(format!(
+            "no scale answered with one point on more than {:.0} % of trials",
+            100.0 * m
+        ));
+    }
+    let _ = writeln!(md, "Rules (`[exclusions]`): {}.\n", declared.join("; "));
+    let summary = &report.exclusions;
+    if !summary.applied {
+        md.push_str("Not applied (`--no-exclusions`): every participant and trial is analysed; the rules would exclude:\n\n");
+    } else {
+        let _ = writeln!(
+            md,
+            "{} participant(s) excluded; {} main trial(s) of the others outside the response-time bounds left out.\n",
+            summary.participants.len(),
+            summary.response_time_trials
+        );
+    }
+    if summary.participants.is_empty() {
+        md.push_str("No participant meets an exclusion rule.\n\n");
+    } else {
+        md.push_str("| participant | reasons |\n|---|---|\n");
+        for p in &summary.participants {
+            let _ = writeln!(md, "| {} | {} |", p.participant, p.reasons.join("; "));
+        }
+        md.push('\n');
+    }
+    md
+}
+
 fn analysis_title(protocol: &Protocol, report: &Report, a: &Analysis) -> String {
     let prefix = if report.plan.analyses.len() > 1 {
         format!("{}: ", a.analysis)
@@ -425,6 +484,7 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
         }
     );
     md.push_str(&plan_text(protocol, report));
+    md.push_str(&exclusions_text(report));
     for a in &report.analyses {
         let _ = writeln!(md, "## {}\n", analysis_title(protocol, report, a));
         let _ = writeln!(
