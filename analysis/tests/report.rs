@@ -493,3 +493,95 @@ fn pilot_rows_are_left_out_and_counted() {
     assert_same_report(&plain, &piloted);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A non-reference design (protocols/examples/display-intensity.toml: display between with
+/// three levels, speaker × expression within): every ANOVA of the report equals R afex on the
+/// same rows (fixture: tests/fixtures/afex/make_display_intensity.sh).
+#[test]
+fn a_non_reference_design_equals_r_afex() {
+    let protocol = protocols::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples/display-intensity.toml"),
+    )
+    .unwrap();
+    let out = temp_out("afex");
+    let options = ReportOptions {
+        out: out.clone(),
+        mapping: Mapping::default(),
+        confusion_per: None,
+        allow_incomplete: false,
+        no_exclusions: false,
+    };
+    let report = run(
+        &protocol,
+        &[fixture("afex/display_intensity_trials.csv")],
+        &options,
+        &mut |_| {},
+    )
+    .unwrap();
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fixture("afex/display_intensity.afex.json")).unwrap(),
+    )
+    .unwrap();
+    // afex names the between factor by its column; Mien by the factor's name. Terms compare
+    // as sets of factors.
+    let term = |name: &str| {
+        let mut parts: Vec<String> = name
+            .split(':')
+            .map(|p| if p == "condition" { "display" } else { p }.to_owned())
+            .collect();
+        parts.sort();
+        parts
+    };
+    let close = |a: f64, b: f64, what: &str| {
+        assert!(
+            (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+            "{what}: Mien {a} vs afex {b}"
+        );
+    };
+    let groups = expected["analyses"].as_object().unwrap();
+    assert_eq!(report.analyses.len(), groups.len());
+    for (group, effects) in groups {
+        let a = report
+            .analyses
+            .iter()
+            .find(|a| &a.group == group)
+            .unwrap_or_else(|| panic!("no analysis {group}"));
+        let effects = effects.as_array().unwrap();
+        assert_eq!(a.effects.len(), effects.len(), "{group}");
+        for x in effects {
+            let name = x["effect"].as_str().unwrap();
+            let e = a
+                .effects
+                .iter()
+                .find(|e| term(&e.effect) == term(name))
+                .unwrap_or_else(|| panic!("{group}: no effect {name}"));
+            let what = format!("{group} {name}");
+            assert_eq!(e.df1 as f64, x["df1"].as_f64().unwrap(), "{what} df1");
+            assert_eq!(e.df2 as f64, x["df2"].as_f64().unwrap(), "{what} df2");
+            close(e.f, x["F"].as_f64().unwrap(), &format!("{what} F"));
+            close(e.p, x["p"].as_f64().unwrap(), &format!("{what} p"));
+            close(
+                e.partial_eta_sq,
+                x["pes"].as_f64().unwrap(),
+                &format!("{what} pes"),
+            );
+            if let Some(gg) = x["epsilon_gg"].as_f64() {
+                let eps = e.epsilon.as_ref().unwrap();
+                close(eps.gg, gg, &format!("{what} GG epsilon"));
+                let corrected = e.corrected.as_ref().unwrap();
+                close(
+                    corrected.gg.p,
+                    x["gg_p"].as_f64().unwrap(),
+                    &format!("{what} GG p"),
+                );
+                // car/afex's Huynh-Feldt is Lecoutre's (1991) correction, capped at 1.
+                close(
+                    eps.hf_lecoutre_raw.min(1.0),
+                    x["epsilon_hf"].as_f64().unwrap().min(1.0),
+                    &format!("{what} HF epsilon"),
+                );
+            }
+        }
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
