@@ -74,6 +74,10 @@ struct ReportArgs {
     /// leave out, and why, without leaving them out.
     #[arg(long)]
     no_exclusions: bool,
+    /// Also write report.R: R afex reproducing every ANOVA from the report's data/ and
+    /// checking F and p against its tables/.
+    #[arg(long)]
+    emit_r: bool,
     /// No progress line on stderr.
     #[arg(long)]
     quiet: bool,
@@ -214,6 +218,7 @@ fn report(args: ReportArgs) -> Result<(), String> {
         confusion_per,
         allow_incomplete: args.allow_incomplete,
         no_exclusions: args.no_exclusions,
+        emit_r: args.emit_r,
     };
     let started = std::time::Instant::now();
     // The progress line lives here, in the shell; the library only reports each step.

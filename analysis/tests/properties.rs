@@ -157,7 +157,7 @@ mod loaders {
                 std::fs::write(&path, &bytes).unwrap();
                 let _ = load_csv(&path, &spec());
                 let _ = load_csv(&path, &Spec { wide_separator: Some("_".into()), ..spec() });
-                let options = ReportOptions { out: dir.join("out"), mapping: Mapping::default(), confusion_per: None, allow_incomplete: false, no_exclusions: false };
+                let options = ReportOptions { out: dir.join("out"), mapping: Mapping::default(), confusion_per: None, allow_incomplete: false, no_exclusions: false, emit_r: false };
                 let _ = analysis::report::run(&protocols::miencap().unwrap(), std::slice::from_ref(&path), &options, &mut |_| {});
             }
         }

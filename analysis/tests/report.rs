@@ -28,6 +28,7 @@ fn confusion_matrices_equal_scikit_learn() {
         confusion_per: None,
         allow_incomplete: false,
         no_exclusions: false,
+        emit_r: false,
     };
     let report = run(
         &protocols::miencap().unwrap(),
@@ -136,6 +137,7 @@ fn report_of(file: &Path, mapping: Mapping, out: &str) -> analysis::report::Repo
         confusion_per: None,
         allow_incomplete: false,
         no_exclusions: false,
+        emit_r: false,
     };
     let report = run(
         &protocols::miencap().unwrap(),
@@ -445,6 +447,7 @@ fn an_unknown_level_is_refused_with_the_fix() {
         confusion_per: None,
         allow_incomplete: false,
         no_exclusions: false,
+        emit_r: false,
     };
     let error = run(
         &protocols::miencap().unwrap(),
@@ -510,6 +513,7 @@ fn a_non_reference_design_equals_r_afex() {
         confusion_per: None,
         allow_incomplete: false,
         no_exclusions: false,
+        emit_r: true,
     };
     let report = run(
         &protocol,
@@ -583,5 +587,22 @@ fn a_non_reference_design_equals_r_afex() {
             }
         }
     }
+    // --emit-r: an afex call per analysis, on the participant × cell means it was computed
+    // from (run by Rscript in tests/fixtures/emit_r/check_emit_r.sh, output recorded there).
+    let script = std::fs::read_to_string(out.join("report.R")).unwrap();
+    assert!(script.contains(
+        "check(\"all_intensity\", c(\"speaker\", \"expression\"), between = \"display\")"
+    ));
+    for group in ["monitor", "headset", "phone"] {
+        assert!(script.contains(&format!(
+            "check(\"{group}_intensity\", c(\"speaker\", \"expression\"))"
+        )));
+    }
+    let data = std::fs::read_to_string(out.join("data/all_intensity.csv")).unwrap();
+    assert_eq!(
+        data.lines().next(),
+        Some("participant,display,speaker,expression,value")
+    );
+    assert_eq!(data.lines().count(), 1 + 12 * 6);
     std::fs::remove_dir_all(&out).unwrap();
 }

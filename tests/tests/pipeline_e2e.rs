@@ -68,6 +68,7 @@ fn pipeline() -> Run {
         confusion_per: Some("character".to_owned()),
         allow_incomplete: false,
         no_exclusions: false,
+        emit_r: false,
     };
     let report = run(
         &protocol,

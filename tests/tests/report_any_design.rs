@@ -50,6 +50,7 @@ fn simulate_and_report_with(name: &str, participants: u32, no_exclusions: bool) 
         confusion_per: None,
         allow_incomplete: false,
         no_exclusions,
+        emit_r: false,
     };
     let report = run(
         &protocol,

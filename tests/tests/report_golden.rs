@@ -49,6 +49,7 @@ fn the_reference_report_equals_the_golden_tables() {
         confusion_per: Some("character".to_owned()),
         allow_incomplete: false,
         no_exclusions: false,
+        emit_r: false,
     };
     run(&protocol, &[results], &options, &mut |_| {}).unwrap();
     let golden = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("golden/miencap-report");

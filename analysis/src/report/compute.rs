@@ -10,7 +10,7 @@ use protocols::analyses::{Adjust, AnalysisSpec, ConfusionSpec, Sphericity};
 use super::confusion::ConfusionMatrix;
 use super::trials::Trial;
 use super::{
-    ALL, ALPHA, Analysis, Correction, Descriptive, DescriptiveTable, ExcludedParticipant,
+    ALL, ALPHA, Analysis, CellRow, Correction, Descriptive, DescriptiveTable, ExcludedParticipant,
     ExclusionSummary, Measure, Report, ReportError, ReportOptions, StimulusRow, apa,
 };
 use crate::anova::{EffectResult, rm_anova};
@@ -306,7 +306,31 @@ fn analyse(
             }
         })
         .collect();
+    let cells = data
+        .subjects
+        .iter()
+        .enumerate()
+        .flat_map(|(s, participant)| {
+            let group = data
+                .between
+                .as_ref()
+                .map(|b| b.levels[b.group_of[s]].clone());
+            let data = &data;
+            (0..data.n_cells()).map(move |cell| CellRow {
+                participant: participant.clone(),
+                group: group.clone(),
+                levels: data
+                    .cell_levels(cell)
+                    .iter()
+                    .zip(&data.factors)
+                    .map(|(&l, f)| f.levels[l].clone())
+                    .collect(),
+                value: data.values[(s, cell)],
+            })
+        })
+        .collect();
     Ok(Analysis {
+        cells,
         analysis: spec.id.clone(),
         measure: measure.clone(),
         group: group.to_owned(),

@@ -193,6 +193,21 @@ pub struct Analysis {
     pub sentences: Vec<String>,
     /// The file-name stem of the analysis's tables, e.g. `image_intensity`.
     pub stem: String,
+    /// What the ANOVA was computed from: one mean per participant and cell (after exclusions
+    /// and listwise deletion); written to `data/<stem>.csv`.
+    #[serde(skip)]
+    pub cells: Vec<CellRow>,
+}
+
+/// One participant's mean in one cell of an analysis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellRow {
+    pub participant: String,
+    /// The between level, in a mixed analysis.
+    pub group: Option<String>,
+    /// The within factors' levels, in the analysis's order.
+    pub levels: Vec<String>,
+    pub value: f64,
 }
 
 /// Accuracy and mean answers per stimulus: the validation table reviewers ask for.
@@ -299,6 +314,9 @@ pub struct ReportOptions {
     pub allow_incomplete: bool,
     /// Report who the `[exclusions]` rules would leave out, but keep everyone.
     pub no_exclusions: bool,
+    /// Also write `report.R`: afex reproducing every ANOVA from `data/` and checking it
+    /// against `tables/`.
+    pub emit_r: bool,
 }
 
 /// Reads the inputs, computes the report and writes every file into `options.out`.
@@ -325,6 +343,6 @@ pub fn run(
     let trials = trials::read_trials(&files, protocol, &options.mapping)?;
     let report = compute(protocol, &files, &trials, options, progress)?;
     progress("writing tables, figures and the report");
-    write::write_outputs(protocol, &report, out)?;
+    write::write_outputs(protocol, &report, out, options.emit_r)?;
     Ok(report)
 }

@@ -228,10 +228,98 @@ fn stimulus_table(report: &Report) -> String {
     csv_text(&header, rows)
 }
 
+/// `data/<stem>.csv`: the participant × cell means the analysis was computed from.
+fn cells_table(protocol: &Protocol, a: &Analysis, within: &[String]) -> String {
+    let mut header: Vec<&str> = vec!["participant"];
+    let between = protocol.between.as_ref().filter(|_| a.mixed);
+    if let Some(b) = between {
+        header.push(&b.name);
+    }
+    header.extend(within.iter().map(String::as_str));
+    header.push("value");
+    let rows = a.cells.iter().map(|c| {
+        let mut row = vec![c.participant.clone()];
+        if between.is_some() {
+            row.push(c.group.clone().unwrap_or_default());
+        }
+        row.extend(c.levels.iter().cloned());
+        row.push(number(c.value));
+        row
+    });
+    csv_text(&header, rows)
+}
+
+/// `report.R`: every ANOVA again with afex (Singmann et al.; type III sums of squares, as
+/// here), from `data/`, each F and p compared with `tables/`.
+fn r_script(protocol: &Protocol, report: &Report) -> String {
+    let mut r = String::from(
+        r#"# Reproduces every ANOVA of this report with R afex, from the report's own data/ (one mean
+# per participant and cell, after exclusions) and compares F, p and the Greenhouse-Geisser p
+# with tables/. Run in the report folder: Rscript report.R  (install.packages("afex") first).
+suppressPackageStartupMessages(library(afex))
+largest <- c(F = 0, p = 0, gg_p = 0)
+key <- function(x) vapply(strsplit(x, ":"), function(p) paste(sort(p), collapse = ":"), "")
+number <- function(x) suppressWarnings(as.numeric(x))
+check <- function(stem, within, between = NULL) {
+  d <- read.csv(file.path("data", paste0(stem, ".csv")), colClasses = "character")
+  d$value <- as.numeric(d$value)
+  fit <- aov_ez(id = "participant", dv = "value", data = d, within = within,
+                between = between, type = 3)
+  none <- as.data.frame(anova(fit, correction = "none"))
+  # car leaves out the epsilons of effects whose covariance is singular (df above n - groups);
+  # Mien reports them from the singular matrix (see results.json conventions): not compared.
+  adj <- suppressWarnings(summary(fit)$pval.adjustments)
+  mien <- read.csv(file.path("tables", paste0("anova_", stem, ".csv")), colClasses = "character")
+  rownames(mien) <- key(mien$effect)
+  for (effect in rownames(none)) {
+    m <- mien[key(effect), ]
+    d_f <- abs(number(m$F) - none[effect, "F"])
+    d_p <- abs(number(m$p) - none[effect, "Pr(>F)"])
+    has_gg <- !is.na(number(m$gg_p)) && !is.null(adj) && effect %in% rownames(adj)
+    d_gg <- if (has_gg) abs(number(m$gg_p) - adj[effect, "Pr(>F[GG])"]) else 0
+    largest <<- pmax(largest, c(d_f, d_p, d_gg))
+    cat(sprintf("%-24s %-32s F = %12.6g (afex %12.6g)  p = %.6g (afex %.6g)%s\n", stem, effect,
+                number(m$F), none[effect, "F"], number(m$p), none[effect, "Pr(>F)"],
+                if (has_gg) sprintf("  GG p = %.6g (afex %.6g)", number(m$gg_p),
+                                    adj[effect, "Pr(>F[GG])"]) else ""))
+  }
+}
+"#,
+    );
+    let quoted = |items: &[String]| {
+        items
+            .iter()
+            .map(|i| format!("\"{i}\""))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for a in &report.analyses {
+        let Some(spec) = report.plan.analyses.iter().find(|s| s.id == a.analysis) else {
+            continue;
+        };
+        let between = match (&protocol.between, a.mixed) {
+            (Some(b), true) => format!(", between = \"{}\"", b.name),
+            _ => String::new(),
+        };
+        let _ = writeln!(
+            r,
+            "check(\"{}\", c({}){between})",
+            a.stem,
+            quoted(&spec.within)
+        );
+    }
+    r.push_str(
+        r#"cat(sprintf("largest difference from afex: F %.3g, p %.3g, GG p %.3g\n", largest["F"], largest["p"], largest["gg_p"]))
+"#,
+    );
+    r
+}
+
 pub(super) fn write_outputs(
     protocol: &Protocol,
     report: &Report,
     out: &Path,
+    emit_r: bool,
 ) -> Result<(), ReportError> {
     let mkdir = |p: &Path| {
         std::fs::create_dir_all(p).map_err(|e| ReportError::Write {
@@ -241,8 +329,10 @@ pub(super) fn write_outputs(
     };
     let tables = out.join("tables");
     let figures = out.join("figures");
+    let data = out.join("data");
     mkdir(&tables)?;
     mkdir(&figures)?;
+    mkdir(&data)?;
     let json = serde_json::to_string_pretty(report).map_err(|e| ReportError::Write {
         path: out.join("results.json"),
         message: e.to_string(),
@@ -266,6 +356,15 @@ pub(super) fn write_outputs(
             &tables.join(format!("shapiro_{stem}.csv")),
             shapiro_table(a).as_bytes(),
         )?;
+        if let Some(spec) = report.plan.analyses.iter().find(|s| s.id == a.analysis) {
+            write_file(
+                &data.join(format!("{stem}.csv")),
+                cells_table(protocol, a, &spec.within).as_bytes(),
+            )?;
+        }
+    }
+    if emit_r {
+        write_file(&out.join("report.R"), r_script(protocol, report).as_bytes())?;
     }
     for m in &report.confusion {
         let mut header = vec![
