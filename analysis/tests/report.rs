@@ -606,3 +606,76 @@ fn a_non_reference_design_equals_r_afex() {
     assert_eq!(data.lines().count(), 1 + 12 * 6);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// Folders merged into one report: a file of another protocol is refused, and so is a
+/// participant whose rows in two folders put them in two between levels.
+#[test]
+fn merged_folders_refuse_another_protocol_and_a_participant_in_two_groups() {
+    let dir = temp_out("merge-in");
+    let study = mien_format(&dir.join("a"));
+    let text = std::fs::read_to_string(&study).unwrap();
+    let refuse = |files: Vec<PathBuf>, says: &[&str]| {
+        let out = temp_out("merge");
+        let options = ReportOptions {
+            out: out.clone(),
+            mapping: Mapping::default(),
+            confusion_per: None,
+            allow_incomplete: false,
+            no_exclusions: false,
+            emit_r: false,
+        };
+        let error = run(
+            &protocols::miencap().unwrap(),
+            &files,
+            &options,
+            &mut |_| {},
+        )
+        .unwrap_err()
+        .to_string();
+        for s in says {
+            assert!(error.contains(s), "{error}");
+        }
+        assert!(!out.exists(), "no partial report");
+    };
+    // Another protocol's sessions: a protocol_sha256 that is not this protocol's.
+    let other = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 0 {
+                format!("protocol_sha256,{l}")
+            } else {
+                format!("{},{l}", "ab".repeat(32))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::create_dir_all(dir.join("b")).unwrap();
+    let other_file = dir.join("b/other_trials.csv");
+    std::fs::write(&other_file, other).unwrap();
+    refuse(
+        vec![study.clone(), other_file.clone()],
+        &[
+            &format!("{}:2:", other_file.display()),
+            "collected with another protocol",
+            "--protocol",
+        ],
+    );
+    // S0 (image in folder a) appears in folder b in the video group.
+    let moved = text
+        .lines()
+        .filter(|l| l.starts_with("participant_id") || l.starts_with("S0,"))
+        .map(|l| l.replacen("S0,image,", "S0,video,", 1))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let moved_file = dir.join("b/moved_trials.csv");
+    std::fs::write(&moved_file, moved).unwrap();
+    refuse(
+        vec![study, moved_file.clone()],
+        &[
+            &format!("{}:2:", moved_file.display()),
+            "participant S0 is in `media` `video` here but `image` at",
+        ],
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -116,7 +116,11 @@ fn the_report_reads_what_the_session_wrote_for_every_example() {
             assert_eq!(t.group, r.condition, "{what}");
             assert_eq!(t.is_practice, r.is_practice, "{what}");
             assert_eq!(t.stimulus_set, r.stimulus_set, "{what}");
-            assert_eq!(t.stimulus_id.as_deref(), Some(r.stimulus_id.as_str()), "{what}");
+            assert_eq!(
+                t.stimulus_id.as_deref(),
+                Some(r.stimulus_id.as_str()),
+                "{what}"
+            );
             assert_eq!(t.levels, r.levels, "{what}");
             for (q, response) in r.responses.iter().enumerate() {
                 let written = response.as_ref().map(|x| x.value.to_string());

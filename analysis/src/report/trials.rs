@@ -17,6 +17,7 @@ use crate::load::{ROW, ScanError, scan_text_csv};
 /// Mien's metadata columns the report reads where a file has them.
 const PARTICIPANT: &str = "participant_id";
 const OPTIONAL_METADATA: &[&str] = &[
+    "protocol_sha256",
     "is_practice",
     "session_id",
     "trial_index",
@@ -139,6 +140,25 @@ pub enum TrialsError {
         max: f64,
     },
     #[error(
+        "{place}: this row was collected with another protocol (protocol_sha256 {found}…), not the one given ({expected}…)\n  help: pass the protocol these sessions ran (--protocol FILE); folders of different protocols are reported separately"
+    )]
+    OtherProtocol {
+        place: String,
+        found: String,
+        expected: String,
+    },
+    #[error(
+        "{place}: participant {participant} is in {what} `{here}` here but `{first}` at {first_place}\n  help: one participant's sessions must agree; two labs or computers may have given one id to two people — rename one participant's files and rows, or leave a folder out"
+    )]
+    ParticipantDisagrees {
+        place: String,
+        participant: String,
+        what: String,
+        here: String,
+        first: String,
+        first_place: String,
+    },
+    #[error(
         "{place}: the row's levels ({levels}) match no stimulus set of the protocol\n  help: a row has a level of exactly the factors its set crosses or fixes; add a stimulus_set column, or check the mapping (--map, --recode)"
     )]
     NoSet { place: String, levels: String },
@@ -220,10 +240,28 @@ pub fn read_trials(
     protocol: &Protocol,
     mapping: &Mapping,
 ) -> Result<Vec<Trial>, TrialsError> {
-    let mut trials = Vec::new();
+    let mut trials: Vec<Trial> = Vec::new();
     let mut seen: BTreeMap<(String, String, String), String> = BTreeMap::new();
     for path in files {
         read_file(path, protocol, mapping, &mut trials, &mut seen)?;
+    }
+    // Merged folders: every participant's rows agree on the between level.
+    let mut first: BTreeMap<&str, &Trial> = BTreeMap::new();
+    for t in &trials {
+        let earlier = *first.entry(t.participant.as_str()).or_insert(t);
+        if earlier.group != t.group {
+            return Err(TrialsError::ParticipantDisagrees {
+                place: t.place(),
+                participant: t.participant.clone(),
+                what: protocol
+                    .between
+                    .as_ref()
+                    .map_or_else(|| "the condition".to_owned(), |b| format!("`{}`", b.name)),
+                here: t.group.clone().unwrap_or_default(),
+                first: earlier.group.clone().unwrap_or_default(),
+                first_place: earlier.place(),
+            });
+        }
     }
     Ok(trials)
 }
@@ -397,6 +435,15 @@ fn read_file(
         let Some(participant) = get(PARTICIPANT, row) else {
             return Err(bad(PARTICIPANT, row, "a participant id".to_owned()));
         };
+        if let Some(hash) = get("protocol_sha256", row)
+            && hash != protocol.sha256
+        {
+            return Err(TrialsError::OtherProtocol {
+                place: place(row),
+                found: hash.chars().take(12).collect(),
+                expected: protocol.sha256.chars().take(12).collect(),
+            });
+        }
         let group = match &protocol.between {
             None => None,
             Some(b) => {
