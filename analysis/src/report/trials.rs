@@ -148,15 +148,13 @@ pub enum TrialsError {
         expected: String,
     },
     #[error(
-        "{place}: participant {participant} is in {what} `{here}` here but `{first}` at {first_place}\n  help: one participant's sessions must agree; two labs or computers may have given one id to two people — rename one participant's files and rows, or leave a folder out"
+        "{place}: participant {participant} is in {detail}\n  help: one participant's sessions must agree; two labs or computers may have given one id to two people — rename one participant's files and rows, or leave a folder out"
     )]
     ParticipantDisagrees {
         place: String,
         participant: String,
-        what: String,
-        here: String,
-        first: String,
-        first_place: String,
+        /// "`media` `video` here but `image` at FILE:LINE".
+        detail: String,
     },
     #[error(
         "{place}: the row's levels ({levels}) match no stimulus set of the protocol\n  help: a row has a level of exactly the factors its set crosses or fixes; add a stimulus_set column, or check the mapping (--map, --recode)"
@@ -250,16 +248,19 @@ pub fn read_trials(
     for t in &trials {
         let earlier = *first.entry(t.participant.as_str()).or_insert(t);
         if earlier.group != t.group {
+            let between = protocol
+                .between
+                .as_ref()
+                .map_or_else(|| "the condition".to_owned(), |b| format!("`{}`", b.name));
             return Err(TrialsError::ParticipantDisagrees {
                 place: t.place(),
                 participant: t.participant.clone(),
-                what: protocol
-                    .between
-                    .as_ref()
-                    .map_or_else(|| "the condition".to_owned(), |b| format!("`{}`", b.name)),
-                here: t.group.clone().unwrap_or_default(),
-                first: earlier.group.clone().unwrap_or_default(),
-                first_place: earlier.place(),
+                detail: format!(
+                    "{between} `{}` here but `{}` at {}",
+                    t.group.as_deref().unwrap_or_default(),
+                    earlier.group.as_deref().unwrap_or_default(),
+                    earlier.place()
+                ),
             });
         }
     }
