@@ -7,6 +7,7 @@
 pub mod anova;
 pub mod design;
 pub mod load;
+pub mod nonparametric;
 pub mod normality;
 pub mod posthoc;
 pub mod report;

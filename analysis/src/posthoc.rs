@@ -58,7 +58,7 @@ impl Pairwise {
 
 /// Participants × levels of `factor` (averaged over all other factors), optionally restricted
 /// to the cells where factor `by` is at level `by_level`.
-fn marginal_means(
+pub(crate) fn marginal_means(
     data: &CellMeans,
     factor: usize,
     restrict: Option<(usize, usize)>,
@@ -134,14 +134,23 @@ fn paired_tests(
 
 /// Holm's step-down adjustment over one family: sorted ascending, p_(j) × (m − j + 1), made
 /// monotone and capped at 1.
-fn holm(family: &mut [Pairwise]) {
-    let m = family.len();
+pub(crate) fn holm_adjust(p: &[f64]) -> Vec<f64> {
+    let m = p.len();
     let mut order: Vec<usize> = (0..m).collect();
-    order.sort_by(|&x, &y| family[x].p_unc.total_cmp(&family[y].p_unc));
+    order.sort_by(|&x, &y| p[x].total_cmp(&p[y]));
+    let mut out = vec![f64::NAN; m];
     let mut running: f64 = 0.0;
     for (rank, &i) in order.iter().enumerate() {
-        running = running.max((family[i].p_unc * (m - rank) as f64).min(1.0));
-        family[i].p_holm = running;
+        running = running.max((p[i] * (m - rank) as f64).min(1.0));
+        out[i] = running;
+    }
+    out
+}
+
+fn holm(family: &mut [Pairwise]) {
+    let p: Vec<f64> = family.iter().map(|x| x.p_unc).collect();
+    for (x, adjusted) in family.iter_mut().zip(holm_adjust(&p)) {
+        x.p_holm = adjusted;
     }
 }
 

@@ -378,3 +378,61 @@ fn constant_cell_shapiro_is_undefined() {
             .any(|s| s.note.as_deref().is_some_and(|n| n.contains("equal")))
     );
 }
+
+/// Friedman's test and the Wilcoxon signed-rank tests equal scipy's
+/// (`make_nonparametric_fixture.py`): exact, permutation and normal-approximation cases.
+#[test]
+fn friedman_and_wilcoxon_equal_scipy() {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/fixtures/nonparametric.expected.json"),
+    )
+    .unwrap();
+    let expected: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let mut methods = std::collections::BTreeSet::new();
+    for (name, set) in expected["sets"].as_object().unwrap() {
+        let rows: Vec<Vec<f64>> = set["values"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                r.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            })
+            .collect();
+        let (n, k) = (rows.len(), rows[0].len());
+        let matrix = nalgebra::DMatrix::from_fn(n, k, |i, j| rows[i][j]);
+        let f = analysis::nonparametric::friedman("x", &matrix).unwrap();
+        let close = |a: f64, b: f64, what: &str| {
+            assert!(
+                (a - b).abs() <= 1e-8 * b.abs().max(1e-3),
+                "{name} {what}: {a} vs {b}"
+            );
+        };
+        close(f.chi2, set["friedman"]["chi2"].as_f64().unwrap(), "chi2");
+        close(f.p, set["friedman"]["p"].as_f64().unwrap(), "friedman p");
+        let levels: Vec<String> = (0..k).map(|i| i.to_string()).collect();
+        let pairs = analysis::nonparametric::pairwise_signed_rank("x", &levels, &matrix);
+        for w in set["wilcoxon"].as_array().unwrap() {
+            let (a, b) = (w["a"].as_u64().unwrap(), w["b"].as_u64().unwrap());
+            let s = pairs
+                .iter()
+                .find(|s| s.a == a.to_string() && s.b == b.to_string())
+                .unwrap();
+            close(s.statistic, w["statistic"].as_f64().unwrap(), "W");
+            close(
+                s.p,
+                w["p"].as_f64().unwrap(),
+                &format!("wilcoxon p {a}-{b} ({})", s.method),
+            );
+            methods.insert(s.method);
+        }
+    }
+    assert_eq!(
+        methods.into_iter().collect::<Vec<_>>(),
+        ["exact", "normal", "permutation"]
+    );
+}

@@ -76,6 +76,19 @@ impl Adjust {
     }
 }
 
+/// When the nonparametric tests (Friedman per within factor, Wilcoxon signed-rank pairs) run
+/// beside the ANOVA of a within-participants analysis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Nonparametric {
+    Never,
+    Always,
+    /// When more than this share of the cells has Shapiro-Wilk p < .05.
+    WhenNotNormal {
+        max_share: f64,
+    },
+}
+
 /// Bars of one within factor, grouped by another (or one group).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Bars {
@@ -96,6 +109,7 @@ pub struct AnalysisSpec {
     /// Marginal tables: each a list of within factors.
     pub descriptives: Vec<Vec<String>>,
     pub bars: Bars,
+    pub nonparametric: Nonparametric,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -672,6 +686,38 @@ impl Validator<'_> {
                 }
             }
         };
+        let nonparametric = match &raw.nonparametric {
+            None => {
+                if let Some(share) = &raw.non_normal_share {
+                    self.error(
+                        share.span(),
+                        "`non_normal_share` without nonparametric = \"when-not-normal\"",
+                        Some(
+                            "add nonparametric = \"when-not-normal\", or remove the key".to_owned(),
+                        ),
+                    );
+                }
+                Nonparametric::Never
+            }
+            Some(value) => match value.get_ref().as_str() {
+                "never" => Nonparametric::Never,
+                "always" => Nonparametric::Always,
+                "when-not-normal" => Nonparametric::WhenNotNormal {
+                    max_share: match &raw.non_normal_share {
+                        Some(share) => self.share(share, "non_normal_share"),
+                        None => 0.25,
+                    },
+                },
+                _ => {
+                    self.error(
+                        value.span(),
+                        format!("unknown nonparametric rule `{}`", value.get_ref()),
+                        Some("use `never`, `always` or `when-not-normal` (Shapiro-Wilk p < .05 in more than `non_normal_share` of the cells, default 0.25)".to_owned()),
+                    );
+                    Nonparametric::Never
+                }
+            },
+        };
         let id = match &raw.id {
             Some(id) => {
                 self.identifier(id, "analysis id");
@@ -697,6 +743,7 @@ impl Validator<'_> {
             adjust,
             descriptives,
             bars,
+            nonparametric,
         })
     }
 
@@ -867,6 +914,7 @@ fn default_analysis(protocol: &Protocol) -> Option<AnalysisSpec> {
         between: default_between(protocol),
         sphericity: Sphericity::MauchlyThenGg,
         adjust: Adjust::Bonferroni,
+        nonparametric: Nonparametric::Never,
     })
 }
 

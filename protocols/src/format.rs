@@ -87,6 +87,11 @@ pub struct RawAnalysis {
     pub adjust: Option<Str>,
     pub descriptives: Option<Spanned<Vec<Spanned<Vec<Str>>>>>,
     pub bars: Option<Spanned<RawBars>>,
+    /// `never`, `always` or `when-not-normal`.
+    pub nonparametric: Option<Str>,
+    /// With `when-not-normal`: the share of cells with Shapiro-Wilk p < .05 above which the
+    /// nonparametric tests run.
+    pub non_normal_share: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

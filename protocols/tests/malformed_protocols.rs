@@ -444,6 +444,13 @@ const CASES: &[Case] = &[
         at: "\"nope\"",
         says: &["stimulus set `nope` is not declared in `[main] sets`"],
     },
+    Case {
+        name: "analysis: unknown nonparametric rule",
+        find: "adjust = \"bonferroni\"",
+        replace: "adjust = \"bonferroni\"\nnonparametric = \"sometimes\"",
+        at: "\"sometimes\"",
+        says: &["unknown nonparametric rule `sometimes`", "when-not-normal"],
+    },
 ];
 
 fn line_column(text: &str, marker: &str) -> (usize, usize) {

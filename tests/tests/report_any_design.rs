@@ -338,4 +338,25 @@ fn declared_exclusions_leave_out_exactly_the_inattentive_participants() {
     );
     let md = std::fs::read_to_string(kept.out.join("report.md")).unwrap();
     assert!(md.contains("Not applied (`--no-exclusions`)"));
+    // The declared plan: Holm, and the nonparametric tests beside each ANOVA.
+    for a in &applied.report.analyses {
+        assert_eq!(a.adjust, protocols::analyses::Adjust::Holm);
+        let np = a.nonparametric.as_ref().unwrap();
+        assert_eq!(np.friedman.len(), 2, "emotion (4 levels) and face (3)");
+        assert_eq!(np.signed_rank.len(), 6 + 3);
+        assert_eq!(np.signed_rank.iter().filter(|s| s.n > 0).count(), 9);
+    }
+    let accuracy = analysis(&applied.report, "emotion_choice", "all", false);
+    let friedman = &accuracy.nonparametric.as_ref().unwrap().friedman[0];
+    assert_eq!(friedman.factor, "emotion");
+    assert!(
+        friedman.p < 0.01,
+        "the planted neutral effect: {friedman:?}"
+    );
+    assert!(
+        applied
+            .out
+            .join("tables/nonparametric_all_emotion_choice.csv")
+            .exists()
+    );
 }

@@ -5,13 +5,14 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
 use protocols::Protocol;
-use protocols::analyses::{Adjust, AnalysisSpec, ConfusionSpec, Sphericity};
+use protocols::analyses::{Adjust, AnalysisSpec, ConfusionSpec, Nonparametric, Sphericity};
 
 use super::confusion::ConfusionMatrix;
 use super::trials::Trial;
 use super::{
     ALL, ALPHA, Analysis, CellRow, Correction, Descriptive, DescriptiveTable, ExcludedParticipant,
-    ExclusionSummary, Measure, Report, ReportError, ReportOptions, StimulusRow, apa,
+    ExclusionSummary, Measure, NonparametricTests, Report, ReportError, ReportOptions, StimulusRow,
+    apa,
 };
 use crate::anova::{EffectResult, rm_anova};
 use crate::design::{CellMeans, Observation, WithinFactor};
@@ -173,6 +174,56 @@ fn descriptives(data: &CellMeans, keep: &[usize]) -> Vec<Descriptive> {
         .collect()
 }
 
+/// The plan's nonparametric tests, where its rule asks for them: Friedman per within factor
+/// and signed-rank pairs on each participant's marginal means. A mixed analysis has none (no
+/// rank test of that design is standard).
+fn nonparametric_tests(
+    spec: &AnalysisSpec,
+    data: &CellMeans,
+    shapiro_wilk: &[crate::normality::CellNormality],
+    mixed: bool,
+) -> Option<NonparametricTests> {
+    if mixed {
+        return None;
+    }
+    let reason = match spec.nonparametric {
+        Nonparametric::Never => return None,
+        Nonparametric::Always => "the plan runs them always".to_owned(),
+        Nonparametric::WhenNotNormal { max_share } => {
+            let tested = shapiro_wilk.iter().filter(|s| s.p.is_some()).count();
+            let failed = shapiro_wilk
+                .iter()
+                .filter(|s| s.p.is_some_and(|p| p < 0.05))
+                .count();
+            let share = failed as f64 / tested.max(1) as f64;
+            if share <= max_share {
+                return None;
+            }
+            format!(
+                "Shapiro-Wilk p < .05 in {failed} of {tested} cells ({:.0} %), more than the plan's {:.0} %",
+                100.0 * share,
+                100.0 * max_share
+            )
+        }
+    };
+    let mut friedman = Vec::new();
+    let mut signed_rank = Vec::new();
+    for (index, factor) in data.factors.iter().enumerate() {
+        let means = crate::posthoc::marginal_means(data, index, None);
+        friedman.extend(crate::nonparametric::friedman(&factor.name, &means));
+        signed_rank.extend(crate::nonparametric::pairwise_signed_rank(
+            &factor.name,
+            &factor.levels,
+            &means,
+        ));
+    }
+    Some(NonparametricTests {
+        reason,
+        friedman,
+        signed_rank,
+    })
+}
+
 /// What one ANOVA is over.
 struct Target<'a> {
     spec: &'a AnalysisSpec,
@@ -306,6 +357,8 @@ fn analyse(
             }
         })
         .collect();
+    let shapiro_wilk = shapiro_by_cell(&data);
+    let nonparametric = nonparametric_tests(spec, &data, &shapiro_wilk, mixed);
     let cells = data
         .subjects
         .iter()
@@ -340,7 +393,8 @@ fn analyse(
         sphericity: spec.sphericity,
         adjust: spec.adjust,
         descriptives: descriptive_tables,
-        shapiro_wilk: shapiro_by_cell(&data),
+        shapiro_wilk,
+        nonparametric,
         outliers: outliers_by_cell(&data),
         effects,
         corrections,

@@ -191,12 +191,26 @@ pub struct Analysis {
     pub outliers: Vec<CellOutliers>,
     /// APA-style sentences.
     pub sentences: Vec<String>,
+    /// Friedman and Wilcoxon signed-rank tests, where the plan's `nonparametric` rule ran
+    /// them (within-participants analyses only).
+    pub nonparametric: Option<NonparametricTests>,
     /// The file-name stem of the analysis's tables, e.g. `image_intensity`.
     pub stem: String,
     /// What the ANOVA was computed from: one mean per participant and cell (after exclusions
     /// and listwise deletion); written to `data/<stem>.csv`.
     #[serde(skip)]
     pub cells: Vec<CellRow>,
+}
+
+/// The nonparametric tests of one analysis and why they ran.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NonparametricTests {
+    pub reason: String,
+    /// Per within factor with three or more levels.
+    pub friedman: Vec<crate::nonparametric::Friedman>,
+    /// Per within factor, every pair of its levels on the participants' marginal means,
+    /// adjusted as the plan's post-hoc tests are.
+    pub signed_rank: Vec<crate::nonparametric::SignedRank>,
 }
 
 /// One participant's mean in one cell of an analysis.

@@ -356,6 +356,61 @@ pub(super) fn write_outputs(
             &tables.join(format!("shapiro_{stem}.csv")),
             shapiro_table(a).as_bytes(),
         )?;
+        if let Some(np) = &a.nonparametric {
+            let rows = np
+                .friedman
+                .iter()
+                .map(|f| {
+                    vec![
+                        "friedman".to_owned(),
+                        f.factor.clone(),
+                        "n/a".into(),
+                        "n/a".into(),
+                        f.n.to_string(),
+                        number(f.chi2),
+                        f.df.to_string(),
+                        number(f.p),
+                        "n/a".into(),
+                        "n/a".into(),
+                        number(f.kendall_w),
+                        "chi2".into(),
+                    ]
+                })
+                .chain(np.signed_rank.iter().map(|s| {
+                    vec![
+                        "wilcoxon".to_owned(),
+                        s.factor.clone(),
+                        s.a.clone(),
+                        s.b.clone(),
+                        s.n.to_string(),
+                        number(s.statistic),
+                        "n/a".into(),
+                        number(s.p),
+                        number(s.p_bonf),
+                        number(s.p_holm),
+                        "n/a".into(),
+                        s.method.to_owned(),
+                    ]
+                }));
+            let header = [
+                "test",
+                "factor",
+                "a",
+                "b",
+                "n",
+                "statistic",
+                "df",
+                "p",
+                "p_bonf",
+                "p_holm",
+                "kendall_w",
+                "method",
+            ];
+            write_file(
+                &tables.join(format!("nonparametric_{stem}.csv")),
+                csv_text(&header, rows).as_bytes(),
+            )?;
+        }
         if let Some(spec) = report.plan.analyses.iter().find(|s| s.id == a.analysis) {
             write_file(
                 &data.join(format!("{stem}.csv")),
@@ -673,6 +728,51 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
         let _ = writeln!(md, "\n\\* {note}.\n");
         for s in &a.sentences {
             let _ = writeln!(md, "{s}");
+        }
+        if let Some(np) = &a.nonparametric {
+            let adjusted = |s: &crate::nonparametric::SignedRank| match a.adjust {
+                protocols::analyses::Adjust::Bonferroni => s.p_bonf,
+                protocols::analyses::Adjust::Holm => s.p_holm,
+            };
+            let _ = writeln!(
+                md,
+                "\nNonparametric tests ({}): Friedman per factor on the participants' marginal means; Wilcoxon signed-rank pairs, {}-adjusted.\n",
+                np.reason,
+                a.adjust.name()
+            );
+            let _ = writeln!(
+                md,
+                "| factor | n | χ² | df | p | Kendall's W |\n|---|---|---|---|---|---|"
+            );
+            for f in &np.friedman {
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {} | {} | {} | {} |",
+                    f.factor,
+                    f.n,
+                    apa::decimal(f.chi2, 2),
+                    f.df,
+                    apa::p_cell(f.p),
+                    apa::bounded(f.kendall_w, 3)
+                );
+            }
+            let _ = writeln!(
+                md,
+                "\n| factor | pair | n | W | p | p adj. |\n|---|---|---|---|---|---|"
+            );
+            for s in &np.signed_rank {
+                let _ = writeln!(
+                    md,
+                    "| {} | {} – {} | {} | {} | {} | {} |",
+                    s.factor,
+                    label_of(protocol, &s.factor, &s.a),
+                    label_of(protocol, &s.factor, &s.b),
+                    s.n,
+                    apa::decimal(s.statistic, 1),
+                    apa::p_cell(s.p),
+                    apa::p_cell(adjusted(s))
+                );
+            }
         }
         let tested: Vec<_> = a.shapiro_wilk.iter().filter(|s| s.p.is_some()).collect();
         let violations = tested
