@@ -637,30 +637,40 @@ fn merged_folders_refuse_another_protocol_and_a_participant_in_two_groups() {
         }
         assert!(!out.exists(), "no partial report");
     };
-    // Another protocol's sessions: a protocol_sha256 that is not this protocol's.
-    let other = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| {
-            if i == 0 {
-                format!("protocol_sha256,{l}")
-            } else {
-                format!("{},{l}", "ab".repeat(32))
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
+    // Sessions of two protocols: rows with two protocol_sha256 values.
+    let with_hash = |hash: &str| {
+        text.lines()
+            .enumerate()
+            .map(|(i, l)| {
+                if i == 0 {
+                    format!("protocol_sha256,{l}")
+                } else {
+                    format!("{},{l}", hash.repeat(32))
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
     std::fs::create_dir_all(dir.join("b")).unwrap();
-    let other_file = dir.join("b/other_trials.csv");
-    std::fs::write(&other_file, other).unwrap();
+    let (first_file, other_file) = (
+        dir.join("a/first_trials.csv"),
+        dir.join("b/other_trials.csv"),
+    );
+    std::fs::write(&first_file, with_hash("ab")).unwrap();
+    std::fs::write(&other_file, with_hash("cd")).unwrap();
     refuse(
-        vec![study.clone(), other_file.clone()],
+        vec![first_file.clone(), other_file.clone()],
         &[
             &format!("{}:2:", other_file.display()),
-            "collected with another protocol",
-            "--protocol",
+            &format!("the rows from {}:2 with abababababab", first_file.display()),
+            "two different protocols",
         ],
     );
+    // One protocol's sessions, the protocol file edited since (its hash differs): reported,
+    // and the report says so.
+    let edited = report_of(&first_file, Mapping::default(), "merge-edited");
+    assert_eq!(edited.collected_with, Some("ab".repeat(32)));
+    std::fs::remove_file(&first_file).unwrap();
     // S0 (image in folder a) appears in folder b in the video group.
     let moved = text
         .lines()

@@ -103,6 +103,11 @@ fn the_report_reads_what_the_session_wrote_for_every_example() {
             &analysis::report::trials::Mapping::default(),
         )
         .unwrap();
+        assert_eq!(
+            trials.protocol_sha256.as_deref(),
+            Some(protocol.sha256.as_str())
+        );
+        let trials = trials.trials;
         let layout = RecordLayout::new(protocol);
         let mut records = Vec::new();
         for file in &files {

@@ -875,6 +875,7 @@ pub fn compute(
     }
     let stimuli = stimulus_table(&all_measures, &main, protocol.between.is_some());
     Ok(Report {
+        collected_with: None,
         study_id: protocol.study.id.clone(),
         files: files.iter().map(|f| f.display().to_string()).collect(),
         participants: count(&main),

@@ -257,6 +257,9 @@ pub struct ExclusionSummary {
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
     pub study_id: String,
+    /// The `protocol_sha256` of the rows, where they carry one; the report notes when it is
+    /// not the given protocol's (edited since the sessions ran, e.g. to declare analyses).
+    pub collected_with: Option<String>,
     pub files: Vec<String>,
     pub participants: usize,
     pub practice_rows_excluded: usize,
@@ -354,8 +357,9 @@ pub fn run(
         }
     }
     progress(&format!("reading {} file(s)", files.len()));
-    let trials = trials::read_trials(&files, protocol, &options.mapping)?;
-    let report = compute(protocol, &files, &trials, options, progress)?;
+    let read = trials::read_trials(&files, protocol, &options.mapping)?;
+    let mut report = compute(protocol, &files, &read.trials, options, progress)?;
+    report.collected_with = read.protocol_sha256;
     progress("writing tables, figures and the report");
     write::write_outputs(protocol, &report, out, options.emit_r)?;
     Ok(report)

@@ -140,12 +140,13 @@ pub enum TrialsError {
         max: f64,
     },
     #[error(
-        "{place}: this row was collected with another protocol (protocol_sha256 {found}…), not the one given ({expected}…)\n  help: pass the protocol these sessions ran (--protocol FILE); folders of different protocols are reported separately"
+        "{place}: this row was collected with protocol_sha256 {found}…, the rows from {first_place} with {first}…: the inputs are sessions of two different protocols (or versions of one)\n  help: report each protocol's sessions separately, with the protocol each ran (--protocol FILE)"
     )]
     OtherProtocol {
         place: String,
         found: String,
-        expected: String,
+        first: String,
+        first_place: String,
     },
     #[error(
         "{place}: participant {participant} is in {detail}\n  help: one participant's sessions must agree; two labs or computers may have given one id to two people — rename one participant's files and rows, or leave a folder out"
@@ -231,17 +232,21 @@ fn read_frame(path: &Path, filters: &[(String, String)]) -> Result<DataFrame, Tr
 
 /// Reads every file's trials (practice rows included; `is_practice` marks them).
 ///
+/// Every row of every file must carry one protocol hash (where the files have the column):
+/// sessions of two protocols do not make one report.
+///
 /// Where the files have a `trial_index` column, a (participant, session, trial_index) seen twice
 /// — in one file or across files — is refused: counting a trial twice would bias every mean.
 pub fn read_trials(
     files: &[PathBuf],
     protocol: &Protocol,
     mapping: &Mapping,
-) -> Result<Vec<Trial>, TrialsError> {
+) -> Result<Trials, TrialsError> {
     let mut trials: Vec<Trial> = Vec::new();
     let mut seen: BTreeMap<(String, String, String), String> = BTreeMap::new();
+    let mut hash: Option<(String, String)> = None;
     for path in files {
-        read_file(path, protocol, mapping, &mut trials, &mut seen)?;
+        read_file(path, protocol, mapping, &mut trials, &mut seen, &mut hash)?;
     }
     // Merged folders: every participant's rows agree on the between level.
     let mut first: BTreeMap<&str, &Trial> = BTreeMap::new();
@@ -264,7 +269,18 @@ pub fn read_trials(
             });
         }
     }
-    Ok(trials)
+    Ok(Trials {
+        protocol_sha256: hash.map(|(h, _)| h),
+        trials,
+    })
+}
+
+/// The rows read, and the protocol hash they were collected with (where the files say).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trials {
+    pub trials: Vec<Trial>,
+    /// The `protocol_sha256` every row carries, if the files have the column.
+    pub protocol_sha256: Option<String>,
 }
 
 /// What a column of the protocol's record is read for.
@@ -336,6 +352,7 @@ fn read_file(
     mapping: &Mapping,
     out: &mut Vec<Trial>,
     seen: &mut BTreeMap<(String, String, String), String>,
+    hash: &mut Option<(String, String)>,
 ) -> Result<(), TrialsError> {
     let frame = read_frame(path, &mapping.filters)?;
     let err = |e: PolarsError| TrialsError::Read {
@@ -436,14 +453,19 @@ fn read_file(
         let Some(participant) = get(PARTICIPANT, row) else {
             return Err(bad(PARTICIPANT, row, "a participant id".to_owned()));
         };
-        if let Some(hash) = get("protocol_sha256", row)
-            && hash != protocol.sha256
-        {
-            return Err(TrialsError::OtherProtocol {
-                place: place(row),
-                found: hash.chars().take(12).collect(),
-                expected: protocol.sha256.chars().take(12).collect(),
-            });
+        if let Some(found) = get("protocol_sha256", row) {
+            match hash {
+                None => *hash = Some((found.to_owned(), place(row))),
+                Some((first, first_place)) if first != found => {
+                    return Err(TrialsError::OtherProtocol {
+                        place: place(row),
+                        found: found.chars().take(12).collect(),
+                        first: first.chars().take(12).collect(),
+                        first_place: first_place.clone(),
+                    });
+                }
+                Some(_) => {}
+            }
         }
         let group = match &protocol.between {
             None => None,

@@ -610,6 +610,16 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
         "Study `{}` v{}, protocol SHA-256 `{}`.\n",
         protocol.study.id, protocol.study.version, protocol.sha256
     );
+    if let Some(hash) = report
+        .collected_with
+        .as_ref()
+        .filter(|h| **h != protocol.sha256)
+    {
+        let _ = writeln!(
+            md,
+            "The sessions were collected with protocol SHA-256 `{hash}`; the protocol file has changed since. Every row was checked against it (levels, options, scales, stimulus sets).\n"
+        );
+    }
     let groups: Vec<String> = report
         .participants_by_group
         .iter()
