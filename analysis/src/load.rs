@@ -568,6 +568,77 @@ impl ScanError {
     }
 }
 
+/// A whole CSV read once with the csv crate: its column names (a UTF-8 BOM removed from the
+/// first) and every row as text, each knowing its line. Faults are located as
+/// [`check_structure`] locates them (bytes that are not UTF-8, an empty file, a row of the
+/// wrong width, a torn last line).
+pub(crate) fn read_text_records(
+    path: &Path,
+) -> Result<(Vec<String>, Vec<csv::StringRecord>), ScanError> {
+    let bytes = std::fs::read(path).map_err(|e| ScanError::Io(e.to_string()))?;
+    let text =
+        protocols::diagnostic::utf8(Path::new(""), &bytes).map_err(|d| ScanError::Located {
+            line: d.line,
+            column: d.column,
+            message: format!("{}\n  help: {}", d.message, d.help.unwrap_or_default()),
+        })?;
+    let text = text.trim_start_matches('\u{feff}');
+    if text.trim().is_empty() {
+        return Err(ScanError::Located {
+            line: 1,
+            column: 1,
+            message: "the file is empty; a CSV needs a header line and one row per observation"
+                .into(),
+        });
+    }
+    // The csv crate counts a CRLF line's `\n` into the next record, so its lines would lag by
+    // one: CRLF is read as LF.
+    let text: std::borrow::Cow<str> = if text.contains('\r') {
+        text.replace("\r\n", "\n").into()
+    } else {
+        text.into()
+    };
+    let text = text.as_ref();
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .from_reader(text.as_bytes());
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(|e| csv_fault(&e, text, 0))?
+        .iter()
+        .map(str::to_owned)
+        .collect();
+    let mut rows = Vec::new();
+    for record in reader.records() {
+        rows.push(record.map_err(|e| csv_fault(&e, text, header.len()))?);
+    }
+    Ok((header, rows))
+}
+
+/// A csv crate error at its line, with the help the faults need.
+fn csv_fault(e: &csv::Error, text: &str, header_fields: usize) -> ScanError {
+    let line = e.position().map_or(0, |p| p.line() as usize);
+    let message = match e.kind() {
+        csv::ErrorKind::UnequalLengths { len, .. } => {
+            let torn = !text.ends_with('\n') && line == text.lines().count();
+            format!(
+                "this row has {len} field(s), the header has {header_fields}{}",
+                if torn {
+                    "\n  help: the last line is incomplete (the file was cut off mid-write); remove it or restore the file"
+                } else {
+                    "\n  help: a column is missing or a value holds an unquoted separator"
+                }
+            )
+        }
+        _ => e.to_string(),
+    };
+    ScanError::Located {
+        line,
+        column: 1,
+        message,
+    }
+}
+
 /// The faults polars reports without a place, found first so the message can say where: an
 /// empty file, bytes that are not UTF-8, a row whose field count differs from the header's
 /// (a missing column, a stray separator, a line torn by a power cut).
@@ -595,28 +666,7 @@ fn check_structure(bytes: &[u8]) -> Result<(), ScanError> {
         match reader.read_byte_record(&mut record) {
             Ok(true) => {}
             Ok(false) => return Ok(()),
-            Err(e) => {
-                let line = e.position().map_or(0, |p| p.line() as usize);
-                let message = match e.kind() {
-                    csv::ErrorKind::UnequalLengths { len, .. } => {
-                        let torn = !text.ends_with('\n') && line == text.lines().count();
-                        format!(
-                            "this row has {len} field(s), the header has {header_fields}{}",
-                            if torn {
-                                "\n  help: the last line is incomplete (the file was cut off mid-write); remove it or restore the file"
-                            } else {
-                                "\n  help: a column is missing or a value holds an unquoted separator"
-                            }
-                        )
-                    }
-                    _ => e.to_string(),
-                };
-                return Err(ScanError::Located {
-                    line,
-                    column: 1,
-                    message,
-                });
-            }
+            Err(e) => return Err(csv_fault(&e, text, header_fields)),
         }
     }
 }

@@ -29,5 +29,11 @@ fuzz_target!(|data: &[u8]| {
         ..spec
     };
     let _ = analysis::load_csv(&path, &wide);
-    let _ = analysis::report::trials::read_trials(std::slice::from_ref(&path), &Default::default());
+    if let Ok(protocol) = protocols::miencap() {
+        let _ = analysis::report::trials::read_trials(
+            std::slice::from_ref(&path),
+            &protocol,
+            &Default::default(),
+        );
+    }
 });

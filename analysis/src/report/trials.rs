@@ -8,11 +8,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use polars::prelude::*;
 use protocols::Protocol;
 use protocols::model::QuestionKind;
 
-use crate::load::{ROW, ScanError, scan_text_csv};
+use crate::load::{MISSING_VALUES, ScanError, read_text_records};
 
 /// Mien's metadata columns the report reads where a file has them.
 const PARTICIPANT: &str = "participant_id";
@@ -206,28 +205,31 @@ pub fn find_trial_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, TrialsError>
     Ok(files)
 }
 
-fn read_frame(path: &Path, filters: &[(String, String)]) -> Result<DataFrame, TrialsError> {
-    let err = |e: PolarsError| TrialsError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    let (mut frame, columns) = scan_text_csv(path).map_err(|e| match e {
-        ScanError::Polars(p) => err(p),
+/// The file's column names and the rows the filters keep, read once with the csv crate.
+fn read_rows(
+    path: &Path,
+    filters: &[(String, String)],
+) -> Result<(Vec<String>, Vec<csv::StringRecord>), TrialsError> {
+    let (names, mut rows) = read_text_records(path).map_err(|e| match e {
+        ScanError::Io(message) => TrialsError::Read {
+            path: path.to_path_buf(),
+            message,
+        },
         other => TrialsError::Scan(other.describe(path)),
     })?;
     for (column, value) in filters {
-        if !columns.contains(column) {
+        let Some(index) = names.iter().position(|n| n == column) else {
             return Err(TrialsError::MissingColumn {
                 path: path.to_path_buf(),
                 column: column.clone(),
                 ours: column.clone(),
                 suggestion: None,
-                available: columns.join(", "),
+                available: names.join(", "),
             });
-        }
-        frame = frame.filter(col(column.as_str()).eq(lit(value.as_str())));
+        };
+        rows.retain(|r| r.get(index).map(str::trim) == Some(value.as_str()));
     }
-    frame.collect().map_err(err)
+    Ok((names, rows))
 }
 
 /// Reads every file's trials (practice rows included; `is_practice` marks them).
@@ -354,20 +356,9 @@ fn read_file(
     seen: &mut BTreeMap<(String, String, String), String>,
     hash: &mut Option<(String, String)>,
 ) -> Result<(), TrialsError> {
-    let frame = read_frame(path, &mapping.filters)?;
-    let err = |e: PolarsError| TrialsError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    let names: Vec<String> = frame
-        .get_column_names()
-        .iter()
-        .map(|n| n.to_string())
-        .filter(|n| n != ROW)
-        .collect();
-    // Mien name → (1-based column number, the file's name, values).
-    type Column = (usize, String, Vec<Option<String>>);
-    let mut columns: BTreeMap<String, Column> = BTreeMap::new();
+    let (names, records) = read_rows(path, &mapping.filters)?;
+    // Mien name → (0-based index, the file's name).
+    let mut columns: BTreeMap<String, (usize, String)> = BTreeMap::new();
     for (ours, _, required) in wanted_columns(protocol) {
         let theirs = mapping
             .columns
@@ -376,24 +367,7 @@ fn read_file(
             .unwrap_or_else(|| ours.clone());
         match names.iter().position(|n| n == &theirs) {
             Some(index) => {
-                let values = frame
-                    .column(&names[index])
-                    .map_err(err)?
-                    .str()
-                    .map_err(err)?
-                    .iter()
-                    .map(|v| {
-                        v.map(|s| {
-                            let s = s.trim();
-                            mapping
-                                .levels
-                                .get(s)
-                                .cloned()
-                                .unwrap_or_else(|| s.to_owned())
-                        })
-                    })
-                    .collect();
-                columns.insert(ours, (index + 1, theirs, values));
+                columns.insert(ours, (index, theirs));
             }
             None if required => {
                 return Err(TrialsError::MissingColumn {
@@ -407,18 +381,21 @@ fn read_file(
             None => {}
         }
     }
-    let rows = frame.height();
+    let rows = records.len();
+    // Trimmed, Mien's missing-value spellings as none, recoded.
     let get = |name: &str, row: usize| -> Option<&str> {
-        columns.get(name).and_then(|(_, _, v)| v[row].as_deref())
+        let (index, _) = columns.get(name)?;
+        let value = records[row].get(*index)?.trim();
+        if value.is_empty() || MISSING_VALUES.contains(&value) {
+            return None;
+        }
+        Some(mapping.levels.get(value).map_or(value, String::as_str))
     };
-    // The header is line 1; rows start at line 2 (filters keep the original row numbers).
-    let row_numbers = frame.column(ROW).ok().and_then(|c| c.u32().ok().cloned());
+    // The header is line 1; each record knows its own line (filters keep it).
     let line_of = |row: usize| {
-        row_numbers
-            .as_ref()
-            .and_then(|c| c.get(row))
-            .map_or(row, |r| r as usize)
-            + 2
+        records[row]
+            .position()
+            .map_or(row + 2, |p| p.line() as usize)
     };
     let place = |row: usize| format!("{}:{}", path.display(), line_of(row));
     let bad = |name: &str, row: usize, expected: String| TrialsError::BadValue {
@@ -427,7 +404,7 @@ fn read_file(
         column: columns
             .get(name)
             .map_or_else(|| name.to_owned(), |c| c.1.clone()),
-        column_number: columns.get(name).map_or(0, |c| c.0),
+        column_number: columns.get(name).map_or(0, |c| c.0 + 1),
         value: get(name, row).unwrap_or("").to_owned(),
         expected,
     };
