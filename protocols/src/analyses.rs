@@ -118,6 +118,9 @@ pub struct ConfusionSpec {
     pub question: String,
     /// Panels down the figure by this factor's levels.
     pub rows: Option<String>,
+    /// Panels across the figure by this factor's levels (one figure per between level);
+    /// default: across by the between levels.
+    pub columns: Option<String>,
     /// One more figure per level of this factor.
     pub per: Option<String>,
 }
@@ -784,20 +787,34 @@ impl Validator<'_> {
             Some(name.get_ref().clone())
         };
         let rows = factor(self, &raw.rows, "rows");
+        let columns = factor(self, &raw.columns, "columns");
         let per = factor(self, &raw.per, "per");
-        if rows.is_some()
-            && rows == per
-            && let Some(p) = &raw.per
-        {
-            self.error(
-                p.span(),
-                "`per` and `rows` are the same factor",
-                Some("leave one out".to_owned()),
-            );
+        let keys = [
+            ("rows", &rows, &raw.rows),
+            ("columns", &columns, &raw.columns),
+            ("per", &per, &raw.per),
+        ];
+        for (i, (a, value_a, _)) in keys.iter().enumerate() {
+            for (b, value_b, raw_b) in &keys[i + 1..] {
+                if value_a.is_some()
+                    && value_a == value_b
+                    && let Some(span) = raw_b.as_ref().map(Spanned::span)
+                {
+                    self.error(
+                        span,
+                        format!("`{b}` and `{a}` are the same factor"),
+                        Some(
+                            "split the panels by two different factors, or leave one out"
+                                .to_owned(),
+                        ),
+                    );
+                }
+            }
         }
         (self.diagnostics.len() == errors_before).then_some(ConfusionSpec {
             question,
             rows,
+            columns,
             per,
         })
     }
@@ -926,6 +943,7 @@ fn default_confusions(protocol: &Protocol) -> Vec<ConfusionSpec> {
         .map(|q| ConfusionSpec {
             question: q.id.clone(),
             rows: None,
+            columns: None,
             per: None,
         })
         .collect()

@@ -107,6 +107,7 @@ pub struct RawBars {
 pub struct RawConfusion {
     pub question: Option<Str>,
     pub rows: Option<Str>,
+    pub columns: Option<Str>,
     pub per: Option<Str>,
 }
 

@@ -451,6 +451,13 @@ const CASES: &[Case] = &[
         at: "\"sometimes\"",
         says: &["unknown nonparametric rule `sometimes`", "when-not-normal"],
     },
+    Case {
+        name: "confusion: rows and columns by one factor",
+        find: "rows = \"method\"",
+        replace: "rows = \"method\"\ncolumns = \"method\"",
+        at: "\"method\"\n\n[texts]",
+        says: &["`columns` and `rows` are the same factor"],
+    },
 ];
 
 fn line_column(text: &str, marker: &str) -> (usize, usize) {

@@ -360,3 +360,57 @@ fn declared_exclusions_leave_out_exactly_the_inattentive_participants() {
             .exists()
     );
 }
+
+/// `[[confusions]]` with panels down by one factor and across by another: one figure per
+/// between level; a set without the column factor (the human performances) is one panel.
+#[test]
+fn confusion_panels_by_any_two_factors() {
+    let text = protocols::MIENCAP_PROTOCOL_TOML.replacen(
+        "question = \"expression\"\nrows = \"method\"",
+        "question = \"expression\"\nrows = \"character\"\ncolumns = \"method\"",
+        1,
+    );
+    assert_ne!(text, protocols::MIENCAP_PROTOCOL_TOML);
+    let protocol = protocols::parse_bytes(Path::new("grid.toml"), text.as_bytes()).unwrap();
+    let root = std::env::temp_dir().join(format!("mien-grid-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let results = root.join("results");
+    study_app::simulate::simulate(&protocol, &results, 4, 3, std::time::Duration::ZERO, None)
+        .unwrap();
+    let out = root.join("report");
+    let options = ReportOptions {
+        out: out.clone(),
+        mapping: Mapping::default(),
+        confusion_per: None,
+        allow_incomplete: false,
+        no_exclusions: false,
+        emit_r: false,
+    };
+    let report = run(&protocol, &[results], &options, &mut |_| {}).unwrap();
+    // Per media: the human panel once, and 4 characters × 3 methods.
+    assert_eq!(report.confusion.len(), 2 * (1 + 4 * 3));
+    for group in ["image", "video"] {
+        let mine: Vec<_> = report
+            .confusion
+            .iter()
+            .filter(|m| m.group == group)
+            .collect();
+        let human: Vec<_> = mine.iter().filter(|m| m.panel == "human").collect();
+        assert_eq!(human.len(), 1);
+        assert_eq!(human[0].column_level, None);
+        for method in ["blendshape", "nrt", "rt"] {
+            let cells: Vec<_> = mine
+                .iter()
+                .filter(|m| m.column_level.as_deref() == Some(method))
+                .collect();
+            assert_eq!(cells.len(), 4, "{group} {method}: one panel per character");
+            // 2 participants per media × 7 emotions per character and method.
+            for m in cells {
+                let n: u64 = m.counts.iter().flatten().sum::<u64>() + m.unanswered;
+                assert_eq!(n, 2 * 7, "{}", m.file_stem());
+            }
+        }
+        assert!(out.join(format!("figures/confusion_{group}.png")).exists());
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}

@@ -487,36 +487,63 @@ fn confusions(
             .copied()
             .filter(|t| group == ALL || t.group.as_deref() == Some(group.as_str()))
             .collect();
+        // With `columns`: each panel again per level of that factor.
+        let column_levels: Vec<Option<String>> = match &spec.columns {
+            Some(factor) => level_names(protocol, factor)
+                .into_iter()
+                .map(Some)
+                .collect(),
+            None => vec![None],
+        };
         for (name, title, select) in &panels {
-            let chosen: Vec<&Trial> = in_group.iter().copied().filter(|t| select(t)).collect();
-            let matrix = |split: Option<(&str, &str)>, trials: &[&Trial]| {
-                ConfusionMatrix::of(
-                    &spec.question,
-                    question,
-                    target,
-                    prefix,
-                    group,
-                    name,
-                    title,
-                    split,
-                    trials,
-                    &rows,
-                    &columns,
-                )
-            };
-            out.push(matrix(None, &chosen));
-            for factor in &per {
-                // Only panels whose trials have the factor split by it.
-                if chosen.iter().all(|t| !t.levels.contains_key(*factor)) {
-                    continue;
-                }
-                for level in level_names(protocol, factor) {
-                    let split: Vec<&Trial> = chosen
-                        .iter()
-                        .copied()
-                        .filter(|t| t.levels.get(*factor) == Some(&level))
-                        .collect();
-                    out.push(matrix(Some((factor, &level)), &split));
+            // A panel whose trials lack the column factor (a set without it) is one matrix.
+            let across = spec.columns.as_ref().is_some_and(|factor| {
+                in_group
+                    .iter()
+                    .any(|t| select(t) && t.levels.contains_key(factor))
+            });
+            let levels_here: &[Option<String>] = if across { &column_levels } else { &[None] };
+            for column_level in levels_here {
+                let chosen: Vec<&Trial> = in_group
+                    .iter()
+                    .copied()
+                    .filter(|t| select(t))
+                    .filter(|t| match (&spec.columns, column_level) {
+                        (Some(factor), Some(level)) => t.levels.get(factor) == Some(level),
+                        _ => true,
+                    })
+                    .collect();
+                let matrix = |split: Option<(&str, &str)>, trials: &[&Trial]| {
+                    let mut m = ConfusionMatrix::of(
+                        &spec.question,
+                        question,
+                        target,
+                        prefix,
+                        group,
+                        name,
+                        title,
+                        split,
+                        trials,
+                        &rows,
+                        &columns,
+                    );
+                    m.column_level = column_level.clone();
+                    m
+                };
+                out.push(matrix(None, &chosen));
+                for factor in &per {
+                    // Only panels whose trials have the factor split by it.
+                    if chosen.iter().all(|t| !t.levels.contains_key(*factor)) {
+                        continue;
+                    }
+                    for level in level_names(protocol, factor) {
+                        let split: Vec<&Trial> = chosen
+                            .iter()
+                            .copied()
+                            .filter(|t| t.levels.get(*factor) == Some(&level))
+                            .collect();
+                        out.push(matrix(Some((factor, &level)), &split));
+                    }
                 }
             }
         }

@@ -18,6 +18,8 @@ pub struct ConfusionMatrix {
     pub panel: String,
     /// Display title, e.g. "NRT MienCap".
     pub title: String,
+    /// With the plan's `columns`: the level of that factor this panel is across.
+    pub column_level: Option<String>,
     /// For a split matrix: the `per` factor and its level.
     pub split: Option<(String, String)>,
     /// Levels of the target factor (row labels).
@@ -85,6 +87,7 @@ impl ConfusionMatrix {
             group: group.to_owned(),
             panel: panel.to_owned(),
             title: title.to_owned(),
+            column_level: None,
             split: split.map(|(f, l)| (f.to_owned(), l.to_owned())),
             rows: rows.to_vec(),
             columns: columns.to_vec(),
@@ -96,12 +99,15 @@ impl ConfusionMatrix {
     }
 
     pub fn file_stem(&self) -> String {
-        match &self.split {
-            None => format!("confusion_{}{}_{}", self.prefix, self.group, self.panel),
-            Some((_, level)) => format!(
-                "confusion_{}{}_{}_{level}",
-                self.prefix, self.group, self.panel
-            ),
+        let mut stem = format!("confusion_{}{}_{}", self.prefix, self.group, self.panel);
+        for level in self
+            .column_level
+            .iter()
+            .chain(self.split.as_ref().map(|s| &s.1))
+        {
+            stem.push('_');
+            stem.push_str(level);
         }
+        stem
     }
 }

@@ -299,27 +299,32 @@ fn colour_bar<DB: DrawingBackend>(
     Ok(())
 }
 
-/// The confusion figure: a row of panels per panel name, a column per group.
+/// One panel of a confusion figure: its grid place, matrix and title.
+struct Panel<'m> {
+    row: usize,
+    column: usize,
+    matrix: &'m ConfusionMatrix,
+    title: String,
+}
+
+/// The confusion figure: panels on a grid of `rows` × `columns`.
 fn confusion_figure<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     protocol: &Protocol,
-    matrices: &[&ConfusionMatrix],
-    groups: &[String],
-    panels: &[String],
+    panels: &[Panel<'_>],
+    (rows, columns): (usize, usize),
     title: &str,
 ) -> DrawResult {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let Some(first) = matrices.first() else {
+    let Some(first) = panels.first().map(|p| p.matrix) else {
         return Ok(());
     };
     let (pw, ph) = panel_size(first);
     let top = 60;
     let centre = root.dim_in_pixel().0 as i32 / 2;
     draw_label(&root, title, &centered(22.0), (centre, 18)).map_err(e)?;
-    let target = protocol
-        .factor(&first.target_factor)
-        .map_or(first.target_factor.as_str(), |f| f.name.as_str());
+    let target = first.target_factor.as_str();
     let subtitle = format!(
         "rows: {target} · columns: the answer to {} · cells: % of the row's trials",
         first.question
@@ -331,38 +336,71 @@ fn confusion_figure<DB: DrawingBackend>(
         (centre, 42),
     )
     .map_err(e)?;
-    for (r, panel) in panels.iter().enumerate() {
-        for (c, group) in groups.iter().enumerate() {
-            let Some(matrix) = matrices
-                .iter()
-                .find(|x| &x.group == group && &x.panel == panel)
-            else {
-                continue;
-            };
-            let x0 = 20 + pw * c as i32;
-            let y0 = top + ph * r as i32;
-            let area = root.clone().shrink((x0, y0), (pw, ph));
-            let title = if group == ALL {
-                matrix.title.clone()
-            } else {
-                let group_label = protocol
-                    .between
-                    .as_ref()
-                    .and_then(|b| b.levels.iter().find(|l| &l.name == group))
-                    .map_or(group.as_str(), |l| l.label.as_str());
-                format!("{} · {group_label}", matrix.title)
-            };
-            heatmap_panel(&area, protocol, matrix, &title)?;
-        }
+    for panel in panels {
+        let x0 = 20 + pw * panel.column as i32;
+        let y0 = top + ph * panel.row as i32;
+        let area = root.clone().shrink((x0, y0), (pw, ph));
+        heatmap_panel(&area, protocol, panel.matrix, &panel.title)?;
     }
     colour_bar(
         &root,
-        20 + pw * groups.len() as i32 + 10,
+        20 + pw * columns as i32 + 10,
         top + TITLE_H,
-        ph * panels.len() as i32 - TITLE_H - COLUMN_LABEL_H,
+        ph * rows as i32 - TITLE_H - COLUMN_LABEL_H,
         &format!("% of trials per {target} level"),
     )?;
     root.present().map_err(e)
+}
+
+/// The grid of one figure's matrices: a row per panel name; across, the between groups, or
+/// (with the plan's `columns`) that factor's levels — a panel without it in the first column.
+fn layout<'m>(
+    protocol: &Protocol,
+    matrices: &[&'m ConfusionMatrix],
+    groups: &[String],
+    columns_factor: Option<&str>,
+) -> (Vec<Panel<'m>>, (usize, usize)) {
+    let names = unique(matrices.iter().map(|m| m.panel.clone()));
+    let group_label = |group: &str| {
+        protocol
+            .between
+            .as_ref()
+            .and_then(|b| b.levels.iter().find(|l| l.name == group))
+            .map_or(group.to_owned(), |l| l.label.clone())
+    };
+    let across: Vec<String> = match columns_factor {
+        Some(f) => protocol
+            .factor(f)
+            .map(|f| f.levels.iter().map(|l| l.name.clone()).collect())
+            .unwrap_or_default(),
+        None => groups.to_vec(),
+    };
+    let mut panels = Vec::new();
+    for (row, name) in names.iter().enumerate() {
+        for m in matrices.iter().filter(|m| &m.panel == name) {
+            let (column, suffix) = match (columns_factor, &m.column_level) {
+                (Some(f), Some(level)) => (
+                    across.iter().position(|c| c == level).unwrap_or(0),
+                    Some(label_of(protocol, f, level).to_owned()),
+                ),
+                (Some(_), None) => (0, None),
+                (None, _) => (
+                    across.iter().position(|g| g == &m.group).unwrap_or(0),
+                    (m.group != ALL).then(|| group_label(&m.group)),
+                ),
+            };
+            panels.push(Panel {
+                row,
+                column,
+                matrix: m,
+                title: match suffix {
+                    Some(s) => format!("{} · {s}", m.title),
+                    None => m.title.clone(),
+                },
+            });
+        }
+    }
+    (panels, (names.len(), across.len().max(1)))
 }
 
 /// Wide enough for the panels and the colour bar, and for the title over a single panel.
@@ -613,45 +651,54 @@ pub fn write_figures(
             .iter()
             .filter(|m| m.question == spec.question)
             .collect();
-        let overall: Vec<&ConfusionMatrix> =
-            mine.iter().copied().filter(|m| m.split.is_none()).collect();
-        let panels = unique(overall.iter().map(|m| m.panel.clone()));
-        if let Some(first) = overall.first() {
-            let size = confusion_size(first, groups.len(), panels.len());
-            files.push(figure!(dir, format!("confusion{prefix}"), size, |root| {
-                confusion_figure(
-                    root,
-                    protocol,
-                    &overall,
-                    &groups,
-                    &panels,
-                    &title(&spec.question),
-                )
-            }));
-        }
-        let splits = unique(mine.iter().filter_map(|m| m.split.clone()));
-        for (factor, level) in &splits {
-            let matrices: Vec<&ConfusionMatrix> = mine
-                .iter()
-                .copied()
-                .filter(|m| m.split.as_ref() == Some(&(factor.clone(), level.clone())))
-                .collect();
-            let panels = unique(matrices.iter().map(|m| m.panel.clone()));
-            let Some(first) = matrices.first() else {
-                continue;
-            };
-            let size = confusion_size(first, groups.len(), panels.len());
-            let title = format!(
-                "{} · {}",
-                title(&spec.question),
-                label_of(protocol, factor, level)
-            );
-            files.push(figure!(
-                dir,
-                format!("confusion{prefix}_{level}"),
-                size,
-                |root| confusion_figure(root, protocol, &matrices, &groups, &panels, &title)
-            ));
+        // With `columns`, one figure per between group; otherwise the groups are the columns.
+        let figure_groups: Vec<Option<&String>> = if spec.columns.is_some() {
+            groups.iter().map(Some).collect()
+        } else {
+            vec![None]
+        };
+        let splits: Vec<Option<(String, String)>> = std::iter::once(None)
+            .chain(
+                unique(mine.iter().filter_map(|m| m.split.clone()))
+                    .into_iter()
+                    .map(Some),
+            )
+            .collect();
+        for group in &figure_groups {
+            for split in &splits {
+                let matrices: Vec<&ConfusionMatrix> = mine
+                    .iter()
+                    .copied()
+                    .filter(|m| &m.split == split)
+                    .filter(|m| group.is_none_or(|g| &m.group == g))
+                    .collect();
+                if matrices.is_empty() {
+                    continue;
+                }
+                let (panels, grid) = layout(protocol, &matrices, &groups, spec.columns.as_deref());
+                let Some(first) = panels.first() else {
+                    continue;
+                };
+                let size = confusion_size(first.matrix, grid.1, grid.0);
+                let mut stem = format!("confusion{prefix}");
+                let mut title = title(&spec.question);
+                if let Some(g) = group.filter(|g| g.as_str() != ALL) {
+                    stem = format!("{stem}_{g}");
+                    let label = protocol
+                        .between
+                        .as_ref()
+                        .and_then(|b| b.levels.iter().find(|l| &l.name == g))
+                        .map_or(g.as_str(), |l| l.label.as_str());
+                    title = format!("{title} · {label}");
+                }
+                if let Some((factor, level)) = split {
+                    stem = format!("{stem}_{level}");
+                    title = format!("{title} · {}", label_of(protocol, factor, level));
+                }
+                files.push(figure!(dir, stem, size, |root| confusion_figure(
+                    root, protocol, &panels, grid, &title
+                )));
+            }
         }
     }
     for analysis in report.analyses.iter().filter(|a| !a.mixed) {
