@@ -31,9 +31,10 @@ enum Command {
     /// Repeated-measures (or mixed) ANOVA with Mauchly's test, GG/HF/LB corrections,
     /// pairwise comparisons, Shapiro-Wilk and boxplot outliers.
     Anova(AnovaArgs),
-    /// The study report from session CSVs: ANOVAs per media and measure, mixed ANOVAs,
-    /// post-hoc tests, confusion matrices and heatmaps, bar charts, APA text; Markdown, HTML,
-    /// JSON and CSV tables.
+    /// The study report from session CSVs, as the protocol's plan declares: exclusions, an
+    /// ANOVA per analysis, between level and measure, mixed ANOVAs, post-hoc and
+    /// nonparametric tests, confusion matrices and heatmaps, bar charts, APA text; Markdown,
+    /// HTML, JSON and CSV tables.
     Report(ReportArgs),
 }
 
