@@ -125,14 +125,42 @@ pub fn did_you_mean<'c>(
         .map(|(_, c)| c)
 }
 
-/// A help line that suggests the nearest candidate and lists the rest.
+/// How many names a message lists before it says how many more there are.
+pub const LISTED_NAMES: usize = 12;
+
+/// `a, b, c` — or, past [`LISTED_NAMES`], the first ones and "… and 2,988 more", so a
+/// mistake in a design with thousands of levels gives a message, not a page.
+pub fn short_list<S: AsRef<str>>(items: &[S]) -> String {
+    let shown: Vec<&str> = items.iter().take(LISTED_NAMES).map(AsRef::as_ref).collect();
+    let rest = items.len().saturating_sub(LISTED_NAMES);
+    if rest == 0 {
+        shown.join(", ")
+    } else {
+        format!("{} … and {} more", shown.join(", "), thousands(rest))
+    }
+}
+
+/// 2988 → "2,988".
+fn thousands(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// A help line that suggests the nearest candidate and lists the rest (shortened).
 pub fn suggestion_help(word: &str, candidates: &[&str]) -> String {
     match did_you_mean(word, candidates.iter().copied()) {
         Some(best) => format!(
             "did you mean `{best}`? expected one of: {}",
-            candidates.join(", ")
+            short_list(candidates)
         ),
-        None => format!("expected one of: {}", candidates.join(", ")),
+        None => format!("expected one of: {}", short_list(candidates)),
     }
 }
 
@@ -150,6 +178,17 @@ mod tests {
         let eq = text.rfind('=').unwrap();
         assert_eq!(map.line_column(eq), (2, 4));
         assert_eq!(map.line_column(10_000), (3, 1));
+    }
+
+    #[test]
+    fn long_lists_are_shortened_with_a_count() {
+        let names: Vec<String> = (0..3000).map(|i| format!("l{i}")).collect();
+        assert_eq!(
+            short_list(&names),
+            "l0, l1, l2, l3, l4, l5, l6, l7, l8, l9, l10, l11 … and 2,988 more"
+        );
+        assert_eq!(short_list(&["a", "b"]), "a, b");
+        assert_eq!(thousands(1_234_567), "1,234,567");
     }
 
     #[test]

@@ -12,7 +12,7 @@ use sha2::{Digest, Sha256};
 use toml::Spanned;
 
 use crate::design::phase_trials;
-use crate::diagnostic::{Diagnostic, SourceMap, did_you_mean, suggestion_help};
+use crate::diagnostic::{Diagnostic, SourceMap, did_you_mean, short_list, suggestion_help};
 use crate::format::{
     RawBetween, RawFactor, RawPhase, RawProtocol, RawQuestion, RawRandomization, RawStimulusSet,
     Str, StrMap,
@@ -590,7 +590,10 @@ impl Validator<'_> {
         if !missing.is_empty() {
             self.error(
                 roles.span(),
-                format!("levels without a role in `{owner}`: {}", missing.join(", ")),
+                format!(
+                    "levels without a role in `{owner}`: {}",
+                    short_list(&missing)
+                ),
                 Some("give every level `primary` or `secondary`".to_owned()),
             );
             return None;
@@ -802,7 +805,7 @@ impl Validator<'_> {
                 .filter(|c| !used.contains(c))
                 .collect();
             if !missing.is_empty() {
-                self.error(s.stimulus_id.span(), format!("the stimulus_id template of {context} does not use the crossed factor(s) {}, so several trials would share one stimulus id", missing.join(", ")), Some(format!("include {} in the template", missing.iter().map(|m| format!("{{{m}}}")).collect::<Vec<_>>().join(" and "))));
+                self.error(s.stimulus_id.span(), format!("the stimulus_id template of {context} does not use the crossed factor(s) {}, so several trials would share one stimulus id", short_list(&missing)), Some(format!("include {} in the template", missing.iter().map(|m| format!("{{{m}}}")).collect::<Vec<_>>().join(" and "))));
             }
         }
         let mut file_attributes = attributes.clone();
@@ -1262,7 +1265,7 @@ impl Validator<'_> {
                     .filter(|l| !options_levels.iter().any(|o| o.name == *l))
                     .collect();
                 if !missing.is_empty() {
-                    self.error(options.span(), format!("{context} is scored against `{}`, but its options lack the level(s) {}", factor.name, missing.join(", ")), Some("every level of the scored factor must be an option".to_owned()));
+                    self.error(options.span(), format!("{context} is scored against `{}`, but its options lack the level(s) {}", factor.name, short_list(&missing)), Some("every level of the scored factor must be an option".to_owned()));
                 }
                 Some(factor.name.clone())
             }

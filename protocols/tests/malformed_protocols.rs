@@ -682,3 +682,26 @@ mod fuzzish {
         }
     }
 }
+
+/// A mistake in a design with thousands of levels gives a short message: the list of what is
+/// declared is cut to its first names and a count.
+#[test]
+fn a_typo_among_3000_levels_lists_a_dozen_and_a_count() {
+    let levels: Vec<String> = (0..3000).map(|i| format!("\"c{i}\"")).collect();
+    let text = MIENCAP_PROTOCOL_TOML
+        .replacen(
+            "levels = [\"blendshape\", \"nrt\", \"rt\"]",
+            &format!(
+                "levels = [\"blendshape\", \"nrt\", \"rt\", {}]",
+                levels.join(", ")
+            ),
+            1,
+        )
+        .replacen("method = \"blendshape\" }", "method = \"blendshap\" }", 1);
+    let error = parse_bytes(Path::new("big.toml"), text.as_bytes())
+        .unwrap_err()
+        .to_string();
+    assert!(error.contains("did you mean `blendshape`?"), "{error}");
+    assert!(error.contains("… and 2,991 more"), "{error}");
+    assert!(error.len() < 1000, "{} bytes: {error}", error.len());
+}

@@ -224,7 +224,7 @@ fn read_rows(
                 column: column.clone(),
                 ours: column.clone(),
                 suggestion: None,
-                available: names.join(", "),
+                available: protocols::diagnostic::short_list(&names),
             });
         };
         rows.retain(|r| r.get(index).map(str::trim) == Some(value.as_str()));
@@ -375,7 +375,7 @@ fn read_file(
                     suggestion: suggestion(&names, &theirs),
                     column: theirs,
                     ours,
-                    available: names.join(", "),
+                    available: protocols::diagnostic::short_list(&names),
                 });
             }
             None => {}
@@ -456,12 +456,9 @@ fn read_file(
                         value: level.to_owned(),
                         place: place(row),
                         factor: b.name.clone(),
-                        declared: b
-                            .levels
-                            .iter()
-                            .map(|l| l.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", "),
+                        declared: protocols::diagnostic::short_list(
+                            &b.levels.iter().map(|l| l.name.as_str()).collect::<Vec<_>>(),
+                        ),
                     });
                 }
                 Some(level.to_owned())
@@ -478,7 +475,9 @@ fn read_file(
                     value: level.to_owned(),
                     place: place(row),
                     factor: f.name.clone(),
-                    declared: f.level_names().collect::<Vec<_>>().join(", "),
+                    declared: protocols::diagnostic::short_list(
+                        &f.level_names().collect::<Vec<_>>(),
+                    ),
                 });
             }
             levels.insert(f.name.clone(), level.to_owned());
@@ -530,11 +529,9 @@ fn read_file(
                             format!(
                                 "an option of `{}` ({}); map others with --recode",
                                 q.id,
-                                options
-                                    .iter()
-                                    .map(|o| o.name.as_str())
-                                    .collect::<Vec<_>>()
-                                    .join(", ")
+                                protocols::diagnostic::short_list(
+                                    &options.iter().map(|o| o.name.as_str()).collect::<Vec<_>>()
+                                )
                             ),
                         ));
                     }
