@@ -37,6 +37,16 @@ pub struct RawProtocol {
     pub confusions: Option<Spanned<Vec<Spanned<RawConfusion>>>>,
     /// Which participants and trials the report leaves out, and why (format 2).
     pub exclusions: Option<Spanned<RawExclusions>>,
+    /// Raised limits for designs beyond the defaults (format 2).
+    pub limits: Option<Spanned<RawLimits>>,
+}
+
+/// `[limits]` (format 2).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLimits {
+    pub trials_per_session: Option<Spanned<i64>>,
+    pub levels_per_factor: Option<Spanned<i64>>,
 }
 
 /// `[exclusions]` (format 2).

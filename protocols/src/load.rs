@@ -30,9 +30,15 @@ pub const FORMAT_VERSION: i64 = 2;
 pub const READABLE_FORMAT_VERSIONS: &[i64] = &[1, 2];
 /// The results column of the between factor when the protocol names none.
 pub const DEFAULT_BETWEEN_COLUMN: &str = "condition";
-/// The most trials one session (or one stimulus set) may have: far beyond any lab session,
-/// and small enough that a schedule is built in milliseconds.
+/// The most trials one session (or one stimulus set) may have unless `[limits]` raises it: far
+/// beyond any lab session, and small enough that a schedule is built in milliseconds.
 pub const MAX_TRIALS_PER_SESSION: usize = 10_000;
+/// The most levels a factor (or options a choice) may have unless `[limits]` raises it.
+pub const MAX_LEVELS_PER_FACTOR: usize = 1_000;
+/// How far `[limits]` may raise each limit: past these, a schedule or a results file no
+/// longer fits what one session can hold.
+pub const CEILING_TRIALS_PER_SESSION: usize = 1_000_000;
+pub const CEILING_LEVELS_PER_FACTOR: usize = 100_000;
 /// The most points a rating scale may have (each is a button on screen).
 pub const MAX_SCALE_POINTS: i64 = 101;
 /// The study seed when a protocol names none.
@@ -115,6 +121,8 @@ fn parse_str(path: &Path, text: &str, bytes: &[u8]) -> Result<Protocol, LoadErro
         map: &map,
         diagnostics: Vec::new(),
         format_version: *raw.format_version.get_ref(),
+        trials_per_session: MAX_TRIALS_PER_SESSION,
+        levels_per_factor: MAX_LEVELS_PER_FACTOR,
     };
     let protocol = validator.protocol(raw, hex_sha256(bytes));
     match protocol {
@@ -169,6 +177,9 @@ pub(crate) struct Validator<'a> {
     pub(crate) diagnostics: Vec<Diagnostic>,
     /// The file's format_version; keys added by format 2 are refused in a format 1 file.
     pub(crate) format_version: i64,
+    /// The limits in force: the defaults, or what `[limits]` raised them to.
+    pub(crate) trials_per_session: usize,
+    pub(crate) levels_per_factor: usize,
 }
 
 /// Names usable in file paths, CSV cells and template placeholders.
@@ -208,6 +219,41 @@ impl Validator<'_> {
                 format!("`{key}` needs format_version = 2; this file declares format_version = 1"),
                 Some("set format_version = 2 at the top of the file (format 2 reads every format 1 key)".to_owned()),
             );
+        }
+    }
+
+    /// `[limits]`: each a positive integer up to its ceiling, raising (or lowering) a default.
+    fn limits(&mut self, raw: Option<&Spanned<crate::format::RawLimits>>) {
+        self.needs_format_2_at(raw.map(Spanned::span), "[limits]");
+        let Some(raw) = raw else { return };
+        let read = |v: &mut Self, value: &Option<Spanned<i64>>, key: &str, ceiling: usize| {
+            let value = value.as_ref()?;
+            let n = v.positive(value, &format!("[limits] {key}"))?;
+            if n > ceiling {
+                v.error(
+                    value.span(),
+                    format!("[limits] {key} = {n} is above the most Mien allows, {ceiling}"),
+                    Some("split the study into several protocols".to_owned()),
+                );
+                return None;
+            }
+            Some(n)
+        };
+        if let Some(n) = read(
+            self,
+            &raw.get_ref().trials_per_session,
+            "trials_per_session",
+            CEILING_TRIALS_PER_SESSION,
+        ) {
+            self.trials_per_session = n;
+        }
+        if let Some(n) = read(
+            self,
+            &raw.get_ref().levels_per_factor,
+            "levels_per_factor",
+            CEILING_LEVELS_PER_FACTOR,
+        ) {
+            self.levels_per_factor = n;
         }
     }
 
@@ -252,6 +298,20 @@ impl Validator<'_> {
         min_count: usize,
     ) -> Vec<Level> {
         let errors_before = self.diagnostics.len();
+        if levels.get_ref().len() > self.levels_per_factor {
+            self.error(
+                levels.span(),
+                format!(
+                    "`{owner}` has {} levels; a list of levels has at most {}",
+                    levels.get_ref().len(),
+                    self.levels_per_factor
+                ),
+                Some(format!(
+                    "check the list; a design that really needs more sets [limits] levels_per_factor = N (at most {CEILING_LEVELS_PER_FACTOR})"
+                )),
+            );
+            return Vec::new();
+        }
         if levels.get_ref().len() < min_count {
             let message = if levels.get_ref().is_empty() {
                 format!("`{owner}` has an empty level list")
@@ -338,6 +398,7 @@ impl Validator<'_> {
             description: raw.study.description.clone(),
         };
 
+        self.limits(raw.limits.as_ref());
         // Stages: each later stage refers to what the earlier ones declare, so it runs only
         // when those are clean; one mistake gives one message, not a cascade.
         let factors = self.factors(&raw.factors);
@@ -982,7 +1043,8 @@ impl Validator<'_> {
             .zip(raw.stimulus_sets.get_ref())
         {
             let size = set_size(set);
-            if size.is_none_or(|n| n > MAX_TRIALS_PER_SESSION) {
+            let limit = self.trials_per_session;
+            if size.is_none_or(|n| n > limit) {
                 let levels: Vec<String> = set
                     .cross
                     .iter()
@@ -992,12 +1054,12 @@ impl Validator<'_> {
                 self.error(
                     raw_set.cross.as_ref().map_or(raw_set.id.span(), Spanned::span),
                     format!(
-                        "stimulus set `{}` crosses {} levels, {} stimuli; a session has at most {MAX_TRIALS_PER_SESSION} trials",
+                        "stimulus set `{}` crosses {} levels, {} stimuli; a session has at most {limit} trials",
                         set.id,
                         levels.join(" × "),
                         size.map_or_else(|| "more than 2^64".to_owned(), |n| n.to_string())
                     ),
-                    Some("cross fewer factors or levels, or split the study".to_owned()),
+                    Some(format!("cross fewer factors or levels, or split the study; a design that really needs more sets [limits] trials_per_session = N (at most {CEILING_TRIALS_PER_SESSION})")),
                 );
             }
         }
@@ -1017,15 +1079,16 @@ impl Validator<'_> {
                 .filter_map(set_size)
                 .sum();
             let total = one_pass.checked_mul(phase.repeat);
-            if total.is_none_or(|n| n > MAX_TRIALS_PER_SESSION) {
+            let limit = self.trials_per_session;
+            if total.is_none_or(|n| n > limit) {
                 self.error(
                     raw_phase.repeat.as_ref().map_or(raw_phase.sets.span(), Spanned::span),
                     format!(
-                        "the {name} phase would have {} trials ({one_pass} × {} repeats); a session has at most {MAX_TRIALS_PER_SESSION}",
+                        "the {name} phase would have {} trials ({one_pass} × {} repeats); a session has at most {limit}",
                         total.map_or_else(|| "more than 2^64".to_owned(), |n| n.to_string()),
                         phase.repeat
                     ),
-                    Some("lower `repeat`, or use fewer stimuli per phase".to_owned()),
+                    Some(format!("lower `repeat`, or use fewer stimuli per phase; a session that really needs more sets [limits] trials_per_session = N (at most {CEILING_TRIALS_PER_SESSION})")),
                 );
             }
         }

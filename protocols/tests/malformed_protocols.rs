@@ -458,6 +458,13 @@ const CASES: &[Case] = &[
         at: "\"method\"\n\n[texts]",
         says: &["`columns` and `rows` are the same factor"],
     },
+    Case {
+        name: "limits: above the ceiling",
+        find: "\n[texts]",
+        replace: "\n[limits]\ntrials_per_session = 5000000\n\n[texts]",
+        at: "5000000",
+        says: &["[limits] trials_per_session = 5000000 is above the most Mien allows, 1000000"],
+    },
 ];
 
 fn line_column(text: &str, marker: &str) -> (usize, usize) {
@@ -697,11 +704,62 @@ fn a_typo_among_3000_levels_lists_a_dozen_and_a_count() {
             ),
             1,
         )
-        .replacen("method = \"blendshape\" }", "method = \"blendshap\" }", 1);
+        .replacen("method = \"blendshape\" }", "method = \"blendshap\" }", 1)
+        .replacen(
+            "\n[texts]",
+            "\n[limits]\nlevels_per_factor = 5000\n\n[texts]",
+            1,
+        );
     let error = parse_bytes(Path::new("big.toml"), text.as_bytes())
         .unwrap_err()
         .to_string();
     assert!(error.contains("did you mean `blendshape`?"), "{error}");
     assert!(error.contains("… and 2,991 more"), "{error}");
     assert!(error.len() < 1000, "{} bytes: {error}", error.len());
+}
+
+/// A factor with more levels than the default limit is refused with the way to raise it; a
+/// `[limits]` table raises it, and a raised trial limit lets a long session load.
+#[test]
+fn limits_refuse_with_the_way_to_raise_them_and_limits_raise_them() {
+    let levels: Vec<String> = (0..1500).map(|i| format!("\"m{i}\"")).collect();
+    let many = MIENCAP_PROTOCOL_TOML.replacen(
+        "levels = [\"blendshape\", \"nrt\", \"rt\"]",
+        &format!(
+            "levels = [\"blendshape\", \"nrt\", \"rt\", {}]",
+            levels.join(", ")
+        ),
+        1,
+    );
+    let error = parse_bytes(Path::new("many.toml"), many.as_bytes())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("`method` has 1503 levels; a list of levels has at most 1000")
+            && error.contains("[limits] levels_per_factor = N (at most 100000)"),
+        "{error}"
+    );
+    // 91 trials × 120 repeats = 10,920 > 10,000: refused, then allowed by [limits].
+    let long = MIENCAP_PROTOCOL_TOML.replacen(
+        "sets = [\"human\", \"characters\"]\nexpected_trials = 91",
+        "sets = [\"human\", \"characters\"]\nrepeat = 120\nexpected_trials = 10920",
+        1,
+    );
+    assert_ne!(long, MIENCAP_PROTOCOL_TOML);
+    let error = parse_bytes(Path::new("long.toml"), long.as_bytes())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("a session has at most 10000")
+            && error.contains("[limits] trials_per_session = N"),
+        "{error}"
+    );
+    let raised = long.replacen(
+        "\n[texts]",
+        "\n[limits]\ntrials_per_session = 20000\n\n[texts]",
+        1,
+    );
+    let protocol =
+        parse_bytes(Path::new("raised.toml"), raised.as_bytes()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(protocol.main.repeat, 120);
 }
