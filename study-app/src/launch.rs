@@ -125,8 +125,7 @@ pub fn launch(
             crate::clip::probe(&bytes).map_err(|e| located(&e))?;
             loaded.push(Stimulus::Clip(bytes));
         } else {
-            let image = image::open(&path).map_err(|e| located(&e))?.to_rgba8();
-            loaded.push(Stimulus::Image(image));
+            loaded.push(Stimulus::Image(decode_image(&path)?));
         }
     }
     Ok(Launched {
@@ -134,4 +133,59 @@ pub fn launch(
         store,
         stimuli: loaded,
     })
+}
+
+/// The largest stimulus image side: beyond any screen (8K is 7680), and a decoded
+/// 8192 × 8192 RGBA image is already 256 MiB.
+pub const MAX_IMAGE_SIDE: u32 = 8192;
+
+/// A stimulus image decoded to RGBA, its size checked from the header before anything is
+/// decoded (the image crate's limits guard the decoder too).
+pub fn decode_image(path: &Path) -> Result<image::RgbaImage, String> {
+    let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let (width, height) = image::image_dimensions(path).map_err(|e| located(&e))?;
+    if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
+        return Err(format!(
+            "{}: the image is {width} × {height} pixels; a stimulus image has at most {MAX_IMAGE_SIDE} pixels a side\n  help: scale it down, e.g. `ffmpeg -i in.png -vf \"scale='min(2048,iw)':-2\" out.png` (it is shown letterboxed at screen size anyway)",
+            path.display()
+        ));
+    }
+    let mut reader = image::ImageReader::open(path)
+        .and_then(image::ImageReader::with_guessed_format)
+        .map_err(|e| located(&e))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE);
+    limits.max_alloc = Some(u64::from(MAX_IMAGE_SIDE) * u64::from(MAX_IMAGE_SIDE) * 4);
+    reader.limits(limits);
+    Ok(reader.decode().map_err(|e| located(&e))?.to_rgba8())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stimulus wider than any screen is refused from its header, with its size and a fix;
+    /// one of a sensible size decodes.
+    #[test]
+    fn an_oversized_stimulus_image_is_refused_before_decoding() {
+        let dir = std::env::temp_dir().join(format!("mien-big-image-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let wide = dir.join("wide.png");
+        image::RgbaImage::new(MAX_IMAGE_SIDE + 1, 2)
+            .save(&wide)
+            .expect("write the test image");
+        let error = decode_image(&wide).expect_err("too wide");
+        assert!(
+            error.contains("is 8193 × 2 pixels") && error.contains("at most 8192"),
+            "{error}"
+        );
+        let small = dir.join("small.png");
+        image::RgbaImage::new(64, 32).save(&small).expect("write");
+        assert_eq!(
+            decode_image(&small).expect("decodes").dimensions(),
+            (64, 32)
+        );
+        std::fs::remove_dir_all(&dir).expect("clean up");
+    }
 }
