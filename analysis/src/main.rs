@@ -12,12 +12,10 @@ use clap::{Parser, Subcommand};
     name = "analysis",
     version,
     about = "Repeated-measures ANOVA, post-hoc tests and assumption checks for Mien (or any long-format) CSVs",
-    after_help = "Example (the reference study's intensity ratings, image condition):\n  \
-        analysis anova results.csv --subject participant_id --within character,target_emotion,method \\\n    \
-        --dv rating_intensity --where condition=image --where is_practice=false\n\
-        Mixed design with media between participants, as JSON:\n  \
-        analysis anova results.csv --subject participant_id --within character,target_emotion,method \\\n    \
-        --dv rating_intensity --between condition --where is_practice=false --json\n\
+    after_help = "Example (a 3 × 2 design of the style-uncanny example protocol's sessions):\n  \
+        analysis anova results.csv --subject participant_id --within style,animation_source \\\n    \
+        --dv naturalness --where is_practice=false\n\
+        Add --between condition for a mixed design, --json for one JSON object.\n\
         The whole study report from a results folder:\n  \
         analysis report results/miencap --out report/"
 )]

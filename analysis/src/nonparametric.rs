@@ -14,7 +14,7 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 use statrs::distribution::{ChiSquared, Normal};
 
-use crate::posthoc::holm_adjust;
+use crate::posthoc::{Adjustment, holm_adjust};
 use crate::tails::upper;
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -42,6 +42,15 @@ pub struct SignedRank {
     pub p_holm: f64,
     /// How p was computed: `exact`, `permutation` or `normal`.
     pub method: &'static str,
+}
+
+impl SignedRank {
+    pub fn p_adjusted(&self, adjustment: Adjustment) -> f64 {
+        match adjustment {
+            Adjustment::Bonferroni => self.p_bonf,
+            Adjustment::Holm => self.p_holm,
+        }
+    }
 }
 
 /// 1-based ranks, ties given their average rank (scipy `rankdata(method="average")`), and the

@@ -127,7 +127,7 @@ proptest! {
 
 mod loaders {
     use super::*;
-    use analysis::report::{ReportOptions, trials::Mapping};
+    use analysis::report::ReportOptions;
     use analysis::{Spec, load_csv};
 
     fn spec() -> Spec {
@@ -157,7 +157,7 @@ mod loaders {
                 std::fs::write(&path, &bytes).unwrap();
                 let _ = load_csv(&path, &spec());
                 let _ = load_csv(&path, &Spec { wide_separator: Some("_".into()), ..spec() });
-                let options = ReportOptions { out: dir.join("out"), mapping: Mapping::default(), confusion_per: None, allow_incomplete: false, no_exclusions: false, emit_r: false };
+                let options = ReportOptions::new(dir.join("out"));
                 let _ = analysis::report::run(&protocols::miencap().unwrap(), std::slice::from_ref(&path), &options, &mut |_| {});
             }
         }

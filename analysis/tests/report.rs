@@ -22,14 +22,7 @@ fn temp_out(name: &str) -> PathBuf {
 #[test]
 fn confusion_matrices_equal_scikit_learn() {
     let out = temp_out("sklearn");
-    let options = ReportOptions {
-        out: out.clone(),
-        mapping: Mapping::default(),
-        confusion_per: None,
-        allow_incomplete: false,
-        no_exclusions: false,
-        emit_r: false,
-    };
+    let options = ReportOptions::new(out.clone());
     let report = run(
         &protocols::miencap().unwrap(),
         &[fixture("confusion_trials.csv")],
@@ -132,12 +125,8 @@ fn write(dir: &Path, name: &str, header: &str, lines: impl Iterator<Item = Strin
 fn report_of(file: &Path, mapping: Mapping, out: &str) -> analysis::report::Report {
     let out = temp_out(out);
     let options = ReportOptions {
-        out: out.clone(),
         mapping,
-        confusion_per: None,
-        allow_incomplete: false,
-        no_exclusions: false,
-        emit_r: false,
+        ..ReportOptions::new(out.clone())
     };
     let report = run(
         &protocols::miencap().unwrap(),
@@ -441,14 +430,7 @@ fn an_unknown_level_is_refused_with_the_fix() {
         }),
     );
     let out = temp_out("unknown");
-    let options = ReportOptions {
-        out: out.clone(),
-        mapping: Mapping::default(),
-        confusion_per: None,
-        allow_incomplete: false,
-        no_exclusions: false,
-        emit_r: false,
-    };
+    let options = ReportOptions::new(out.clone());
     let error = run(
         &protocols::miencap().unwrap(),
         &[file],
@@ -508,12 +490,8 @@ fn a_non_reference_design_equals_r_afex() {
     .unwrap();
     let out = temp_out("afex");
     let options = ReportOptions {
-        out: out.clone(),
-        mapping: Mapping::default(),
-        confusion_per: None,
-        allow_incomplete: false,
-        no_exclusions: false,
         emit_r: true,
+        ..ReportOptions::new(out.clone())
     };
     let report = run(
         &protocol,
@@ -616,14 +594,7 @@ fn merged_folders_refuse_another_protocol_and_a_participant_in_two_groups() {
     let text = std::fs::read_to_string(&study).unwrap();
     let refuse = |files: Vec<PathBuf>, says: &[&str]| {
         let out = temp_out("merge");
-        let options = ReportOptions {
-            out: out.clone(),
-            mapping: Mapping::default(),
-            confusion_per: None,
-            allow_incomplete: false,
-            no_exclusions: false,
-            emit_r: false,
-        };
+        let options = ReportOptions::new(out.clone());
         let error = run(
             &protocols::miencap().unwrap(),
             &files,

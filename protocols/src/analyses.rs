@@ -411,21 +411,6 @@ impl Validator<'_> {
             }
             None => Vec::new(),
         };
-        let crossed_by_all = |sets: &[String]| -> Vec<String> {
-            protocol
-                .factors
-                .iter()
-                .filter(|f| {
-                    !sets.is_empty()
-                        && sets.iter().all(|s| {
-                            protocol
-                                .stimulus_set(s)
-                                .is_some_and(|set| set.cross.contains(&f.name))
-                        })
-                })
-                .map(|f| f.name.clone())
-                .collect()
-        };
         let within: Vec<String> = match &raw.within {
             Some(list) => {
                 let names: Vec<&str> = protocol.factors.iter().map(|f| f.name.as_str()).collect();
@@ -452,22 +437,14 @@ impl Validator<'_> {
                 }
                 out
             }
-            None => default_within(protocol, &sets),
+            None => crossed_by_all(protocol, &sets),
         };
         if self.diagnostics.len() != errors_before {
             return None;
         }
         // The sets: as given, or every main set crossing all the within factors.
         let sets = if sets.is_empty() {
-            main_sets
-                .iter()
-                .filter(|s| {
-                    protocol
-                        .stimulus_set(s)
-                        .is_some_and(|set| within.iter().all(|f| set.cross.contains(f)))
-                })
-                .map(|s| (*s).to_owned())
-                .collect()
+            main_sets_crossing(protocol, &within)
         } else {
             sets
         };
@@ -486,7 +463,7 @@ impl Validator<'_> {
             );
             return None;
         }
-        let crossed = crossed_by_all(&sets);
+        let crossed = crossed_by_all(protocol, &sets);
         let uncrossed: Vec<&String> = within.iter().filter(|f| !crossed.contains(f)).collect();
         if let Some(first) = uncrossed.first() {
             let span = raw
@@ -820,9 +797,24 @@ impl Validator<'_> {
     }
 }
 
+/// The main-phase sets that cross every one of `within`.
+fn main_sets_crossing(protocol: &Protocol, within: &[String]) -> Vec<String> {
+    protocol
+        .main
+        .sets
+        .iter()
+        .filter(|s| {
+            protocol
+                .stimulus_set(s)
+                .is_some_and(|set| within.iter().all(|f| set.cross.contains(f)))
+        })
+        .cloned()
+        .collect()
+}
+
 /// The factors crossed by every given set, or (no sets given) by the main sets that cross
 /// the most factors; in the protocol's factor order.
-fn default_within(protocol: &Protocol, sets: &[String]) -> Vec<String> {
+fn crossed_by_all(protocol: &Protocol, sets: &[String]) -> Vec<String> {
     let crossed = |id: &str| -> Vec<&str> {
         protocol
             .stimulus_set(id)
@@ -902,7 +894,7 @@ fn default_bars(within: &[String]) -> Bars {
 }
 
 fn default_analysis(protocol: &Protocol) -> Option<AnalysisSpec> {
-    let within = default_within(protocol, &[]);
+    let within = crossed_by_all(protocol, &[]);
     if within.is_empty() {
         return None;
     }
@@ -910,17 +902,7 @@ fn default_analysis(protocol: &Protocol) -> Option<AnalysisSpec> {
     if measures.is_empty() {
         return None;
     }
-    let sets = protocol
-        .main
-        .sets
-        .iter()
-        .filter(|s| {
-            protocol
-                .stimulus_set(s)
-                .is_some_and(|set| within.iter().all(|f| set.cross.contains(f)))
-        })
-        .cloned()
-        .collect();
+    let sets = main_sets_crossing(protocol, &within);
     Some(AnalysisSpec {
         id: "main".to_owned(),
         sets,

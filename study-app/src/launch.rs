@@ -143,16 +143,20 @@ pub const MAX_IMAGE_SIDE: u32 = 8192;
 /// decoded (the image crate's limits guard the decoder too).
 pub fn decode_image(path: &Path) -> Result<image::RgbaImage, String> {
     let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let (width, height) = image::image_dimensions(path).map_err(|e| located(&e))?;
+    let bytes = std::fs::read(path).map_err(|e| located(&e))?;
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(&bytes))
+            .with_guessed_format()
+            .map_err(|e| located(&e))
+    };
+    let (width, height) = reader()?.into_dimensions().map_err(|e| located(&e))?;
     if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
         return Err(format!(
             "{}: the image is {width} × {height} pixels; a stimulus image has at most {MAX_IMAGE_SIDE} pixels a side\n  help: scale it down, e.g. `ffmpeg -i in.png -vf \"scale='min(2048,iw)':-2\" out.png` (it is shown letterboxed at screen size anyway)",
             path.display()
         ));
     }
-    let mut reader = image::ImageReader::open(path)
-        .and_then(image::ImageReader::with_guessed_format)
-        .map_err(|e| located(&e))?;
+    let mut reader = reader()?;
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(MAX_IMAGE_SIDE);
     limits.max_image_height = Some(MAX_IMAGE_SIDE);

@@ -10,7 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use analysis::report::{Report, ReportOptions, run, trials::Mapping};
+use analysis::report::{Report, ReportOptions, run};
 use protocols::manifest::Manifest;
 
 fn temp(name: &str) -> PathBuf {
@@ -63,12 +63,8 @@ fn pipeline() -> Run {
     let pause = std::time::Duration::ZERO;
     study_app::simulate::simulate(&protocol, &results, 24, 7, pause, Some(&stimuli)).unwrap();
     let options = ReportOptions {
-        out: out.clone(),
-        mapping: Mapping::default(),
         confusion_per: Some("character".to_owned()),
-        allow_incomplete: false,
-        no_exclusions: false,
-        emit_r: false,
+        ..ReportOptions::new(out.clone())
     };
     let report = run(
         &protocol,

@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use analysis::report::{Analysis, Report, ReportOptions, run, trials::Mapping};
+use analysis::report::{Analysis, Report, ReportOptions, run};
 use protocols::model::QuestionKind;
 
 fn example(name: &str) -> protocols::Protocol {
@@ -45,12 +45,8 @@ fn simulate_and_report_with(name: &str, participants: u32, no_exclusions: bool) 
     .unwrap();
     let out = root.join("report");
     let options = ReportOptions {
-        out: out.clone(),
-        mapping: Mapping::default(),
-        confusion_per: None,
-        allow_incomplete: false,
         no_exclusions,
-        emit_r: false,
+        ..ReportOptions::new(out.clone())
     };
     let report = run(
         &protocol,
@@ -103,18 +99,10 @@ fn ranges_are_the_questions(study: &Study) {
 /// group and stimulus set, made here from the CSVs.
 fn confusions_equal_an_independent_count(study: &Study) {
     let protocol = &study.protocol;
-    let mut files = Vec::new();
-    let mut stack = vec![study.results.clone()];
-    while let Some(dir) = stack.pop() {
-        for entry in std::fs::read_dir(dir).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                stack.push(path);
-            } else if path.to_string_lossy().ends_with("_trials.csv") {
-                files.push(path);
-            }
-        }
-    }
+    let files: Vec<PathBuf> = mien_tests::files_under(&study.results)
+        .into_iter()
+        .filter(|p| p.to_string_lossy().ends_with("_trials.csv"))
+        .collect();
     assert!(!files.is_empty());
     assert!(!study.report.confusion.is_empty());
     for m in &study.report.confusion {
@@ -378,14 +366,7 @@ fn confusion_panels_by_any_two_factors() {
     study_app::simulate::simulate(&protocol, &results, 4, 3, std::time::Duration::ZERO, None)
         .unwrap();
     let out = root.join("report");
-    let options = ReportOptions {
-        out: out.clone(),
-        mapping: Mapping::default(),
-        confusion_per: None,
-        allow_incomplete: false,
-        no_exclusions: false,
-        emit_r: false,
-    };
+    let options = ReportOptions::new(out.clone());
     let report = run(&protocol, &[results], &options, &mut |_| {}).unwrap();
     // Per media: the human panel once, and 4 characters × 3 methods.
     assert_eq!(report.confusion.len(), 2 * (1 + 4 * 3));

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use analysis::report::{ReportOptions, run, trials::Mapping};
+use analysis::report::{ReportOptions, run};
 
 fn rows(path: &Path) -> Vec<BTreeMap<String, String>> {
     let mut reader = csv::Reader::from_path(path).unwrap();
@@ -44,12 +44,8 @@ fn the_reference_report_equals_the_golden_tables() {
     .unwrap();
     let out = root.join("report");
     let options = ReportOptions {
-        out: out.clone(),
-        mapping: Mapping::default(),
         confusion_per: Some("character".to_owned()),
-        allow_incomplete: false,
-        no_exclusions: false,
-        emit_r: false,
+        ..ReportOptions::new(out.clone())
     };
     run(&protocol, &[results], &options, &mut |_| {}).unwrap();
     let golden = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("golden/miencap-report");

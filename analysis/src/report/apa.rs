@@ -156,12 +156,7 @@ pub fn sentences(
                 .position(|l| l == level)
                 .map_or(f64::NAN, |i| means.column(i).mean())
         };
-        let name_of = |level: &str| {
-            protocol
-                .factor(&factor.name)
-                .and_then(|f| f.levels.iter().find(|l| l.name == level))
-                .map_or(level.to_owned(), |l| l.label.clone())
-        };
+        let name_of = |level: &str| super::label_of(protocol, &factor.name, level).to_owned();
         let mean_text = |x: f64| {
             if measure.is_proportion() {
                 bounded(x, 3)
@@ -226,12 +221,12 @@ mod tests {
     #[test]
     fn effect_words_read_like_the_paper() {
         assert_eq!(
-            capitalise(&effect_words("method")),
-            "The main effect of method"
+            capitalise(&effect_words("style")),
+            "The main effect of style"
         );
         assert_eq!(
-            effect_words("character:method"),
-            "the character × method interaction"
+            effect_words("style:animation"),
+            "the style × animation interaction"
         );
     }
 }

@@ -735,10 +735,11 @@ fn exclusions(protocol: &Protocol, main: &[&Trial]) -> (Vec<ExcludedParticipant>
 pub fn compute(
     protocol: &Protocol,
     files: &[PathBuf],
-    trials: &[Trial],
+    read: &super::trials::Trials,
     options: &ReportOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Report, ReportError> {
+    let trials = read.trials.as_slice();
     let plan = &protocol.report;
     if plan.analyses.is_empty() && plan.confusions.is_empty() {
         return Err(ReportError::NothingToAnalyse(
@@ -754,7 +755,8 @@ pub fn compute(
         .collect();
     let (excluded, rt_outside) = exclusions(protocol, &all_main);
     let apply = !options.no_exclusions;
-    let is_excluded = |t: &Trial| excluded.iter().any(|e| e.participant == t.participant);
+    let excluded_ids: BTreeSet<&str> = excluded.iter().map(|e| e.participant.as_str()).collect();
+    let is_excluded = |t: &Trial| excluded_ids.contains(t.participant.as_str());
     let mut response_time_trials = 0;
     let main: Vec<&Trial> = all_main
         .iter()
@@ -902,7 +904,7 @@ pub fn compute(
     }
     let stimuli = stimulus_table(&all_measures, &main, protocol.between.is_some());
     Ok(Report {
-        collected_with: None,
+        collected_with: read.protocol_sha256.clone(),
         study_id: protocol.study.id.clone(),
         files: files.iter().map(|f| f.display().to_string()).collect(),
         participants: count(&main),

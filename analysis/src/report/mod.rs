@@ -123,6 +123,23 @@ impl Measure {
     }
 }
 
+/// A factor level's display label (its name when the protocol gives none).
+pub(crate) fn label_of<'a>(protocol: &'a Protocol, factor: &str, level: &'a str) -> &'a str {
+    protocol
+        .factor(factor)
+        .and_then(|f| f.levels.iter().find(|l| l.name == level))
+        .map_or(level, |l| l.label.as_str())
+}
+
+/// A between level's display label.
+pub(crate) fn group_label<'a>(protocol: &'a Protocol, group: &'a str) -> &'a str {
+    protocol
+        .between
+        .as_ref()
+        .and_then(|b| b.levels.iter().find(|l| l.name == group))
+        .map_or(group, |l| l.label.as_str())
+}
+
 pub(crate) fn capitalise(s: &str) -> String {
     let mut chars = s.chars();
     chars.next().map_or(String::new(), |c| {
@@ -336,6 +353,21 @@ pub struct ReportOptions {
     pub emit_r: bool,
 }
 
+impl ReportOptions {
+    /// Mien's own files into `out`: no mapping or extra figures, incomplete sessions refused,
+    /// the protocol's exclusions applied, no R script.
+    pub fn new(out: PathBuf) -> Self {
+        Self {
+            out,
+            mapping: Mapping::default(),
+            confusion_per: None,
+            allow_incomplete: false,
+            no_exclusions: false,
+            emit_r: false,
+        }
+    }
+}
+
 /// Reads the inputs, computes the report and writes every file into `options.out`.
 /// `progress` is told each step as it starts.
 pub fn run(
@@ -358,8 +390,7 @@ pub fn run(
     }
     progress(&format!("reading {} file(s)", files.len()));
     let read = trials::read_trials(&files, protocol, &options.mapping)?;
-    let mut report = compute(protocol, &files, &read.trials, options, progress)?;
-    report.collected_with = read.protocol_sha256;
+    let report = compute(protocol, &files, &read, options, progress)?;
     progress("writing tables, figures and the report");
     write::write_outputs(protocol, &report, out, options.emit_r)?;
     Ok(report)

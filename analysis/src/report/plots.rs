@@ -19,7 +19,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use protocols::Protocol;
 
 use super::confusion::ConfusionMatrix;
-use super::{ALL, Analysis, Report, ReportError};
+use super::{ALL, Analysis, Report, ReportError, group_label, label_of};
 
 const FONT: &str = "sans-serif";
 static FONTS: Once = Once::new();
@@ -155,13 +155,6 @@ const BAR_COLOURS: [RGBColor; 5] = [
     RGBColor(204, 121, 167),
     RGBColor(86, 180, 233),
 ];
-
-fn label_of<'a>(protocol: &'a Protocol, factor: &str, level: &'a str) -> &'a str {
-    protocol
-        .factor(factor)
-        .and_then(|f| f.levels.iter().find(|l| l.name == level))
-        .map_or(level, |l| l.label.as_str())
-}
 
 fn response_label<'a>(protocol: &'a Protocol, question: &str, level: &'a str) -> &'a str {
     let options = match protocol.question(question).map(|q| &q.kind) {
@@ -361,13 +354,6 @@ fn layout<'m>(
     columns_factor: Option<&str>,
 ) -> (Vec<Panel<'m>>, (usize, usize)) {
     let names = unique(matrices.iter().map(|m| m.panel.clone()));
-    let group_label = |group: &str| {
-        protocol
-            .between
-            .as_ref()
-            .and_then(|b| b.levels.iter().find(|l| l.name == group))
-            .map_or(group.to_owned(), |l| l.label.clone())
-    };
     let across: Vec<String> = match columns_factor {
         Some(f) => protocol
             .factor(f)
@@ -386,7 +372,7 @@ fn layout<'m>(
                 (Some(_), None) => (0, None),
                 (None, _) => (
                     across.iter().position(|g| g == &m.group).unwrap_or(0),
-                    (m.group != ALL).then(|| group_label(&m.group)),
+                    (m.group != ALL).then(|| group_label(protocol, &m.group).to_owned()),
                 ),
             };
             panels.push(Panel {
@@ -463,12 +449,7 @@ fn bar_chart<DB: DrawingBackend>(
     let group_text = if analysis.group == ALL {
         String::new()
     } else {
-        let label = protocol
-            .between
-            .as_ref()
-            .and_then(|b| b.levels.iter().find(|l| l.name == analysis.group))
-            .map_or(analysis.group.as_str(), |l| l.label.as_str());
-        format!(" · {label}")
+        format!(" · {}", group_label(protocol, &analysis.group))
     };
     draw_label(
         &root,
@@ -684,12 +665,7 @@ pub fn write_figures(
                 let mut title = title(&spec.question);
                 if let Some(g) = group.filter(|g| g.as_str() != ALL) {
                     stem = format!("{stem}_{g}");
-                    let label = protocol
-                        .between
-                        .as_ref()
-                        .and_then(|b| b.levels.iter().find(|l| &l.name == g))
-                        .map_or(g.as_str(), |l| l.label.as_str());
-                    title = format!("{title} · {label}");
+                    title = format!("{title} · {}", group_label(protocol, g));
                 }
                 if let Some((factor, level)) = split {
                     stem = format!("{stem}_{level}");

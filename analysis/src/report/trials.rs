@@ -285,17 +285,6 @@ pub struct Trials {
     pub protocol_sha256: Option<String>,
 }
 
-/// What a column of the protocol's record is read for.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Role {
-    Metadata,
-    Between,
-    Factor(usize),
-    Answer(usize),
-    Correct(usize),
-    ResponseTime,
-}
-
 fn suggestion(names: &[String], wanted: &str) -> Option<String> {
     names
         .iter()
@@ -310,21 +299,17 @@ fn suggestion(names: &[String], wanted: &str) -> Option<String> {
         .map(|(_, c)| c.clone())
 }
 
-/// The columns to read: (Mien name, role, required).
-fn wanted_columns(protocol: &Protocol) -> Vec<(String, Role, bool)> {
-    let mut out = vec![(PARTICIPANT.to_owned(), Role::Metadata, true)];
-    out.extend(
-        OPTIONAL_METADATA
-            .iter()
-            .map(|c| ((*c).to_owned(), Role::Metadata, false)),
-    );
+/// The columns to read: (Mien name, required).
+fn wanted_columns(protocol: &Protocol) -> Vec<(String, bool)> {
+    let mut out = vec![(PARTICIPANT.to_owned(), true)];
+    out.extend(OPTIONAL_METADATA.iter().map(|c| ((*c).to_owned(), false)));
     if let Some(b) = &protocol.between {
-        out.push((b.column.clone(), Role::Between, true));
+        out.push((b.column.clone(), true));
     }
-    for (i, f) in protocol.factors.iter().enumerate() {
-        out.push((f.column.clone(), Role::Factor(i), true));
+    for f in &protocol.factors {
+        out.push((f.column.clone(), true));
     }
-    for (i, q) in protocol.questions.iter().enumerate() {
+    for q in &protocol.questions {
         // A question the report analyses must be in the file; another (an unscored choice)
         // is read where present.
         let measured = !matches!(
@@ -334,16 +319,16 @@ fn wanted_columns(protocol: &Protocol) -> Vec<(String, Role, bool)> {
                 ..
             }
         );
-        out.push((q.column.clone(), Role::Answer(i), measured));
+        out.push((q.column.clone(), measured));
         if let QuestionKind::Choice {
             correct_column: Some(c),
             correct_factor: Some(_),
             ..
         } = &q.kind
         {
-            out.push((c.clone(), Role::Correct(i), false));
+            out.push((c.clone(), false));
         }
-        out.push((q.rt_column.clone(), Role::ResponseTime, false));
+        out.push((q.rt_column.clone(), false));
     }
     out
 }
@@ -359,7 +344,7 @@ fn read_file(
     let (names, records) = read_rows(path, &mapping.filters)?;
     // Mien name → (0-based index, the file's name).
     let mut columns: BTreeMap<String, (usize, String)> = BTreeMap::new();
-    for (ours, _, required) in wanted_columns(protocol) {
+    for (ours, required) in wanted_columns(protocol) {
         let theirs = mapping
             .columns
             .get(&ours)

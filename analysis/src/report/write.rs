@@ -10,7 +10,7 @@ use std::path::Path;
 use protocols::Protocol;
 use protocols::analyses::{BetweenUse, Sphericity};
 
-use super::{ALL, Analysis, Correction, Report, ReportError, apa, plots};
+use super::{ALL, Analysis, Correction, Report, ReportError, apa, group_label, label_of, plots};
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     let fail = |e: std::io::Error| ReportError::Write {
@@ -40,21 +40,6 @@ fn number(x: f64) -> String {
     } else {
         "n/a".into()
     }
-}
-
-fn label_of<'a>(protocol: &'a Protocol, factor: &str, level: &'a str) -> &'a str {
-    protocol
-        .factor(factor)
-        .and_then(|f| f.levels.iter().find(|l| l.name == level))
-        .map_or(level, |l| l.label.as_str())
-}
-
-fn group_label<'a>(protocol: &'a Protocol, group: &'a str) -> &'a str {
-    protocol
-        .between
-        .as_ref()
-        .and_then(|b| b.levels.iter().find(|l| l.name == group))
-        .map_or(group, |l| l.label.as_str())
 }
 
 fn effects_table(a: &Analysis) -> String {
@@ -404,7 +389,7 @@ pub(super) fn write_outputs(
                 "p_bonf",
                 "p_holm",
                 "kendall_w",
-                "method",
+                "p_method",
             ];
             write_file(
                 &tables.join(format!("nonparametric_{stem}.csv")),
@@ -740,10 +725,7 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
             let _ = writeln!(md, "{s}");
         }
         if let Some(np) = &a.nonparametric {
-            let adjusted = |s: &crate::nonparametric::SignedRank| match a.adjust {
-                protocols::analyses::Adjust::Bonferroni => s.p_bonf,
-                protocols::analyses::Adjust::Holm => s.p_holm,
-            };
+            let adjustment = super::compute::adjustment(a.adjust);
             let _ = writeln!(
                 md,
                 "\nNonparametric tests ({}): Friedman per factor on the participants' marginal means; Wilcoxon signed-rank pairs, {}-adjusted.\n",
@@ -780,7 +762,7 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
                     s.n,
                     apa::decimal(s.statistic, 1),
                     apa::p_cell(s.p),
-                    apa::p_cell(adjusted(s))
+                    apa::p_cell(s.p_adjusted(adjustment))
                 );
             }
         }
