@@ -10,6 +10,7 @@ pub mod load;
 pub mod nonparametric;
 pub mod normality;
 pub mod posthoc;
+pub mod power;
 pub mod report;
 pub mod table;
 mod tails;

@@ -34,6 +34,42 @@ enum Command {
     /// nonparametric tests, confusion matrices and heatmaps, bar charts, APA text; Markdown,
     /// HTML, JSON and CSV tables.
     Report(ReportArgs),
+    /// Power by simulation of the protocol's exact design: simulated studies at each sample
+    /// size, effects from the protocol's [simulation] table or a pilot, each analysed as the
+    /// report would; power ± Monte-Carlo SE per effect as a table, JSON and power curves.
+    Power(PowerArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct PowerArgs {
+    /// The protocol whose design is simulated; defaults to the built-in reference study.
+    #[arg(long)]
+    protocol: Option<PathBuf>,
+    /// Sample sizes: participants per simulated study, all between groups together.
+    #[arg(long = "n", value_delimiter = ',', default_value = "12,24,36,48")]
+    sample_sizes: Vec<u32>,
+    /// Simulated studies per sample size.
+    #[arg(long, default_value_t = 1000)]
+    simulations: u32,
+    /// Seed of the simulated studies (default: the protocol's randomization seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Significance level of each effect.
+    #[arg(long, default_value_t = 0.05)]
+    alpha: f64,
+    /// A pilot's results (folders or trial CSVs): effects, SDs and covariances from its cell
+    /// means instead of the protocol's [simulation] table.
+    #[arg(long, value_name = "RESULTS")]
+    pilot: Vec<PathBuf>,
+    /// Output folder (created; its power.* files are replaced).
+    #[arg(long, default_value = "power")]
+    out: PathBuf,
+    /// Worker threads (default: one per core); the result is the same for any number.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress line on stderr.
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -138,6 +174,7 @@ fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Command::Anova(args) => anova(args),
         Command::Report(args) => report(args),
+        Command::Power(args) => power(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -246,6 +283,65 @@ fn report(args: ReportArgs) -> Result<(), String> {
         report.analyses.len(),
         report.confusion.len(),
         args.out.join("report.html").display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn power(args: PowerArgs) -> Result<(), String> {
+    let protocol = match &args.protocol {
+        Some(path) => protocols::load(path),
+        None => protocols::miencap(),
+    }
+    .map_err(|e| e.to_string())?;
+    let mut sample_sizes = args.sample_sizes;
+    sample_sizes.sort_unstable();
+    sample_sizes.dedup();
+    let options = analysis::power::PowerOptions {
+        sample_sizes,
+        simulations: args.simulations,
+        seed: args.seed.unwrap_or(protocol.randomization.seed),
+        alpha: args.alpha,
+    };
+    let started = std::time::Instant::now();
+    let mut progress = |message: &str| {
+        if !args.quiet {
+            eprintln!("power: {message}");
+        }
+    };
+    let pilot = if args.pilot.is_empty() {
+        None
+    } else {
+        let report_options = analysis::report::ReportOptions::new(args.out.clone());
+        Some(
+            analysis::power::pilot::read(&protocol, &args.pilot, &report_options, &mut progress)
+                .map_err(|e| e.to_string())?,
+        )
+    };
+    let effects = match &pilot {
+        Some(model) => analysis::power::Effects::Pilot(model),
+        None => analysis::power::Effects::Protocol,
+    };
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(threads) = args.threads {
+        builder = builder.num_threads(threads.max(1));
+    }
+    let pool = builder.build().map_err(|e| e.to_string())?;
+    let result = pool
+        .install(|| analysis::power::power(&protocol, effects, &options, &mut progress))
+        .map_err(|e| e.to_string())?;
+    let written =
+        analysis::power::write_outputs(&protocol, &result, &args.out).map_err(|e| e.to_string())?;
+    print!("{}", analysis::power::tables(&protocol, &result));
+    eprintln!(
+        "power: {} sample sizes × {} simulated studies → {} ({:.2} s)",
+        result.sample_sizes.len(),
+        result.simulations,
+        written
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
         started.elapsed().as_secs_f64()
     );
     Ok(())

@@ -53,6 +53,24 @@ pub fn study_key(study_id: &str, seed: u64) -> [u8; 32] {
     hasher.finalize().into()
 }
 
+/// The seed of simulated study `replicate` at sample size `sample_size` of a power analysis
+/// with `seed`: the first 8 bytes (little-endian) of SHA-256("mien/power/v1" ‖ 0 ‖ seed ‖
+/// sample size ‖ replicate, each little-endian). Each simulated study is then run as
+/// `study-app simulate --seed` would run it with that seed, so any one can be regenerated
+/// alone, in any order, on any number of threads.
+pub fn power_replicate_seed(seed: u64, sample_size: u32, replicate: u32) -> u64 {
+    let mut hasher = Sha256::new();
+    hasher.update(b"mien/power/v1");
+    hasher.update([0]);
+    hasher.update(seed.to_le_bytes());
+    hasher.update(sample_size.to_le_bytes());
+    hasher.update(replicate.to_le_bytes());
+    let digest: [u8; 32] = hasher.finalize().into();
+    let mut first = [0u8; 8];
+    first.copy_from_slice(&digest[..8]);
+    u64::from_le_bytes(first)
+}
+
 /// A stream of random numbers for one purpose within one study.
 #[derive(Debug)]
 pub struct Stream {

@@ -153,6 +153,124 @@ pub struct SimulatedTrial {
     pub continue_s: f64,
 }
 
+/// An answer as numbers: a choice's option index (into the question's `options`), a scale's
+/// point, a slider's position. What a power analysis aggregates without making strings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NumericAnswer {
+    Option(usize),
+    Point(i64),
+    Position(f64),
+}
+
+impl NumericAnswer {
+    /// The answer as a results row holds it.
+    pub fn to_response(self, kind: &QuestionKind) -> ResponseValue {
+        match (self, kind) {
+            (Self::Option(i), QuestionKind::Choice { options, .. }) => {
+                ResponseValue::Option(options.get(i).map(|o| o.name.clone()).unwrap_or_default())
+            }
+            (Self::Option(i), _) => ResponseValue::Point(i as i64),
+            (Self::Point(p), _) => ResponseValue::Point(p),
+            (Self::Position(x), _) => ResponseValue::Position(x),
+        }
+    }
+}
+
+/// How an attentive participant answers one question on one trial: the measure with every
+/// matching effect already added (computed once per trial of the design, so answering does no
+/// string matching).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum QuestionPlan {
+    /// No measure, no mean, or a scored choice on a trial without the scored factor.
+    Random,
+    Choice {
+        /// P(correct) before the participant's offset.
+        p_correct: f64,
+        /// Index of the correct option.
+        target: usize,
+        /// Index of the option a wrong answer goes to (`confusions`), if any.
+        confused_with: Option<usize>,
+    },
+    Rating {
+        mean: f64,
+        trial_noise: Noise,
+    },
+}
+
+/// Per question, how a trial is answered; see [`TrialPlan::new`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialPlan {
+    questions: Vec<QuestionPlan>,
+}
+
+impl TrialPlan {
+    /// The plan of a trial whose attributes (factor levels, `stimulus_set`, `stimulus_id`)
+    /// `attribute` reads, e.g. [`ScheduledTrial::attribute`] or
+    /// [`TrialSpec::attribute`](crate::TrialSpec::attribute).
+    pub fn new<'t>(protocol: &Protocol, attribute: impl Fn(&str) -> Option<&'t str>) -> Self {
+        let spec = &protocol.simulation;
+        let questions = protocol
+            .questions
+            .iter()
+            .enumerate()
+            .map(|(q, question)| {
+                let Some(measure) = spec.measures.iter().find(|m| m.question == q) else {
+                    return QuestionPlan::Random;
+                };
+                let Some(mean) = measure.mean else {
+                    return QuestionPlan::Random;
+                };
+                let shifted = measure
+                    .effects
+                    .iter()
+                    .filter(|e| e.cell.iter().all(|(k, v)| attribute(k) == Some(v.as_str())))
+                    .fold(mean, |acc, e| acc + e.shift);
+                match &question.kind {
+                    QuestionKind::Choice {
+                        options,
+                        correct_factor,
+                        ..
+                    } => {
+                        let index = |name: &str| options.iter().position(|o| o.name == name);
+                        // A trial without a level of the scored factor has no correct option.
+                        let target = correct_factor
+                            .as_deref()
+                            .and_then(&attribute)
+                            .and_then(|level| Some((level, index(level)?)));
+                        match target {
+                            Some((level, target)) => QuestionPlan::Choice {
+                                p_correct: shifted,
+                                target,
+                                confused_with: measure
+                                    .confusions
+                                    .get(level)
+                                    .and_then(|to| index(to)),
+                            },
+                            None => QuestionPlan::Random,
+                        }
+                    }
+                    QuestionKind::Scale { .. } | QuestionKind::Slider { .. } => {
+                        QuestionPlan::Rating {
+                            mean: shifted,
+                            trial_noise: measure.trial_noise,
+                        }
+                    }
+                }
+            })
+            .collect();
+        Self { questions }
+    }
+}
+
+/// One simulated trial as numbers; see [`SimulatedTrial`] for the times.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NumericTrial {
+    /// Per question: the answer and its delay after the first answer.
+    pub answers: Vec<(NumericAnswer, f64)>,
+    pub first_answer_s: f64,
+    pub continue_s: f64,
+}
+
 /// One simulated participant's answers, trial after trial.
 #[derive(Debug)]
 pub struct Participant<'p> {
@@ -161,7 +279,9 @@ pub struct Participant<'p> {
     offsets: Vec<f64>,
     inattentive: Option<&'p Inattentive>,
     /// Per question: the constant answer of an inattentive participant.
-    constants: Vec<Option<ResponseValue>>,
+    constants: Vec<Option<NumericAnswer>>,
+    /// Per question: when it is answered after the first answer.
+    answer_s: Vec<f64>,
 }
 
 impl<'p> Participant<'p> {
@@ -193,129 +313,125 @@ impl<'p> Participant<'p> {
                 _ => None,
             })
             .collect();
+        let count = protocol.questions.len();
+        let answer_s = (0..count)
+            .map(|q| {
+                spec.measures
+                    .iter()
+                    .find(|m| m.question == q)
+                    .map_or(default_answer_s(q, count, spec.continue_s), |m| m.answer_s)
+            })
+            .collect();
         Self {
             protocol,
             stream,
             offsets,
             inattentive,
             constants,
+            answer_s,
         }
     }
 
     /// The answers to one trial.
     pub fn trial(&mut self, trial: &ScheduledTrial) -> SimulatedTrial {
+        let plan = TrialPlan::new(self.protocol, |name| trial.attribute(name));
+        let numeric = self.answer(&plan);
+        SimulatedTrial {
+            answers: numeric
+                .answers
+                .into_iter()
+                .zip(&self.protocol.questions)
+                .map(|((value, at), q)| Some((value.to_response(&q.kind), at)))
+                .collect(),
+            first_answer_s: numeric.first_answer_s,
+            continue_s: numeric.continue_s,
+        }
+    }
+
+    /// The answers to a trial with this plan, as numbers; the same draws as
+    /// [`Participant::trial`] on that trial.
+    pub fn answer(&mut self, plan: &TrialPlan) -> NumericTrial {
         let spec = &self.protocol.simulation;
-        let mut answers = Vec::with_capacity(self.protocol.questions.len());
-        for (q, question) in self.protocol.questions.iter().enumerate() {
-            let measure = spec.measures.iter().find(|m| m.question == q);
-            let value = self.answer(q, &question.kind, measure, trial);
-            let count = self.protocol.questions.len();
-            let at = measure.map_or(default_answer_s(q, count, spec.continue_s), |m| m.answer_s);
-            answers.push(Some((value, at)));
+        let mut answers = Vec::with_capacity(plan.questions.len());
+        for (q, (question, question_plan)) in self
+            .protocol
+            .questions
+            .iter()
+            .zip(&plan.questions)
+            .enumerate()
+        {
+            let value = self.answer_question(q, &question.kind, *question_plan);
+            answers.push((value, self.answer_s[q]));
         }
         let (low, high) = self.inattentive.and_then(|i| i.rt_s).unwrap_or(spec.rt_s);
-        SimulatedTrial {
+        NumericTrial {
             answers,
             first_answer_s: self.stream.uniform(low, high),
             continue_s: spec.continue_s,
         }
     }
 
-    fn answer(
+    fn answer_question(
         &mut self,
         q: usize,
         kind: &QuestionKind,
-        measure: Option<&Measure>,
-        trial: &ScheduledTrial,
-    ) -> ResponseValue {
-        let careless = self.inattentive.map(|i| (i.choices, i.ratings));
-        if let Some(constant) = &self.constants[q] {
-            return constant.clone();
+        plan: QuestionPlan,
+    ) -> NumericAnswer {
+        if let Some(constant) = self.constants[q] {
+            return constant;
         }
+        let careless = self.inattentive.map(|i| (i.choices, i.ratings));
         let attentive = match (kind, careless) {
             (QuestionKind::Choice { .. }, Some((InattentiveChoices::Random, _))) => false,
             (QuestionKind::Choice { .. }, _) => true,
             (_, Some((_, InattentiveRatings::Random))) => false,
             _ => true,
         };
-        let (Some(measure), true) = (measure, attentive) else {
+        if !attentive {
             return random_answer(kind, &mut self.stream);
-        };
-        let Some(mean) = measure.mean else {
-            return random_answer(kind, &mut self.stream);
-        };
-        let shifted = measure
-            .effects
-            .iter()
-            .filter(|e| {
-                e.cell
-                    .iter()
-                    .all(|(k, v)| trial_attribute(trial, k) == Some(v.as_str()))
-            })
-            .fold(mean, |acc, e| acc + e.shift)
-            + self.offsets[q];
-        match kind {
-            QuestionKind::Choice {
-                options,
-                correct_factor,
-                ..
-            } => {
-                // A trial without a level of the scored factor has no correct option.
-                let Some(target) = correct_factor
-                    .as_ref()
-                    .and_then(|f| trial.levels.get(f))
-                    .cloned()
-                else {
-                    return random_answer(kind, &mut self.stream);
-                };
-                if self.stream.unit() < shifted {
-                    return ResponseValue::Option(target);
+        }
+        let offset = self.offsets[q];
+        match (plan, kind) {
+            (
+                QuestionPlan::Choice {
+                    p_correct,
+                    target,
+                    confused_with,
+                },
+                QuestionKind::Choice { options, .. },
+            ) => {
+                if self.stream.unit() < p_correct + offset {
+                    return NumericAnswer::Option(target);
                 }
-                if let Some(to) = measure.confusions.get(&target) {
-                    return ResponseValue::Option(to.clone());
+                if let Some(to) = confused_with {
+                    return NumericAnswer::Option(to);
                 }
-                let others: Vec<&str> = options
-                    .iter()
-                    .map(|o| o.name.as_str())
-                    .filter(|o| *o != target)
-                    .collect();
-                let pick = self.stream.pick(others.len());
-                ResponseValue::Option(others.get(pick).copied().unwrap_or_default().to_owned())
+                // Any other option: the pick among the options without the target.
+                let pick = self.stream.pick(options.len() - 1);
+                NumericAnswer::Option(if pick < target { pick } else { pick + 1 })
             }
-            QuestionKind::Scale { min, max, .. } => {
-                let value = shifted + measure.trial_noise.draw(&mut self.stream);
-                ResponseValue::Point(value.round().clamp(*min as f64, *max as f64) as i64)
+            (QuestionPlan::Rating { mean, trial_noise }, QuestionKind::Scale { min, max, .. }) => {
+                let value = mean + offset + trial_noise.draw(&mut self.stream);
+                NumericAnswer::Point(value.round().clamp(*min as f64, *max as f64) as i64)
             }
-            QuestionKind::Slider { min, max, .. } => {
-                let value = shifted + measure.trial_noise.draw(&mut self.stream);
-                ResponseValue::Position(value.clamp(*min, *max))
+            (QuestionPlan::Rating { mean, trial_noise }, QuestionKind::Slider { min, max, .. }) => {
+                let value = mean + offset + trial_noise.draw(&mut self.stream);
+                NumericAnswer::Position(value.clamp(*min, *max))
             }
+            _ => random_answer(kind, &mut self.stream),
         }
     }
 }
 
-fn trial_attribute<'t>(trial: &'t ScheduledTrial, name: &str) -> Option<&'t str> {
-    match name {
-        STIMULUS_ID_ATTRIBUTE => Some(&trial.stimulus_id),
-        STIMULUS_SET_ATTRIBUTE => Some(&trial.stimulus_set),
-        factor => trial.levels.get(factor).map(String::as_str),
-    }
-}
-
-fn random_answer(kind: &QuestionKind, stream: &mut Stream) -> ResponseValue {
+fn random_answer(kind: &QuestionKind, stream: &mut Stream) -> NumericAnswer {
     match kind {
-        QuestionKind::Choice { options, .. } => ResponseValue::Option(
-            options
-                .get(stream.pick(options.len()))
-                .map(|o| o.name.clone())
-                .unwrap_or_default(),
-        ),
+        QuestionKind::Choice { options, .. } => NumericAnswer::Option(stream.pick(options.len())),
         QuestionKind::Scale { min, max, .. } => {
             let points = usize::try_from(max - min + 1).unwrap_or(1);
-            ResponseValue::Point(min + stream.pick(points) as i64)
+            NumericAnswer::Point(min + stream.pick(points) as i64)
         }
         QuestionKind::Slider { min, max, .. } => {
-            ResponseValue::Position(stream.uniform(*min, *max))
+            NumericAnswer::Position(stream.uniform(*min, *max))
         }
     }
 }

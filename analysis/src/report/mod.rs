@@ -16,7 +16,7 @@ pub mod compute;
 pub mod confusion;
 pub mod plots;
 pub mod trials;
-mod write;
+pub(crate) mod write;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;

@@ -21,7 +21,7 @@ use protocols::Protocol;
 use super::confusion::ConfusionMatrix;
 use super::{ALL, Analysis, Report, ReportError, group_label, label_of};
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 static FONTS: Once = Once::new();
 
 fn register_fonts() {
@@ -106,7 +106,7 @@ fn family_for(label: &str) -> &'static str {
 }
 
 /// `area.draw_text`, in the family that draws `label` (see [`family_for`]).
-fn draw_label<DB: DrawingBackend>(
+pub(crate) fn draw_label<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     label: &str,
     style: &TextStyle<'_>,
@@ -132,11 +132,11 @@ fn draw_label<DB: DrawingBackend>(
 
 type DrawResult = Result<(), String>;
 
-fn text(size: f64) -> TextStyle<'static> {
+pub(crate) fn text(size: f64) -> TextStyle<'static> {
     TextStyle::from((FONT, size).into_font()).color(&BLACK)
 }
 
-fn centered(size: f64) -> TextStyle<'static> {
+pub(crate) fn centered(size: f64) -> TextStyle<'static> {
     text(size).pos(Pos::new(HPos::Center, VPos::Center))
 }
 

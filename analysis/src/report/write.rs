@@ -12,7 +12,7 @@ use protocols::analyses::{BetweenUse, Sphericity};
 
 use super::{ALL, Analysis, Correction, Report, ReportError, apa, group_label, label_of, plots};
 
-fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     let fail = |e: std::io::Error| ReportError::Write {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -25,7 +25,7 @@ fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     Ok(())
 }
 
-fn csv_text(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> String {
+pub(crate) fn csv_text(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> String {
     let mut writer = csv::Writer::from_writer(Vec::new());
     let _ = writer.write_record(header);
     for row in rows {
@@ -34,7 +34,7 @@ fn csv_text(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> String 
     String::from_utf8(writer.into_inner().unwrap_or_default()).unwrap_or_default()
 }
 
-fn number(x: f64) -> String {
+pub(crate) fn number(x: f64) -> String {
     if x.is_finite() {
         format!("{x}")
     } else {
