@@ -17,7 +17,9 @@ use clap::{Parser, Subcommand};
         --dv naturalness --where is_practice=false\n\
         Add --between condition for a mixed design, --json for one JSON object.\n\
         The whole study report from a results folder:\n  \
-        analysis report results/miencap --out report/"
+        analysis report results/miencap --out report/\n\
+        How many participants the design needs (the protocol's [simulation] effects):\n  \
+        analysis power --n 12,24,36,48 --out power/"
 )]
 struct Cli {
     #[command(subcommand)]

@@ -384,3 +384,70 @@ fn a_wide_spss_style_file_gives_the_same_anova_as_long_format() {
     assert_eq!(from_long["pairwise"], from_wide["pairwise"]);
     assert_eq!(from_wide["n"], 12);
 }
+
+/// `analysis power` writes its table, JSON and curves, prints the table, and refuses what it
+/// cannot simulate with exit 1 and a message.
+#[test]
+fn power_writes_its_table_json_and_curves() {
+    let dir = TempDir::new("power");
+    let out_dir = dir.0.join("power");
+    let out = analysis(&[
+        "power",
+        "--protocol",
+        &fixture("power/oneway.toml"),
+        "--n",
+        "16,8",
+        "--simulations",
+        "200",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("| effect | n = 8 | n = 16 |"), "{table}");
+    let mut csv = csv::Reader::from_path(out_dir.join("power.csv")).unwrap();
+    let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(&rows[0][3], "level");
+    assert_eq!(&rows[0][4], "8");
+    let power: f64 = rows[1][8].parse().unwrap();
+    assert!((0.5..1.0).contains(&power), "n = 16: {power}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("power.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["simulations"], 200);
+    assert_eq!(json["sample_sizes"], serde_json::json!([8, 16]));
+    for figure in ["power_curve.png", "power_curve.svg", "power.md"] {
+        assert!(
+            std::fs::metadata(out_dir.join(figure)).unwrap().len() > 300,
+            "{figure}"
+        );
+    }
+
+    let no_effects = dir.file(
+        "no-effects.toml",
+        std::fs::read_to_string(fixture("power/oneway.toml"))
+            .unwrap()
+            .split("[simulation]")
+            .next()
+            .unwrap()
+            .as_bytes(),
+    );
+    let out = analysis(&[
+        "power",
+        "--protocol",
+        &no_effects,
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("no [simulation] table"),
+        "{}",
+        stderr(&out)
+    );
+    let out = analysis(&["power", "--n", "1", "--out", out_dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(stderr(&out).contains("--n 1"), "{}", stderr(&out));
+}

@@ -262,6 +262,11 @@ pub struct RawMeasure {
     pub mean: Option<Spanned<f64>>,
     pub participant_noise: Option<Spanned<RawNoise>>,
     pub trial_noise: Option<Spanned<RawNoise>>,
+    /// A scale or slider: the SD of one answer around its mean (normal), instead of the two
+    /// noises.
+    pub sd: Option<Spanned<f64>>,
+    /// With `sd`: the correlation of two answers of one participant.
+    pub correlation: Option<Spanned<f64>>,
     pub effects: Option<Spanned<Vec<Spanned<RawEffect>>>>,
     /// Target level → the option wrong answers to it go to.
     pub confusions: Option<StrMap>,

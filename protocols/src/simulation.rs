@@ -6,7 +6,9 @@
 //! every effect whose cell (`where = { factor = level, … }`, also `stimulus_set` and
 //! `stimulus_id`) matches the trial, plus a per-participant offset (`participant_noise`) and,
 //! for ratings, per-trial noise (`trial_noise`); noise is `{ uniform = w }` (on `[-w, w)`) or
-//! `{ normal = sd }`. A wrong choice goes to the option `confusions` names for the target, or
+//! `{ normal = sd }`. A rating may instead give `sd` and `correlation` (G*Power's and
+//! Superpower's inputs): normal noises whose answers have that SD and correlate that much
+//! within a participant. A wrong choice goes to the option `confusions` names for the target, or
 //! to any other option. Scales round half away from zero and clamp to their ends; sliders
 //! clamp. Without a measure a question is answered uniformly at random. `[[inattentive]]`
 //! participants answer choices at random, give constant or random ratings, and/or answer too
@@ -520,6 +522,69 @@ impl Validator<'_> {
         }
     }
 
+    /// `sd` and `correlation` as the two normal noises they are: a participant offset with
+    /// SD sd·√r and trial noise with SD sd·√(1 − r), so one answer has SD sd and two answers
+    /// of one participant correlate r (compound symmetry, as G*Power and Superpower take it).
+    fn sd_and_correlation(
+        &mut self,
+        m: &RawMeasure,
+        kind: &QuestionKind,
+        context: &str,
+    ) -> Option<(Noise, Noise)> {
+        let (sd, correlation) = match (&m.sd, &m.correlation) {
+            (None, None) => return None,
+            (Some(sd), correlation) => (sd, correlation),
+            (None, Some(r)) => {
+                self.error(
+                    r.span(),
+                    format!("{context} gives a `correlation` without the `sd` it applies to"),
+                    Some("e.g. sd = 1.2, correlation = 0.5".to_owned()),
+                );
+                return None;
+            }
+        };
+        if matches!(kind, QuestionKind::Choice { .. }) {
+            self.error(
+                sd.span(),
+                format!("{context}: `sd` and `correlation` apply to scales and sliders"),
+                Some("a choice's variation is its probability; use participant_noise for differences between participants".to_owned()),
+            );
+            return None;
+        }
+        if let Some(noise) = m.participant_noise.as_ref().or(m.trial_noise.as_ref()) {
+            self.error(
+                noise.span(),
+                format!("{context} gives both `sd` and a noise"),
+                Some(
+                    "either sd (and correlation), or participant_noise and trial_noise".to_owned(),
+                ),
+            );
+            return None;
+        }
+        let sd_value = *sd.get_ref();
+        if !(sd_value.is_finite() && sd_value > 0.0) {
+            self.error(
+                sd.span(),
+                format!("{context}: `sd` must be a positive number, found {sd_value}"),
+                None,
+            );
+            return None;
+        }
+        let r = correlation.as_ref().map_or(0.0, |r| *r.get_ref());
+        if !(0.0..1.0).contains(&r) {
+            self.error(
+                correlation.as_ref().map_or(sd.span(), Spanned::span),
+                format!("{context}: `correlation` must lie in [0, 1), found {r}"),
+                Some("a participant offset makes answers correlate positively; a negative correlation is not simulated".to_owned()),
+            );
+            return None;
+        }
+        Some((
+            Noise::Normal(sd_value * r.sqrt()),
+            Noise::Normal(sd_value * (1.0 - r).sqrt()),
+        ))
+    }
+
     fn noise(&mut self, raw: &Option<Spanned<RawNoise>>, what: &str) -> Noise {
         let Some(raw) = raw else { return Noise::None };
         let (uniform, normal) = (&raw.get_ref().uniform, &raw.get_ref().normal);
@@ -611,6 +676,8 @@ impl Validator<'_> {
                 m.effects.as_ref().map(Spanned::span),
                 m.participant_noise.as_ref().map(Spanned::span),
                 m.trial_noise.as_ref().map(Spanned::span),
+                m.sd.as_ref().map(Spanned::span),
+                m.correlation.as_ref().map(Spanned::span),
                 m.confusions.as_ref().map(Spanned::span),
             ];
             if let Some(span) = given.into_iter().flatten().next() {
@@ -621,8 +688,13 @@ impl Validator<'_> {
                 );
             }
         }
-        let participant_noise = self.noise(&m.participant_noise, "participant_noise");
-        let trial_noise = self.noise(&m.trial_noise, "trial_noise");
+        let (mut participant_noise, mut trial_noise) = (
+            self.noise(&m.participant_noise, "participant_noise"),
+            self.noise(&m.trial_noise, "trial_noise"),
+        );
+        if let Some((p, t)) = self.sd_and_correlation(m, kind, &context) {
+            (participant_noise, trial_noise) = (p, t);
+        }
         if let (QuestionKind::Choice { .. }, Some(noise)) = (kind, &m.trial_noise) {
             self.error(
                 noise.span(),

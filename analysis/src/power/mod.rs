@@ -567,24 +567,23 @@ pub fn power(
             "n = {n}: {} simulated studies",
             options.simulations
         ));
-        let replicates: Vec<Replicate> = (0..options.simulations)
+        // Counts only, summed in any order (integers): memory does not grow with the
+        // number of simulated studies, and any thread count gives the same sums.
+        let tally = (0..options.simulations)
             .into_par_iter()
-            .map(|r| design.replicate(effects, options.seed, n, r))
-            .collect();
+            .map(|r| {
+                Tally::of(
+                    &design.replicate(effects, options.seed, n, r),
+                    options.alpha,
+                )
+            })
+            .reduce(|| Tally::zero(&targets), Tally::add);
         for (t, target) in targets.iter().enumerate() {
-            let ran: Vec<&Vec<f64>> = replicates
-                .iter()
-                .filter_map(|r| r.p_values[t].as_ref())
-                .collect();
-            let analysed: usize = replicates.iter().map(|r| r.analysed[t]).sum();
-            let failed = options.simulations - ran.len() as u32;
+            let ran = tally.ran[t];
             for (e, effect) in target.effects.iter().enumerate() {
-                let significant = ran
-                    .iter()
-                    .filter(|p| p.get(e).is_some_and(|p| *p < options.alpha))
-                    .count() as u32;
-                let valid = ran.len() as f64;
-                let power = if valid > 0.0 {
+                let significant = tally.significant[t][e];
+                let valid = f64::from(ran);
+                let power = if ran > 0 {
                     f64::from(significant) / valid
                 } else {
                     f64::NAN
@@ -596,11 +595,11 @@ pub fn power(
                     effect: effect.clone(),
                     n,
                     simulations: options.simulations,
-                    failed,
+                    failed: options.simulations - ran,
                     significant,
                     power,
                     mc_se: (power * (1.0 - power) / valid).sqrt(),
-                    mean_analysed: analysed as f64 / f64::from(options.simulations),
+                    mean_analysed: tally.analysed[t] as f64 / f64::from(options.simulations),
                 });
             }
         }
@@ -617,6 +616,56 @@ pub fn power(
         rows,
         conventions: conventions(),
     })
+}
+
+/// Per target: studies analysed, participants analysed, and per effect the significant ones.
+#[derive(Debug)]
+struct Tally {
+    ran: Vec<u32>,
+    analysed: Vec<u64>,
+    significant: Vec<Vec<u32>>,
+}
+
+impl Tally {
+    fn zero(targets: &[Target]) -> Self {
+        Self {
+            ran: vec![0; targets.len()],
+            analysed: vec![0; targets.len()],
+            significant: targets.iter().map(|t| vec![0; t.effects.len()]).collect(),
+        }
+    }
+
+    fn of(replicate: &Replicate, alpha: f64) -> Self {
+        Self {
+            ran: replicate
+                .p_values
+                .iter()
+                .map(|p| u32::from(p.is_some()))
+                .collect(),
+            analysed: replicate.analysed.iter().map(|&n| n as u64).collect(),
+            significant: replicate
+                .p_values
+                .iter()
+                .map(|p| p.iter().flatten().map(|p| u32::from(*p < alpha)).collect())
+                .collect(),
+        }
+    }
+
+    fn add(mut self, other: Self) -> Self {
+        let sum = |a: &mut [u32], b: &[u32]| a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+        sum(&mut self.ran, &other.ran);
+        self.analysed
+            .iter_mut()
+            .zip(&other.analysed)
+            .for_each(|(a, b)| *a += b);
+        for (a, b) in self.significant.iter_mut().zip(&other.significant) {
+            if a.len() < b.len() {
+                a.resize(b.len(), 0);
+            }
+            sum(a, b);
+        }
+        self
+    }
 }
 
 fn check_options(options: &PowerOptions) -> Result<(), PowerError> {

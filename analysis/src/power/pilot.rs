@@ -75,8 +75,10 @@ impl PilotModel {
             for cell in &analysis.cells {
                 let group = if pooled {
                     None
-                } else {
+                } else if analysis.mixed {
                     cell.group.as_deref().and_then(level_index)
+                } else {
+                    level_index(&analysis.group)
                 };
                 let key = (
                     analysis.analysis.clone(),
