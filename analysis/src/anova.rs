@@ -19,7 +19,7 @@ use statrs::distribution::{ChiSquared, FisherSnedecor};
 
 use crate::tails::upper;
 
-use crate::design::{CellMeans, Effect, all_effects, effect_contrasts};
+use crate::design::{CellMeans, Effect, all_effects, effect_contrasts, effect_name};
 
 /// Mauchly's test of sphericity (Mauchly 1940).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -381,11 +381,7 @@ pub fn rm_anova(data: &CellMeans) -> Result<Vec<EffectResult>, AnovaError> {
         ));
     }
     for (effect, d) in &effects {
-        let name = effect
-            .iter()
-            .map(|&i| data.factors[i].name.as_str())
-            .collect::<Vec<_>>()
-            .join(":");
+        let name = effect_name(&data.factors, effect);
         let df2 = d.k * residual_df;
         let (sphericity, eps) = if d.k > 1 {
             (

@@ -260,6 +260,15 @@ impl CellMeans {
 /// A main effect or interaction: the indices of its within factors, ascending.
 pub type Effect = Vec<usize>;
 
+/// An effect's name: its factors' names joined by `:` in factor order (`character:method`).
+pub fn effect_name(factors: &[WithinFactor], effect: &[usize]) -> String {
+    effect
+        .iter()
+        .map(|&i| factors[i].name.as_str())
+        .collect::<Vec<_>>()
+        .join(":")
+}
+
 /// Every non-empty subset of `factor_count` factors: main effects first, then 2-way, 3-way …,
 /// each order in lexicographic (itertools `combinations`) order.
 pub fn all_effects(factor_count: usize) -> Vec<Effect> {

@@ -60,7 +60,9 @@ struct PowerArgs {
     #[arg(long, default_value_t = 0.05)]
     alpha: f64,
     /// A pilot's results (folders or trial CSVs): effects, SDs and covariances from its cell
-    /// means instead of the protocol's [simulation] table.
+    /// means instead of the protocol's [simulation] table. Its participants are read as the
+    /// report reads them (sessions started with `study-app run --pilot` are left out: collect
+    /// a pilot study under ordinary participant ids).
     #[arg(long, value_name = "RESULTS")]
     pilot: Vec<PathBuf>,
     /// Output folder (created; its power.* files are replaced).
@@ -296,11 +298,8 @@ fn power(args: PowerArgs) -> Result<(), String> {
         None => protocols::miencap(),
     }
     .map_err(|e| e.to_string())?;
-    let mut sample_sizes = args.sample_sizes;
-    sample_sizes.sort_unstable();
-    sample_sizes.dedup();
     let options = analysis::power::PowerOptions {
-        sample_sizes,
+        sample_sizes: args.sample_sizes,
         simulations: args.simulations,
         seed: args.seed.unwrap_or(protocol.randomization.seed),
         alpha: args.alpha,
@@ -325,8 +324,10 @@ fn power(args: PowerArgs) -> Result<(), String> {
         None => analysis::power::Effects::Protocol,
     };
     let mut builder = rayon::ThreadPoolBuilder::new();
-    if let Some(threads) = args.threads {
-        builder = builder.num_threads(threads.max(1));
+    match args.threads {
+        Some(0) => return Err("--threads 0: at least one thread".to_owned()),
+        Some(threads) => builder = builder.num_threads(threads),
+        None => {}
     }
     let pool = builder.build().map_err(|e| e.to_string())?;
     let result = pool

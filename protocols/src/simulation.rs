@@ -6,9 +6,9 @@
 //! every effect whose cell (`where = { factor = level, … }`, also `stimulus_set` and
 //! `stimulus_id`) matches the trial, plus a per-participant offset (`participant_noise`) and,
 //! for ratings, per-trial noise (`trial_noise`); noise is `{ uniform = w }` (on `[-w, w)`) or
-//! `{ normal = sd }`. A rating may instead give `sd` and `correlation` (G*Power's and
-//! Superpower's inputs): normal noises whose answers have that SD and correlate that much
-//! within a participant. A wrong choice goes to the option `confusions` names for the target, or
+//! `{ normal = sd }`. A rating may instead give `sd` and `correlation`: normal noises whose
+//! single answers have that SD and correlate that much within a participant (with one trial
+//! per cell, G*Power's and Superpower's σ and ρ of the cell means). A wrong choice goes to the option `confusions` names for the target, or
 //! to any other option. Scales round half away from zero and clamp to their ends; sliders
 //! clamp. Without a measure a question is answered uniformly at random. `[[inattentive]]`
 //! participants answer choices at random, give constant or random ratings, and/or answer too
@@ -27,7 +27,7 @@ use crate::ScheduledTrial;
 use crate::diagnostic::suggestion_help;
 use crate::format::{RawInattentive, RawMeasure, RawNoise, RawSimulation};
 use crate::load::Validator;
-use crate::model::{Protocol, QuestionKind, STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE};
+use crate::model::{Level, Protocol, QuestionKind, STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE};
 use crate::record::ResponseValue;
 use crate::rng::Stream;
 
@@ -165,15 +165,15 @@ pub enum NumericAnswer {
 }
 
 impl NumericAnswer {
-    /// The answer as a results row holds it.
-    pub fn to_response(self, kind: &QuestionKind) -> ResponseValue {
-        match (self, kind) {
-            (Self::Option(i), QuestionKind::Choice { options, .. }) => {
+    /// The answer as a results row holds it; `options` are the question's (an option index
+    /// comes from them, so it is in range).
+    pub fn to_response(self, options: &[Level]) -> ResponseValue {
+        match self {
+            Self::Option(i) => {
                 ResponseValue::Option(options.get(i).map(|o| o.name.clone()).unwrap_or_default())
             }
-            (Self::Option(i), _) => ResponseValue::Point(i as i64),
-            (Self::Point(p), _) => ResponseValue::Point(p),
-            (Self::Position(x), _) => ResponseValue::Position(x),
+            Self::Point(p) => ResponseValue::Point(p),
+            Self::Position(x) => ResponseValue::Position(x),
         }
     }
 }
@@ -343,7 +343,13 @@ impl<'p> Participant<'p> {
                 .answers
                 .into_iter()
                 .zip(&self.protocol.questions)
-                .map(|((value, at), q)| Some((value.to_response(&q.kind), at)))
+                .map(|((value, at), q)| {
+                    let options = match &q.kind {
+                        QuestionKind::Choice { options, .. } => options.as_slice(),
+                        _ => &[],
+                    };
+                    Some((value.to_response(options), at))
+                })
                 .collect(),
             first_answer_s: numeric.first_answer_s,
             continue_s: numeric.continue_s,
@@ -524,7 +530,8 @@ impl Validator<'_> {
 
     /// `sd` and `correlation` as the two normal noises they are: a participant offset with
     /// SD sd·√r and trial noise with SD sd·√(1 − r), so one answer has SD sd and two answers
-    /// of one participant correlate r (compound symmetry, as G*Power and Superpower take it).
+    /// of one participant correlate r (compound symmetry, as G*Power and Superpower take it
+    /// for the cell means; with k trials per cell the means' ρ is r / (r + (1 − r)/k)).
     fn sd_and_correlation(
         &mut self,
         m: &RawMeasure,

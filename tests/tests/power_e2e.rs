@@ -159,7 +159,7 @@ fn power_from_a_pilot_recovers_the_closed_form() {
             row.n, row.power, row.mc_se
         );
         // Ignoring the correlation between the levels (ρ = .5) would halve λ: at n = 10
-        // power .27 instead of .51.
+        // power .34 instead of .63.
         assert!((row.power - closed).abs() < 0.05, "n = {}", row.n);
     }
     // A pilot without a group the design assigns is refused, naming it: the reference's

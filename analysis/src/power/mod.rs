@@ -10,15 +10,19 @@
 //! power of an effect is the share of simulated studies in which its reported p is below α;
 //! its Monte-Carlo standard error is √(p(1 − p)/S) over the S studies that could be analysed.
 //!
-//! Two simplifications, neither of which changes a p-value: trials are answered in design
-//! order rather than the participant's shuffled order (the answers are independent draws
-//! given the participant, so the order only decides which draw meets which trial; with
-//! `order = "fixed"` the simulated studies are byte-identical to `study-app simulate`'s), and
-//! a participant missing a cell after the exclusions is left out of that ANOVA, as
-//! `analysis report --allow-incomplete` does, instead of stopping the analysis.
+//! Two simplifications, neither of which changes the distribution of the p-values: trials are
+//! answered in design order rather than the participant's shuffled order (the answers are
+//! independent draws given the participant, so the order only decides which draw meets which
+//! trial; with `order = "fixed"` the simulated studies are the ones `study-app simulate`
+//! collects, which a test checks p-value by p-value), and a participant missing a cell after
+//! the exclusions is left out of that ANOVA, as `analysis report --allow-incomplete` does,
+//! instead of stopping the analysis. Inattentive participants are the `[simulation]` table's
+//! by number, so their count does not grow with n.
 //!
 //! With a pilot ([`pilot`]), participants are drawn instead at the level of cell means, from
-//! the multivariate normal with each group's pilot means and covariance.
+//! the multivariate normal with each group's pilot means and covariance: no exclusions,
+//! inattentive participants or timeouts are simulated (the pilot's are in its estimates), so
+//! n is then the number of participants analysed.
 //!
 //! Every simulated study depends only on (seed, sample size, replicate), so the result is the
 //! same on any number of threads (rayon).
@@ -52,7 +56,8 @@ pub const MAX_SAMPLE_SIZE: u32 = 100_000;
 /// What to simulate and how often.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PowerOptions {
-    /// Participants per simulated study (all groups together), ascending.
+    /// Participants per simulated study (all groups together); run in ascending order,
+    /// each once.
     pub sample_sizes: Vec<u32>,
     /// Simulated studies per sample size.
     pub simulations: u32,
@@ -79,11 +84,14 @@ pub enum PowerError {
     )]
     NoEffects,
     #[error(
-        "the report plan has no ANOVA to simulate (no [[analyses]] and no stimulus set that crosses a factor with a measure)"
+        "the report plan has no ANOVA to simulate (no [[analyses]] and no stimulus set that crosses a factor with a measure)\n  help: declare an [[analyses]] table whose sets cross its within factors and whose measures are scales, sliders or scored choices"
     )]
     NothingToAnalyse,
     #[error("pilot: {0}")]
     Pilot(String),
+    /// The protocol's trial order cannot be made (a session could not start either).
+    #[error("{0}")]
+    Schedule(String),
 }
 
 /// One ANOVA of the report plan, as the report names it.
@@ -115,7 +123,8 @@ pub struct PowerRow {
     pub power: f64,
     /// √(power (1 − power) / (simulations − failed)).
     pub mc_se: f64,
-    /// Mean number of participants in the ANOVA (after exclusions and the group split).
+    /// Mean number of participants in the ANOVA (after exclusions and the group split) over
+    /// every simulated study, those that could not be analysed included.
     pub mean_analysed: f64,
 }
 
@@ -159,9 +168,9 @@ struct TargetDesign<'p> {
 
 /// A main trial of the design.
 #[derive(Debug)]
-struct MainTrial<'p> {
+struct MainTrial {
     plan: TrialPlan,
-    stimulus_set: &'p str,
+    stimulus_set: String,
     /// Per question: the index of the correct option, for a choice scored against a factor
     /// of which this trial has a level.
     correct_option: Vec<Option<usize>>,
@@ -172,7 +181,7 @@ struct MainTrial<'p> {
 pub struct Design<'p> {
     protocol: &'p Protocol,
     practice: Vec<TrialPlan>,
-    main: Vec<MainTrial<'p>>,
+    main: Vec<MainTrial>,
     targets: Vec<TargetDesign<'p>>,
     exclusions: bool,
     /// Per question: whether it is required.
@@ -181,6 +190,10 @@ pub struct Design<'p> {
 
 impl<'p> Design<'p> {
     pub fn new(protocol: &'p Protocol) -> Result<Self, PowerError> {
+        // Trials are simulated in design order, but a design whose order constraints cannot
+        // be met could not be run at all.
+        protocols::schedule(protocol, protocol.randomization.seed, 0)
+            .map_err(|e| PowerError::Schedule(e.to_string()))?;
         let practice = protocols::design::phase_trials(protocol, &protocol.practice)
             .iter()
             .map(|t| TrialPlan::new(protocol, |name| t.attribute(name)))
@@ -190,9 +203,7 @@ impl<'p> Design<'p> {
             .iter()
             .map(|t| MainTrial {
                 plan: TrialPlan::new(protocol, |name| t.attribute(name)),
-                stimulus_set: protocol
-                    .stimulus_set(&t.stimulus_set)
-                    .map_or("", |s| s.id.as_str()),
+                stimulus_set: t.stimulus_set.clone(),
                 correct_option: protocol
                     .questions
                     .iter()
@@ -265,11 +276,7 @@ impl<'p> Design<'p> {
         if targets.is_empty() {
             return Err(PowerError::NothingToAnalyse);
         }
-        let rules = &protocol.report.exclusions;
-        let exclusions = rules.attention.is_some()
-            || rules.response_time.is_some()
-            || rules.min_answered_share.is_some()
-            || rules.straight_lining_max_share.is_some();
+        let exclusions = !protocol.report.exclusions.is_empty();
         Ok(Self {
             protocol,
             practice,
@@ -417,6 +424,10 @@ impl<'p> Design<'p> {
                 let present: Vec<usize> = (0..b.levels.len())
                     .filter(|l| sums.groups.contains(&Some(*l)))
                     .collect();
+                // The report runs no mixed ANOVA of a single group.
+                if present.len() < 2 {
+                    return (n, None);
+                }
                 Some(BetweenFactor {
                     name: b.name.clone(),
                     levels: present.iter().map(|&l| b.levels[l].name.clone()).collect(),
@@ -432,12 +443,6 @@ impl<'p> Design<'p> {
             }
             _ => None,
         };
-        let needed = 2 + between
-            .as_ref()
-            .map_or(0, |b| b.levels.len().saturating_sub(1));
-        if n < needed {
-            return (n, None);
-        }
         let data = CellMeans {
             subjects: (1..=n).map(|i| format!("S{i}")).collect(),
             factors: target.factors.clone(),
@@ -456,7 +461,8 @@ impl<'p> Design<'p> {
     }
 }
 
-/// The effect names of an ANOVA, in [`crate::rm_anova`]'s order, without running it.
+/// The effect names of an ANOVA, in [`crate::rm_anova`]'s order (the between effect, then
+/// each within effect followed by its interaction with the between factor), without running it.
 fn effect_names(factors: &[WithinFactor], protocol: &Protocol, mixed: bool) -> Vec<String> {
     let between = protocol.between.as_ref().filter(|_| mixed);
     let mut names = Vec::new();
@@ -464,11 +470,7 @@ fn effect_names(factors: &[WithinFactor], protocol: &Protocol, mixed: bool) -> V
         names.push(b.name.clone());
     }
     for effect in crate::design::all_effects(factors.len()) {
-        let name = effect
-            .iter()
-            .map(|&i| factors[i].name.as_str())
-            .collect::<Vec<_>>()
-            .join(":");
+        let name = crate::design::effect_name(factors, &effect);
         if let Some(b) = between {
             names.push(name.clone());
             names.push(format!("{name}:{}", b.name));
@@ -506,7 +508,7 @@ impl CellSums {
 
 /// A simulated main trial as the exclusion rules read it.
 struct SimulatedRow<'a> {
-    trial: &'a MainTrial<'a>,
+    trial: &'a MainTrial,
     answers: &'a [Option<NumericAnswer>],
     first_rt_s: Option<f64>,
     /// Per question: whether it is required.
@@ -515,7 +517,7 @@ struct SimulatedRow<'a> {
 
 impl ExclusionFacts for SimulatedRow<'_> {
     fn stimulus_set(&self) -> &str {
-        self.trial.stimulus_set
+        &self.trial.stimulus_set
     }
     fn correct(&self, question: usize) -> Option<f64> {
         let target = self.trial.correct_option[question]?;
@@ -551,6 +553,9 @@ pub fn power(
     progress: &mut dyn FnMut(&str),
 ) -> Result<PowerResult, PowerError> {
     check_options(options)?;
+    let mut sample_sizes = options.sample_sizes.clone();
+    sample_sizes.sort_unstable();
+    sample_sizes.dedup();
     let source = match effects {
         Effects::Protocol if !protocol.simulation.declared => return Err(PowerError::NoEffects),
         Effects::Protocol => "protocol [simulation]".to_owned(),
@@ -562,7 +567,7 @@ pub fn power(
     }
     let targets = design.targets();
     let mut rows = Vec::new();
-    for &n in &options.sample_sizes {
+    for &n in &sample_sizes {
         progress(&format!(
             "n = {n}: {} simulated studies",
             options.simulations
@@ -572,10 +577,8 @@ pub fn power(
         let tally = (0..options.simulations)
             .into_par_iter()
             .map(|r| {
-                Tally::of(
-                    &design.replicate(effects, options.seed, n, r),
-                    options.alpha,
-                )
+                let replicate = design.replicate(effects, options.seed, n, r);
+                Tally::of(&targets, &replicate, options.alpha)
             })
             .reduce(|| Tally::zero(&targets), Tally::add);
         for (t, target) in targets.iter().enumerate() {
@@ -611,7 +614,7 @@ pub fn power(
         seed: options.seed,
         alpha: options.alpha,
         simulations: options.simulations,
-        sample_sizes: options.sample_sizes.clone(),
+        sample_sizes,
         targets,
         rows,
         conventions: conventions(),
@@ -635,20 +638,18 @@ impl Tally {
         }
     }
 
-    fn of(replicate: &Replicate, alpha: f64) -> Self {
-        Self {
-            ran: replicate
-                .p_values
-                .iter()
-                .map(|p| u32::from(p.is_some()))
-                .collect(),
-            analysed: replicate.analysed.iter().map(|&n| n as u64).collect(),
-            significant: replicate
-                .p_values
-                .iter()
-                .map(|p| p.iter().flatten().map(|p| u32::from(*p < alpha)).collect())
-                .collect(),
+    fn of(targets: &[Target], replicate: &Replicate, alpha: f64) -> Self {
+        let mut tally = Self::zero(targets);
+        for (t, p_values) in replicate.p_values.iter().enumerate() {
+            tally.analysed[t] = replicate.analysed[t] as u64;
+            if let Some(p_values) = p_values {
+                tally.ran[t] = 1;
+                for (count, p) in tally.significant[t].iter_mut().zip(p_values) {
+                    *count = u32::from(*p < alpha);
+                }
+            }
         }
+        tally
     }
 
     fn add(mut self, other: Self) -> Self {
@@ -659,9 +660,6 @@ impl Tally {
             .zip(&other.analysed)
             .for_each(|(a, b)| *a += b);
         for (a, b) in self.significant.iter_mut().zip(&other.significant) {
-            if a.len() < b.len() {
-                a.resize(b.len(), 0);
-            }
             sum(a, b);
         }
         self
@@ -706,7 +704,7 @@ pub fn conventions() -> BTreeMap<&'static str, &'static str> {
         ),
         (
             "mc_se",
-            "Monte-Carlo standard error of the power: sqrt(power (1 - power) / analysed studies)",
+            "Monte-Carlo standard error of the power: sqrt(power (1 - power) / analysed studies); 0 when every study or none was significant",
         ),
         (
             "n",
@@ -722,7 +720,7 @@ pub fn conventions() -> BTreeMap<&'static str, &'static str> {
         ),
         (
             "pilot",
-            "with --pilot: each participant's cell means drawn from N(pilot means, pilot covariance) of their group (covariance with n - 1; negative eigenvalues set to 0)",
+            "with --pilot: each participant's cell means drawn from N(pilot means, pilot covariance) of their group (covariance with n - 1; negative eigenvalues set to 0); no exclusions, inattentive participants or timeouts simulated, so n is the participants analysed; the pilot's estimates are taken as the truth (no allowance for their sampling error)",
         ),
     ])
 }

@@ -116,7 +116,13 @@ impl PilotModel {
             }
             let values: Vec<&Vec<f64>> = participants.values().collect();
             let cells = values.first().map_or(0, |v| v.len());
-            let data = DMatrix::from_fn(n, cells, |i, c| values[i].get(c).copied().unwrap_or(0.0));
+            if values.iter().any(|v| v.len() != cells) {
+                return Err(PowerError::Pilot(format!(
+                    "{}: pilot participants have different numbers of cells",
+                    where_()
+                )));
+            }
+            let data = DMatrix::from_fn(n, cells, |i, c| values[i][c]);
             let mean = DVector::from_fn(cells, |c, _| data.column(c).mean());
             let centred = DMatrix::from_fn(n, cells, |i, c| data[(i, c)] - mean[c]);
             let covariance = centred.transpose() * &centred / (n as f64 - 1.0);

@@ -210,10 +210,25 @@ fn grid(result: &PowerResult) -> (Vec<PanelRow>, Vec<PanelColumn>) {
 
 fn figure_size(result: &PowerResult) -> (u32, u32) {
     let (rows, columns) = grid(result);
+    // Tall enough for the legend too: a title, a line per effect and the 80 % line.
+    let legend = 76 + 20 * effect_list(result).len() as u32 + 30;
     (
         PANEL.0 * columns.len() as u32 + LEGEND_WIDTH,
-        PANEL.1 * rows.len() as u32 + 40,
+        (PANEL.1 * rows.len() as u32 + 40).max(legend),
     )
+}
+
+/// Every effect of every target, in order of first appearance (the legend's order).
+fn effect_list(result: &PowerResult) -> Vec<&str> {
+    let mut effects: Vec<&str> = Vec::new();
+    for t in &result.targets {
+        for e in &t.effects {
+            if !effects.contains(&e.as_str()) {
+                effects.push(e);
+            }
+        }
+    }
+    effects
 }
 
 /// Categorical colours (Tableau 10, then darker shades) for the effects.
@@ -253,14 +268,7 @@ fn curves<DB: DrawingBackend>(
         (12, 10),
     )
     .map_err(err)?;
-    let mut effects: Vec<&str> = Vec::new();
-    for t in &result.targets {
-        for e in &t.effects {
-            if !effects.contains(&e.as_str()) {
-                effects.push(e);
-            }
-        }
-    }
+    let effects = effect_list(result);
     let colour = |effect: &str| {
         let i = effects.iter().position(|e| *e == effect).unwrap_or(0);
         PALETTE[i % PALETTE.len()]
