@@ -11,6 +11,7 @@ pub mod nonparametric;
 pub mod normality;
 pub mod posthoc;
 pub mod power;
+pub mod recognition;
 pub mod report;
 pub mod table;
 mod tails;

@@ -530,7 +530,14 @@ fn confusions(
                     m.column_level = column_level.clone();
                     m
                 };
-                out.push(matrix(None, &chosen));
+                let mut whole = matrix(None, &chosen);
+                let counts = whole.participant_counts(question, &chosen);
+                if !counts.is_empty() {
+                    whole.recognition = Some(crate::recognition::recognition(
+                        target, &rows, &columns, &counts,
+                    ));
+                }
+                out.push(whole);
                 for factor in &per {
                     // Only panels whose trials have the factor split by it.
                     if chosen.iter().all(|t| !t.levels.contains_key(*factor)) {
@@ -546,6 +553,13 @@ fn confusions(
                     }
                 }
             }
+        }
+    }
+    // χ² tests of one `[[confusions]]` entry form one family: Bonferroni over its matrices.
+    let tested = out.iter().filter(|m| m.recognition.is_some()).count();
+    for m in &mut out {
+        if let Some(r) = &mut m.recognition {
+            r.chi_square.p_bonferroni = (r.chi_square.p * tested as f64).min(1.0);
         }
     }
     out

@@ -34,6 +34,10 @@ pub struct ConfusionMatrix {
     /// Prefix of the file stem (the question's id when a protocol has several figures).
     #[serde(skip)]
     pub prefix: String,
+    /// Accuracy against chance, unbiased hit rates, κ and χ² of the matrix (not of a split
+    /// one: those are figures only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recognition: Option<crate::recognition::Recognition>,
 }
 
 impl ConfusionMatrix {
@@ -95,7 +99,42 @@ impl ConfusionMatrix {
             percent,
             unanswered,
             prefix: prefix.to_owned(),
+            recognition: None,
         }
+    }
+
+    /// Each participant's counts over `trials` (answered trials only), in the matrix's rows and
+    /// columns, participants in order of first appearance.
+    pub fn participant_counts(
+        &self,
+        question_index: usize,
+        trials: &[&Trial],
+    ) -> Vec<crate::recognition::ParticipantCounts> {
+        let mut out: Vec<crate::recognition::ParticipantCounts> = Vec::new();
+        for t in trials {
+            let row = t
+                .levels
+                .get(&self.target_factor)
+                .and_then(|level| self.rows.iter().position(|r| r == level));
+            let column = t.answers[question_index]
+                .as_ref()
+                .and_then(|r| self.columns.iter().position(|c| c == r));
+            let (Some(r), Some(c)) = (row, column) else {
+                continue;
+            };
+            let index = match out.iter().position(|p| p.participant == t.participant) {
+                Some(i) => i,
+                None => {
+                    out.push(crate::recognition::ParticipantCounts {
+                        participant: t.participant.clone(),
+                        counts: vec![vec![0; self.columns.len()]; self.rows.len()],
+                    });
+                    out.len() - 1
+                }
+            };
+            out[index].counts[r][c] += 1;
+        }
+        out
     }
 
     pub fn file_stem(&self) -> String {

@@ -185,6 +185,165 @@ fn shapiro_table(a: &Analysis) -> String {
     csv_text(&["cell", "n", "W", "p", "note"], sw)
 }
 
+/// Per category: accuracy against chance, Hu, pc and the paired test; then the overall
+/// accuracy.
+fn recognition_table(r: &crate::recognition::Recognition) -> String {
+    let header = [
+        "category",
+        "trials",
+        "correct",
+        "accuracy",
+        "chance",
+        "p_binomial",
+        "participants",
+        "mean_hu",
+        "mean_pc",
+        "mean_arcsine_difference",
+        "t",
+        "df",
+        "p",
+        "p_bonferroni",
+        "p_holm",
+    ];
+    let chance = |c: &crate::recognition::AgainstChance| {
+        vec![
+            c.trials.to_string(),
+            c.correct.to_string(),
+            number(c.accuracy),
+            number(c.chance),
+            number(c.p_binomial),
+        ]
+    };
+    let rows = r
+        .categories
+        .iter()
+        .map(|c| {
+            let mut row = vec![c.category.clone()];
+            row.extend(chance(&c.against_chance));
+            row.extend([
+                c.participants.to_string(),
+                number(c.mean_hu),
+                number(c.mean_pc),
+                number(c.mean_arcsine_difference),
+                number(c.t),
+                c.df.to_string(),
+                number(c.p),
+                number(c.p_bonferroni),
+                number(c.p_holm),
+            ]);
+            row
+        })
+        .chain(std::iter::once({
+            let mut row = vec!["overall".to_owned()];
+            row.extend(chance(&r.overall));
+            row.extend(std::iter::repeat_n(String::new(), 9));
+            row
+        }));
+    csv_text(&header, rows)
+}
+
+/// The recognition section of report.md: a table and the pooled tests per matrix.
+fn recognition_text(protocol: &Protocol, report: &Report) -> String {
+    let mut md = String::new();
+    let matrices: Vec<&super::confusion::ConfusionMatrix> = report
+        .confusion
+        .iter()
+        .filter(|m| m.recognition.is_some())
+        .collect();
+    if matrices.is_empty() {
+        return md;
+    }
+    let _ = writeln!(
+        md,
+        "## Recognition
+
+Per category: accuracy against chance (1 / number of options; exact one-sided binomial test), Wagner's (1993) unbiased hit rate Hu and chance proportion pc (means over participants), and the paired t-test of arcsin(√Hu) against arcsin(√pc) (Bonferroni / Holm over the categories). Tables: `tables/recognition_*.csv`; the participants' arcsin(√Hu) − arcsin(√pc): `data/recognition_*.csv`.\n"
+    );
+    for m in matrices {
+        let Some(r) = &m.recognition else { continue };
+        let group = if m.group == ALL {
+            String::new()
+        } else {
+            format!(", {}", group_label(protocol, &m.group))
+        };
+        let _ = writeln!(md, "### `{}`: {}{group}\n", m.question, m.title);
+        let _ = writeln!(
+            md,
+            "| {} | accuracy | p (binomial) | Hu | pc | t (df) | p Bonf. | p Holm |\n|---|---|---|---|---|---|---|---|",
+            m.target_factor
+        );
+        for c in &r.categories {
+            let a = &c.against_chance;
+            let _ = writeln!(
+                md,
+                "| {} | {} ({}/{}) | {} | {} | {} | {} ({}) | {} | {} |",
+                label_of(protocol, &m.target_factor, &c.category),
+                apa::bounded(a.accuracy, 3),
+                a.correct,
+                a.trials,
+                apa::p_cell(a.p_binomial),
+                apa::bounded(c.mean_hu, 3),
+                apa::bounded(c.mean_pc, 3),
+                apa::decimal(c.t, 2),
+                c.df,
+                apa::p_cell(c.p_bonferroni),
+                apa::p_cell(c.p_holm)
+            );
+        }
+        let o = &r.overall;
+        let chi = &r.chi_square;
+        let family = report
+            .confusion
+            .iter()
+            .filter(|x| x.question == m.question && x.recognition.is_some())
+            .count();
+        let bonferroni = if family > 1 {
+            format!(
+                " (Bonferroni over this question's {family} matrices: p {})",
+                apa::p_value(chi.p_bonferroni)
+            )
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            md,
+            "\nOverall accuracy {} ({}/{}) against chance {}: p {}. Cohen's κ = {}. χ²({}) = {}{}, p {}{bonferroni}.",
+            apa::bounded(o.accuracy, 3),
+            o.correct,
+            o.trials,
+            apa::bounded(o.chance, 3),
+            apa::p_value(o.p_binomial),
+            apa::bounded(r.kappa, 3),
+            chi.df,
+            apa::decimal(chi.statistic, 2),
+            if chi.yates { " (Yates-corrected)" } else { "" },
+            apa::p_value(chi.p),
+        );
+        if let Some(effects) = &r.anova {
+            for e in effects {
+                let c = super::compute::correction(e, Sphericity::MauchlyThenGg);
+                let _ = writeln!(
+                    md,
+                    "RM-ANOVA of arcsin(√Hu) − arcsin(√pc) by {} (n = {}): F({}) = {}, p {}, ηp² = {}{}.",
+                    e.effect,
+                    r.anova_participants,
+                    apa::df_text(e, c),
+                    apa::decimal(e.f, 2),
+                    apa::p_value(apa::reported_p(e, c)),
+                    apa::bounded(e.partial_eta_sq, 2),
+                    if c == Correction::None {
+                        ""
+                    } else {
+                        " (Greenhouse-Geisser)"
+                    }
+                );
+            }
+        }
+        md.push('\n');
+    }
+    md
+}
+
 fn stimulus_table(report: &Report) -> String {
     let mut measures: Vec<&str> = Vec::new();
     for row in &report.stimuli {
@@ -425,6 +584,25 @@ pub(super) fn write_outputs(
             &tables.join(format!("{}.csv", m.file_stem())),
             csv_text(&header, rows).as_bytes(),
         )?;
+        if let Some(r) = &m.recognition {
+            let stem = m.file_stem().replacen("confusion_", "recognition_", 1);
+            write_file(
+                &tables.join(format!("{stem}.csv")),
+                recognition_table(r).as_bytes(),
+            )?;
+            let mut header = vec!["participant_id".to_owned()];
+            header.extend(m.rows.iter().cloned());
+            let header: Vec<&str> = header.iter().map(String::as_str).collect();
+            let rows = r.differences.iter().map(|(participant, values)| {
+                std::iter::once(participant.clone())
+                    .chain(values.iter().map(|v| number(*v)))
+                    .collect()
+            });
+            write_file(
+                &data.join(format!("{stem}.csv")),
+                csv_text(&header, rows).as_bytes(),
+            )?;
+        }
     }
     if !report.stimuli.is_empty() {
         write_file(
@@ -783,6 +961,7 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
             a.shapiro_wilk.len() - tested.len()
         );
     }
+    md.push_str(&recognition_text(protocol, report));
     if !report.stimuli.is_empty() {
         let _ = writeln!(
             md,
