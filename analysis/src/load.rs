@@ -601,6 +601,7 @@ pub(crate) fn read_text_records(
     let text = text.as_ref();
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
+        .delimiter(sniff_separator(text))
         .from_reader(text.as_bytes());
     let header: Vec<String> = reader
         .headers()
@@ -639,6 +640,34 @@ fn csv_fault(e: &csv::Error, text: &str, header_fields: usize) -> ScanError {
     }
 }
 
+/// The field separator of a delimited text file, from its header line (outside quotes): a
+/// tab (TSV) or a semicolon (European spreadsheet exports, whose decimal separator is the
+/// comma) when the header has more of them than commas; otherwise a comma.
+pub(crate) fn sniff_separator(text: &str) -> u8 {
+    let header = text
+        .trim_start_matches('\u{feff}')
+        .lines()
+        .next()
+        .unwrap_or("");
+    let (mut quoted, mut commas, mut tabs, mut semicolons) = (false, 0, 0, 0);
+    for c in header.chars() {
+        match c {
+            '"' => quoted = !quoted,
+            ',' if !quoted => commas += 1,
+            '\t' if !quoted => tabs += 1,
+            ';' if !quoted => semicolons += 1,
+            _ => {}
+        }
+    }
+    if tabs > commas && tabs >= semicolons {
+        b'\t'
+    } else if semicolons > commas {
+        b';'
+    } else {
+        b','
+    }
+}
+
 /// The faults polars reports without a place, found first so the message can say where: an
 /// empty file, bytes that are not UTF-8, a row whose field count differs from the header's
 /// (a missing column, a stray separator, a line torn by a power cut).
@@ -659,6 +688,7 @@ fn check_structure(bytes: &[u8]) -> Result<(), ScanError> {
     }
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
+        .delimiter(sniff_separator(text))
         .from_reader(text.as_bytes());
     let header_fields = reader.byte_headers().map(|h| h.len()).unwrap_or(0);
     let mut record = csv::ByteRecord::new();
@@ -677,9 +707,11 @@ fn check_structure(bytes: &[u8]) -> Result<(), ScanError> {
 pub(crate) fn scan_text_csv(path: &Path) -> Result<(LazyFrame, Vec<String>), ScanError> {
     let bytes = std::fs::read(path).map_err(|e| ScanError::Io(e.to_string()))?;
     check_structure(&bytes)?;
+    let separator = sniff_separator(&String::from_utf8_lossy(&bytes));
     let path_text = path.to_string_lossy().into_owned();
     let mut frame = LazyCsvReader::new(PlRefPath::new(path_text.as_str()))
         .with_glob(false)
+        .with_separator(separator)
         .with_has_header(true)
         .with_infer_schema_length(Some(0))
         .with_null_values(Some(NullValues::AllColumns(
@@ -705,4 +737,19 @@ pub(crate) fn scan_text_csv(path: &Path) -> Result<(LazyFrame, Vec<String>), Sca
         *first = clean;
     }
     Ok((frame, columns))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sniff_separator;
+
+    #[test]
+    fn the_separator_is_read_from_the_header_line() {
+        assert_eq!(sniff_separator("a,b,c\n1,2,3\n"), b',');
+        assert_eq!(sniff_separator("a\tb\tc\n1\t2,5\t3\n"), b'\t');
+        assert_eq!(sniff_separator("\u{feff}a;b;c\n1;2,5;3\n"), b';');
+        // A separator inside a quoted header name does not count.
+        assert_eq!(sniff_separator("\"a;b\",c\n1,2\n"), b',');
+        assert_eq!(sniff_separator("single\n1\n"), b',');
+    }
 }

@@ -451,3 +451,32 @@ fn power_writes_its_table_json_and_curves() {
     assert_eq!(out.status.code(), Some(1));
     assert!(stderr(&out).contains("--n 1"), "{}", stderr(&out));
 }
+
+/// `analysis anova` reads tab- and semicolon-separated files (the separator from the header
+/// line) as it reads the CSV.
+#[test]
+fn anova_reads_tab_and_semicolon_separated_files() {
+    let dir = TempDir::new("separators");
+    let csv = std::fs::read_to_string(fixture("twoway.csv")).unwrap();
+    let args = |file: &str| {
+        analysis(&[
+            "anova",
+            file,
+            "--subject",
+            "participant",
+            "--within",
+            "a,b",
+            "--dv",
+            "score",
+            "--json",
+        ])
+    };
+    let reference = args(&fixture("twoway.csv"));
+    assert!(reference.status.success(), "{}", stderr(&reference));
+    for (name, separator) in [("twoway.tsv", "\t"), ("twoway_semicolons.csv", ";")] {
+        let file = dir.file(name, csv.replace(',', separator).as_bytes());
+        let out = args(&file);
+        assert!(out.status.success(), "{name}: {}", stderr(&out));
+        assert_eq!(out.stdout, reference.stdout, "{name}");
+    }
+}

@@ -111,3 +111,34 @@ fn recognition_statistics_equal_scipy_sklearn_and_statsmodels() {
     assert!(markdown.contains("Cohen's κ ="), "{markdown}");
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// The same answers as a tab-separated and as a semicolon-separated file (the separator is
+/// read from the header line) give the same report.
+#[test]
+fn tab_and_semicolon_separated_files_give_the_same_report() {
+    let protocol = protocols::load(&fixture("recognition.toml")).unwrap();
+    let csv = std::fs::read_to_string(fixture("answers.csv")).unwrap();
+    assert!(!csv.contains('\t') && !csv.contains(';'));
+    let dir = std::env::temp_dir().join(format!("mien-separators-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut reports = Vec::new();
+    for (name, separator) in [
+        ("answers.csv", ","),
+        ("answers.tsv", "\t"),
+        ("answers_excel.csv", ";"),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, csv.replace(',', separator)).unwrap();
+        let mut options = ReportOptions::new(dir.join(format!("report-{name}")));
+        options
+            .mapping
+            .columns
+            .insert("participant_id".into(), "participant".into());
+        let report = run(&protocol, &[path], &options, &mut |_| {}).unwrap();
+        reports.push((report.confusion, report.analyses.len(), report.main_rows));
+    }
+    assert_eq!(reports[0].2, 480);
+    assert_eq!(reports[0], reports[1], "tab-separated");
+    assert_eq!(reports[0], reports[2], "semicolon-separated");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
