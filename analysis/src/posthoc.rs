@@ -103,14 +103,17 @@ fn paired_tests(
     let mut out = Vec::with_capacity(m);
     for a in 0..levels {
         for b in a + 1..levels {
-            let d = means.column(a) - means.column(b);
-            let mean_diff = d.mean();
-            let sd = (d.iter().map(|x| (x - mean_diff).powi(2)).sum::<f64>() / df as f64).sqrt();
-            let se = sd / (n as f64).sqrt();
-            let t = mean_diff / se;
-            let p_unc = dist
-                .as_ref()
-                .map_or(f64::NAN, |dist| (2.0 * upper(dist, t.abs())).min(1.0));
+            let d: Vec<f64> = (means.column(a) - means.column(b))
+                .iter()
+                .copied()
+                .collect();
+            let OneSampleT {
+                mean: mean_diff,
+                se,
+                t,
+                p: p_unc,
+                ..
+            } = one_sample_t(&d);
             out.push(Pairwise {
                 factor: data.factors[factor].name.clone(),
                 within_level_of: within.clone(),
@@ -130,6 +133,30 @@ fn paired_tests(
     }
     holm(&mut out);
     out
+}
+
+/// A one-sample t-test of `d` against 0 (a paired test on differences).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct OneSampleT {
+    pub mean: f64,
+    pub se: f64,
+    pub t: f64,
+    pub df: usize,
+    /// Two-sided.
+    pub p: f64,
+}
+
+/// t = mean(d) / (sd(d)/√n) on n − 1 df, two-sided p.
+pub(crate) fn one_sample_t(d: &[f64]) -> OneSampleT {
+    let n = d.len();
+    let df = n.saturating_sub(1);
+    let mean = d.iter().sum::<f64>() / n as f64;
+    let sd = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / df as f64).sqrt();
+    let se = sd / (n as f64).sqrt();
+    let t = mean / se;
+    let p = StudentsT::new(0.0, 1.0, df as f64)
+        .map_or(f64::NAN, |dist| (2.0 * upper(&dist, t.abs())).min(1.0));
+    OneSampleT { mean, se, t, df, p }
 }
 
 /// Holm's step-down adjustment over one family: sorted ascending, p_(j) × (m − j + 1), made

@@ -26,11 +26,11 @@
 
 use nalgebra::DMatrix;
 use serde::Serialize;
-use statrs::distribution::{Binomial, ChiSquared, DiscreteCDF, StudentsT};
+use statrs::distribution::{Binomial, ChiSquared, DiscreteCDF};
 
 use crate::anova::{EffectResult, rm_anova};
 use crate::design::{CellMeans, WithinFactor};
-use crate::posthoc::holm_adjust;
+use crate::posthoc::{OneSampleT, holm_adjust, one_sample_t};
 use crate::tails::upper;
 
 /// One participant's answers: `counts[category][option]`.
@@ -129,18 +129,6 @@ fn against_chance(correct: u64, trials: u64, chance: f64) -> AgainstChance {
             f64::NAN
         },
     }
-}
-
-/// Mean, t, df and two-sided p of a one-sample t-test of `d` against 0.
-fn one_sample_t(d: &[f64]) -> (f64, f64, usize, f64) {
-    let n = d.len();
-    let mean = d.iter().sum::<f64>() / n as f64;
-    let df = n.saturating_sub(1);
-    let sd = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / df as f64).sqrt();
-    let t = mean / (sd / (n as f64).sqrt());
-    let p = StudentsT::new(0.0, 1.0, df as f64)
-        .map_or(f64::NAN, |dist| (2.0 * upper(&dist, t.abs())).min(1.0));
-    (mean, t, df, p)
 }
 
 /// Pearson's χ² of a counts table (rows × columns), as scipy's `chi2_contingency` with its
@@ -263,7 +251,13 @@ pub fn recognition(
             .iter()
             .map(|&(hu, pc)| arcsine(hu) - arcsine(pc))
             .collect();
-        let (mean_difference, t, df, p) = one_sample_t(&differences);
+        let OneSampleT {
+            mean: mean_difference,
+            t,
+            df,
+            p,
+            ..
+        } = one_sample_t(&differences);
         let n = seen.len() as f64;
         let shown: u64 = pooled[i].iter().sum();
         categories_out.push(CategoryRecognition {

@@ -142,15 +142,11 @@ impl PilotModel {
         })
     }
 
-    /// The model a target draws a participant of `group` from.
-    fn model_for(
-        &self,
-        target: &super::TargetDesign<'_>,
-        group: Option<usize>,
-    ) -> Option<&CellModel> {
+    /// The index of the model a target draws a participant of `group` from.
+    fn model_for(&self, target: &super::TargetDesign<'_>, group: Option<usize>) -> Option<usize> {
         let pooled = !target.target.mixed && target.group.is_none();
         let wanted = if pooled { None } else { group };
-        self.models.iter().find(|m| {
+        self.models.iter().position(|m| {
             m.analysis == target.target.analysis
                 && m.measure == target.target.measure
                 && m.group == wanted
@@ -177,7 +173,7 @@ impl PilotModel {
                             .map(|b| b.levels[g].name.as_str())
                     })
                     .unwrap_or(ALL);
-                match self.model_for(target, group) {
+                match self.model_for(target, group).map(|i| &self.models[i]) {
                     None => {
                         return Err(PowerError::Pilot(format!(
                             "analysis `{}`, {}: the pilot has no participants in `{name}`\n  help: the pilot must have run every between level the simulated studies assign",
@@ -225,15 +221,10 @@ impl PilotModel {
             if target.group.is_some() && target.group != group {
                 continue;
             }
-            let Some(model) = self.model_for(target, group) else {
-                continue;
-            };
-            let at = self
-                .models
-                .iter()
-                .position(|m| std::ptr::eq(m, model))
+            let drawn = self
+                .model_for(target, group)
                 .and_then(|i| draws[i].as_ref());
-            if let Some(x) = at {
+            if let Some(x) = drawn {
                 sums.push(group, x.iter().copied());
             }
         }

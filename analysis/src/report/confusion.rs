@@ -58,16 +58,9 @@ impl ConfusionMatrix {
         let mut counts = vec![vec![0u64; columns.len()]; rows.len()];
         let mut unanswered = 0;
         for t in trials {
-            let row = t
-                .levels
-                .get(target_factor)
-                .and_then(|level| rows.iter().position(|r| r == level));
-            let column = t.answers[question_index]
-                .as_ref()
-                .and_then(|r| columns.iter().position(|c| c == r));
-            match (row, column) {
-                (Some(r), Some(c)) => counts[r][c] += 1,
-                _ => unanswered += 1,
+            match cell(t, question_index, target_factor, rows, columns) {
+                Some((r, c)) => counts[r][c] += 1,
+                None => unanswered += 1,
             }
         }
         let percent = counts
@@ -111,28 +104,26 @@ impl ConfusionMatrix {
         trials: &[&Trial],
     ) -> Vec<crate::recognition::ParticipantCounts> {
         let mut out: Vec<crate::recognition::ParticipantCounts> = Vec::new();
+        // Participant → index into `out`: a report may have thousands of participants.
+        let mut index: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
         for t in trials {
-            let row = t
-                .levels
-                .get(&self.target_factor)
-                .and_then(|level| self.rows.iter().position(|r| r == level));
-            let column = t.answers[question_index]
-                .as_ref()
-                .and_then(|r| self.columns.iter().position(|c| c == r));
-            let (Some(r), Some(c)) = (row, column) else {
+            let Some((r, c)) = cell(
+                t,
+                question_index,
+                &self.target_factor,
+                &self.rows,
+                &self.columns,
+            ) else {
                 continue;
             };
-            let index = match out.iter().position(|p| p.participant == t.participant) {
-                Some(i) => i,
-                None => {
-                    out.push(crate::recognition::ParticipantCounts {
-                        participant: t.participant.clone(),
-                        counts: vec![vec![0; self.columns.len()]; self.rows.len()],
-                    });
-                    out.len() - 1
-                }
-            };
-            out[index].counts[r][c] += 1;
+            let i = *index.entry(t.participant.as_str()).or_insert_with(|| {
+                out.push(crate::recognition::ParticipantCounts {
+                    participant: t.participant.clone(),
+                    counts: vec![vec![0; self.columns.len()]; self.rows.len()],
+                });
+                out.len() - 1
+            });
+            out[i].counts[r][c] += 1;
         }
         out
     }
@@ -149,4 +140,23 @@ impl ConfusionMatrix {
         }
         stem
     }
+}
+
+/// A trial's cell: its level of the scored factor (row) and its answer (column); `None` when
+/// unanswered or outside the matrix.
+fn cell(
+    t: &Trial,
+    question_index: usize,
+    target_factor: &str,
+    rows: &[String],
+    columns: &[String],
+) -> Option<(usize, usize)> {
+    let row = t
+        .levels
+        .get(target_factor)
+        .and_then(|level| rows.iter().position(|r| r == level))?;
+    let column = t.answers[question_index]
+        .as_ref()
+        .and_then(|a| columns.iter().position(|c| c == a))?;
+    Some((row, column))
 }
