@@ -6,6 +6,7 @@
 
 pub mod anova;
 pub mod design;
+pub mod input;
 pub mod load;
 pub mod nonparametric;
 pub mod normality;
@@ -23,7 +24,7 @@ use serde::Serialize;
 pub use anova::{AnovaError, EffectResult, rm_anova};
 pub use design::CellMeans;
 pub use design::Excluded;
-pub use load::{Loaded, Spec, load_csv};
+pub use load::{Loaded, Spec, load_csv, load_files};
 pub use posthoc::{Adjustment, Pairwise};
 
 /// What the analysis was asked to do, echoed in its output.

@@ -8,6 +8,7 @@ use polars::prelude::*;
 
 pub use crate::design::Excluded;
 use crate::design::{CellMeans, DesignError, Observation, WithinFactor};
+use crate::input::ReadOptions;
 
 /// Text read as a missing value in any column: R (`NA`), BIDS/Mien (`n/a`), SPSS (`.`), empty.
 pub const MISSING_VALUES: &[&str] = &["NA", "n/a", "N/A", "NaN", "."];
@@ -130,15 +131,144 @@ fn polars_error(path: &Path, e: PolarsError) -> LoadError {
 
 /// Reads a long-format CSV and aggregates it to one value per participant × within cell.
 pub fn load_csv(path: &Path, spec: &Spec) -> Result<Loaded, LoadError> {
-    if let Some(separator) = &spec.wide_separator {
-        return load_wide_csv(path, spec, separator);
+    load_files(&[path.to_path_buf()], spec, &ReadOptions::default())
+}
+
+/// The rows of every file as one text frame (every column text, Mien's missing-value
+/// spellings and empty cells null, values trimmed) with a row-number column, and where each
+/// row is. Each file must have the columns its `roles` name; columns only some files have are
+/// null in the others.
+struct Frame {
+    frame: DataFrame,
+    /// The union of the files' column names, in order of first appearance.
+    columns: Vec<String>,
+    /// Per row of the frame: (index into `files`, 1-based line).
+    places: Vec<(usize, usize)>,
+    files: Vec<PathBuf>,
+}
+
+/// Checks a file's column names (given its path) before its rows are used.
+type ColumnCheck<'a> = dyn Fn(&Path, &[String]) -> Result<(), LoadError> + 'a;
+
+impl Frame {
+    fn read(
+        files: &[PathBuf],
+        read: &ReadOptions,
+        roles: &ColumnCheck,
+        numeric: Option<&str>,
+    ) -> Result<Frame, LoadError> {
+        let mut columns: Vec<String> = Vec::new();
+        let mut tables = Vec::with_capacity(files.len());
+        for path in files {
+            let table = crate::input::read_table(path, read)
+                .map_err(|e| LoadError::Scan(e.describe(path)))?;
+            roles(path, &table.names)?;
+            for name in &table.names {
+                if !columns.contains(name) {
+                    columns.push(name.clone());
+                }
+            }
+            tables.push(table);
+        }
+        let height: usize = tables.iter().map(|t| t.rows.len()).sum();
+        let mut places = Vec::with_capacity(height);
+        for (file, table) in tables.iter().enumerate() {
+            for (i, row) in table.rows.iter().enumerate() {
+                places.push((file, row.position().map_or(i + 2, |p| p.line() as usize)));
+            }
+        }
+        let mut frame_columns = Vec::with_capacity(columns.len() + 1);
+        for name in &columns {
+            let mut values: Vec<Option<&str>> = Vec::with_capacity(height);
+            for table in &tables {
+                match table.names.iter().position(|n| n == name) {
+                    Some(index) => values.extend(table.rows.iter().map(|r| {
+                        r.get(index)
+                            .map(str::trim)
+                            .filter(|v| !v.is_empty() && !MISSING_VALUES.contains(v))
+                    })),
+                    None => values.extend(std::iter::repeat_n(None, table.rows.len())),
+                }
+            }
+            frame_columns.push(Column::new(name.as_str().into(), values));
+        }
+        // The dependent variable parsed here, with the reading's decimal separator; text that
+        // is not a number stays null beside its (non-null) text, to be reported with its place.
+        if let Some(name) = numeric {
+            let mut values: Vec<Option<f64>> = Vec::with_capacity(height);
+            for table in &tables {
+                match table.names.iter().position(|n| n == name) {
+                    Some(index) => values.extend(
+                        table
+                            .rows
+                            .iter()
+                            .map(|r| r.get(index).and_then(|v| read.number(v))),
+                    ),
+                    None => values.extend(std::iter::repeat_n(None, table.rows.len())),
+                }
+            }
+            frame_columns.push(Column::new(VALUE.into(), values));
+        }
+        let rows: Vec<IdxSize> = (0..height as IdxSize).collect();
+        frame_columns.push(Column::new(ROW.into(), rows));
+        let describe = files.first().cloned().unwrap_or_default();
+        let frame =
+            DataFrame::new(height, frame_columns).map_err(|e| polars_error(&describe, e))?;
+        Ok(Frame {
+            frame,
+            columns,
+            places,
+            files: files.to_vec(),
+        })
     }
+
+    /// The inputs, for messages about all of them: the file, or the first and a count.
+    fn name(&self) -> PathBuf {
+        match self.files.as_slice() {
+            [one] => one.clone(),
+            [first, rest @ ..] => PathBuf::from(format!(
+                "{} (and {} more files)",
+                first.display(),
+                rest.len()
+            )),
+            [] => PathBuf::new(),
+        }
+    }
+
+    /// The file and line of a frame row.
+    fn place(&self, row: usize) -> (PathBuf, usize) {
+        self.places.get(row).map_or_else(
+            || (self.name(), row + 2),
+            |(f, line)| (self.files[*f].clone(), *line),
+        )
+    }
+
+    /// The 1-based column number of `name` in the file of a frame row.
+    fn column_number(&self, row: usize, name: &str, read: &ReadOptions) -> usize {
+        let (path, _) = self.place(row);
+        crate::input::read_table(&path, read)
+            .ok()
+            .and_then(|t| t.names.iter().position(|n| n == name))
+            .map_or(0, |i| i + 1)
+    }
+}
+
+/// Reads long-format files (or wide ones, with `spec.wide_separator`) as `read` says and
+/// aggregates them to one value per participant × within cell.
+pub fn load_files(files: &[PathBuf], spec: &Spec, read: &ReadOptions) -> Result<Loaded, LoadError> {
+    if let Some(separator) = &spec.wide_separator {
+        return load_wide(files, spec, read, separator);
+    }
+    let source = Frame::read(
+        files,
+        read,
+        &|path, columns| check_columns(path, spec, columns),
+        Some(&spec.dv),
+    )?;
+    let path_buf = source.name();
+    let path = path_buf.as_path();
     let err = |e| polars_error(path, e);
-    let (mut frame, columns) = scan_text_csv(path).map_err(|e| match e {
-        ScanError::Polars(p) => err(p),
-        other => LoadError::Scan(other.describe(path)),
-    })?;
-    check_columns(path, spec, &columns)?;
+    let mut frame = source.frame.clone().lazy();
 
     for (column, value) in &spec.filters {
         frame = frame.filter(col(column.as_str()).eq(lit(value.as_str())));
@@ -148,7 +278,7 @@ pub fn load_csv(path: &Path, spec: &Spec) -> Result<Loaded, LoadError> {
     design.extend(spec.within.iter().map(String::as_str));
     let mut selected: Vec<Expr> = design.iter().map(|c| col(*c)).collect();
     selected.push(col(spec.dv.as_str()));
-    selected.push(col(spec.dv.as_str()).cast(DataType::Float64).alias(VALUE));
+    selected.push(col(VALUE));
     selected.push(col(ROW));
     let frame = frame.select(selected).collect().map_err(err)?;
     let rows_used = frame.height();
@@ -187,13 +317,11 @@ pub fn load_csv(path: &Path, spec: &Spec) -> Result<Loaded, LoadError> {
             .get(0)
             .unwrap_or("")
             .to_owned();
-        let column_number = columns
-            .iter()
-            .position(|c| c == &spec.dv)
-            .map_or(0, |i| i + 1);
+        let column_number = source.column_number(row, &spec.dv, read);
+        let (file, line) = source.place(row);
         return Err(LoadError::NotNumeric {
-            path: path.to_path_buf(),
-            line: row + 2,
+            path: file,
+            line,
             column: spec.dv.clone(),
             column_number,
             value,
@@ -405,24 +533,36 @@ fn assemble(
 /// Reads a wide CSV: `spec.subject` (and `spec.between`) columns, and one column per cell
 /// whose name splits by `separator` into one level per within factor. Other columns (age,
 /// notes …) are left alone. `spec.dv` only names the measure.
-fn load_wide_csv(path: &Path, spec: &Spec, separator: &str) -> Result<Loaded, LoadError> {
+fn load_wide(
+    files: &[PathBuf],
+    spec: &Spec,
+    read: &ReadOptions,
+    separator: &str,
+) -> Result<Loaded, LoadError> {
+    let source = Frame::read(
+        files,
+        read,
+        &|path, columns| {
+            let mut needed: Vec<(&str, String)> = vec![(spec.subject.as_str(), "--subject".into())];
+            needed.extend(
+                spec.between
+                    .iter()
+                    .map(|b| (b.as_str(), "--between".to_owned())),
+            );
+            needed.extend(
+                spec.filters
+                    .iter()
+                    .map(|(c, _)| (c.as_str(), "--where".to_owned())),
+            );
+            require_columns(path, needed, columns)
+        },
+        None,
+    )?;
+    let path_buf = source.name();
+    let path = path_buf.as_path();
     let err = |e| polars_error(path, e);
-    let (mut frame, columns) = scan_text_csv(path).map_err(|e| match e {
-        ScanError::Polars(p) => err(p),
-        other => LoadError::Scan(other.describe(path)),
-    })?;
-    let mut needed: Vec<(&str, String)> = vec![(spec.subject.as_str(), "--subject".into())];
-    needed.extend(
-        spec.between
-            .iter()
-            .map(|b| (b.as_str(), "--between".to_owned())),
-    );
-    needed.extend(
-        spec.filters
-            .iter()
-            .map(|(c, _)| (c.as_str(), "--where".to_owned())),
-    );
-    require_columns(path, needed, &columns)?;
+    let columns = source.columns.clone();
+    let mut frame = source.frame.clone().lazy();
     for (column, value) in &spec.filters {
         frame = frame.filter(col(column.as_str()).eq(lit(value.as_str())));
     }
@@ -487,7 +627,7 @@ fn load_wide_csv(path: &Path, spec: &Spec, separator: &str) -> Result<Loaded, Lo
     let rows = frame.column(ROW).map_err(err)?.u32().map_err(err)?;
     let mut observations = Vec::new();
     let mut rows_missing = 0;
-    for (index, name, parts) in &cell_columns {
+    for (_, name, parts) in &cell_columns {
         let values = text_column(name)?;
         let levels: Vec<usize> = factors
             .iter()
@@ -499,17 +639,18 @@ fn load_wide_csv(path: &Path, spec: &Spec, separator: &str) -> Result<Loaded, Lo
                 rows_missing += 1;
                 continue;
             };
-            let value = text
-                .trim()
-                .parse::<f64>()
-                .map_err(|_| LoadError::NotNumeric {
-                    path: path.to_path_buf(),
-                    line: rows.get(r).unwrap_or(0) as usize + 2,
+            let value = read.number(text).ok_or_else(|| {
+                let row = rows.get(r).unwrap_or(0) as usize;
+                let (file, line) = source.place(row);
+                LoadError::NotNumeric {
+                    path: file,
+                    line,
                     column: (*name).clone(),
-                    column_number: index + 1,
+                    column_number: source.column_number(row, name, read),
                     value: text.to_owned(),
                     more: 0,
-                })?;
+                }
+            })?;
             observations.push(Observation {
                 subject: subjects.get(r).unwrap_or_default().to_owned(),
                 group: between.and_then(|b| b.get(r)).map(str::to_owned),
@@ -544,7 +685,8 @@ fn load_wide_csv(path: &Path, spec: &Spec, separator: &str) -> Result<Loaded, Lo
 /// Why a CSV could not be scanned.
 pub(crate) enum ScanError {
     Io(String),
-    Polars(PolarsError),
+    /// Something wrong with the file as a whole (its path, a sheet), already explained.
+    Path(String),
     /// A structural fault at a place in the file (1-based line and column).
     Located {
         line: usize,
@@ -558,7 +700,7 @@ impl ScanError {
     pub(crate) fn describe(self, path: &Path) -> String {
         match self {
             ScanError::Io(message) => format!("{}: cannot read: {message}", path.display()),
-            ScanError::Polars(e) => format!("{}: cannot read: {e}", path.display()),
+            ScanError::Path(message) => format!("{}: {message}", path.display()),
             ScanError::Located {
                 line,
                 column,
@@ -569,11 +711,12 @@ impl ScanError {
 }
 
 /// A whole CSV read once with the csv crate: its column names (a UTF-8 BOM removed from the
-/// first) and every row as text, each knowing its line. Faults are located as
-/// [`check_structure`] locates them (bytes that are not UTF-8, an empty file, a row of the
-/// wrong width, a torn last line).
+/// first) and every row as text, each knowing its line. Faults are located: bytes that are
+/// not UTF-8, an empty file, a row of the wrong width, a torn last line. The separator is
+/// `separator`, or sniffed from the header line.
 pub(crate) fn read_text_records(
     path: &Path,
+    separator: Option<u8>,
 ) -> Result<(Vec<String>, Vec<csv::StringRecord>), ScanError> {
     let bytes = std::fs::read(path).map_err(|e| ScanError::Io(e.to_string()))?;
     let text =
@@ -601,7 +744,7 @@ pub(crate) fn read_text_records(
     let text = text.as_ref();
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
-        .delimiter(sniff_separator(text))
+        .delimiter(separator.unwrap_or_else(|| sniff_separator(text)))
         .from_reader(text.as_bytes());
     let header: Vec<String> = reader
         .headers()
@@ -666,77 +809,6 @@ pub(crate) fn sniff_separator(text: &str) -> u8 {
     } else {
         b','
     }
-}
-
-/// The faults polars reports without a place, found first so the message can say where: an
-/// empty file, bytes that are not UTF-8, a row whose field count differs from the header's
-/// (a missing column, a stray separator, a line torn by a power cut).
-fn check_structure(bytes: &[u8]) -> Result<(), ScanError> {
-    let text =
-        protocols::diagnostic::utf8(Path::new(""), bytes).map_err(|d| ScanError::Located {
-            line: d.line,
-            column: d.column,
-            message: format!("{}\n  help: {}", d.message, d.help.unwrap_or_default()),
-        })?;
-    if text.trim_start_matches('\u{feff}').trim().is_empty() {
-        return Err(ScanError::Located {
-            line: 1,
-            column: 1,
-            message: "the file is empty; a CSV needs a header line and one row per observation"
-                .into(),
-        });
-    }
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .delimiter(sniff_separator(text))
-        .from_reader(text.as_bytes());
-    let header_fields = reader.byte_headers().map(|h| h.len()).unwrap_or(0);
-    let mut record = csv::ByteRecord::new();
-    loop {
-        match reader.read_byte_record(&mut record) {
-            Ok(true) => {}
-            Ok(false) => return Ok(()),
-            Err(e) => return Err(csv_fault(&e, text, header_fields)),
-        }
-    }
-}
-
-/// A lazy scan of a CSV with every column as text (numbers are parsed where a bad value can
-/// be located), Mien's missing-value spellings as null, a row-number column, and a UTF-8 BOM
-/// removed from the first header. Returns the frame and the file's column names.
-pub(crate) fn scan_text_csv(path: &Path) -> Result<(LazyFrame, Vec<String>), ScanError> {
-    let bytes = std::fs::read(path).map_err(|e| ScanError::Io(e.to_string()))?;
-    check_structure(&bytes)?;
-    let separator = sniff_separator(&String::from_utf8_lossy(&bytes));
-    let path_text = path.to_string_lossy().into_owned();
-    let mut frame = LazyCsvReader::new(PlRefPath::new(path_text.as_str()))
-        .with_glob(false)
-        .with_separator(separator)
-        .with_has_header(true)
-        .with_infer_schema_length(Some(0))
-        .with_null_values(Some(NullValues::AllColumns(
-            MISSING_VALUES.iter().map(|s| (*s).into()).collect(),
-        )))
-        .with_missing_is_null(true)
-        .with_row_index(Some(RowIndex {
-            name: ROW.into(),
-            offset: 0,
-        }))
-        .finish()
-        .map_err(ScanError::Polars)?;
-    let mut columns: Vec<String> = frame
-        .collect_schema()
-        .map_err(ScanError::Polars)?
-        .iter_names()
-        .map(|n| n.to_string())
-        .filter(|n| n != ROW)
-        .collect();
-    if let Some(first) = columns.first_mut().filter(|c| c.starts_with('\u{feff}')) {
-        let clean = first.trim_start_matches('\u{feff}').to_owned();
-        frame = frame.rename([first.as_str()], [clean.as_str()], true);
-        *first = clean;
-    }
-    Ok((frame, columns))
 }
 
 #[cfg(test)]

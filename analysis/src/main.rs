@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use analysis::{Adjustment, AnalysisOptions, Spec, analyze, load_csv, table};
+use analysis::{Adjustment, AnalysisOptions, Spec, analyze, load_files, table};
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
@@ -76,17 +76,109 @@ struct PowerArgs {
     quiet: bool,
 }
 
+/// How files are read, for every command that reads data.
+#[derive(Debug, clap::Args)]
+struct InputArgs {
+    /// Field separator of text files: `,`, `;`, `tab` (or `\t`), `|`; default: read from
+    /// the header line (comma, tab or semicolon).
+    #[arg(long = "sep", value_name = "SEP", value_parser = parse_separator)]
+    separator: Option<u8>,
+    /// Decimal separator of numbers: `.` (default) or `,` (European spreadsheet exports,
+    /// `0,75`; a `.` in a number is then refused).
+    #[arg(long, value_name = "CHAR", default_value = ".", value_parser = parse_decimal, action = clap::ArgAction::Set)]
+    decimal: bool,
+    /// The sheet of an .xlsx/.xls/.ods workbook (default: the first).
+    #[arg(long)]
+    sheet: Option<String>,
+    /// Columns read from each file's path, e.g. `{participant}/subject.csv` or
+    /// `sub-{participant}_ses-{session}_*.tsv`: each `{name}` becomes a column, `*` matches
+    /// any text; folders given as inputs are searched for the files it matches.
+    #[arg(long, value_name = "PATTERN", value_parser = parse_pattern)]
+    path_pattern: Option<protocols::pattern::PathPattern>,
+}
+
+impl InputArgs {
+    fn options(&self) -> analysis::input::ReadOptions {
+        analysis::input::ReadOptions {
+            separator: self.separator,
+            decimal_comma: self.decimal,
+            path_pattern: self.path_pattern.clone(),
+            sheet: self.sheet.clone(),
+        }
+    }
+}
+
+fn parse_separator(text: &str) -> Result<u8, String> {
+    match text {
+        "tab" | "\\t" | "\t" => Ok(b'\t'),
+        "," | ";" | "|" => Ok(text.as_bytes()[0]),
+        _ => Err(format!("expected `,`, `;`, `tab` or `|`, got `{text}`")),
+    }
+}
+
+fn parse_decimal(text: &str) -> Result<bool, String> {
+    match text {
+        "." => Ok(false),
+        "," => Ok(true),
+        _ => Err(format!("expected `.` or `,`, got `{text}`")),
+    }
+}
+
+fn parse_pattern(text: &str) -> Result<protocols::pattern::PathPattern, String> {
+    protocols::pattern::PathPattern::parse(text).map_err(|e| e.to_string())
+}
+
+fn parse_range<T: std::str::FromStr>(text: &str) -> Result<(String, T, T), String> {
+    let fail = || format!("expected COLUMN=MIN..MAX, e.g. intensity=1..7, got `{text}`");
+    let (column, range) = text.split_once('=').ok_or_else(fail)?;
+    let (min, max) = range.split_once("..").ok_or_else(fail)?;
+    Ok((
+        column.trim().to_owned(),
+        min.trim().parse().map_err(|_| fail())?,
+        max.trim().parse().map_err(|_| fail())?,
+    ))
+}
+
 #[derive(Debug, clap::Args)]
 struct ReportArgs {
     /// Results folders (searched for *_trials.csv) or trial CSV files.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// The protocol the data were collected with; defaults to the built-in reference study.
-    #[arg(long)]
+    /// The protocol the data were collected with; defaults to the built-in reference study,
+    /// or, with --within, to a design read from the data (written to OUT/protocol.toml).
+    #[arg(long, conflicts_with_all = ["within", "between", "choice", "target", "options", "scale", "slider"])]
     protocol: Option<PathBuf>,
     /// Output folder (created; files in it are replaced).
     #[arg(long, default_value = "report")]
     out: PathBuf,
+    #[command(flatten)]
+    input: InputArgs,
+    /// The participant column (the same as --map participant_id=COLUMN).
+    #[arg(long)]
+    subject: Option<String>,
+    /// Without a protocol: the within-participant factor columns, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    within: Vec<String>,
+    /// Without a protocol: the between-participants factor column.
+    #[arg(long)]
+    between: Option<String>,
+    /// Without a protocol: a categorical answer column (repeatable).
+    #[arg(long)]
+    choice: Vec<String>,
+    /// Without a protocol: the --within factor whose level is the correct --choice answer
+    /// (`correct` is computed from the two; confusion matrices and recognition statistics).
+    #[arg(long)]
+    target: Option<String>,
+    /// Without a protocol: the response set of the choices, comma-separated, when some option
+    /// was never chosen (default: the responses in the data and the target's levels).
+    #[arg(long, value_delimiter = ',')]
+    options: Vec<String>,
+    /// Without a protocol: a rating-scale answer with integer points, COLUMN=MIN..MAX.
+    #[arg(long, value_name = "COLUMN=MIN..MAX", value_parser = parse_range::<i64>)]
+    scale: Vec<(String, i64, i64)>,
+    /// Without a protocol: a slider answer (any number in the range), COLUMN=MIN..MAX.
+    #[arg(long, value_name = "COLUMN=MIN..MAX", value_parser = parse_range::<f64>)]
+    slider: Vec<(String, f64, f64)>,
     /// Column mapping for other tools' files: OURS=THEIRS, e.g. participant_id=subject_nr.
     #[arg(long = "map", value_name = "OURS=THEIRS", value_parser = parse_pair)]
     map: Vec<(String, String)>,
@@ -124,8 +216,12 @@ struct ReportArgs {
 
 #[derive(Debug, clap::Args)]
 struct AnovaArgs {
-    /// Long-format CSV: one row per trial (rows of a cell are averaged per participant).
-    file: PathBuf,
+    /// Long-format tables (CSV, TSV, .xlsx …): one row per trial (rows of a cell are averaged
+    /// per participant); several files, globs and folders (with --path-pattern) are read as one.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    #[command(flatten)]
+    input: InputArgs,
     /// Column identifying the participant.
     #[arg(long)]
     subject: String,
@@ -209,12 +305,19 @@ fn anova(args: AnovaArgs) -> Result<(), String> {
         level_order,
         wide_separator: args.wide,
     };
-    let loaded = load_csv(&args.file, &spec).map_err(|e| e.to_string())?;
+    let read = args.input.options();
+    let files = analysis::input::find_files(&args.files, read.path_pattern.as_ref())
+        .map_err(|e| e.to_string())?;
+    let loaded = load_files(&files, &spec, &read).map_err(|e| e.to_string())?;
     let options = AnalysisOptions {
         simple: args.simple,
     };
-    let report =
-        analyze(&loaded, &spec, &options).map_err(|e| format!("{}: {e}", args.file.display()))?;
+    let source = match files.as_slice() {
+        [one] => one.display().to_string(),
+        [first, rest @ ..] => format!("{} (and {} more files)", first.display(), rest.len()),
+        [] => String::new(),
+    };
+    let report = analyze(&loaded, &spec, &options).map_err(|e| format!("{source}: {e}"))?;
     if args.json {
         let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
         println!("{text}");
@@ -225,11 +328,46 @@ fn anova(args: AnovaArgs) -> Result<(), String> {
 }
 
 fn report(args: ReportArgs) -> Result<(), String> {
-    let protocol = match &args.protocol {
-        Some(path) => protocols::load(path),
-        None => protocols::miencap(),
+    let mut columns: BTreeMap<String, String> = args.map.into_iter().collect();
+    if let Some(subject) = &args.subject {
+        columns.insert("participant_id".to_owned(), subject.clone());
     }
-    .map_err(|e| e.to_string())?;
+    let mapping = analysis::report::trials::Mapping {
+        columns,
+        levels: args.recode.into_iter().collect(),
+        filters: args.filters,
+        input: args.input.options(),
+    };
+    let protocol = match &args.protocol {
+        Some(path) => protocols::load(path).map_err(|e| e.to_string())?,
+        None if args.within.is_empty() => protocols::miencap().map_err(|e| e.to_string())?,
+        None => {
+            let design = analysis::report::from_data::DataDesign {
+                within: args.within,
+                between: args.between,
+                choices: args.choice,
+                target: args.target,
+                options: args.options,
+                scales: args.scale,
+                sliders: args.slider,
+            };
+            let files =
+                analysis::input::find_files(&args.inputs, mapping.input.path_pattern.as_ref())
+                    .map_err(|e| e.to_string())?;
+            let text = analysis::report::from_data::protocol_text(&files, &mapping, &design)
+                .map_err(|e| e.to_string())?;
+            std::fs::create_dir_all(&args.out)
+                .map_err(|e| format!("{}: cannot create: {e}", args.out.display()))?;
+            let path = args.out.join("protocol.toml");
+            std::fs::write(&path, &text)
+                .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+            eprintln!(
+                "report: the design read from the data is in {} (edit it and pass it back with --protocol)",
+                path.display()
+            );
+            protocols::parse_bytes(&path, text.as_bytes()).map_err(|e| e.to_string())?
+        }
+    };
     let mut confusion_per = args.confusion_per;
     if let Some(name) = &confusion_per
         && protocol.factor(name).is_none()
@@ -250,11 +388,7 @@ fn report(args: ReportArgs) -> Result<(), String> {
     }
     let options = analysis::report::ReportOptions {
         out: args.out.clone(),
-        mapping: analysis::report::trials::Mapping {
-            columns: args.map.into_iter().collect(),
-            levels: args.recode.into_iter().collect(),
-            filters: args.filters,
-        },
+        mapping,
         confusion_per,
         allow_incomplete: args.allow_incomplete,
         no_exclusions: args.no_exclusions,

@@ -480,3 +480,212 @@ fn anova_reads_tab_and_semicolon_separated_files() {
         assert_eq!(out.stdout, reference.stdout, "{name}");
     }
 }
+
+/// The README's "Reanalysing another lab's data" commands: one `analysis report` on a folder
+/// of per-participant TSV files without a protocol, and `analysis anova` on the same folder,
+/// the participant read from the folder names.
+#[test]
+fn another_labs_folder_is_reported_and_analysed_in_one_command_each() {
+    let dir = TempDir::new("other-lab");
+    let out = dir.0.join("report");
+    let folder = fixture("recognition/other-lab");
+    let mut args: Vec<String> = [
+        "report",
+        folder.as_str(),
+        "--path-pattern",
+        "participant-{participant}/faces_task.tsv",
+        "--subject",
+        "participant",
+        "--within",
+        "emotion",
+        "--choice",
+        "response",
+        "--target",
+        "emotion",
+        "--options",
+        "anger,fear,happiness,sadness,other",
+        "--slider",
+        "confidence=0..100",
+        "--quiet",
+        "--out",
+    ]
+    .map(String::from)
+    .to_vec();
+    args.push(out.to_string_lossy().into_owned());
+    for recode in [
+        "ANG=anger",
+        "FEA=fear",
+        "HAP=happiness",
+        "SAD=sadness",
+        "Angry=anger",
+        "Afraid=fear",
+        "Happy=happiness",
+        "Sad=sadness",
+        "None of these=other",
+    ] {
+        args.push("--recode".into());
+        args.push(recode.into());
+    }
+    let result = analysis(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(result.status.success(), "{}", stderr(&result));
+    let protocol = std::fs::read_to_string(out.join("protocol.toml")).unwrap();
+    assert!(
+        protocol.contains("correct_factor = \"emotion\""),
+        "{protocol}"
+    );
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(results["participants"], 12);
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fixture("recognition/expected.json")).unwrap(),
+    )
+    .unwrap();
+    let kappa = results["confusion"][0]["recognition"]["kappa"]
+        .as_f64()
+        .unwrap();
+    assert!((kappa - expected["kappa"].as_f64().unwrap()).abs() < 1e-12);
+    assert!(
+        std::fs::read_to_string(out.join("report.md"))
+            .unwrap()
+            .contains("## Recognition")
+    );
+
+    // The same files' confidence ratings through `analysis anova`, as a glob the shell did
+    // not expand.
+    let glob = format!("{folder}/participant-*/faces_task.tsv");
+    let f = confidence_f(&[
+        &glob,
+        "--path-pattern",
+        "participant-{participant}/faces_task.tsv",
+    ]);
+    let theirs = statsmodels_confidence_f();
+    assert!(
+        (f - theirs).abs() <= 1e-9 * theirs,
+        "F {f}, statsmodels {theirs}"
+    );
+}
+
+/// `analysis anova` of the other lab's confidence ratings by emotion, reading `input`: F.
+fn confidence_f(input: &[&str]) -> f64 {
+    let mut args = vec!["anova"];
+    args.extend(input);
+    args.extend([
+        "--subject",
+        "participant",
+        "--within",
+        "emotion",
+        "--dv",
+        "confidence",
+        "--json",
+    ]);
+    let out = analysis(&args);
+    assert!(out.status.success(), "{input:?}: {}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["n"], 12, "{json}");
+    json["effects"][0]["F"].as_f64().unwrap()
+}
+
+fn statsmodels_confidence_f() -> f64 {
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fixture("recognition/expected.json")).unwrap(),
+    )
+    .unwrap();
+    expected["confidence_anova"]["F"].as_f64().unwrap()
+}
+
+/// `anova` reads a workbook and a semicolon file with decimal commas as it reads a CSV, and
+/// points at a bad number in a decimal-comma file by file, line and column.
+#[test]
+fn anova_reads_workbooks_and_decimal_commas_with_located_errors() {
+    let theirs = statsmodels_confidence_f();
+    let workbook = fixture("recognition/other-lab.xlsx");
+    let semicolons = fixture("recognition/other-lab_excel.csv");
+    for input in [
+        vec![workbook.as_str()],
+        vec![semicolons.as_str(), "--decimal", ","],
+    ] {
+        let f = confidence_f(&input);
+        assert!(
+            (f - theirs).abs() <= 1e-9 * theirs,
+            "{input:?}: F {f}, statsmodels {theirs}"
+        );
+    }
+    let dir = TempDir::new("decimal");
+    let bad = dir.file(
+        "bad.csv",
+        b"participant;emotion;confidence\nP1;a;1,5\nP1;b;2,5\nP2;a;1.234,5\nP2;b;3\n",
+    );
+    let out = analysis(&[
+        "anova",
+        &bad,
+        "--subject",
+        "participant",
+        "--within",
+        "emotion",
+        "--dv",
+        "confidence",
+        "--decimal",
+        ",",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let message = stderr(&out);
+    assert!(
+        message.contains("bad.csv:4:3: column `confidence` holds `1.234,5`"),
+        "{message}"
+    );
+}
+
+/// A pattern that matches no file of a folder, and a file given by name that it does not
+/// match, are refused with what was looked for.
+#[test]
+fn a_path_pattern_that_matches_nothing_is_refused() {
+    let folder = fixture("recognition/other-lab");
+    let common = [
+        "--subject",
+        "participant",
+        "--within",
+        "emotion",
+        "--dv",
+        "confidence",
+    ];
+    let refused = |input: &str, pattern: &str| {
+        let mut args = vec!["anova", input, "--path-pattern", pattern];
+        args.extend(common);
+        let out = analysis(&args);
+        assert_eq!(out.status.code(), Some(1));
+        stderr(&out)
+    };
+    let message = refused(&folder, "subject-{participant}/x.tsv");
+    assert!(
+        message.contains("no data files found (looked for files matching --path-pattern `subject-{participant}/x.tsv`"),
+        "{message}"
+    );
+    let file = fixture("recognition/other-lab/participant-01/faces_task.tsv");
+    let message = refused(&file, "sub-{participant}/faces_task.tsv");
+    assert!(
+        message.contains("faces_task.tsv: the path does not match --path-pattern `sub-{participant}/faces_task.tsv`"),
+        "{message}"
+    );
+    let out = analysis(&[
+        "anova",
+        file.as_str(),
+        "--path-pattern",
+        "{participant",
+        "--subject",
+        "p",
+        "--within",
+        "e",
+        "--dv",
+        "c",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a malformed pattern is a usage error"
+    );
+    assert!(
+        stderr(&out).contains("character 1: `{` is not closed"),
+        "{}",
+        stderr(&out)
+    );
+}

@@ -150,6 +150,7 @@ fn mapping(columns: &[(&str, &str)], levels: &[(&str, &str)], filters: &[(&str, 
         columns: own(columns).into_iter().collect(),
         levels: own(levels).into_iter().collect(),
         filters: own(filters),
+        ..Mapping::default()
     }
 }
 
@@ -388,6 +389,7 @@ fn spreadsheet_export_with_practice_flags() {
         .collect(),
         levels: levels.into_iter().collect(),
         filters: vec![],
+        ..Mapping::default()
     };
     let report = report_of(&file, map, "sheet");
     assert_eq!(report.practice_rows_excluded, 8);

@@ -18,6 +18,7 @@ mod format;
 pub mod load;
 pub mod manifest;
 pub mod model;
+pub mod pattern;
 pub mod record;
 pub mod rng;
 pub mod schedule;

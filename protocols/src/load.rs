@@ -183,7 +183,7 @@ pub(crate) struct Validator<'a> {
 }
 
 /// Names usable in file paths, CSV cells and template placeholders.
-pub(crate) fn is_identifier(s: &str) -> bool {
+pub fn is_identifier(s: &str) -> bool {
     !s.is_empty()
         && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')

@@ -14,6 +14,7 @@
 pub mod apa;
 pub mod compute;
 pub mod confusion;
+pub mod from_data;
 pub mod plots;
 pub mod trials;
 pub(crate) mod write;
@@ -376,7 +377,8 @@ pub fn run(
     options: &ReportOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Report, ReportError> {
-    let files = trials::find_trial_files(inputs)?;
+    let files = crate::input::find_files(inputs, options.mapping.input.path_pattern.as_ref())
+        .map_err(trials::TrialsError::from)?;
     let out = &options.out;
     let out_abs = std::path::absolute(out).unwrap_or_else(|_| out.clone());
     for file in &files {

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use protocols::Protocol;
 use protocols::model::QuestionKind;
 
-use crate::load::{MISSING_VALUES, ScanError, read_text_records};
+use crate::load::{MISSING_VALUES, ScanError};
 
 /// Mien's metadata columns the report reads where a file has them.
 const PARTICIPANT: &str = "participant_id";
@@ -36,6 +36,8 @@ pub struct Mapping {
     /// Keep only rows whose (file) column equals the value, e.g. jsPsych's
     /// `trial_type=html-button-response`; applied before anything else.
     pub filters: Vec<(String, String)>,
+    /// How the files are read: separator, decimal comma, sheet, columns from the path.
+    pub input: crate::input::ReadOptions,
 }
 
 /// One presented trial.
@@ -83,10 +85,8 @@ pub enum TrialsError {
     /// A structural fault, already `path:line:column: message`.
     #[error("{0}")]
     Scan(String),
-    #[error(
-        "{0}: no trial CSVs found (looked for *_trials.csv, and *.csv given by name)\n  help: pass a results folder such as results/miencap, or the CSV files"
-    )]
-    NoFiles(PathBuf),
+    #[error(transparent)]
+    Find(#[from] crate::input::FindError),
     #[error("{path}:1: no column `{column}`{}\n  help: the file's columns are: {available}; map another column with --map {ours}=THEIRS", suggestion.as_ref().map_or(String::new(), |s| format!("; did you mean `{s}`?")))]
     MissingColumn {
         path: PathBuf,
@@ -162,61 +162,26 @@ pub enum TrialsError {
     NoSet { place: String, levels: String },
 }
 
-/// The trial files under `inputs`: folders are searched recursively for `*_trials.csv`;
-/// files are taken as given. Sorted, so reports do not depend on directory order.
+/// Mien's trial files under `inputs`: folders are searched recursively for `*_trials.csv`
+/// ([`crate::input::find_files`] without a path pattern).
 pub fn find_trial_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, TrialsError> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
-        for entry in std::fs::read_dir(dir)? {
-            let path = entry?.path();
-            if path.is_dir() {
-                walk(&path, out)?;
-            } else if path
-                .file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.ends_with("_trials.csv"))
-            {
-                out.push(path);
-            }
-        }
-        Ok(())
-    }
-    let mut files = Vec::new();
-    for input in inputs {
-        if input.is_dir() {
-            walk(input, &mut files).map_err(|e| TrialsError::Read {
-                path: input.clone(),
-                message: e.to_string(),
-            })?;
-        } else {
-            std::fs::metadata(input).map_err(|e| TrialsError::Read {
-                path: input.clone(),
-                message: e.to_string(),
-            })?;
-            files.push(input.clone());
-        }
-    }
-    files.sort();
-    files.dedup();
-    if files.is_empty() {
-        return Err(TrialsError::NoFiles(
-            inputs.first().cloned().unwrap_or_default(),
-        ));
-    }
-    Ok(files)
+    Ok(crate::input::find_files(inputs, None)?)
 }
 
 /// The file's column names and the rows the filters keep, read once with the csv crate.
-fn read_rows(
+pub(crate) fn read_rows(
     path: &Path,
-    filters: &[(String, String)],
+    mapping: &Mapping,
 ) -> Result<(Vec<String>, Vec<csv::StringRecord>), TrialsError> {
-    let (names, mut rows) = read_text_records(path).map_err(|e| match e {
-        ScanError::Io(message) => TrialsError::Read {
-            path: path.to_path_buf(),
-            message,
-        },
-        other => TrialsError::Scan(other.describe(path)),
-    })?;
+    let filters = &mapping.filters;
+    let crate::input::Table { names, mut rows } = crate::input::read_table(path, &mapping.input)
+        .map_err(|e| match e {
+            ScanError::Io(message) => TrialsError::Read {
+                path: path.to_path_buf(),
+                message,
+            },
+            other => TrialsError::Scan(other.describe(path)),
+        })?;
     for (column, value) in filters {
         let Some(index) = names.iter().position(|n| n == column) else {
             return Err(TrialsError::MissingColumn {
@@ -341,7 +306,7 @@ fn read_file(
     seen: &mut BTreeMap<(String, String, String), String>,
     hash: &mut Option<(String, String)>,
 ) -> Result<(), TrialsError> {
-    let (names, records) = read_rows(path, &mapping.filters)?;
+    let (names, records) = read_rows(path, mapping)?;
     // Mien name → (0-based index, the file's name).
     let mut columns: BTreeMap<String, (usize, String)> = BTreeMap::new();
     for (ours, required) in wanted_columns(protocol) {
@@ -396,12 +361,11 @@ fn read_file(
     let number = |name: &str, row: usize| -> Result<Option<f64>, TrialsError> {
         match get(name, row) {
             None => Ok(None),
-            Some(text) => text
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
+            Some(text) => mapping
+                .input
+                .number(text)
                 .map(Some)
-                .ok_or_else(|| bad(name, row, "a number".to_owned())),
+                .ok_or_else(|| bad(name, row, mapping.input.number_kind().to_owned())),
         }
     };
     let practice_sets: Vec<&str> = protocol.practice.sets.iter().map(String::as_str).collect();

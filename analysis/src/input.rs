@@ -1,0 +1,320 @@
+//! Tables as labs have them: delimited text (comma, tab or semicolon — sniffed from the header
+//! line, or given), Excel and OpenDocument sheets (calamine), many files at once (folders,
+//! globs), values read from each file's path by a pattern (`{participant}/subject.csv`, the
+//! syntax of [`protocols::pattern`]), and numbers with a decimal comma.
+//!
+//! Every reader gives the same thing: column names and rows as text, each row knowing its line
+//! (a sheet's row number), so every later message says `file:line:column`.
+
+use std::path::{Path, PathBuf};
+
+use protocols::pattern::PathPattern;
+
+use crate::load::{ScanError, read_text_records};
+
+/// How to read the files.
+#[derive(Debug, Clone, Default)]
+pub struct ReadOptions {
+    /// The field separator of text files; `None` sniffs it from the header line.
+    pub separator: Option<u8>,
+    /// Numbers are written with a decimal comma (`0,75`), as European spreadsheets export.
+    pub decimal_comma: bool,
+    /// Columns read from each file's path; each placeholder becomes a column.
+    pub path_pattern: Option<PathPattern>,
+    /// The sheet of a workbook; `None` takes the first.
+    pub sheet: Option<String>,
+}
+
+impl ReadOptions {
+    /// `text` as a number, with this reading's decimal separator; `None` if it is not one.
+    pub fn number(&self, text: &str) -> Option<f64> {
+        let text = text.trim();
+        let parsed = if self.decimal_comma {
+            // A point in a decimal-comma file is a thousands separator or a mixed-up file:
+            // refused, not guessed.
+            if text.contains('.') {
+                return None;
+            }
+            text.replace(',', ".").parse::<f64>()
+        } else {
+            text.parse::<f64>()
+        };
+        parsed.ok().filter(|x| x.is_finite())
+    }
+
+    /// What `--decimal` expects, for messages.
+    pub fn number_kind(&self) -> &'static str {
+        if self.decimal_comma {
+            "a number with a decimal comma (--decimal ,)"
+        } else {
+            "a number"
+        }
+    }
+}
+
+/// A table read whole: its column names and every row as text, each knowing its line.
+#[derive(Debug, Clone, Default)]
+pub struct Table {
+    pub names: Vec<String>,
+    pub rows: Vec<csv::StringRecord>,
+}
+
+/// The file extensions read as workbooks.
+const WORKBOOKS: &[&str] = &["xlsx", "xlsm", "xlsb", "xls", "ods"];
+
+fn is_workbook(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| WORKBOOKS.contains(&e.to_ascii_lowercase().as_str()))
+}
+
+/// Reads one file: a workbook's sheet or a delimited text file, then the path's values as
+/// columns (in the pattern's order, after the file's own).
+pub(crate) fn read_table(path: &Path, options: &ReadOptions) -> Result<Table, ScanError> {
+    let mut table = if is_workbook(path) {
+        read_sheet(path, options.sheet.as_deref())?
+    } else {
+        let (names, rows) = read_text_records(path, options.separator)?;
+        Table { names, rows }
+    };
+    if let Some(pattern) = &options.path_pattern {
+        let text = path.to_string_lossy();
+        let Some(values) = pattern.matches(&text) else {
+            return Err(ScanError::Path(format!(
+                "the path does not match --path-pattern `{}`\n  help: the pattern matches the path's last parts (`{{name}}` one or more characters, `*` any, neither crossing a `/`)",
+                pattern.text()
+            )));
+        };
+        for field in pattern.fields() {
+            if table.names.iter().any(|n| n == field) {
+                return Err(ScanError::Located {
+                    line: 1,
+                    column: table.names.iter().position(|n| n == field).unwrap_or(0) + 1,
+                    message: format!(
+                        "the file has a column `{field}` and --path-pattern reads `{{{field}}}` from the path too\n  help: name the placeholder otherwise"
+                    ),
+                });
+            }
+            let value = values.get(field).map_or("", String::as_str);
+            table.names.push(field.to_owned());
+            for row in &mut table.rows {
+                row.push_field(value);
+            }
+        }
+    }
+    Ok(table)
+}
+
+/// A workbook's sheet (the named one, or the first): its first non-empty row is the header;
+/// each row's line is its row number in the spreadsheet.
+fn read_sheet(path: &Path, sheet: Option<&str>) -> Result<Table, ScanError> {
+    use calamine::{Data, Reader};
+    let mut workbook =
+        calamine::open_workbook_auto(path).map_err(|e| ScanError::Io(e.to_string()))?;
+    let names = workbook.sheet_names();
+    let name = match sheet {
+        Some(wanted) => names
+            .iter()
+            .find(|n| n.as_str() == wanted)
+            .cloned()
+            .ok_or_else(|| {
+                ScanError::Path(format!(
+                    "no sheet `{wanted}`\n  help: the workbook's sheets are {}",
+                    protocols::diagnostic::short_list(&names)
+                ))
+            })?,
+        None => names
+            .first()
+            .cloned()
+            .ok_or_else(|| ScanError::Path("the workbook has no sheets".into()))?,
+    };
+    let range = workbook
+        .worksheet_range(&name)
+        .map_err(|e| ScanError::Io(e.to_string()))?;
+    let (first_row, first_column) = range.start().unwrap_or((0, 0));
+    let mut header: Option<Vec<String>> = None;
+    let mut rows = Vec::new();
+    for (offset, cells) in range.rows().enumerate() {
+        // 1-based spreadsheet row and column numbers, as the user sees them.
+        let line = first_row as usize + offset + 1;
+        let mut fields = Vec::with_capacity(cells.len());
+        for (c, cell) in cells.iter().enumerate() {
+            let text = match cell {
+                Data::Empty => String::new(),
+                Data::String(s) | Data::DateTimeIso(s) | Data::DurationIso(s) => s.clone(),
+                // Rust prints a float as its shortest round-trip text: 3.0 as `3`, 0.1 as `0.1`.
+                Data::Float(x) => x.to_string(),
+                Data::Int(x) => x.to_string(),
+                Data::Bool(b) => b.to_string(),
+                Data::DateTime(d) => d.as_f64().to_string(),
+                Data::Error(e) => {
+                    return Err(ScanError::Located {
+                        line,
+                        column: first_column as usize + c + 1,
+                        message: format!(
+                            "sheet `{name}`: the cell holds the spreadsheet error {e}\n  help: fix the formula, or clear the cell for a missing value"
+                        ),
+                    });
+                }
+            };
+            fields.push(text);
+        }
+        if fields.iter().all(|f| f.trim().is_empty()) {
+            continue;
+        }
+        match &header {
+            None => header = Some(fields.iter().map(|f| f.trim().to_owned()).collect()),
+            Some(_) => {
+                let mut record = csv::StringRecord::from(fields);
+                let mut position = csv::Position::new();
+                position.set_line(line as u64);
+                record.set_position(Some(position));
+                rows.push(record);
+            }
+        }
+    }
+    let Some(names) = header else {
+        return Err(ScanError::Located {
+            line: 1,
+            column: 1,
+            message: format!(
+                "sheet `{name}` is empty; a sheet needs a header row and one row per observation"
+            ),
+        });
+    };
+    Ok(Table { names, rows })
+}
+
+/// The files under `inputs`: folders are searched recursively — for the files the path
+/// pattern matches when one is given, else for Mien's `*_trials.csv`; a glob (`data/*.tsv`,
+/// for shells that do not expand it) is expanded; files are taken as given. Sorted, so
+/// results do not depend on directory order.
+pub fn find_files(
+    inputs: &[PathBuf],
+    pattern: Option<&PathPattern>,
+) -> Result<Vec<PathBuf>, FindError> {
+    let wanted = |path: &Path| match pattern {
+        Some(p) => p.matches(&path.to_string_lossy()).is_some(),
+        None => path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n.ends_with("_trials.csv")),
+    };
+    let mut files = Vec::new();
+    let mut folders = Vec::new();
+    for input in inputs {
+        let text = input.to_string_lossy();
+        if !input.exists() && text.contains(['*', '?', '[']) {
+            let matches = glob::glob(&text).map_err(|e| FindError::Glob {
+                glob: text.to_string(),
+                message: e.to_string(),
+            })?;
+            let before = files.len() + folders.len();
+            for entry in matches {
+                let path = entry.map_err(|e| FindError::Read {
+                    path: e.path().to_path_buf(),
+                    message: e.error().to_string(),
+                })?;
+                if path.is_dir() {
+                    folders.push(path);
+                } else {
+                    files.push(path);
+                }
+            }
+            if files.len() + folders.len() == before {
+                return Err(FindError::NoMatch(text.to_string()));
+            }
+        } else if input.is_dir() {
+            folders.push(input.clone());
+        } else {
+            std::fs::metadata(input).map_err(|e| FindError::Read {
+                path: input.clone(),
+                message: e.to_string(),
+            })?;
+            files.push(input.clone());
+        }
+    }
+    for folder in folders {
+        for entry in walkdir(&folder)? {
+            if wanted(&entry) {
+                files.push(entry);
+            }
+        }
+    }
+    files.sort();
+    files.dedup();
+    if files.is_empty() {
+        return Err(FindError::NoFiles {
+            input: inputs.first().cloned().unwrap_or_default(),
+            looked_for: match pattern {
+                Some(p) => format!("files matching --path-pattern `{}`", p.text()),
+                None => "*_trials.csv".to_owned(),
+            },
+        });
+    }
+    Ok(files)
+}
+
+/// Every file below `dir`.
+fn walkdir(dir: &Path) -> Result<Vec<PathBuf>, FindError> {
+    let mut out = Vec::new();
+    let mut pending = vec![dir.to_path_buf()];
+    while let Some(dir) = pending.pop() {
+        let entries = std::fs::read_dir(&dir).map_err(|e| FindError::Read {
+            path: dir.clone(),
+            message: e.to_string(),
+        })?;
+        for entry in entries {
+            let path = entry
+                .map_err(|e| FindError::Read {
+                    path: dir.clone(),
+                    message: e.to_string(),
+                })?
+                .path();
+            if path.is_dir() {
+                pending.push(path);
+            } else {
+                out.push(path);
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum FindError {
+    #[error("{path}: cannot read: {message}")]
+    Read { path: PathBuf, message: String },
+    #[error("`{glob}`: not a glob: {message}")]
+    Glob { glob: String, message: String },
+    #[error(
+        "`{0}`: no file or folder matches\n  help: check the pattern; quote it so the shell passes it on"
+    )]
+    NoMatch(String),
+    #[error(
+        "{}: no data files found (looked for {looked_for}, and files given by name)\n  help: pass a results folder such as results/miencap, the files, or --path-pattern for another tool's layout",
+        input.display()
+    )]
+    NoFiles { input: PathBuf, looked_for: String },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_with_a_decimal_point_or_comma() {
+        let point = ReadOptions::default();
+        let comma = ReadOptions {
+            decimal_comma: true,
+            ..ReadOptions::default()
+        };
+        assert_eq!(point.number(" 0.75 "), Some(0.75));
+        assert_eq!(point.number("0,75"), None);
+        assert_eq!(comma.number("0,75"), Some(0.75));
+        assert_eq!(comma.number("-12"), Some(-12.0));
+        // A thousands separator is refused, not guessed.
+        assert_eq!(comma.number("1.234,5"), None);
+        assert_eq!(point.number("inf"), None);
+    }
+}
