@@ -185,8 +185,8 @@ fn read_sheet(path: &Path, sheet: Option<&str>) -> Result<Table, ScanError> {
     Ok(Table { names, rows })
 }
 
-/// The files under `inputs`: folders are searched recursively — for the files the path
-/// pattern matches when one is given, else for Mien's `*_trials.csv`; a glob (`data/*.tsv`,
+/// The files under `inputs`: folders are searched recursively (except `withdrawn/` folders)
+/// — for the files the path pattern matches when one is given, else for Mien's `*_trials.csv`; a glob (`data/*.tsv`,
 /// for shells that do not expand it) is expanded; files are taken as given. Sorted, so
 /// results do not depend on directory order.
 pub fn find_files(
@@ -272,7 +272,12 @@ fn walkdir(dir: &Path) -> Result<Vec<PathBuf>, FindError> {
                 })?
                 .path();
             if path.is_dir() {
-                pending.push(path);
+                // Withdrawn participants' folders (`study-app withdraw`) are never data.
+                if path.file_name().and_then(|n| n.to_str())
+                    != Some(protocols::record::WITHDRAWN_FOLDER)
+                {
+                    pending.push(path);
+                }
             } else {
                 out.push(path);
             }

@@ -39,6 +39,8 @@ pub struct RawProtocol {
     pub exclusions: Option<Spanned<RawExclusions>>,
     /// Raised limits for designs beyond the defaults (format 2).
     pub limits: Option<Spanned<RawLimits>>,
+    /// Pages of fields before or after the trials (format 2).
+    pub questionnaires: Option<Spanned<Vec<crate::questionnaire::RawQuestionnaire>>>,
 }
 
 /// `[limits]` (format 2).
@@ -329,6 +331,11 @@ pub struct RawTexts {
     pub enter_hint: Option<Str>,
     pub progress: Option<Str>,
     pub write_error: Option<Str>,
+    pub answer_required: Option<Str>,
+    pub not_a_number: Option<Str>,
+    pub whole_number: Option<Str>,
+    pub number_range: Option<Str>,
+    pub too_long: Option<Str>,
     /// Font files relative to the protocol, drawing these texts.
     pub fonts: Option<Spanned<Vec<Str>>>,
 }

@@ -19,6 +19,7 @@ pub mod load;
 pub mod manifest;
 pub mod model;
 pub mod pattern;
+pub mod questionnaire;
 pub mod record;
 pub mod rng;
 pub mod schedule;

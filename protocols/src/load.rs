@@ -433,6 +433,7 @@ impl Validator<'_> {
             has_practice,
         );
         let timeline = self.timeline(raw.timeline.as_ref());
+        let questionnaires = self.questionnaires(raw.questionnaires.as_ref());
         if !self.diagnostics.is_empty() {
             return None;
         }
@@ -462,6 +463,7 @@ impl Validator<'_> {
             practice,
             main,
             questions,
+            questionnaires,
             breaks: None,
             randomization,
             texts,

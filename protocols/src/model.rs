@@ -20,6 +20,8 @@ pub struct Protocol {
     pub practice: Phase,
     pub main: Phase,
     pub questions: Vec<Question>,
+    /// Questionnaires before and after the trials, in declared order.
+    pub questionnaires: Vec<crate::questionnaire::Questionnaire>,
     /// Offer a break after every this many main trials; `None` for no breaks.
     pub breaks: Option<Breaks>,
     pub randomization: Randomization,

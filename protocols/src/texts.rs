@@ -50,6 +50,16 @@ pub struct Texts {
     /// Shown on a trial whose answer could not be saved; `{error}` is the reason, `{continue}`
     /// the Continue button's label.
     pub write_error: String,
+    /// Questionnaire messages under a field: not answered though required.
+    pub answer_required: String,
+    /// `{value}` is not a number.
+    pub not_a_number: String,
+    /// A fraction where a whole number is asked for.
+    pub whole_number: String,
+    /// Outside `{min}`–`{max}`.
+    pub number_range: String,
+    /// Longer than `{max}` characters (it has `{length}`).
+    pub too_long: String,
     /// Font files (absolute paths, resolved next to the protocol) drawing these texts, in
     /// fallback order after the built-in fonts.
     pub fonts: Vec<FontFile>,
@@ -104,6 +114,11 @@ impl Default for Texts {
             enter_hint: "or press Enter".into(),
             progress: "{k} / {n}".into(),
             write_error: "Could not save this answer: {error}. Nothing is lost; fix the problem and press {continue} again.".into(),
+            answer_required: "Please answer this question.".into(),
+            not_a_number: "“{value}” is not a number.".into(),
+            whole_number: "Please enter a whole number.".into(),
+            number_range: "Please enter a number from {min} to {max}.".into(),
+            too_long: "Please shorten this to {max} characters (it has {length}).".into(),
             fonts: Vec::new(),
         }
     }
@@ -219,10 +234,18 @@ impl Validator<'_> {
         set(&mut texts.enter_hint, &t.enter_hint);
         set(&mut texts.progress, &t.progress);
         set(&mut texts.write_error, &t.write_error);
+        set(&mut texts.answer_required, &t.answer_required);
+        set(&mut texts.not_a_number, &t.not_a_number);
+        set(&mut texts.whole_number, &t.whole_number);
+        set(&mut texts.number_range, &t.number_range);
+        set(&mut texts.too_long, &t.too_long);
         for (value, allowed) in [
             (&t.break_title, &["done", "total"][..]),
             (&t.progress, &["k", "n"][..]),
             (&t.write_error, &["error", "continue"][..]),
+            (&t.not_a_number, &["value"][..]),
+            (&t.number_range, &["min", "max"][..]),
+            (&t.too_long, &["max", "length"][..]),
         ] {
             if let Some(value) = value {
                 self.placeholders(value, allowed);

@@ -791,3 +791,65 @@ fn limits_refuse_with_the_way_to_raise_them_and_limits_raise_them() {
         parse_bytes(Path::new("raised.toml"), raised.as_bytes()).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(protocol.main.repeat, 120);
 }
+
+/// Questionnaire mistakes, each appended to the reference protocol: located, with the fix.
+#[test]
+fn questionnaire_mistakes_are_located() {
+    let cases: &[(&str, &str, &[&str])] = &[
+        (
+            "[[questionnaires]]\nid = \"q\"\nwhen = \"during\"\nfields = [{ id = \"age\", kind = \"number\", prompt = \"Age\", min = 1, max = 9 }]\n",
+            "\"during\"",
+            &["unknown `when` = \"during\"", "\"before\""],
+        ),
+        (
+            "[[questionnaires]]\nid = \"q\"\nwhen = \"before\"\nfields = [{ id = \"age\", kind = \"number\", prompt = \"Age\" }]\n",
+            "\"number\"",
+            &["number field `age` needs `min` and `max`"],
+        ),
+        (
+            "[[questionnaires]]\nid = \"q\"\nwhen = \"before\"\nfields = [{ id = \"sex\", kind = \"choice\", prompt = \"Sex\", options = [\"f\"] }]\n",
+            "[\"f\"]",
+            &["at least two options"],
+        ),
+        (
+            "[[questionnaires]]\nid = \"q\"\nwhen = \"before\"\nfields = [{ id = \"note\", kind = \"text\", prompt = \"Note\", min = 1 }]\n",
+            "1 }",
+            &["`min` does not apply to a text field"],
+        ),
+        (
+            "[[questionnaires]]\nid = \"q\"\nwhen = \"before\"\nfields = [{ id = \"a\", kind = \"slider\", prompt = \"A\" }]\n",
+            "\"slider\"",
+            &[
+                "unknown field kind `slider`",
+                "number, choice, multiple or text",
+            ],
+        ),
+        (
+            "[[questionnaires]]\nid = \"q\"\nwhen = \"before\"\nfields = [{ id = \"a\", kind = \"text\", prompt = \"A\" }]\n[[questionnaires]]\nid = \"r\"\nwhen = \"after\"\nfields = [{ id = \"a\", kind = \"text\", prompt = \"B\" }]\n",
+            "\"a\", kind = \"text\", prompt = \"B\"",
+            &[
+                "field `a` is declared twice",
+                "unique across the questionnaires",
+            ],
+        ),
+        (
+            "[[questionnaires]]\nid = \"q\"\nwhen = \"before\"\nfields = [{ id = \"session_id\", kind = \"text\", prompt = \"A\" }]\n",
+            "\"session_id\"",
+            &["names a column the questionnaire file has already"],
+        ),
+    ];
+    for (appended, at, says) in cases {
+        let text = format!("{MIENCAP_PROTOCOL_TOML}\n{appended}");
+        let error = parse_bytes(Path::new("bad/protocol.toml"), text.as_bytes())
+            .unwrap_err()
+            .to_string();
+        let (line, column) = line_column(&text, at);
+        assert!(
+            error.contains(&format!("bad/protocol.toml:{line}:{column}: ")),
+            "{appended}: expected {line}:{column} in\n{error}"
+        );
+        for part in *says {
+            assert!(error.contains(part), "{appended}: `{part}` in\n{error}");
+        }
+    }
+}

@@ -15,6 +15,7 @@ use protocols::texts::{ClipPlayback, Progress};
 
 use crate::session::{KeyOutcome, Screen, Session, Tick, TrialPhase};
 use crate::storage::{self, Store, valid_id};
+use protocols::questionnaire::{Entry, Field, FieldKind};
 
 /// What the experimenter fills in before the participant sits down.
 #[derive(Debug, Clone)]
@@ -27,6 +28,8 @@ pub struct Setup {
     pub override_condition: Option<String>,
     pub override_reason: String,
     pub message: Option<String>,
+    /// The experimenter confirmed taking over a lock left by a study-app that died.
+    pub take_over_stale_lock: bool,
     /// (participant id, session id) → rows already recorded for that session, if it exists.
     existing: Option<((String, String), Option<usize>)>,
 }
@@ -51,6 +54,17 @@ struct Running {
     consent_recorded: bool,
     /// Why recording the consent failed, shown on the consent screen.
     consent_error: Option<String>,
+    /// The questionnaire page being filled in.
+    form: Option<Form>,
+}
+
+/// A questionnaire page's entries as typed, and what was wrong with them at the last Continue.
+struct Form {
+    index: usize,
+    entries: Vec<Entry>,
+    problems: Vec<(usize, String)>,
+    /// Why storing the answers failed (for the experimenter); the entries are kept.
+    store_error: Option<String>,
 }
 
 /// Appends `record` and moves on, or keeps it in the session to be stored again.
@@ -116,12 +130,6 @@ impl std::fmt::Debug for StudyApp {
     }
 }
 
-fn utc_now() -> String {
-    time::OffsetDateTime::now_utc()
-        .format(&time::format_description::well_known::Rfc3339)
-        .unwrap_or_default()
-}
-
 impl StudyApp {
     pub fn new(protocol: Protocol, seed: u64, results: PathBuf, stimuli: PathBuf) -> Self {
         let next = next_participant_number(&results.join(&protocol.study.id));
@@ -132,6 +140,7 @@ impl StudyApp {
             override_condition: None,
             override_reason: String::new(),
             message: None,
+            take_over_stale_lock: false,
             existing: None,
         };
         Self {
@@ -334,6 +343,23 @@ impl StudyApp {
         }
         if let Some(message) = &setup.message {
             ui.colored_label(Color32::RED, message.as_str());
+            // A lock left by a study-app that crashed or was killed on this computer: offered
+            // for takeover, never taken silently.
+            if let Ok(paths) = storage::SessionPaths::new(
+                &self.results,
+                &self.protocol.study.id,
+                &setup.participant_id,
+                &setup.session_id,
+            ) && let Ok(storage::LockState::Stale(holder)) = storage::lock_state(&paths.lock)
+            {
+                ui.checkbox(
+                    &mut setup.take_over_stale_lock,
+                    format!(
+                        "Take the session over from study-app pid {} (since {}), which is no longer running",
+                        holder.pid, holder.started_utc
+                    ),
+                );
+            }
         }
         if ui
             .add_enabled(id_ok && reason_ok, egui::Button::new("Start session"))
@@ -373,7 +399,8 @@ impl StudyApp {
                 .clone()
                 .map(|level| (level, setup.override_reason.clone())),
             pilot: self.pilot,
-            now_utc: utc_now(),
+            now_utc: storage::utc_now(),
+            take_over_stale_lock: setup.take_over_stale_lock,
         };
         let launched = crate::launch::launch(
             &self.protocol,
@@ -416,6 +443,7 @@ impl StudyApp {
             playing: None,
             consent_recorded: false,
             consent_error: None,
+            form: None,
         })
     }
 
@@ -459,10 +487,10 @@ impl StudyApp {
         if running.session.consent_given() && !running.consent_recorded {
             let texts = &protocol.texts;
             let agreed = format!("{}\n{}", texts.consent, texts.agree);
-            match running
-                .store
-                .record_consent(&utc_now(), &protocols::hex_sha256(agreed.as_bytes()))
-            {
+            match running.store.record_consent(
+                &storage::utc_now(),
+                &protocols::hex_sha256(agreed.as_bytes()),
+            ) {
                 Ok(()) => {
                     running.consent_recorded = true;
                     running.consent_error = None;
@@ -519,6 +547,7 @@ impl StudyApp {
                     running.session.next_page();
                 }
             }
+            Screen::Questionnaire { index } => questionnaire_view(ui, running, &protocol, index),
             Screen::AfterPractice { .. } => {
                 paragraphs(ui, texts.after_practice.as_deref().unwrap_or_default());
                 if enter_button(ui, &texts.continue_label, &texts.enter_hint) {
@@ -726,7 +755,7 @@ fn trial_view(
         }
         TrialPhase::Stimulus | TrialPhase::Blank => {}
     }
-    let _ = running.session.stimulus_onset(now, &utc_now());
+    let _ = running.session.stimulus_onset(now, &storage::utc_now());
     let blank = running.session.trial_phase(now) == TrialPhase::Blank;
     ui.with_layout(Layout::top_down(Align::Center), |ui| {
         // The stimulus takes about 45 % of the screen height, leaving room for the questions.
@@ -857,13 +886,7 @@ fn trial_view(
     }
     ui.add_space(10.0);
     if let Some(error) = running.session.write_error() {
-        ui.colored_label(
-            Color32::RED,
-            texts
-                .write_error
-                .replace("{error}", error)
-                .replace("{continue}", &texts.continue_label),
-        );
+        write_error_label(ui, texts, error);
     }
     // After a failed write, Continue stores the kept record again (a timed-out one too).
     let retry = running.session.failed_record().cloned();
@@ -945,6 +968,121 @@ fn slider(
         ui.label(max_label);
     });
     chosen
+}
+
+/// The protocol's `write_error` text: answers kept, the reason, how to retry.
+fn write_error_label(ui: &mut egui::Ui, texts: &protocols::texts::Texts, error: &str) {
+    ui.colored_label(
+        Color32::RED,
+        texts
+            .write_error
+            .replace("{error}", error)
+            .replace("{continue}", &texts.continue_label),
+    );
+}
+
+/// A questionnaire page: each field with its widget, what was wrong under it after Continue,
+/// and Continue, which checks every field and stores the answers before moving on.
+fn questionnaire_view(ui: &mut egui::Ui, running: &mut Running, protocol: &Protocol, index: usize) {
+    let Some(questionnaire) = protocol.questionnaires.get(index) else {
+        return;
+    };
+    if running.form.as_ref().is_none_or(|f| f.index != index) {
+        running.form = Some(Form {
+            index,
+            entries: questionnaire
+                .fields
+                .iter()
+                .map(Field::empty_entry)
+                .collect(),
+            problems: Vec::new(),
+            store_error: None,
+        });
+    }
+    let Some(form) = running.form.as_mut() else {
+        return;
+    };
+    let texts = &protocol.texts;
+    ui.heading(questionnaire.title.as_str());
+    egui::ScrollArea::vertical()
+        .max_height(ui.available_height() - 80.0)
+        .show(ui, |ui| {
+            for (i, (field, entry)) in questionnaire
+                .fields
+                .iter()
+                .zip(&mut form.entries)
+                .enumerate()
+            {
+                ui.add_space(12.0);
+                let prompt = if field.required {
+                    field.prompt.clone()
+                } else {
+                    format!("{} {}", field.prompt, texts.optional_label)
+                };
+                let label = ui.label(RichText::new(prompt).strong());
+                match (&field.kind, entry) {
+                    (FieldKind::Number { .. } | FieldKind::Text { .. }, Entry::Text(text)) => {
+                        ui.add(egui::TextEdit::singleline(text).desired_width(320.0))
+                            .labelled_by(label.id);
+                    }
+                    (FieldKind::Choice { options }, Entry::Choice(choice)) => {
+                        ui.horizontal_wrapped(|ui| {
+                            for option in options {
+                                ui.radio_value(
+                                    choice,
+                                    Some(option.name.clone()),
+                                    option.label.as_str(),
+                                );
+                            }
+                        });
+                    }
+                    (FieldKind::Multiple { options }, Entry::Multiple(chosen)) => {
+                        ui.horizontal_wrapped(|ui| {
+                            for option in options {
+                                let mut ticked = chosen.contains(&option.name);
+                                if ui.checkbox(&mut ticked, option.label.as_str()).changed() {
+                                    if ticked {
+                                        chosen.push(option.name.clone());
+                                    } else {
+                                        chosen.retain(|c| c != &option.name);
+                                    }
+                                }
+                            }
+                        });
+                    }
+                    _ => {}
+                }
+                if let Some((_, problem)) = form.problems.iter().find(|(k, _)| *k == i) {
+                    ui.colored_label(Color32::RED, problem.as_str());
+                }
+            }
+        });
+    if let Some(error) = &form.store_error {
+        write_error_label(ui, texts, error);
+    }
+    ui.add_space(12.0);
+    if ui.button(texts.continue_label.as_str()).clicked() {
+        match running.session.check_questionnaire(&form.entries) {
+            Err(problems) => form.problems = problems,
+            Ok(answers) => {
+                match running.store.record_questionnaire(
+                    protocol,
+                    questionnaire,
+                    &answers,
+                    &storage::utc_now(),
+                ) {
+                    Ok(()) => {
+                        running.form = None;
+                        running.session.questionnaire_stored();
+                    }
+                    Err(e) => {
+                        form.problems.clear();
+                        form.store_error = Some(e.to_string());
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// One more than the number of participant folders already in the study's results.

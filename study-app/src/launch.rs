@@ -22,6 +22,9 @@ pub struct LaunchRequest {
     pub pilot: bool,
     /// RFC 3339 UTC time, recorded in a new session's file.
     pub now_utc: String,
+    /// Take over the session's lock if a dead process of this computer left it (the
+    /// experimenter confirmed it on the setup screen).
+    pub take_over_stale_lock: bool,
 }
 
 /// A stimulus as the session will show it.
@@ -103,19 +106,22 @@ pub fn launch(
         schedule,
         consent: None,
     };
-    let store = storage::open(results, protocol, file).map_err(|e| e.to_string())?;
+    let store = storage::open_with(results, protocol, file, request.take_over_stale_lock)
+        .map_err(|e| e.to_string())?;
     let info = SessionInfo {
         app_version: crate::APP_VERSION.into(),
         participant_id: request.participant_id.clone(),
         session_id: request.session_id.clone(),
     };
+    let answered = store.answered_questionnaires().map_err(|e| e.to_string())?;
     let session = Session::new(
         protocol,
         store.session.schedule.clone(),
         info,
         store.next_trial(),
     )
-    .with_stimulus_hashes(hashes);
+    .with_stimulus_hashes(hashes)
+    .with_answered_questionnaires(answered);
     let mut loaded = Vec::new();
     for trial in &store.session.schedule.trials {
         let path = stimuli.join(&trial.stim_file);

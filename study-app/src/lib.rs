@@ -9,6 +9,7 @@ pub mod session;
 pub mod simulate;
 pub mod stimuli;
 pub mod storage;
+pub mod withdraw;
 
 /// Recorded in every row and session file.
 pub const APP_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -42,8 +42,12 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
         /// Print the full schedules as a JSON array.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "csv")]
         json: bool,
+        /// Print the assignment sheet as CSV, to hand out when several computers run the study:
+        /// participant number, condition, and blank columns for the id, computer and date.
+        #[arg(long)]
+        csv: bool,
     },
     /// Open the session window (full screen): experimenter setup, consent, trials, ratings.
     Run {
@@ -83,6 +87,33 @@ enum Command {
         #[arg(long, default_value_t = 0, hide = true)]
         trial_pause_ms: u64,
     },
+    /// Rebuild <results>/<study>/participants.tsv from every session's questionnaire answers
+    /// (after merging folders from several computers).
+    Participants {
+        /// The results folder.
+        #[arg(long, default_value = "results")]
+        results: PathBuf,
+    },
+    /// Withdraw a participant: their folder is moved to <results>/<study>/withdrawn/ with a
+    /// log line, and `analysis report` leaves them out and counts them. With --delete, the
+    /// files of a participant already withdrawn are deleted (logged too).
+    Withdraw {
+        /// The participant id.
+        #[arg(long)]
+        participant: String,
+        /// Why (logged), e.g. "participant asked to withdraw".
+        #[arg(long)]
+        reason: String,
+        /// The experimenter (logged); default: the login name.
+        #[arg(long)]
+        by: Option<String>,
+        /// The results folder.
+        #[arg(long, default_value = "results")]
+        results: PathBuf,
+        /// Delete the withdrawn files (a second, explicit step after the withdrawal).
+        #[arg(long)]
+        delete: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -116,7 +147,51 @@ fn run(cli: Cli) -> Result<(), String> {
             participants,
             seed,
             json,
-        }) => plan(&protocol, participants, seed, json),
+            csv,
+        }) => plan(&protocol, participants, seed, json, csv),
+        Some(Command::Participants { results }) => {
+            let written = study_app::storage::write_participants_tsv(
+                &results.join(&protocol.study.id),
+                &protocol,
+            )
+            .map_err(|e| e.to_string())?;
+            println!("wrote {}", written.display());
+            Ok(())
+        }
+        Some(Command::Withdraw {
+            participant,
+            reason,
+            by,
+            results,
+            delete,
+        }) => {
+            let by = by
+                .or_else(|| std::env::var("USER").ok())
+                .or_else(|| std::env::var("USERNAME").ok())
+                .unwrap_or_else(|| "unknown".to_owned());
+            let request = study_app::withdraw::WithdrawRequest {
+                participant_id: participant.clone(),
+                reason,
+                by,
+                now_utc: study_app::storage::utc_now(),
+                delete,
+            };
+            let outcome = study_app::withdraw::withdraw(
+                &results.join(&protocol.study.id),
+                &protocol,
+                &request,
+            )
+            .map_err(|e| e.to_string())?;
+            println!(
+                "{} {participant}: {} file(s) {} {} (logged in {})",
+                if delete { "deleted" } else { "withdrew" },
+                outcome.files,
+                if delete { "deleted from" } else { "moved to" },
+                outcome.folder.display(),
+                outcome.log.display()
+            );
+            Ok(())
+        }
         Some(Command::Run {
             seed,
             results,
@@ -179,7 +254,7 @@ fn run(cli: Cli) -> Result<(), String> {
         None => {
             print!("{}", summary(&protocol));
             println!();
-            plan(&protocol, 24, None, false)?;
+            plan(&protocol, 24, None, false, false)?;
             println!(
                 "\nA lab session: `stimuli-gen render` (the stimuli, into stimuli/<study>), then `study-app run` (the session window). Simulated participants: `study-app simulate`."
             );
@@ -307,8 +382,12 @@ fn plan(
     participants: u32,
     seed: Option<u64>,
     json: bool,
+    csv: bool,
 ) -> Result<(), String> {
     let seed = seed.unwrap_or(protocol.randomization.seed);
+    if csv {
+        return assignment_sheet(protocol, participants, seed);
+    }
     let schedules = (0..participants)
         .map(|i| schedule(protocol, seed, i))
         .collect::<Result<Vec<_>, _>>()
@@ -339,4 +418,38 @@ fn plan(
         );
     }
     Ok(())
+}
+
+/// The assignment sheet: each participant number's condition (as the setup screen shows it
+/// beside the number), with blank columns the experimenters fill in as they run sessions.
+fn assignment_sheet(protocol: &Protocol, participants: u32, seed: u64) -> Result<(), String> {
+    let mut out = csv::Writer::from_writer(std::io::stdout().lock());
+    let write = |e: csv::Error| e.to_string();
+    out.write_record([
+        "participant_number",
+        "condition",
+        "condition_label",
+        "participant_id",
+        "computer",
+        "date",
+    ])
+    .map_err(write)?;
+    for index in 0..participants {
+        let (condition, _) = protocols::assign_condition(protocol, seed, index);
+        let label = protocol
+            .between
+            .as_ref()
+            .and_then(|b| b.levels.iter().find(|l| l.name == condition))
+            .map_or_else(String::new, |l| l.label.clone());
+        out.write_record([
+            (index + 1).to_string(),
+            condition,
+            label,
+            String::new(),
+            String::new(),
+            String::new(),
+        ])
+        .map_err(write)?;
+    }
+    out.flush().map_err(|e| e.to_string())
 }

@@ -1,11 +1,13 @@
-//! The session as a pure state machine: consent, instructions, the practice and main trials
-//! in the participant's seeded order, optional breaks, the end. Windows, clocks and disks are
+//! The session as a pure state machine: consent, the `before` questionnaires, instructions,
+//! the practice and main trials in the participant's seeded order, optional breaks, the
+//! `after` questionnaires, the end. Windows, clocks and disks are
 //! outside: the GUI (or the simulator) feeds events with monotonic timestamps and stores each
 //! finished trial's record before telling the session it is stored.
 
 use std::collections::BTreeMap;
 
 use protocols::model::{Protocol, QuestionKind};
+use protocols::questionnaire::{Answer, Entry, Questionnaire, When};
 use protocols::record::{Response, ResponseValue, TrialRecord, TrialStatus};
 use protocols::{Schedule, ScheduledTrial};
 
@@ -27,6 +29,10 @@ pub enum Screen {
     /// The protocol's screen between the practice and the main trials.
     AfterPractice {
         next: usize,
+    },
+    /// Questionnaire `index` of the protocol's `[[questionnaires]]`.
+    Questionnaire {
+        index: usize,
     },
     End,
 }
@@ -140,6 +146,8 @@ pub struct Session {
     failed_record: Option<TrialRecord>,
     /// Whether the current trial follows another in this run (and so gets the interval).
     after_trial: bool,
+    /// The questionnaires whose answers are on disk (this run's and an earlier run's).
+    answered_questionnaires: Vec<String>,
 }
 
 impl Session {
@@ -180,7 +188,70 @@ impl Session {
             paused_s: 0.0,
             failed_record: None,
             after_trial: false,
+            answered_questionnaires: Vec::new(),
         }
+    }
+
+    /// The questionnaires already answered (recorded in an earlier run): they are not shown
+    /// again; a resumed session whose trials are all done shows the `after` ones it lacks.
+    pub fn with_answered_questionnaires(mut self, ids: Vec<String>) -> Self {
+        self.answered_questionnaires = ids;
+        if self.screen == Screen::End {
+            self.screen = self.after_trials();
+        }
+        self
+    }
+
+    /// The first questionnaire shown at `when` that is not answered yet.
+    fn pending_questionnaire(&self, when: When) -> Option<usize> {
+        self.protocol
+            .questionnaires
+            .iter()
+            .position(|q| q.when == when && !self.answered_questionnaires.contains(&q.id))
+    }
+
+    /// What follows the last trial: an `after` questionnaire, or the end.
+    fn after_trials(&self) -> Screen {
+        self.pending_questionnaire(When::After)
+            .map_or(Screen::End, |index| Screen::Questionnaire { index })
+    }
+
+    /// The questionnaire on screen, if one is.
+    pub fn current_questionnaire(&self) -> Option<&Questionnaire> {
+        match self.screen {
+            Screen::Questionnaire { index } => self.protocol.questionnaires.get(index),
+            _ => None,
+        }
+    }
+
+    /// Checks the participant's entries on the questionnaire on screen: the answers to store,
+    /// or per field what is wrong (in the participant's words).
+    pub fn check_questionnaire(
+        &self,
+        entries: &[Entry],
+    ) -> Result<Vec<Option<Answer>>, Vec<(usize, String)>> {
+        match self.current_questionnaire() {
+            Some(q) => q.check(entries, &self.protocol.texts),
+            None => Err(Vec::new()),
+        }
+    }
+
+    /// The questionnaire on screen is stored: on to the next one, the instructions (after a
+    /// `before` one) or the end (after an `after` one).
+    pub fn questionnaire_stored(&mut self) {
+        let Some(q) = self.current_questionnaire().cloned() else {
+            return;
+        };
+        self.answered_questionnaires.push(q.id);
+        self.entered_s = None;
+        self.screen = match q.when {
+            When::Before => self
+                .pending_questionnaire(When::Before)
+                .map_or(Screen::Instructions, |index| Screen::Questionnaire {
+                    index,
+                }),
+            When::After => self.after_trials(),
+        };
     }
 
     /// The verified hashes of the stimulus files, recorded in every row.
@@ -221,7 +292,11 @@ impl Session {
     pub fn accept_consent(&mut self) {
         if self.screen == Screen::Consent {
             self.consent_given = true;
-            self.screen = Screen::Instructions;
+            self.screen = self
+                .pending_questionnaire(When::Before)
+                .map_or(Screen::Instructions, |index| Screen::Questionnaire {
+                    index,
+                });
         }
     }
 
@@ -251,7 +326,7 @@ impl Session {
     pub fn begin(&mut self) {
         if self.screen == Screen::Instructions {
             self.screen = if self.schedule.trials.is_empty() {
-                Screen::End
+                self.after_trials()
             } else {
                 Screen::Trial { index: 0 }
             };
@@ -601,7 +676,7 @@ impl Session {
                 .get(next)
                 .is_some_and(|t| !t.is_practice);
         self.screen = if next >= self.schedule.trials.len() {
-            Screen::End
+            self.after_trials()
         } else if practice_done && self.protocol.texts.after_practice.is_some() {
             Screen::AfterPractice { next }
         } else if self
@@ -632,7 +707,12 @@ impl Session {
     /// The consent could not be written to the session file: back to the consent screen,
     /// so no trial runs without a recorded agreement.
     pub fn consent_unrecorded(&mut self) {
-        if self.consent_given && self.screen == Screen::Instructions {
+        if self.consent_given
+            && matches!(
+                self.screen,
+                Screen::Instructions | Screen::Questionnaire { .. }
+            )
+        {
             self.consent_given = false;
             self.instruction_page = 0;
             self.screen = Screen::Consent;

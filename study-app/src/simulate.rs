@@ -8,6 +8,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use protocols::Protocol;
+use protocols::questionnaire::{Entry, Field, FieldKind};
 use protocols::simulation::Participant;
 
 use crate::session::{Screen, Session, SessionInfo};
@@ -26,6 +27,8 @@ pub enum SimulateError {
     },
     #[error("simulated session got stuck: {0}")]
     Session(#[from] crate::session::SessionError),
+    #[error("a simulated answer was refused: {0}")]
+    Questionnaire(String),
 }
 
 /// The fixed wall-clock origin of simulated sessions (so reruns are byte-identical).
@@ -101,14 +104,17 @@ pub fn simulate(
             schedule: schedule.clone(),
             consent: None,
         };
-        let mut store = storage::open(results, protocol, session_file)?;
+        // A simulated session left open by a killed simulate resumes: its lock is taken over.
+        let mut store = storage::open_with(results, protocol, session_file, true)?;
         let info = SessionInfo {
             app_version: crate::APP_VERSION.into(),
             participant_id: participant_id.clone(),
             session_id: "1".into(),
         };
-        let mut session =
-            Session::new(protocol, schedule, info, store.next_trial()).with_stimulus_hashes(hashes);
+        let answered = store.answered_questionnaires()?;
+        let mut session = Session::new(protocol, schedule, info, store.next_trial())
+            .with_stimulus_hashes(hashes)
+            .with_answered_questionnaires(answered);
         let mut participant = Participant::new(protocol, seed, index);
         let mut clock = 0.0;
         session.accept_consent();
@@ -127,6 +133,25 @@ pub fn simulate(
                 Screen::Consent | Screen::Instructions => {
                     session.accept_consent();
                     session.begin();
+                }
+                Screen::Questionnaire { .. } => {
+                    let Some(questionnaire) = session.current_questionnaire().cloned() else {
+                        break;
+                    };
+                    let entries: Vec<Entry> = questionnaire
+                        .fields
+                        .iter()
+                        .map(|f| simulated_entry(f, index))
+                        .collect();
+                    let answers = session.check_questionnaire(&entries).map_err(|problems| {
+                        SimulateError::Questionnaire(format!(
+                            "questionnaire `{}`: {problems:?}",
+                            questionnaire.id
+                        ))
+                    })?;
+                    clock += 20.0;
+                    store.record_questionnaire(protocol, &questionnaire, &answers, &utc(clock))?;
+                    session.questionnaire_stored();
                 }
                 Screen::Trial { .. } => {
                     let trial = session
@@ -171,4 +196,34 @@ pub fn simulate(
         ids.push(participant_id);
     }
     Ok(ids)
+}
+
+/// A simulated participant's entry in a questionnaire field, varied by participant and
+/// drawn from no random stream (so the trials' answers are those of a protocol without
+/// questionnaires): the `index`-th point or option in turn, a number's midpoint, a text only
+/// where one is required.
+fn simulated_entry(field: &Field, index: u32) -> Entry {
+    let i = index as usize;
+    match &field.kind {
+        FieldKind::Number { min, max, integer } => {
+            let value = if *integer {
+                let span = (max.floor() - min.ceil()).max(0.0) as usize + 1;
+                min.ceil() + (i % span) as f64
+            } else {
+                (min + max) / 2.0
+            };
+            Entry::Text(value.to_string())
+        }
+        FieldKind::Choice { options } => {
+            Entry::Choice(Some(options[i % options.len()].name.clone()))
+        }
+        FieldKind::Multiple { options } => {
+            Entry::Multiple(vec![options[i % options.len()].name.clone()])
+        }
+        FieldKind::Text { .. } => Entry::Text(if field.required {
+            "simulated".to_owned()
+        } else {
+            String::new()
+        }),
+    }
 }

@@ -6,6 +6,12 @@
 //! Layout (BIDS-like): `results/<study>/sub-<id>/sub-<id>_ses-<session>_trials.csv`, its
 //! `_trials.json` sidecar, and `_session.json` (seed, order, assignment, app version,
 //! protocol hash).
+//!
+//! One instance at a time: while a session is open, `sub-<id>_ses-<session>.lock` beside its
+//! files names the computer, process and start time that hold it. A second instance is
+//! refused before it touches any file; a lock whose process has died on this computer is
+//! recognised and may be taken over; a lock from another computer (a shared results folder)
+//! is reported with its host name and left to the experimenter.
 
 use std::fs::{File, OpenOptions};
 use std::io::Write;
@@ -69,8 +75,215 @@ pub enum StorageError {
         line: usize,
         message: String,
     },
+    #[error(
+        "{path}: this session is open in another study-app on this computer (pid {}, since {})\n  help: finish or close that window first; one session is run by one instance",
+        holder.pid, holder.started_utc
+    )]
+    Locked { path: PathBuf, holder: LockInfo },
+    #[error(
+        "{path}: this session is open on computer `{}` (pid {}, since {}): the results folder is shared\n  help: run each session on one computer; if that computer's session really ended without removing its lock (a crash, a power cut), delete {path} by hand",
+        holder.host, holder.pid, holder.started_utc
+    )]
+    LockedElsewhere { path: PathBuf, holder: LockInfo },
+    #[error(
+        "{path}: the session was left open by study-app pid {} on this computer (since {}), which is no longer running (it crashed or was killed)\n  help: take the session over (the setup screen offers it); it resumes at its first unanswered trial",
+        holder.pid, holder.started_utc
+    )]
+    StaleLock { path: PathBuf, holder: LockInfo },
     #[error("{path}: {message}")]
     Io { path: PathBuf, message: String },
+}
+
+/// Who holds an open session: the contents of its lock file.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LockInfo {
+    pub host: String,
+    pub pid: u32,
+    /// RFC 3339 UTC time the lock was taken.
+    pub started_utc: String,
+    pub app_version: String,
+}
+
+impl LockInfo {
+    /// This process, now.
+    pub fn current() -> Self {
+        Self {
+            host: host_name(),
+            pid: std::process::id(),
+            started_utc: utc_now(),
+            app_version: crate::APP_VERSION.to_owned(),
+        }
+    }
+}
+
+/// This computer's name, as the lock files record it.
+pub fn host_name() -> String {
+    gethostname::gethostname().to_string_lossy().into_owned()
+}
+
+/// The current UTC time in RFC 3339.
+pub fn utc_now() -> String {
+    time::OffsetDateTime::now_utc()
+        .format(&time::format_description::well_known::Rfc3339)
+        .unwrap_or_default()
+}
+
+/// Whether process `pid` on this computer is running. Only Linux can tell (`/proc`); elsewhere
+/// every process counts as running, so a lock is never taken over on a guess.
+fn process_running(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    if cfg!(target_os = "linux") {
+        Path::new("/proc").join(pid.to_string()).exists()
+    } else {
+        true
+    }
+}
+
+/// What an existing lock means for a new start.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LockState {
+    /// No lock: the session is free.
+    Free,
+    /// Held by a running instance on this computer.
+    Held(LockInfo),
+    /// Held from another computer.
+    Elsewhere(LockInfo),
+    /// Left by a process of this computer that is no longer running.
+    Stale(LockInfo),
+}
+
+/// The state of a session's lock file.
+pub fn lock_state(path: &Path) -> Result<LockState, StorageError> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(LockState::Free),
+        Err(e) => return Err(io(path)(e)),
+    };
+    let holder: LockInfo = serde_json::from_str(&text).map_err(|e| StorageError::Corrupt {
+        path: path.to_path_buf(),
+        line: e.line(),
+        message: format!("{e}; if no study-app holds this session, delete the lock file"),
+    })?;
+    Ok(if holder.host != host_name() {
+        LockState::Elsewhere(holder)
+    } else if process_running(holder.pid) {
+        LockState::Held(holder)
+    } else {
+        LockState::Stale(holder)
+    })
+}
+
+/// A session's lock, removed when the store is dropped (only if it is still this one's).
+#[derive(Debug)]
+pub struct SessionLock {
+    path: PathBuf,
+    holder: LockInfo,
+}
+
+impl SessionLock {
+    /// Takes the lock at `path`, or says who holds it. With `take_over_stale`, a lock left by
+    /// a dead process of this computer is replaced.
+    pub fn acquire(path: &Path, take_over_stale: bool) -> Result<Self, StorageError> {
+        let me = LockInfo::current();
+        // Twice at most: once, and once more after removing a stale lock.
+        for _ in 0..2 {
+            if create_with_contents(path, &me)? {
+                return Ok(Self {
+                    path: path.to_path_buf(),
+                    holder: me,
+                });
+            }
+            let path_buf = path.to_path_buf();
+            match lock_state(path)? {
+                // Removed between our attempt and the read: try again.
+                LockState::Free => {}
+                LockState::Held(holder) => {
+                    return Err(StorageError::Locked {
+                        path: path_buf,
+                        holder,
+                    });
+                }
+                LockState::Elsewhere(holder) => {
+                    return Err(StorageError::LockedElsewhere {
+                        path: path_buf,
+                        holder,
+                    });
+                }
+                LockState::Stale(holder) if !take_over_stale => {
+                    return Err(StorageError::StaleLock {
+                        path: path_buf,
+                        holder,
+                    });
+                }
+                LockState::Stale(_) => std::fs::remove_file(path).map_err(io(path))?,
+            }
+        }
+        match lock_state(path)? {
+            LockState::Held(holder) | LockState::Stale(holder) => Err(StorageError::Locked {
+                path: path.to_path_buf(),
+                holder,
+            }),
+            LockState::Elsewhere(holder) => Err(StorageError::LockedElsewhere {
+                path: path.to_path_buf(),
+                holder,
+            }),
+            LockState::Free => Err(StorageError::Io {
+                path: path.to_path_buf(),
+                message: "the lock file keeps changing: another start is racing this one".into(),
+            }),
+        }
+    }
+
+    /// Who holds it.
+    pub fn holder(&self) -> &LockInfo {
+        &self.holder
+    }
+}
+
+/// Creates the lock file holding `holder`, atomically where the file system allows: written
+/// under a temporary name, then hard-linked into place (which fails if the lock exists), so
+/// a start killed midway never leaves a half-written lock. Where hard links are not supported
+/// (some USB and network file systems) the file is created exclusively and then written.
+/// `false` when a lock is already there.
+fn create_with_contents(path: &Path, holder: &LockInfo) -> Result<bool, StorageError> {
+    let text = serde_json::to_string_pretty(holder).unwrap_or_default();
+    let staging = PathBuf::from(format!("{}.{}.creating", path.display(), holder.pid));
+    if staging.exists() {
+        std::fs::remove_file(&staging).map_err(io(&staging))?;
+    }
+    write_new(&staging, text.as_bytes())?;
+    let linked = std::fs::hard_link(&staging, path);
+    let _ = std::fs::remove_file(&staging);
+    match linked {
+        Ok(()) => return Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => return Ok(false),
+        Err(_) => {}
+    }
+    match OpenOptions::new().write(true).create_new(true).open(path) {
+        Ok(mut file) => {
+            file.write_all(text.as_bytes())
+                .and_then(|()| file.sync_all())
+                .map_err(io(path))?;
+            Ok(true)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
+        Err(e) => Err(io(path)(e)),
+    }
+}
+
+impl Drop for SessionLock {
+    fn drop(&mut self) {
+        // Another instance may have taken a lock this one thought stale: remove only ours.
+        let ours = std::fs::read_to_string(&self.path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<LockInfo>(&t).ok())
+            .is_some_and(|h| h == self.holder);
+        if ours {
+            let _ = std::fs::remove_file(&self.path);
+        }
+    }
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> StorageError + '_ {
@@ -99,6 +312,11 @@ pub struct SessionPaths {
     pub trials: PathBuf,
     pub sidecar: PathBuf,
     pub session: PathBuf,
+    /// Present while an instance has the session open.
+    pub lock: PathBuf,
+    /// The questionnaires' answers (one row per questionnaire answered) and their sidecar.
+    pub questionnaire: PathBuf,
+    pub questionnaire_sidecar: PathBuf,
 }
 
 impl SessionPaths {
@@ -120,6 +338,9 @@ impl SessionPaths {
             trials: dir.join(format!("{stem}_trials.csv")),
             sidecar: dir.join(format!("{stem}_trials.json")),
             session: dir.join(format!("{stem}_session.json")),
+            lock: dir.join(format!("{stem}.lock")),
+            questionnaire: dir.join(format!("{stem}_questionnaire.csv")),
+            questionnaire_sidecar: dir.join(format!("{stem}_questionnaire.json")),
             dir,
         })
     }
@@ -166,14 +387,28 @@ pub struct Store {
     /// The protocol's results columns.
     pub layout: RecordLayout,
     file: File,
+    /// Held while the store lives.
+    lock: SessionLock,
 }
 
 /// Creates a new session or reopens an incomplete one with the same schedule; a complete
-/// session or one with another schedule is refused.
+/// session or one with another schedule is refused, and so is a session another instance
+/// holds (its lock, see the module docs).
 pub fn open(
     results: &Path,
     protocol: &Protocol,
     session: SessionFile,
+) -> Result<Store, StorageError> {
+    open_with(results, protocol, session, false)
+}
+
+/// [`open`], taking over a lock left by a dead process of this computer when
+/// `take_over_stale` (the experimenter confirmed it).
+pub fn open_with(
+    results: &Path,
+    protocol: &Protocol,
+    session: SessionFile,
+    take_over_stale: bool,
 ) -> Result<Store, StorageError> {
     let paths = SessionPaths::new(
         results,
@@ -182,9 +417,11 @@ pub fn open(
         &session.session_id,
     )?;
     std::fs::create_dir_all(&paths.dir).map_err(io(&paths.dir))?;
+    // Before any file is read or moved: a second instance must not set aside the first's.
+    let lock = SessionLock::acquire(&paths.lock, take_over_stale)?;
     let layout = RecordLayout::new(protocol);
     if paths.trials.exists() {
-        return reopen(paths, session, layout);
+        return reopen(paths, session, layout, lock);
     }
     // A new session: session file and sidecar first, then the trials file, all fsynced. The
     // trials file appears last and atomically (written under a temporary name, then renamed),
@@ -229,6 +466,7 @@ pub fn open(
         torn_bytes: 0,
         layout,
         file,
+        lock,
     })
 }
 
@@ -267,6 +505,7 @@ fn reopen(
     paths: SessionPaths,
     session: SessionFile,
     layout: RecordLayout,
+    lock: SessionLock,
 ) -> Result<Store, StorageError> {
     let existing: SessionFile = std::fs::read_to_string(&paths.session)
         .map_err(io(&paths.session))
@@ -351,10 +590,298 @@ fn reopen(
         torn_bytes: torn.len(),
         layout,
         file,
+        lock,
     })
 }
 
+/// The fixed columns of a questionnaire CSV, before one column per field of every
+/// questionnaire of the protocol.
+const QUESTIONNAIRE_COLUMNS: [&str; 4] = [
+    "participant_id",
+    "session_id",
+    "questionnaire",
+    "completed_utc",
+];
+
+/// The header of a protocol's questionnaire CSV.
+pub fn questionnaire_header(protocol: &Protocol) -> Vec<String> {
+    QUESTIONNAIRE_COLUMNS
+        .iter()
+        .map(|c| (*c).to_owned())
+        .chain(
+            protocol
+                .questionnaires
+                .iter()
+                .flat_map(|q| q.fields.iter().map(|f| f.id.clone())),
+        )
+        .collect()
+}
+
+/// The sidecar of the questionnaire CSV and of `participants.tsv` (BIDS style): per field
+/// column, its prompt, and its levels, range or length.
+pub fn questionnaire_sidecar(protocol: &Protocol) -> serde_json::Value {
+    use protocols::questionnaire::FieldKind;
+    let mut columns = serde_json::Map::new();
+    for q in &protocol.questionnaires {
+        for f in &q.fields {
+            let mut entry = serde_json::Map::new();
+            entry.insert("Description".into(), f.prompt.clone().into());
+            entry.insert("Questionnaire".into(), q.id.clone().into());
+            entry.insert("Required".into(), f.required.into());
+            match &f.kind {
+                FieldKind::Number { min, max, integer } => {
+                    entry.insert("Minimum".into(), (*min).into());
+                    entry.insert("Maximum".into(), (*max).into());
+                    entry.insert("Integer".into(), (*integer).into());
+                }
+                FieldKind::Choice { options } | FieldKind::Multiple { options } => {
+                    let levels: serde_json::Map<String, serde_json::Value> = options
+                        .iter()
+                        .map(|o| (o.name.clone(), o.label.clone().into()))
+                        .collect();
+                    entry.insert("Levels".into(), levels.into());
+                    if matches!(f.kind, FieldKind::Multiple { .. }) {
+                        entry.insert(
+                            "Delimiter".into(),
+                            protocols::questionnaire::MULTIPLE_SEPARATOR
+                                .to_string()
+                                .into(),
+                        );
+                    }
+                }
+                FieldKind::Text { max_chars } => {
+                    entry.insert("MaxCharacters".into(), (*max_chars).into());
+                }
+            }
+            columns.insert(f.id.clone(), entry.into());
+        }
+    }
+    columns.into()
+}
+
+/// The questionnaires answered in a session, from its questionnaire CSV (none if absent).
+pub fn answered_questionnaires(paths: &SessionPaths) -> Result<Vec<String>, StorageError> {
+    if !paths.questionnaire.exists() {
+        return Ok(Vec::new());
+    }
+    let mut reader =
+        csv::Reader::from_path(&paths.questionnaire).map_err(|e| StorageError::Io {
+            path: paths.questionnaire.clone(),
+            message: e.to_string(),
+        })?;
+    let mut ids = Vec::new();
+    for (i, row) in reader.records().enumerate() {
+        let row = row.map_err(|e| StorageError::Corrupt {
+            path: paths.questionnaire.clone(),
+            line: i + 2,
+            message: e.to_string(),
+        })?;
+        ids.push(row.get(2).unwrap_or_default().to_owned());
+    }
+    Ok(ids)
+}
+
+/// Rewrites `<study results>/participants.tsv` (BIDS: `participant_id` as `sub-<id>`, one
+/// row per participant, one column per questionnaire field; a field answered in several
+/// sessions shows its latest session's answer) and `participants.json`, from every session's
+/// questionnaire CSV (withdrawn participants' are not read). Written whole under a temporary
+/// name and renamed; the sessions' own files are the data, this is their summary.
+pub fn write_participants_tsv(
+    study_results: &Path,
+    protocol: &Protocol,
+) -> Result<PathBuf, StorageError> {
+    let fields: Vec<String> = questionnaire_header(protocol)
+        .into_iter()
+        .skip(QUESTIONNAIRE_COLUMNS.len())
+        .collect();
+    let mut files = Vec::new();
+    if study_results.is_dir() {
+        for entry in std::fs::read_dir(study_results).map_err(io(study_results))? {
+            let dir = entry.map_err(io(study_results))?.path();
+            let is_participant = dir
+                .file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("sub-"));
+            if !dir.is_dir() || !is_participant {
+                continue;
+            }
+            for file in std::fs::read_dir(&dir).map_err(io(&dir))? {
+                let file = file.map_err(io(&dir))?.path();
+                if file
+                    .file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.ends_with("_questionnaire.csv"))
+                {
+                    files.push(file);
+                }
+            }
+        }
+    }
+    // Sessions in name order, so a later session's answer wins.
+    files.sort();
+    let mut rows: std::collections::BTreeMap<String, Vec<String>> = Default::default();
+    for file in &files {
+        let mut reader = csv::Reader::from_path(file).map_err(|e| StorageError::Io {
+            path: file.clone(),
+            message: e.to_string(),
+        })?;
+        let header: Vec<String> = reader
+            .headers()
+            .map_err(|e| StorageError::Corrupt {
+                path: file.clone(),
+                line: 1,
+                message: e.to_string(),
+            })?
+            .iter()
+            .map(str::to_owned)
+            .collect();
+        for (i, record) in reader.records().enumerate() {
+            let record = record.map_err(|e| StorageError::Corrupt {
+                path: file.clone(),
+                line: i + 2,
+                message: e.to_string(),
+            })?;
+            let participant = record.get(0).unwrap_or_default().to_owned();
+            let row = rows
+                .entry(participant)
+                .or_insert_with(|| vec![protocols::record::MISSING.to_owned(); fields.len()]);
+            for (value, column) in record.iter().zip(&header) {
+                if let Some(k) = fields.iter().position(|f| f == column)
+                    && value != protocols::record::MISSING
+                {
+                    row[k] = value.to_owned();
+                }
+            }
+        }
+    }
+    std::fs::create_dir_all(study_results).map_err(io(study_results))?;
+    let tsv = study_results.join("participants.tsv");
+    let mut text = std::iter::once("participant_id".to_owned())
+        .chain(fields.iter().cloned())
+        .collect::<Vec<_>>()
+        .join("\t");
+    text.push('\n');
+    for (participant, values) in &rows {
+        text.push_str(&format!("sub-{participant}"));
+        for value in values {
+            text.push('\t');
+            text.push_str(&value.replace(['\t', '\n', '\r'], " "));
+        }
+        text.push('\n');
+    }
+    replace_file(&tsv, text.as_bytes())?;
+    let mut sidecar = questionnaire_sidecar(protocol);
+    if let Some(map) = sidecar.as_object_mut() {
+        map.insert(
+            "participant_id".into(),
+            serde_json::json!({"Description": "The participant's id, as sub-<id>"}),
+        );
+    }
+    replace_file(
+        &study_results.join("participants.json"),
+        serde_json::to_string_pretty(&sidecar)
+            .unwrap_or_default()
+            .as_bytes(),
+    )?;
+    Ok(tsv)
+}
+
+/// Writes `bytes` to `path` under a temporary name, fsynced, then renames it into place.
+fn replace_file(path: &Path, bytes: &[u8]) -> Result<(), StorageError> {
+    let staging = PathBuf::from(format!("{}.writing", path.display()));
+    if staging.exists() {
+        std::fs::remove_file(&staging).map_err(io(&staging))?;
+    }
+    write_new(&staging, bytes)?;
+    std::fs::rename(&staging, path).map_err(io(path))
+}
+
 impl Store {
+    /// The questionnaires answered in this session so far.
+    pub fn answered_questionnaires(&self) -> Result<Vec<String>, StorageError> {
+        answered_questionnaires(&self.paths)
+    }
+
+    /// Appends one questionnaire's checked answers as a row of the session's questionnaire
+    /// CSV (created with its header and sidecar on the first), fsynced, then refreshes the
+    /// study's `participants.tsv`. A questionnaire is recorded once per session.
+    pub fn record_questionnaire(
+        &mut self,
+        protocol: &Protocol,
+        questionnaire: &protocols::questionnaire::Questionnaire,
+        answers: &[Option<protocols::questionnaire::Answer>],
+        completed_utc: &str,
+    ) -> Result<(), StorageError> {
+        let path = self.paths.questionnaire.clone();
+        if self.answered_questionnaires()?.contains(&questionnaire.id) {
+            return Err(StorageError::Io {
+                path,
+                message: format!(
+                    "questionnaire `{}` is recorded already; answers are never overwritten",
+                    questionnaire.id
+                ),
+            });
+        }
+        let header = questionnaire_header(protocol);
+        let mut row = vec![protocols::record::MISSING.to_owned(); header.len()];
+        row[0] = self.session.participant_id.clone();
+        row[1] = self.session.session_id.clone();
+        row[2] = questionnaire.id.clone();
+        row[3] = completed_utc.to_owned();
+        for (field, answer) in questionnaire.fields.iter().zip(answers) {
+            if let (Some(k), Some(answer)) = (header.iter().position(|h| h == &field.id), answer) {
+                row[k] = answer.to_cell();
+            }
+        }
+        let line = |cells: &[String]| -> Result<String, StorageError> {
+            let mut writer = csv::WriterBuilder::new()
+                .terminator(csv::Terminator::Any(b'\n'))
+                .from_writer(Vec::new());
+            writer.write_record(cells).map_err(|e| StorageError::Io {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+            writer
+                .into_inner()
+                .map(|bytes| String::from_utf8_lossy(&bytes).into_owned())
+                .map_err(|e| StorageError::Io {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })
+        };
+        if !path.exists() {
+            // The sidecar, then the header atomically: a file that exists has a whole header.
+            replace_file(
+                &self.paths.questionnaire_sidecar,
+                serde_json::to_string_pretty(&questionnaire_sidecar(protocol))
+                    .unwrap_or_default()
+                    .as_bytes(),
+            )?;
+            replace_file(&path, line(&header)?.as_bytes())?;
+            sync_dir(&self.paths.dir)?;
+        }
+        let mut file = OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .map_err(io(&path))?;
+        file.write_all(line(&row)?.as_bytes())
+            .and_then(|()| file.sync_data())
+            .map_err(io(&path))?;
+        let study_results = self
+            .paths
+            .dir
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default();
+        write_participants_tsv(&study_results, protocol)?;
+        Ok(())
+    }
+
+    /// Who holds this session: this process.
+    pub fn lock_holder(&self) -> &LockInfo {
+        self.lock.holder()
+    }
+
     /// Records the participant's consent in the session file. The file is rewritten whole
     /// under a temporary name, fsynced and renamed into place, so it is never half-written;
     /// nothing else in it changes.

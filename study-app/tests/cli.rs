@@ -302,3 +302,38 @@ fn a_simulated_timeout_writes_timed_out_rows() {
     }
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// The assignment sheet for several computers: each participant number's condition, as
+/// `plan` assigns it, with blank columns to fill in.
+#[test]
+fn the_assignment_sheet_equals_plans_conditions() {
+    let sheet = study_app(&["plan", "--participants", "8", "--csv"]);
+    assert!(
+        sheet.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sheet.stderr)
+    );
+    let plan = study_app(&["plan", "--participants", "8", "--json"]);
+    let schedules: Vec<serde_json::Value> = serde_json::from_slice(&plan.stdout).unwrap();
+    let mut reader = csv::Reader::from_reader(sheet.stdout.as_slice());
+    assert_eq!(
+        reader.headers().unwrap().iter().collect::<Vec<_>>(),
+        [
+            "participant_number",
+            "condition",
+            "condition_label",
+            "participant_id",
+            "computer",
+            "date"
+        ]
+    );
+    let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), 8);
+    for (row, schedule) in rows.iter().zip(&schedules) {
+        let number = schedule["participant_index"].as_u64().unwrap() + 1;
+        assert_eq!(row[0], number.to_string());
+        assert_eq!(&row[1], schedule["condition"].as_str().unwrap());
+        assert!(!row[2].is_empty(), "the condition's label");
+        assert_eq!(&row[3], "");
+    }
+}

@@ -927,3 +927,62 @@ fn a_chinese_study_with_a_timeline_is_run_by_keyboard_alone() {
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
+
+/// The questionnaire pages as a participant fills them in: after the consent, a bad age is
+/// refused with the protocol's message under the field, a good page goes on to the
+/// instructions; after the last trial the debrief, then the end; the answers are in the
+/// session's questionnaire CSV.
+#[test]
+fn questionnaires_are_filled_in_checked_and_stored() {
+    let protocol = example("style-questionnaires.toml");
+    let (results, stimuli) = (temp("questionnaires"), temp("questionnaires-stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    let texts = &protocol.texts;
+    let mut h = window(&protocol, &results, &stimuli);
+    h.run();
+    enter_participant(&mut h, "Q01");
+    h.get_by_label("Start session").click();
+    h.run();
+    h.get_by_label(&texts.agree).click();
+    h.run();
+    assert_eq!(
+        h.state().screen(),
+        Some(&Screen::Questionnaire { index: 0 })
+    );
+    h.get_by_label("Your age in years").click();
+    h.run();
+    h.get_by_label("Your age in years").type_text("abc");
+    h.run();
+    h.get_by_label("Continue").click();
+    h.run();
+    assert_eq!(
+        h.state().screen(),
+        Some(&Screen::Questionnaire { index: 0 })
+    );
+    h.get_by_label("“abc” is not a number.");
+    h.get_by_label("Please answer this question.");
+    h.get_by_label("Your age in years").click();
+    h.run();
+    for _ in 0..3 {
+        h.key_press(egui::Key::Backspace);
+        h.run();
+    }
+    h.get_by_label("Your age in years").type_text("27");
+    h.run();
+    h.get_by_label("Prefer not to say").click();
+    h.run();
+    h.get_by_label("German").click();
+    h.run();
+    h.get_by_label("Continue").click();
+    h.run();
+    assert_eq!(h.state().screen(), Some(&Screen::Instructions));
+    let csv = results.join("style-questionnaires/sub-Q01/sub-Q01_ses-1_questionnaire.csv");
+    let rows = read_rows(&csv);
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0]["age"], "27");
+    assert_eq!(rows[0]["sex"], "not_said");
+    assert_eq!(rows[0]["languages"], "german");
+    assert_eq!(rows[0]["comments"], "n/a");
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}

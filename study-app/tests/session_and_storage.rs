@@ -545,3 +545,223 @@ fn the_timeline_and_every_screen_follow_the_clock_and_the_keyboard() {
     assert_eq!(s.key("enter", 64.9), KeyOutcome::Continue);
     assert_eq!(s.failed_record(), Some(&record));
 }
+
+/// Two stores on one session: the second is refused, naming the first's computer and process,
+/// before it touches any file; once the first is closed, the session opens again.
+#[test]
+fn a_second_instance_on_an_open_session_is_refused_naming_the_first() {
+    let results = temp("locked");
+    let protocol = protocol();
+    let first = storage::open(&results, &protocol, session_file("P03")).unwrap();
+    let lock = std::fs::read_to_string(&first.paths.lock).unwrap();
+    let holder: storage::LockInfo = serde_json::from_str(&lock).unwrap();
+    assert_eq!(holder.pid, std::process::id());
+    assert_eq!(holder.host, storage::host_name());
+    let files_before: Vec<_> = std::fs::read_dir(&first.paths.dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    let error = storage::open(&results, &protocol, session_file("P03")).unwrap_err();
+    assert!(matches!(error, StorageError::Locked { .. }), "{error}");
+    let message = error.to_string();
+    assert!(
+        message.contains(&format!("pid {}", std::process::id())),
+        "{message}"
+    );
+    let files_after: Vec<_> = std::fs::read_dir(&first.paths.dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(files_before, files_after, "nothing set aside or created");
+    let lock_path = first.paths.lock.clone();
+    drop(first);
+    assert!(!lock_path.exists(), "closing the session removes its lock");
+    let again = storage::open(&results, &protocol, session_file("P03")).unwrap();
+    assert_eq!(again.next_trial(), 0);
+    drop(again);
+    std::fs::remove_dir_all(&results).unwrap();
+}
+
+/// The lock a killed instance left: recognised (its process is gone), refused until the
+/// experimenter takes it over, then taken over; a lock from another computer is reported with
+/// that computer's name and never taken over.
+#[test]
+fn a_lock_left_by_a_killed_process_is_taken_over_and_another_hosts_is_not() {
+    let results = temp("stale-lock");
+    let protocol = protocol();
+    let store = storage::open(&results, &protocol, session_file("P04")).unwrap();
+    let lock_path = store.paths.lock.clone();
+    drop(store);
+    // A process that ran and was killed: its pid is free now.
+    let mut child = std::process::Command::new("sleep")
+        .arg("30")
+        .spawn()
+        .unwrap();
+    let dead_pid = child.id();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let left = storage::LockInfo {
+        host: storage::host_name(),
+        pid: dead_pid,
+        started_utc: "2026-12-17T09:00:00Z".into(),
+        app_version: "0.1.0".into(),
+    };
+    std::fs::write(&lock_path, serde_json::to_string(&left).unwrap()).unwrap();
+    assert_eq!(
+        storage::lock_state(&lock_path).unwrap(),
+        storage::LockState::Stale(left.clone())
+    );
+    let error = storage::open(&results, &protocol, session_file("P04")).unwrap_err();
+    assert!(matches!(error, StorageError::StaleLock { .. }), "{error}");
+    assert!(error.to_string().contains("no longer running"), "{error}");
+    let taken = storage::open_with(&results, &protocol, session_file("P04"), true).unwrap();
+    assert_eq!(taken.lock_holder().pid, std::process::id());
+    drop(taken);
+
+    let elsewhere = storage::LockInfo {
+        host: "lab-pc-2".into(),
+        ..left
+    };
+    std::fs::write(&lock_path, serde_json::to_string(&elsewhere).unwrap()).unwrap();
+    let error = storage::open_with(&results, &protocol, session_file("P04"), true).unwrap_err();
+    assert!(
+        matches!(error, StorageError::LockedElsewhere { .. }),
+        "{error}"
+    );
+    assert!(
+        error.to_string().contains("open on computer `lab-pc-2`"),
+        "{error}"
+    );
+    assert!(lock_path.exists(), "another computer's lock is left alone");
+    std::fs::remove_dir_all(&results).unwrap();
+}
+
+fn questionnaire_example() -> protocols::Protocol {
+    protocols::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../protocols/examples/style-questionnaires.toml"),
+    )
+    .unwrap()
+}
+
+/// Consent, then the `before` questionnaire, whose bad entries are refused with a message per
+/// field, then the instructions; after the last trial the `after` questionnaire, then the end.
+#[test]
+fn questionnaires_come_before_and_after_the_trials_and_refuse_bad_entries() {
+    use protocols::questionnaire::{Answer, Entry};
+    let protocol = questionnaire_example();
+    let schedule = protocols::schedule(&protocol, 11, 0).unwrap();
+    let trials = schedule.trials.len();
+    let mut s = Session::new(&protocol, schedule.clone(), info(), 0);
+    s.accept_consent();
+    assert_eq!(s.screen(), &Screen::Questionnaire { index: 0 });
+    let text = |t: &str| Entry::Text(t.to_owned());
+    let problems = s
+        .check_questionnaire(&[text("abc"), Entry::Choice(None), Entry::Multiple(vec![])])
+        .unwrap_err();
+    assert_eq!(
+        problems,
+        vec![
+            (0, "“abc” is not a number.".to_owned()),
+            (1, "Please answer this question.".to_owned())
+        ],
+        "the optional multiple choice may stay empty"
+    );
+    assert!(
+        s.check_questionnaire(&[
+            text("17"),
+            Entry::Choice(Some("male".into())),
+            Entry::Multiple(vec![])
+        ])
+        .is_err()
+    );
+    let answers = s
+        .check_questionnaire(&[
+            text("34"),
+            Entry::Choice(Some("female".into())),
+            Entry::Multiple(vec!["german".into(), "english".into()]),
+        ])
+        .unwrap();
+    assert_eq!(
+        answers,
+        vec![
+            Some(Answer::Number(34.0)),
+            Some(Answer::Choice("female".into())),
+            Some(Answer::Multiple(vec!["english".into(), "german".into()]))
+        ]
+    );
+    assert_eq!(
+        s.screen(),
+        &Screen::Questionnaire { index: 0 },
+        "checking does not advance"
+    );
+    s.questionnaire_stored();
+    assert_eq!(s.screen(), &Screen::Instructions);
+
+    // A session whose trials are all recorded shows the debrief it lacks, then ends.
+    let mut done = Session::new(&protocol, schedule, info(), trials)
+        .with_answered_questionnaires(vec!["demographics".into()]);
+    assert_eq!(done.screen(), &Screen::Questionnaire { index: 1 });
+    assert!(
+        done.check_questionnaire(&[text("11"), text("")]).is_err(),
+        "0–10"
+    );
+    assert!(
+        done.check_questionnaire(&[text("7.5"), text("")]).is_ok(),
+        "not integer-only"
+    );
+    done.questionnaire_stored();
+    assert_eq!(done.screen(), &Screen::End);
+}
+
+/// Simulated participants answer every field kind through the real storage: one row per
+/// questionnaire in each session's CSV (with its sidecar), and `participants.tsv` with a row
+/// per participant.
+#[test]
+fn questionnaire_answers_are_in_the_session_csv_and_participants_tsv() {
+    let protocol = questionnaire_example();
+    let results = temp("questionnaire-files");
+    study_app::simulate::simulate(&protocol, &results, 3, 11, std::time::Duration::ZERO, None)
+        .unwrap();
+    let study = results.join("style-questionnaires");
+    let csv =
+        std::fs::read_to_string(study.join("sub-S02/sub-S02_ses-1_questionnaire.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(
+        lines[0],
+        "participant_id,session_id,questionnaire,completed_utc,age,sex,languages,overall_naturalness,comments"
+    );
+    assert_eq!(
+        lines.len(),
+        3,
+        "a header and one row per questionnaire: {csv}"
+    );
+    assert!(
+        lines[1].starts_with("S02,1,demographics,2026-01-01T"),
+        "{csv}"
+    );
+    assert!(lines[1].ends_with(",19,male,chinese,n/a,n/a"), "{csv}");
+    assert!(lines[2].starts_with("S02,1,debrief,"), "{csv}");
+    assert!(lines[2].ends_with(",n/a,n/a,n/a,5,n/a"), "{csv}");
+    let sidecar: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(study.join("sub-S02/sub-S02_ses-1_questionnaire.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(sidecar["sex"]["Levels"]["not_said"], "Prefer not to say");
+    assert_eq!(sidecar["age"]["Minimum"], 18.0);
+    let tsv = std::fs::read_to_string(study.join("participants.tsv")).unwrap();
+    assert_eq!(
+        tsv,
+        "participant_id\tage\tsex\tlanguages\toverall_naturalness\tcomments\n\
+         sub-S01\t18\tfemale\tenglish\t5\tn/a\n\
+         sub-S02\t19\tmale\tchinese\t5\tn/a\n\
+         sub-S03\t20\tother\tgerman\t5\tn/a\n"
+    );
+    assert!(study.join("participants.json").exists());
+    // A rerun does not record a questionnaire twice: the sessions are complete.
+    assert!(
+        study_app::simulate::simulate(&protocol, &results, 3, 11, std::time::Duration::ZERO, None)
+            .is_err()
+    );
+    std::fs::remove_dir_all(&results).unwrap();
+}

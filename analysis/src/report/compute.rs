@@ -970,6 +970,8 @@ pub fn compute(
         participants: count(&main),
         practice_rows_excluded: trials.len() - pilot_rows - all_main.len(),
         pilot_rows_excluded: pilot_rows,
+        withdrawn: Vec::new(),
+        shared_numbers: Vec::new(),
         main_rows: main.len(),
         between: protocol.between.as_ref().map(|b| b.name.clone()),
         participants_by_group,

@@ -283,6 +283,11 @@ pub struct Report {
     pub practice_rows_excluded: usize,
     /// Rows of pilot sessions (participant id `pilot`), left out of every analysis.
     pub pilot_rows_excluded: usize,
+    /// Participants who withdrew (`study-app withdraw`), left out wherever their rows are.
+    pub withdrawn: Vec<String>,
+    /// Participant numbers that sessions of different participants both used (two computers
+    /// counting on their own): they got the same condition and trial order.
+    pub shared_numbers: Vec<SharedNumber>,
     pub main_rows: usize,
     /// The between factor's name, where the protocol has one.
     pub between: Option<String>,
@@ -369,6 +374,93 @@ impl ReportOptions {
     }
 }
 
+/// A participant number used by sessions of more than one participant id.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct SharedNumber {
+    /// 1-based, as the setup screen and the assignment sheet show it.
+    pub number: u32,
+    /// (participant id, session file) of each session that used it.
+    pub sessions: Vec<(String, String)>,
+}
+
+/// The participant numbers that Mien sessions of different participant ids used, from each
+/// trial file's `_session.json` beside it (its schedule's `participant_index`); pilot
+/// sessions and files without a session file are not counted.
+fn shared_participant_numbers(files: &[PathBuf]) -> Vec<SharedNumber> {
+    let mut by_number: BTreeMap<u32, Vec<(String, String)>> = BTreeMap::new();
+    for file in files {
+        let Some(name) = file.file_name().and_then(|n| n.to_str()) else {
+            continue;
+        };
+        let Some(stem) = name.strip_suffix("_trials.csv") else {
+            continue;
+        };
+        let session = file.with_file_name(format!("{stem}_session.json"));
+        let Ok(text) = std::fs::read_to_string(&session) else {
+            continue;
+        };
+        let Ok(json) = serde_json::from_str::<serde_json::Value>(&text) else {
+            continue;
+        };
+        if json["pilot"].as_bool() == Some(true) {
+            continue;
+        }
+        let (Some(id), Some(index)) = (
+            json["participant_id"].as_str(),
+            json["schedule"]["participant_index"].as_u64(),
+        ) else {
+            continue;
+        };
+        let Ok(number) = u32::try_from(index + 1) else {
+            continue;
+        };
+        let sessions = by_number.entry(number).or_default();
+        sessions.push((id.to_owned(), session.display().to_string()));
+    }
+    by_number
+        .into_iter()
+        .filter(|(_, sessions)| sessions.iter().any(|(id, _)| *id != sessions[0].0))
+        .map(|(number, sessions)| SharedNumber { number, sessions })
+        .collect()
+}
+
+/// The participants the withdrawal logs of the input folders list (`withdrawn/withdrawals.tsv`
+/// in a study's results folder, or in `<input>/<study>/` when the input is the results
+/// folder above it), sorted.
+fn withdrawn_participants(inputs: &[PathBuf], study_id: &str) -> Result<Vec<String>, ReportError> {
+    use protocols::record::{WITHDRAWALS_LOG, WITHDRAWN_FOLDER};
+    let mut ids = std::collections::BTreeSet::new();
+    for input in inputs.iter().filter(|i| i.is_dir()) {
+        for log in [
+            input.join(WITHDRAWN_FOLDER).join(WITHDRAWALS_LOG),
+            input
+                .join(study_id)
+                .join(WITHDRAWN_FOLDER)
+                .join(WITHDRAWALS_LOG),
+        ] {
+            let text = match std::fs::read_to_string(&log) {
+                Ok(text) => text,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(e) => {
+                    return Err(trials::TrialsError::Read {
+                        path: log,
+                        message: e.to_string(),
+                    }
+                    .into());
+                }
+            };
+            let lines = protocols::record::parse_withdrawals(&text).map_err(|(line, message)| {
+                trials::TrialsError::Scan(format!(
+                    "{}:{line}: {message}\n  help: the log is written by `study-app withdraw`; restore its lines",
+                    log.display()
+                ))
+            })?;
+            ids.extend(lines.into_iter().map(|w| w.participant_id));
+        }
+    }
+    Ok(ids.into_iter().collect())
+}
+
 /// Reads the inputs, computes the report and writes every file into `options.out`.
 /// `progress` is told each step as it starts.
 pub fn run(
@@ -391,8 +483,15 @@ pub fn run(
         }
     }
     progress(&format!("reading {} file(s)", files.len()));
-    let read = trials::read_trials(&files, protocol, &options.mapping)?;
-    let report = compute(protocol, &files, &read, options, progress)?;
+    let mut read = trials::read_trials(&files, protocol, &options.mapping)?;
+    // Withdrawn participants are left out wherever their rows are (a copy, a file given by
+    // name), and counted.
+    let withdrawn = withdrawn_participants(inputs, &protocol.study.id)?;
+    read.trials
+        .retain(|t| !withdrawn.iter().any(|w| w == &t.participant));
+    let mut report = compute(protocol, &files, &read, options, progress)?;
+    report.withdrawn = withdrawn;
+    report.shared_numbers = shared_participant_numbers(&files);
     progress("writing tables, figures and the report");
     write::write_outputs(protocol, &report, out, options.emit_r)?;
     Ok(report)

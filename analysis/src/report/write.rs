@@ -810,6 +810,27 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
             String::new()
         }
     );
+    for shared in &report.shared_numbers {
+        let sessions: Vec<String> = shared
+            .sessions
+            .iter()
+            .map(|(id, file)| format!("{id} (`{file}`)"))
+            .collect();
+        let _ = writeln!(
+            md,
+            "**Warning:** participant number {} was used by sessions of different participants: {}. They got the same condition and trial order; two computers probably counted numbers on their own (hand out numbers from `study-app plan --csv`).\n",
+            shared.number,
+            sessions.join(", ")
+        );
+    }
+    if !report.withdrawn.is_empty() {
+        let _ = writeln!(
+            md,
+            "{} participant(s) withdrew and are left out (`withdrawn/withdrawals.tsv`): {}.\n",
+            report.withdrawn.len(),
+            report.withdrawn.join(", ")
+        );
+    }
     md.push_str(&plan_text(protocol, report));
     md.push_str(&exclusions_text(report));
     for a in &report.analyses {
