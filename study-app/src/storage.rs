@@ -76,8 +76,8 @@ pub enum StorageError {
         message: String,
     },
     #[error(
-        "{path}: this session is open in another study-app on this computer (pid {}, since {})\n  help: finish or close that window first; one session is run by one instance",
-        holder.pid, holder.started_utc
+        "{path}: this session is open in another study-app on this computer (`{}`, pid {}, since {})\n  help: finish or close that window first; one session is run by one instance",
+        holder.host, holder.pid, holder.started_utc
     )]
     Locked { path: PathBuf, holder: LockInfo },
     #[error(

@@ -986,3 +986,55 @@ fn questionnaires_are_filled_in_checked_and_stored() {
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
+
+/// A session left locked by a study-app that was killed: the start is refused with the
+/// reason, the setup screen offers the takeover, and once the experimenter ticks it the
+/// session starts.
+#[test]
+fn a_lock_left_by_a_killed_study_app_is_offered_for_takeover() {
+    let protocol = example("style-uncanny.toml");
+    let (results, stimuli) = (temp("takeover"), temp("takeover-stimuli"));
+    write_stimuli(&stimuli, &protocol);
+    let dir = results.join("style-uncanny/sub-K01");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut child = std::process::Command::new("sleep")
+        .arg("30")
+        .spawn()
+        .unwrap();
+    let dead_pid = child.id();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let left = study_app::storage::LockInfo {
+        host: study_app::storage::host_name(),
+        pid: dead_pid,
+        started_utc: "2026-12-17T09:00:00Z".into(),
+        app_version: "0.1.0".into(),
+    };
+    std::fs::write(
+        dir.join("sub-K01_ses-1.lock"),
+        serde_json::to_string(&left).unwrap(),
+    )
+    .unwrap();
+    let mut h = window(&protocol, &results, &stimuli);
+    h.run();
+    enter_participant(&mut h, "K01");
+    h.get_by_label("Start session").click();
+    h.run();
+    assert_eq!(h.state().screen(), None, "still on the setup screen");
+    assert!(
+        h.query_all_by_role(egui::accesskit::Role::Label)
+            .any(|node| format!("{node:?}").contains("which is no longer running (it crashed")),
+        "the refusal says why"
+    );
+    let offer = format!(
+        "Take the session over from study-app pid {dead_pid} (since 2026-12-17T09:00:00Z), which is no longer running"
+    );
+    h.get_by_label(&offer).click();
+    h.run();
+
+    h.get_by_label("Start session").click();
+    h.run();
+    assert_eq!(h.state().screen(), Some(&Screen::Consent));
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}

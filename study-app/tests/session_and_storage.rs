@@ -565,7 +565,11 @@ fn a_second_instance_on_an_open_session_is_refused_naming_the_first() {
     assert!(matches!(error, StorageError::Locked { .. }), "{error}");
     let message = error.to_string();
     assert!(
-        message.contains(&format!("pid {}", std::process::id())),
+        message.contains(&format!(
+            "(`{}`, pid {},",
+            storage::host_name(),
+            std::process::id()
+        )),
         "{message}"
     );
     let files_after: Vec<_> = std::fs::read_dir(&first.paths.dir)
