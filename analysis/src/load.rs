@@ -145,6 +145,8 @@ struct Frame {
     /// Per row of the frame: (index into `files`, 1-based line).
     places: Vec<(usize, usize)>,
     files: Vec<PathBuf>,
+    /// Each file's own column names, for a column's number in messages.
+    file_columns: Vec<Vec<String>>,
 }
 
 /// Checks a file's column names (given its path) before its rows are used.
@@ -219,6 +221,7 @@ impl Frame {
             columns,
             places,
             files: files.to_vec(),
+            file_columns: tables.into_iter().map(|t| t.names).collect(),
         })
     }
 
@@ -244,11 +247,11 @@ impl Frame {
     }
 
     /// The 1-based column number of `name` in the file of a frame row.
-    fn column_number(&self, row: usize, name: &str, read: &ReadOptions) -> usize {
-        let (path, _) = self.place(row);
-        crate::input::read_table(&path, read)
-            .ok()
-            .and_then(|t| t.names.iter().position(|n| n == name))
+    fn column_number(&self, row: usize, name: &str) -> usize {
+        self.places
+            .get(row)
+            .and_then(|(file, _)| self.file_columns.get(*file))
+            .and_then(|names| names.iter().position(|n| n == name))
             .map_or(0, |i| i + 1)
     }
 }
@@ -317,7 +320,7 @@ pub fn load_files(files: &[PathBuf], spec: &Spec, read: &ReadOptions) -> Result<
             .get(0)
             .unwrap_or("")
             .to_owned();
-        let column_number = source.column_number(row, &spec.dv, read);
+        let column_number = source.column_number(row, &spec.dv);
         let (file, line) = source.place(row);
         return Err(LoadError::NotNumeric {
             path: file,
@@ -646,7 +649,7 @@ fn load_wide(
                     path: file,
                     line,
                     column: (*name).clone(),
-                    column_number: source.column_number(row, name, read),
+                    column_number: source.column_number(row, name),
                     value: text.to_owned(),
                     more: 0,
                 }

@@ -286,7 +286,7 @@ impl Drop for SessionLock {
     }
 }
 
-fn io(path: &Path) -> impl Fn(std::io::Error) -> StorageError + '_ {
+pub(crate) fn io(path: &Path) -> impl Fn(std::io::Error) -> StorageError + '_ {
     move |e| StorageError::Io {
         path: path.to_path_buf(),
         message: e.to_string(),

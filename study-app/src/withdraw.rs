@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use protocols::record::{WITHDRAWALS_HEADER, WITHDRAWALS_LOG, WITHDRAWN_FOLDER, Withdrawal};
 
-use crate::storage::{self, LockState, StorageError, valid_id};
+use crate::storage::{self, LockState, StorageError, io, valid_id};
 
 /// What the experimenter asked for.
 #[derive(Debug, Clone)]
@@ -39,10 +39,6 @@ fn fail(path: &Path, message: String) -> StorageError {
         path: path.to_path_buf(),
         message,
     }
-}
-
-fn io(path: &Path) -> impl Fn(std::io::Error) -> StorageError + '_ {
-    move |e| fail(path, e.to_string())
 }
 
 /// Withdraws (or, with `delete`, deletes the withdrawn files of) a participant of the study
