@@ -23,7 +23,18 @@ pub struct ReadOptions {
     pub path_pattern: Option<PathPattern>,
     /// The sheet of a workbook; `None` takes the first.
     pub sheet: Option<String>,
+    /// The most bytes of input files read together; `None` is [`DEFAULT_MAX_INPUT_BYTES`].
+    pub max_input_bytes: Option<u64>,
 }
+
+/// The most bytes of data files read in one run unless `--max-input-mb` raises it. The
+/// tables are read whole (the analyses need every participant's cells together) and take
+/// 10–20 times their file size in memory (BENCHMARKS.md: a 293 MB trial file peaks at 2.9 GB
+/// in `analysis report`, a 27 MB long-format file at 0.53 GB in `analysis anova`), so 1 GB —
+/// about 3 million trial rows — may need 20 GB.
+pub const DEFAULT_MAX_INPUT_BYTES: u64 = 1_000_000_000;
+/// Memory per byte of input at most, as measured (for the refusal's estimate).
+pub const MEMORY_PER_INPUT_BYTE: u64 = 20;
 
 impl ReadOptions {
     /// `text` as a number, with this reading's decimal separator; `None` if it is not one.
@@ -189,10 +200,8 @@ fn read_sheet(path: &Path, sheet: Option<&str>) -> Result<Table, ScanError> {
 /// — for the files the path pattern matches when one is given, else for Mien's `*_trials.csv`; a glob (`data/*.tsv`,
 /// for shells that do not expand it) is expanded; files are taken as given. Sorted, so
 /// results do not depend on directory order.
-pub fn find_files(
-    inputs: &[PathBuf],
-    pattern: Option<&PathPattern>,
-) -> Result<Vec<PathBuf>, FindError> {
+pub fn find_files(inputs: &[PathBuf], options: &ReadOptions) -> Result<Vec<PathBuf>, FindError> {
+    let pattern = options.path_pattern.as_ref();
     let wanted = |path: &Path| match pattern {
         Some(p) => p.matches(&path.to_string_lossy()).is_some(),
         None => path
@@ -252,7 +261,52 @@ pub fn find_files(
             },
         });
     }
+    check_total_size(
+        &files,
+        options.max_input_bytes.unwrap_or(DEFAULT_MAX_INPUT_BYTES),
+    )?;
     Ok(files)
+}
+
+/// Refuses, before anything is read, files larger together than `limit` bytes, with the
+/// memory they would need and how to go on.
+fn check_total_size(files: &[PathBuf], limit: u64) -> Result<(), FindError> {
+    let mut total = 0u64;
+    let mut largest: Option<(u64, &PathBuf)> = None;
+    for file in files {
+        let size = std::fs::metadata(file)
+            .map_err(|e| FindError::Read {
+                path: file.clone(),
+                message: e.to_string(),
+            })?
+            .len();
+        total = total.saturating_add(size);
+        if largest.is_none_or(|(l, _)| size > l) {
+            largest = Some((size, file));
+        }
+    }
+    match largest {
+        Some((size, file)) if total > limit => Err(FindError::TooLarge {
+            total,
+            limit,
+            files: files.len(),
+            largest: file.clone(),
+            largest_bytes: size,
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// `bytes` for people: `1.4 GB`, `310 MB`, `12 kB` (decimal units, as file managers show).
+pub fn human_bytes(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.0} MB", b / 1e6)
+    } else {
+        format!("{:.0} kB", b / 1e3)
+    }
 }
 
 /// Every file below `dir`.
@@ -301,11 +355,58 @@ pub enum FindError {
         input.display()
     )]
     NoFiles { input: PathBuf, looked_for: String },
+    #[error(
+        "{}: the data files are {} together ({files} file(s); this one {}); a run reads at most {} unless --max-input-mb raises it\n  help: reading them may need {} of memory; on a machine with that much, pass --max-input-mb {}; otherwise analyse fewer files at a time (e.g. one condition's folder)",
+        largest.display(),
+        human_bytes(*total),
+        human_bytes(*largest_bytes),
+        human_bytes(*limit),
+        human_bytes(total.saturating_mul(MEMORY_PER_INPUT_BYTE)),
+        total.div_ceil(1_000_000)
+    )]
+    TooLarge {
+        total: u64,
+        limit: u64,
+        files: usize,
+        largest: PathBuf,
+        largest_bytes: u64,
+    },
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn files_beyond_the_input_limit_are_refused_and_a_raised_limit_lets_them_through() {
+        let dir = std::env::temp_dir().join(format!("mien-input-limit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("a_trials.csv");
+        std::fs::write(&file, "x,y\n1,2\n").unwrap();
+        let options = |max| ReadOptions {
+            max_input_bytes: Some(max),
+            ..ReadOptions::default()
+        };
+        // 8 bytes.
+        let error = find_files(std::slice::from_ref(&dir), &options(7)).unwrap_err();
+        assert!(
+            matches!(
+                error,
+                FindError::TooLarge {
+                    total: 8,
+                    limit: 7,
+                    files: 1,
+                    ..
+                }
+            ),
+            "{error}"
+        );
+        assert_eq!(
+            find_files(std::slice::from_ref(&dir), &options(8)).unwrap(),
+            vec![file]
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn numbers_with_a_decimal_point_or_comma() {

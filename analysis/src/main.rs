@@ -95,6 +95,10 @@ struct InputArgs {
     /// any text; folders given as inputs are searched for the files it matches.
     #[arg(long, value_name = "PATTERN", value_parser = parse_pattern)]
     path_pattern: Option<protocols::pattern::PathPattern>,
+    /// The most megabytes of data files read in one run (default 1000: the
+    /// tables are read whole and take 10–20 times their size in memory).
+    #[arg(long, value_name = "MB")]
+    max_input_mb: Option<u64>,
 }
 
 impl InputArgs {
@@ -104,6 +108,7 @@ impl InputArgs {
             decimal_comma: self.decimal,
             path_pattern: self.path_pattern.clone(),
             sheet: self.sheet.clone(),
+            max_input_bytes: self.max_input_mb.map(|mb| mb.saturating_mul(1_000_000)),
         }
     }
 }
@@ -306,8 +311,7 @@ fn anova(args: AnovaArgs) -> Result<(), String> {
         wide_separator: args.wide,
     };
     let read = args.input.options();
-    let files = analysis::input::find_files(&args.files, read.path_pattern.as_ref())
-        .map_err(|e| e.to_string())?;
+    let files = analysis::input::find_files(&args.files, &read).map_err(|e| e.to_string())?;
     let loaded = load_files(&files, &spec, &read).map_err(|e| e.to_string())?;
     let options = AnalysisOptions {
         simple: args.simple,
@@ -351,9 +355,8 @@ fn report(args: ReportArgs) -> Result<(), String> {
                 scales: args.scale,
                 sliders: args.slider,
             };
-            let files =
-                analysis::input::find_files(&args.inputs, mapping.input.path_pattern.as_ref())
-                    .map_err(|e| e.to_string())?;
+            let files = analysis::input::find_files(&args.inputs, &mapping.input)
+                .map_err(|e| e.to_string())?;
             let text = analysis::report::from_data::protocol_text(&files, &mapping, &design)
                 .map_err(|e| e.to_string())?;
             std::fs::create_dir_all(&args.out)

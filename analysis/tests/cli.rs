@@ -689,3 +689,48 @@ fn a_path_pattern_that_matches_nothing_is_refused() {
         stderr(&out)
     );
 }
+
+/// Data files larger together than the input limit are refused before anything is read, with
+/// their size, the memory they would need and the flag that raises the limit (the flag itself:
+/// `input::tests`). The file is sparse: 1.2 GB claimed, nothing on disk.
+#[test]
+fn data_files_beyond_the_input_limit_are_refused_before_reading() {
+    let dir = TempDir::new("too-large");
+    let participant = dir.0.join("miencap/sub-P01");
+    std::fs::create_dir_all(&participant).unwrap();
+    let big = participant.join("sub-P01_ses-1_trials.csv");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(1_200_000_000)
+        .unwrap();
+    let results = dir.0.join("miencap").to_string_lossy().into_owned();
+    let out = dir.0.join("report").to_string_lossy().into_owned();
+    let refused = analysis(&["report", &results, "--out", &out, "--quiet"]);
+    let message = stderr(&refused);
+    assert_eq!(refused.status.code(), Some(1), "{message}");
+    assert!(
+        message.contains("sub-P01_ses-1_trials.csv: the data files are 1.2 GB together")
+            && message.contains("a run reads at most 1.0 GB unless --max-input-mb raises it")
+            && message.contains("may need 24.0 GB of memory")
+            && message.contains("--max-input-mb 1200"),
+        "{message}"
+    );
+    assert!(!message.contains("panicked"), "{message}");
+    assert!(!std::path::Path::new(&out).exists(), "nothing written");
+    let anova = analysis(&[
+        "anova",
+        &big.to_string_lossy(),
+        "--subject",
+        "participant_id",
+        "--within",
+        "emotion",
+        "--dv",
+        "rating_intensity",
+    ]);
+    assert_eq!(anova.status.code(), Some(1));
+    assert!(
+        stderr(&anova).contains("--max-input-mb"),
+        "{}",
+        stderr(&anova)
+    );
+}

@@ -203,7 +203,7 @@ fn report_from_data(
     mapping: Mapping,
     out: &Path,
 ) -> (analysis::report::Report, String) {
-    let files = analysis::input::find_files(inputs, mapping.input.path_pattern.as_ref()).unwrap();
+    let files = analysis::input::find_files(inputs, &mapping.input).unwrap();
     let text = analysis::report::from_data::protocol_text(&files, &mapping, design).unwrap();
     let protocol = protocols::parse_bytes(Path::new("protocol.toml"), text.as_bytes())
         .unwrap_or_else(|e| panic!("{e}\n{text}"));

@@ -49,6 +49,7 @@ pub struct RawProtocol {
 pub struct RawLimits {
     pub trials_per_session: Option<Spanned<i64>>,
     pub levels_per_factor: Option<Spanned<i64>>,
+    pub schedule_attempts: Option<Spanned<i64>>,
 }
 
 /// `[exclusions]` (format 2).

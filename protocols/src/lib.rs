@@ -28,7 +28,7 @@ pub mod texts;
 
 pub use design::TrialSpec;
 pub use diagnostic::Diagnostic;
-pub use load::{LoadError, hex_sha256, load, parse_bytes};
+pub use load::{LoadError, hex_sha256, hex_sha256_reader, load, parse_bytes};
 pub use model::Protocol;
 pub use record::{RecordLayout, TrialRecord};
 pub use schedule::{Schedule, ScheduleError, ScheduledTrial, assign_condition, schedule};

@@ -45,6 +45,11 @@ pub const MAX_SCALE_POINTS: i64 = 101;
 pub const DEFAULT_SEED: u64 = 1;
 /// Backtracking budget for constrained shuffles when a protocol names none.
 pub const DEFAULT_MAX_ATTEMPTS: usize = 100_000;
+/// The most `max_attempts` a protocol may ask for unless `[limits]` raises it: each attempt is
+/// a partial shuffle, so ten million is already seconds per participant; a protocol's typo
+/// (an extra six zeros) would otherwise search for hours before failing.
+pub const MAX_SCHEDULE_ATTEMPTS: usize = 10_000_000;
+pub const CEILING_SCHEDULE_ATTEMPTS: usize = 1_000_000_000;
 
 /// Why a protocol could not be loaded.
 #[derive(Debug)]
@@ -123,6 +128,7 @@ fn parse_str(path: &Path, text: &str, bytes: &[u8]) -> Result<Protocol, LoadErro
         format_version: *raw.format_version.get_ref(),
         trials_per_session: MAX_TRIALS_PER_SESSION,
         levels_per_factor: MAX_LEVELS_PER_FACTOR,
+        schedule_attempts: MAX_SCHEDULE_ATTEMPTS,
     };
     let protocol = validator.protocol(raw, hex_sha256(bytes));
     match protocol {
@@ -137,6 +143,18 @@ pub fn hex_sha256(bytes: &[u8]) -> String {
         .iter()
         .map(|b| format!("{b:02x}"))
         .collect()
+}
+
+/// [`hex_sha256`] of everything `reader` yields, read in small pieces (a stimulus video of a
+/// gigabyte is hashed without holding it in memory).
+pub fn hex_sha256_reader(mut reader: impl std::io::Read) -> std::io::Result<String> {
+    let mut hasher = Sha256::new();
+    std::io::copy(&mut reader, &mut hasher)?;
+    Ok(hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
 }
 
 /// Rewords serde's messages for unknown and missing keys, adding a did-you-mean.
@@ -180,6 +198,7 @@ pub(crate) struct Validator<'a> {
     /// The limits in force: the defaults, or what `[limits]` raised them to.
     pub(crate) trials_per_session: usize,
     pub(crate) levels_per_factor: usize,
+    pub(crate) schedule_attempts: usize,
 }
 
 /// Names usable in file paths, CSV cells and template placeholders.
@@ -254,6 +273,14 @@ impl Validator<'_> {
             CEILING_LEVELS_PER_FACTOR,
         ) {
             self.levels_per_factor = n;
+        }
+        if let Some(n) = read(
+            self,
+            &raw.get_ref().schedule_attempts,
+            "schedule_attempts",
+            CEILING_SCHEDULE_ATTEMPTS,
+        ) {
+            self.schedule_attempts = n;
         }
     }
 
@@ -1748,7 +1775,23 @@ impl Validator<'_> {
         }
         let max_attempts = match &raw.max_attempts {
             None => DEFAULT_MAX_ATTEMPTS,
-            Some(m) => self.positive(m, "max_attempts")?,
+            Some(m) => {
+                let n = self.positive(m, "max_attempts")?;
+                if n > self.schedule_attempts {
+                    self.error(
+                        m.span(),
+                        format!(
+                            "max_attempts = {n} is more schedule search than allowed, {}",
+                            self.schedule_attempts
+                        ),
+                        Some(format!(
+                            "the default ({DEFAULT_MAX_ATTEMPTS}) finds orders for any satisfiable constraints seen so far; a design that really needs more sets [limits] schedule_attempts = N (at most {CEILING_SCHEDULE_ATTEMPTS})"
+                        )),
+                    );
+                    return None;
+                }
+                n
+            }
         };
         Some(Randomization {
             seed,

@@ -493,6 +493,16 @@ const CASES: &[Case] = &[
         at: "5000000",
         says: &["[limits] trials_per_session = 5000000 is above the most Mien allows, 1000000"],
     },
+    Case {
+        name: "limits: a schedule search budget with six zeros too many",
+        find: "order = \"shuffle\"",
+        replace: "order = \"shuffle\"\nmax_attempts = 100000000000",
+        at: "100000000000",
+        says: &[
+            "max_attempts = 100000000000 is more schedule search than allowed, 10000000",
+            "[limits] schedule_attempts = N",
+        ],
+    },
 ];
 
 fn line_column(text: &str, marker: &str) -> (usize, usize) {
@@ -852,4 +862,52 @@ fn questionnaire_mistakes_are_located() {
             assert!(error.contains(part), "{appended}: `{part}` in\n{error}");
         }
     }
+}
+
+/// A factor of 3,007 levels (a generated list pasted in by mistake) is refused at its list with
+/// the count, the limit and the key that raises it, in a message of a few lines, not 3,000
+/// names.
+#[test]
+fn a_factor_of_thousands_of_levels_gets_a_short_located_message() {
+    let many: String = (0..3000).map(|k| format!("\"l{k}\", ")).collect();
+    let find = "levels = [\"neutral\"";
+    assert!(MIENCAP_PROTOCOL_TOML.contains(find));
+    let text = MIENCAP_PROTOCOL_TOML.replacen(find, &format!("levels = [{many}\"neutral\""), 1);
+    let path = Path::new("bad/protocol.toml");
+    let message = parse_bytes(path, text.as_bytes())
+        .expect_err("too many levels")
+        .to_string();
+    let (line, column) = line_column(&text, "[\"l0\"");
+    assert!(
+        message.contains(&format!("bad/protocol.toml:{line}:{column}: ")),
+        "{message}"
+    );
+    assert!(
+        message.contains("`emotion` has 3007 levels; a list of levels has at most 1000")
+            && message.contains("[limits] levels_per_factor = N"),
+        "{message}"
+    );
+    assert!(message.len() < 2_000, "{} bytes:\n{message}", message.len());
+}
+
+/// A crossed design larger than a session: 360 methods (each list under its limit) crossed
+/// with 4 characters and 7 emotions is 10,080 stimuli, refused at the set's `cross` with the
+/// product and the key that raises the limit — before any stimulus is listed.
+#[test]
+fn a_crossed_design_larger_than_a_session_is_refused_at_its_cross() {
+    let many: String = (0..357).map(|k| format!("\"m{k}\", ")).collect();
+    let find = "levels = [\"blendshape\"";
+    let text = MIENCAP_PROTOCOL_TOML.replacen(find, &format!("levels = [{many}\"blendshape\""), 1);
+    let message = parse_bytes(Path::new("bad/protocol.toml"), text.as_bytes())
+        .expect_err("too large a design")
+        .to_string();
+    let cross = "cross = [\"character\", \"emotion\", \"method\"]";
+    assert!(text.contains(cross), "the reference's crossed set");
+    let (line, column) = line_column(&text, &cross["cross = ".len()..]);
+    assert!(
+        message.contains(&format!(
+            "bad/protocol.toml:{line}:{column}: stimulus set `characters` crosses 4 × 7 × 360 levels, 10080 stimuli; a session has at most 10000 trials"
+        )) && message.contains("[limits] trials_per_session = N"),
+        "{message}"
+    );
 }

@@ -150,6 +150,10 @@ pub struct GltfMesh {
     /// modelled in metres wants about 5).
     #[serde(default = "unit_scale")]
     pub scale: f32,
+    /// Raises the vertex limit (default [`crate::gltf_head::MAX_VERTICES`]) for a dense head,
+    /// such as a photogrammetry scan.
+    #[serde(default)]
+    pub max_vertices: Option<u64>,
 }
 
 fn unit_scale() -> f32 {

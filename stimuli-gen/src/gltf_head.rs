@@ -26,6 +26,84 @@ fn error(path: &Path, message: String, help: Option<String>) -> Diagnostic {
     }
 }
 
+/// The most vertices a glTF head may have (all primitives of its mesh together) unless the
+/// character file's `[gltf] max_vertices` raises it: a production head is 5–50 thousand,
+/// a dense scan a few million; past this, the rig's morph targets would need gigabytes.
+pub const MAX_VERTICES: u64 = 4_000_000;
+/// How far `max_vertices` may raise it: the rig indexes vertices with `u32`.
+pub const CEILING_VERTICES: u64 = u32::MAX as u64;
+
+/// Refuses a mesh whose accessors claim more vertices or indices than the limit, from the
+/// counts the file declares, before any of them is read (a few bytes of JSON can claim 10⁹).
+fn check_counts(mesh: &gltf::Mesh<'_>, gltf: &GltfMesh, path: &Path) -> Result<(), Diagnostic> {
+    let limit = gltf.max_vertices.unwrap_or(MAX_VERTICES);
+    if limit > CEILING_VERTICES {
+        return Err(error(
+            path,
+            format!(
+                "[gltf] max_vertices = {limit} is above the most a rig can index, {CEILING_VERTICES}"
+            ),
+            None,
+        ));
+    }
+    let raise = format!(
+        "if the head really has that many, set `max_vertices = N` in the character file's [gltf] section (at most {CEILING_VERTICES}); otherwise decimate it in Blender (Decimate modifier) and export again"
+    );
+    let mut vertices = 0u64;
+    for (p, primitive) in mesh.primitives().enumerate() {
+        let Some(positions) = primitive.get(&gltf::Semantic::Positions) else {
+            continue;
+        };
+        let count = positions.count() as u64;
+        vertices += count;
+        if vertices > limit {
+            return Err(error(
+                path,
+                format!(
+                    "mesh `{}` claims {vertices} vertices (primitive {p}'s POSITION accessor {} has {count}); a head has at most {limit}",
+                    mesh.name().unwrap_or("0"),
+                    positions.index()
+                ),
+                Some(raise),
+            ));
+        }
+        let indices = primitive.indices().map_or(0, |a| a.count() as u64);
+        if indices > 8 * limit {
+            return Err(error(
+                path,
+                format!(
+                    "primitive {p} of mesh `{}` claims {indices} indices; a head of at most {limit} vertices has at most {}",
+                    mesh.name().unwrap_or("0"),
+                    8 * limit
+                ),
+                Some(raise),
+            ));
+        }
+        for (k, target) in primitive.morph_targets().enumerate() {
+            for accessor in [target.positions(), target.normals(), target.tangents()]
+                .into_iter()
+                .flatten()
+            {
+                if accessor.count() as u64 != count {
+                    return Err(error(
+                        path,
+                        format!(
+                            "morph target {k} of primitive {p} has {} values for {count} vertices (accessor {})",
+                            accessor.count(),
+                            accessor.index()
+                        ),
+                        Some(
+                            "export the mesh again; every morph target has one value per vertex"
+                                .into(),
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 fn shape_of(name: &str) -> Option<usize> {
     SHAPE_NAMES
         .iter()
@@ -50,6 +128,7 @@ pub fn load_rig(
         .meshes()
         .next()
         .ok_or_else(|| error(path, "the glTF file has no mesh".into(), None))?;
+    check_counts(&mesh, gltf, path)?;
     let names: Vec<String> = mesh
         .extras()
         .as_ref()
@@ -271,6 +350,7 @@ mod tests {
             file: path.clone(),
             landmark_vertices: rig.landmarks.to_vec(),
             scale: 1.0,
+            max_vertices: None,
         };
         let (back, ignored) = load_rig(&spec, &gltf, &path).unwrap();
         assert!(ignored.is_empty());
@@ -297,5 +377,38 @@ mod tests {
                 .contains("cannot read the glTF head")
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A few hundred bytes of glTF claiming 10⁹ vertices (tests/data/make_vertex_bomb.py) are
+    /// refused from the declared count, with the limit and how to raise it; raising it past
+    /// what a rig can index is refused too.
+    #[test]
+    fn a_gltf_claiming_a_billion_vertices_is_refused_before_reading() {
+        let spec = character::built_in("juno").unwrap().spec;
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/vertex-bomb.gltf");
+        let gltf = GltfMesh {
+            file: path.clone(),
+            landmark_vertices: vec![0; 68],
+            scale: 1.0,
+            max_vertices: None,
+        };
+        let error = load_rig(&spec, &gltf, &path).unwrap_err();
+        assert!(
+            error
+                .message
+                .contains("mesh `head` claims 1000000000 vertices")
+                && error.message.contains("a head has at most 4000000"),
+            "{error}"
+        );
+        assert!(error.help.unwrap().contains("max_vertices = N"));
+        let raised = GltfMesh {
+            max_vertices: Some(1 << 40),
+            ..gltf
+        };
+        let error = load_rig(&spec, &raised, &path).unwrap_err();
+        assert!(
+            error.message.contains("above the most a rig can index"),
+            "{error}"
+        );
     }
 }

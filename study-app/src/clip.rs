@@ -1,19 +1,406 @@
 //! Clip stimuli: H.264 MP4 — stimuli-gen's clips, or human videos such as RAVDESS — demuxed
-//! with `mp4` and decoded with openh264. Decoding runs without a flush after each packet
-//! (`Flush::NoFlush`), so Main/High-profile streams with B-frames decode in order
-//! (shared/notes/rendering-and-video.md §4).
+//! with `mp4` and decoded with openh264.
+//!
+//! A clip is never held whole in memory. [`probe`] reads the container's header and decodes
+//! the first picture (the session start runs it on every clip); [`ClipStream`] decodes on a
+//! worker thread, from the file, into a [`FrameQueue`] that holds at most a quarter of a
+//! second of frames, and the window takes each frame as it falls due. Memory is therefore
+//! bounded by the queue, whatever the clip's length (a 1280 × 720 clip of 60 s is 6.6 GB of
+//! RGBA frames).
+//!
+//! Decoding runs without a flush after each packet (`Flush::NoFlush`), so Main/High-profile
+//! streams with B-frames decode in order (shared/notes/rendering-and-video.md §4).
+
+use std::collections::VecDeque;
+use std::fs::File;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
 use openh264::OpenH264API;
-use openh264::decoder::{Decoder, DecoderConfig, Flush};
+use openh264::decoder::{DecodedYUV, Decoder, DecoderConfig, Flush};
 use openh264::formats::YUVSource;
 
-/// A decoded clip: RGBA frames in presentation order.
-#[derive(Debug, Clone)]
-pub struct Clip {
-    pub fps: f64,
+/// The largest clip side: 4K UHD (3840 × 2160) fits; a decoded frame beyond it would no longer
+/// be a stimulus on a lab screen but a memory problem.
+pub const MAX_CLIP_SIDE: u32 = 4096;
+
+/// How far ahead of the screen the decoder may run.
+pub const QUEUE_SECONDS: f64 = 0.25;
+/// The most bytes of decoded frames the queue holds, whatever the frame rate.
+pub const QUEUE_MAX_BYTES: usize = 64 << 20;
+
+/// What a clip is, read from its container (and its first picture) without decoding it whole.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClipInfo {
+    /// `H.264 High 4:2:0 8-bit`, from the sequence parameter set.
+    pub codec: String,
     pub width: u32,
     pub height: u32,
-    pub frames: Vec<Vec<u8>>,
+    pub fps: f64,
+    /// Video samples in the track (one picture each).
+    pub frames: u32,
+    pub duration_s: f64,
+    /// The file also has an audio track (ignored: studies are silent).
+    pub has_audio: bool,
+}
+
+impl ClipInfo {
+    /// Frames the queue may hold for this clip: [`QUEUE_SECONDS`] of it, at least 2, and no
+    /// more than [`QUEUE_MAX_BYTES`] of RGBA.
+    pub fn queue_frames(&self) -> usize {
+        let frame_bytes = (self.width as usize * self.height as usize * 4).max(1);
+        // (less a hair: 24.000001 fps from a container's rounded duration is still 6 frames)
+        let by_time = (self.fps * QUEUE_SECONDS - 1e-6).ceil() as usize;
+        by_time.min(QUEUE_MAX_BYTES / frame_bytes).max(2)
+    }
+}
+
+/// One decoded picture. `index` counts presented frames from the clip's start; a looping clip
+/// goes on counting, so frame `k` of a looping clip shows picture `k mod frames`.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub index: u64,
+    pub width: u32,
+    pub height: u32,
+    pub rgba: Vec<u8>,
+}
+
+/// A bounded single-producer queue of decoded frames. `push` blocks while it is full, so the
+/// decoder never runs more than `capacity` frames ahead; it records the most frames it ever
+/// held. Hand-written rather than `std::sync::mpsc::sync_channel` because the consumer must
+/// look at the next frame's index without taking it, and a test must see the high-water mark.
+#[derive(Debug)]
+pub struct FrameQueue {
+    capacity: usize,
+    state: Mutex<QueueState>,
+    space: Condvar,
+}
+
+#[derive(Debug, Default)]
+struct QueueState {
+    frames: VecDeque<Frame>,
+    high_water: usize,
+    /// The consumer is gone: the producer stops at its next push.
+    closed: bool,
+    /// The producer is done: `Ok` at the clip's end, `Err` with why decoding stopped.
+    finished: Option<Result<(), String>>,
+}
+
+impl FrameQueue {
+    pub fn new(capacity: usize) -> Self {
+        FrameQueue {
+            capacity: capacity.max(1),
+            state: Mutex::new(QueueState::default()),
+            space: Condvar::new(),
+        }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, QueueState> {
+        // A panicking holder cannot leave the deque half-updated (push_back/pop_front are
+        // atomic with respect to it), so a poisoned lock is still usable.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Adds a frame, waiting while the queue is full. `false`: the consumer closed the queue.
+    pub fn push(&self, frame: Frame) -> bool {
+        let mut state = self.lock();
+        while state.frames.len() >= self.capacity && !state.closed {
+            state = self.space.wait(state).unwrap_or_else(|e| e.into_inner());
+        }
+        if state.closed {
+            return false;
+        }
+        state.frames.push_back(frame);
+        state.high_water = state.high_water.max(state.frames.len());
+        true
+    }
+
+    /// The index of the next frame, if one is decoded.
+    pub fn next_index(&self) -> Option<u64> {
+        self.lock().frames.front().map(|f| f.index)
+    }
+
+    /// Takes the next frame, if one is decoded (never waits).
+    pub fn pop(&self) -> Option<Frame> {
+        let frame = self.lock().frames.pop_front();
+        if frame.is_some() {
+            self.space.notify_one();
+        }
+        frame
+    }
+
+    pub fn len(&self) -> usize {
+        self.lock().frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// The most frames the queue has held at once.
+    pub fn high_water(&self) -> usize {
+        self.lock().high_water
+    }
+
+    /// The consumer is done: a waiting or later push returns `false`.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.space.notify_all();
+    }
+
+    /// The producer is done (at the clip's end, or with the reason it stopped).
+    pub fn finish(&self, outcome: Result<(), String>) {
+        self.lock().finished = Some(outcome);
+    }
+
+    /// `Some(Ok)` once the whole clip is decoded, `Some(Err)` if decoding failed.
+    pub fn finished(&self) -> Option<Result<(), String>> {
+        self.lock().finished.clone()
+    }
+}
+
+/// A clip being decoded on a worker thread into a bounded queue. Dropping it closes the queue,
+/// which ends the thread at its next frame.
+#[derive(Debug)]
+pub struct ClipStream {
+    pub info: ClipInfo,
+    queue: Arc<FrameQueue>,
+}
+
+impl ClipStream {
+    /// Starts decoding `path` (already probed as `info`); `looping` decodes it again and again,
+    /// without a gap between passes.
+    pub fn start(path: &Path, info: ClipInfo, looping: bool) -> Result<ClipStream, String> {
+        let queue = Arc::new(FrameQueue::new(info.queue_frames()));
+        let producer = Arc::clone(&queue);
+        let path: PathBuf = path.to_path_buf();
+        std::thread::Builder::new()
+            .name("clip decoder".into())
+            .spawn(move || {
+                let outcome = decode_into(&path, looping, &producer);
+                producer.finish(outcome);
+            })
+            .map_err(|e| format!("cannot start the clip decoder: {e}"))?;
+        Ok(ClipStream { info, queue })
+    }
+
+    pub fn queue(&self) -> &FrameQueue {
+        &self.queue
+    }
+
+    /// The newest decoded frame whose index is at most `due`, dropping older ones (they were
+    /// due earlier and are no longer shown). `None` when no such frame is decoded yet.
+    pub fn take_due(&self, due: u64) -> Option<Frame> {
+        let mut latest = None;
+        while self.queue.next_index().is_some_and(|k| k <= due) {
+            latest = self.queue.pop();
+        }
+        latest
+    }
+}
+
+impl Drop for ClipStream {
+    fn drop(&mut self) {
+        self.queue.close();
+    }
+}
+
+/// The MP4's first H.264 track, ready to read samples from.
+struct Demuxer {
+    reader: mp4::Mp4Reader<BufReader<File>>,
+    track_id: u32,
+    samples: u32,
+    /// SPS and PPS as Annex B, sent before the first sample of each pass.
+    parameter_sets: Vec<u8>,
+    info: ClipInfo,
+}
+
+impl Demuxer {
+    fn open(path: &Path) -> Result<Demuxer, String> {
+        let file = File::open(path).map_err(|e| e.to_string())?;
+        let size = file.metadata().map_err(|e| e.to_string())?.len();
+        let reader = mp4::Mp4Reader::read_header(BufReader::new(file), size)
+            .map_err(|e| format!("not a readable MP4: {e}"))?;
+        let has_audio = reader
+            .tracks()
+            .values()
+            .any(|t| matches!(t.track_type(), Ok(mp4::TrackType::Audio)));
+        let (&track_id, track) = reader
+            .tracks()
+            .iter()
+            .filter(|(_, t)| matches!(t.media_type(), Ok(mp4::MediaType::H264)))
+            .min_by_key(|(id, _)| **id)
+            .ok_or(
+                "the MP4 has no H.264 video track (re-encode with `ffmpeg -i in -c:v libx264 -pix_fmt yuv420p out.mp4`)",
+            )?;
+        let mut parameter_sets = vec![];
+        let sps = track
+            .sequence_parameter_set()
+            .map_err(|e| format!("the H.264 track has no sequence parameter set: {e}"))?;
+        let pps = track
+            .picture_parameter_set()
+            .map_err(|e| format!("the H.264 track has no picture parameter set: {e}"))?;
+        for ps in [sps, pps] {
+            parameter_sets.extend_from_slice(&[0, 0, 0, 1]);
+            parameter_sets.extend_from_slice(ps);
+        }
+        let format = sps_format(sps)?;
+        let samples = track.sample_count();
+        if samples == 0 {
+            return Err("the video track has no frames".into());
+        }
+        // mp4's duration() divides by the timescale: a zero one would panic.
+        let duration_s = if track.timescale() > 0 {
+            track.duration().as_secs_f64()
+        } else {
+            0.0
+        };
+        let (width, height) = (u32::from(track.width()), u32::from(track.height()));
+        if width > MAX_CLIP_SIDE || height > MAX_CLIP_SIDE {
+            return Err(format!(
+                "the clip is {width} × {height} pixels; a stimulus clip has at most {MAX_CLIP_SIDE} pixels a side (scale it down: `ffmpeg -i in.mp4 -vf \"scale='min(1920,iw)':-2\" -c:v libx264 -pix_fmt yuv420p out.mp4`)"
+            ));
+        }
+        let fps = if duration_s > 0.0 {
+            f64::from(samples) / duration_s
+        } else {
+            24.0
+        };
+        let info = ClipInfo {
+            codec: format,
+            width,
+            height,
+            fps,
+            frames: samples,
+            duration_s,
+            has_audio,
+        };
+        Ok(Demuxer {
+            reader,
+            track_id,
+            samples,
+            parameter_sets,
+            info,
+        })
+    }
+
+    /// Sample `i` (1-based) as Annex B; the parameter sets go before sample 1.
+    fn sample(&mut self, i: u32) -> Result<Vec<u8>, String> {
+        let sample = self
+            .reader
+            .read_sample(self.track_id, i)
+            .map_err(|e| format!("frame {i}: {e}"))?
+            .ok_or_else(|| format!("frame {i} is missing"))?;
+        let mut unit = if i == 1 {
+            self.parameter_sets.clone()
+        } else {
+            Vec::new()
+        };
+        annex_b(&sample.bytes, &mut unit).map_err(|e| format!("frame {i}: {e}"))?;
+        Ok(unit)
+    }
+}
+
+fn new_decoder() -> Result<Decoder, String> {
+    let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
+    Decoder::with_api_config(OpenH264API::from_source(), config)
+        .map_err(|e| format!("H.264 decoder: {e}"))
+}
+
+fn undecodable(i: u32, e: impl std::fmt::Display) -> String {
+    format!(
+        "frame {i} does not decode ({e}); re-encode the clip: `ffmpeg -i in.mp4 -c:v libx264 -pix_fmt yuv420p out.mp4`"
+    )
+}
+
+fn to_rgba(yuv: &DecodedYUV<'_>) -> Result<(u32, u32, Vec<u8>), String> {
+    let (w, h) = yuv.dimensions();
+    if w as u64 > u64::from(MAX_CLIP_SIDE) || h as u64 > u64::from(MAX_CLIP_SIDE) {
+        return Err(format!(
+            "a decoded frame is {w} × {h} pixels; a stimulus clip has at most {MAX_CLIP_SIDE} a side"
+        ));
+    }
+    let mut out = vec![0; w * h * 4];
+    yuv.write_rgba8(&mut out);
+    Ok((w as u32, h as u32, out))
+}
+
+/// Checks that a clip will play and says what it is: the container, the H.264 track's format
+/// (4:2:0, 8-bit), its size against [`MAX_CLIP_SIDE`], and its first picture decoding — without
+/// decoding the rest. Run on every clip of a session before it starts.
+pub fn probe(path: &Path) -> Result<ClipInfo, String> {
+    let mut demuxer = Demuxer::open(path)?;
+    let mut decoder = new_decoder()?;
+    // The decoder holds pictures back for reordering: feed samples until one comes out (a
+    // B-frame stream's first picture appears within its reorder depth, at most 16).
+    for i in 1..=demuxer.samples.min(17) {
+        let unit = demuxer.sample(i)?;
+        if let Some(yuv) = decoder.decode(&unit).map_err(|e| undecodable(i, e))? {
+            to_rgba(&yuv)?;
+            return Ok(demuxer.info);
+        }
+    }
+    let remaining = decoder
+        .flush_remaining()
+        .map_err(|e| format!("H.264 decoder: {e}"))?;
+    match remaining.first() {
+        Some(yuv) => {
+            to_rgba(yuv)?;
+            Ok(demuxer.info)
+        }
+        None => Err("no frame decoded".into()),
+    }
+}
+
+/// The worker thread's loop: every picture of the clip in presentation order, pushed into
+/// `queue` (waiting while it is full), once or — `looping` — again and again. Returns when the
+/// clip ends, the consumer closes the queue, or a frame does not decode.
+fn decode_into(path: &Path, looping: bool, queue: &FrameQueue) -> Result<(), String> {
+    let mut demuxer = Demuxer::open(path)?;
+    let mut index = 0u64;
+    loop {
+        let first_of_pass = index;
+        // A fresh decoder per pass: the reorder buffer starts empty at sample 1's IDR frame.
+        let mut decoder = new_decoder()?;
+        let push = |yuv: &DecodedYUV<'_>, index: &mut u64| -> Result<bool, String> {
+            let (width, height, rgba) = to_rgba(yuv)?;
+            let frame = Frame {
+                index: *index,
+                width,
+                height,
+                rgba,
+            };
+            *index += 1;
+            Ok(queue.push(frame))
+        };
+        for i in 1..=demuxer.samples {
+            let unit = demuxer.sample(i)?;
+            if let Some(yuv) = decoder.decode(&unit).map_err(|e| undecodable(i, e))?
+                && !push(&yuv, &mut index)?
+            {
+                return Ok(());
+            }
+        }
+        for yuv in decoder
+            .flush_remaining()
+            .map_err(|e| format!("H.264 decoder: {e}"))?
+        {
+            if !push(&yuv, &mut index)? {
+                return Ok(());
+            }
+        }
+        if index == first_of_pass {
+            return Err("no frame decoded".into());
+        }
+        if !looping {
+            return Ok(());
+        }
+    }
 }
 
 /// Appends an AVCC sample's NAL units (4-byte big-endian lengths) as Annex B.
@@ -38,132 +425,165 @@ fn annex_b(sample: &[u8], out: &mut Vec<u8>) -> Result<(), String> {
     Ok(())
 }
 
-/// Decodes the first H.264 track of an MP4. Errors say what is wrong with the file.
-pub fn decode(bytes: &[u8]) -> Result<Clip, String> {
-    decode_frames(bytes, None)
-}
-
-/// Checks that a clip will play: its container, its H.264 track and its first frame decode.
-/// Cheap enough to run on every clip of a session before it starts.
-pub fn probe(bytes: &[u8]) -> Result<(), String> {
-    decode_frames(bytes, Some(1)).map(|_| ())
-}
-
-fn decode_frames(bytes: &[u8], limit: Option<u32>) -> Result<Clip, String> {
-    let size = bytes.len() as u64;
-    let mut reader = mp4::Mp4Reader::read_header(std::io::Cursor::new(bytes), size)
-        .map_err(|e| format!("not a readable MP4: {e}"))?;
-    let (track_id, samples, duration, mut head) = {
-        let (id, track) = reader
-            .tracks()
-            .iter()
-            .find(|(_, t)| matches!(t.media_type(), Ok(mp4::MediaType::H264)))
-            .ok_or(
-                "the MP4 has no H.264 video track (re-encode with -c:v libx264 -pix_fmt yuv420p)",
-            )?;
-        let mut head = vec![];
-        for ps in [
-            track.sequence_parameter_set(),
-            track.picture_parameter_set(),
-        ] {
-            let ps = ps.map_err(|e| format!("the H.264 track has no parameter sets: {e}"))?;
-            head.extend_from_slice(&[0, 0, 0, 1]);
-            head.extend_from_slice(ps);
+/// The profile, chroma format and bit depth of an H.264 sequence parameter set (ITU-T H.264
+/// §7.3.2.1.1), so a 4:2:2/4:4:4 or 10-bit clip (openh264 decodes 8-bit 4:2:0 only) is refused
+/// with the conversion before any frame is decoded. Hand-written: four fields of one header;
+/// a crate for the whole bitstream syntax would be heavier than these lines.
+fn sps_format(sps: &[u8]) -> Result<String, String> {
+    // Emulation-prevention bytes (00 00 03) are removed before reading bits.
+    let mut rbsp = Vec::with_capacity(sps.len());
+    let mut zeros = 0;
+    for &b in sps.iter().skip(1) {
+        if zeros >= 2 && b == 3 {
+            zeros = 0;
+            continue;
         }
-        (
-            *id,
-            track.sample_count(),
-            track.duration().as_secs_f64(),
-            head,
-        )
-    };
-    if samples == 0 {
-        return Err("the video track has no frames".into());
+        zeros = if b == 0 { zeros + 1 } else { 0 };
+        rbsp.push(b);
     }
-    let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
-    let mut decoder = Decoder::with_api_config(OpenH264API::from_source(), config)
-        .map_err(|e| format!("H.264 decoder: {e}"))?;
-    let mut frames = vec![];
-    let mut dims = (0u32, 0u32);
-    let mut keep = |yuv: &openh264::decoder::DecodedYUV<'_>, frames: &mut Vec<Vec<u8>>| {
-        let (w, h) = yuv.dimensions();
-        dims = (w as u32, h as u32);
-        let mut rgba = vec![0; w * h * 4];
-        yuv.write_rgba8(&mut rgba);
-        frames.push(rgba);
+    let mut bits = Bits { data: &rbsp, at: 0 };
+    let truncated = || "the H.264 sequence parameter set is truncated".to_string();
+    let profile = bits.fixed(8).ok_or_else(truncated)?;
+    bits.fixed(16).ok_or_else(truncated)?; // constraint flags, level
+    bits.exp_golomb().ok_or_else(truncated)?; // seq_parameter_set_id
+    let (mut chroma, mut depth) = (1, 8);
+    if [100, 110, 122, 244, 44, 83, 86, 118, 128, 138, 139, 134, 135].contains(&profile) {
+        chroma = bits.exp_golomb().ok_or_else(truncated)?;
+        if chroma == 3 {
+            bits.fixed(1).ok_or_else(truncated)?; // separate_colour_plane_flag
+        }
+        depth = 8 + bits.exp_golomb().ok_or_else(truncated)?;
+        let depth_chroma = 8 + bits.exp_golomb().ok_or_else(truncated)?;
+        depth = depth.max(depth_chroma);
+    }
+    let profile_name = match profile {
+        66 => "Baseline",
+        77 => "Main",
+        88 => "Extended",
+        100 => "High",
+        110 => "High 10",
+        122 => "High 4:2:2",
+        244 => "High 4:4:4",
+        _ => "profile",
     };
-    let last = limit.map_or(samples, |l| l.min(samples));
-    for i in 1..=last {
-        let sample = reader
-            .read_sample(track_id, i)
-            .map_err(|e| format!("frame {i}: {e}"))?
-            .ok_or_else(|| format!("frame {i} is missing"))?;
-        let mut unit = std::mem::take(&mut head);
-        annex_b(&sample.bytes, &mut unit).map_err(|e| format!("frame {i}: {e}"))?;
-        match decoder.decode(&unit) {
-            Ok(Some(yuv)) => keep(&yuv, &mut frames),
-            Ok(None) => {}
-            Err(e) => {
-                return Err(format!(
-                    "frame {i} does not decode ({e}); 4:4:4 and 10-bit H.264 are not supported — re-encode with -pix_fmt yuv420p"
-                ));
+    let chroma_name = match chroma {
+        0 => "4:0:0",
+        1 => "4:2:0",
+        2 => "4:2:2",
+        _ => "4:4:4",
+    };
+    let codec = format!("H.264 {profile_name} ({profile}) {chroma_name} {depth}-bit");
+    if chroma != 1 || depth != 8 {
+        return Err(format!(
+            "the clip is {codec}; the study app plays 8-bit 4:2:0 H.264 — convert it: `ffmpeg -i in.mp4 -c:v libx264 -pix_fmt yuv420p -c:a copy out.mp4`"
+        ));
+    }
+    Ok(codec)
+}
+
+/// A most-significant-bit-first reader over an RBSP.
+struct Bits<'a> {
+    data: &'a [u8],
+    at: usize,
+}
+
+impl Bits<'_> {
+    fn bit(&mut self) -> Option<u32> {
+        let byte = self.data.get(self.at / 8)?;
+        let bit = (byte >> (7 - self.at % 8)) & 1;
+        self.at += 1;
+        Some(u32::from(bit))
+    }
+
+    fn fixed(&mut self, n: u32) -> Option<u32> {
+        (0..n).try_fold(0, |acc, _| Some((acc << 1) | self.bit()?))
+    }
+
+    /// ue(v): leading zeros, a one, then as many bits.
+    fn exp_golomb(&mut self) -> Option<u32> {
+        let mut zeros = 0;
+        while self.bit()? == 0 {
+            zeros += 1;
+            if zeros > 31 {
+                return None;
             }
         }
+        Some((1u32 << zeros) - 1 + self.fixed(zeros)?)
     }
-    for yuv in decoder
-        .flush_remaining()
-        .map_err(|e| format!("H.264 decoder: {e}"))?
-    {
-        keep(&yuv, &mut frames);
-    }
-    // A probe may see no picture yet: the decoder holds frames back for reordering.
-    if frames.is_empty() && limit.is_none() {
-        return Err("no frame decoded".into());
-    }
-    let fps = if duration > 0.0 {
-        samples as f64 / duration
-    } else {
-        24.0
-    };
-    Ok(Clip {
-        fps,
-        width: dims.0,
-        height: dims.1,
-        frames,
-    })
 }
 
-/// Which frame of a clip playing since `onset_s` is due at `now_s` (held on the last).
-pub fn frame_due(clip_frames: usize, fps: f64, onset_s: f64, now_s: f64) -> usize {
+/// Which frame of a clip playing since `onset_s` is due at `now_s`: counted on without end for a
+/// looping clip, held on the last frame otherwise.
+pub fn frame_due(frames: u32, fps: f64, looping: bool, onset_s: f64, now_s: f64) -> u64 {
     let elapsed = (now_s - onset_s).max(0.0);
-    ((elapsed * fps).floor() as usize).min(clip_frames.saturating_sub(1))
+    let k = (elapsed * fps).floor() as u64;
+    if looping {
+        k
+    } else {
+        k.min(u64::from(frames.saturating_sub(1)))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    const BFRAMES: &str = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/bframes-64x64-24fps.mp4"
+    );
+
     #[test]
-    fn frames_are_due_at_the_clip_rate_and_held_at_the_end() {
-        assert_eq!(frame_due(84, 24.0, 10.0, 10.0), 0);
-        assert_eq!(frame_due(84, 24.0, 10.0, 10.0 + 1.0 / 24.0 + 1e-9), 1);
-        assert_eq!(frame_due(84, 24.0, 10.0, 13.4), 81);
-        assert_eq!(frame_due(84, 24.0, 10.0, 99.0), 83);
-        assert_eq!(frame_due(84, 24.0, 10.0, 9.0), 0);
+    fn frames_are_due_at_the_clip_rate_and_held_at_the_end_unless_looping() {
+        assert_eq!(frame_due(84, 24.0, false, 10.0, 10.0), 0);
+        assert_eq!(
+            frame_due(84, 24.0, false, 10.0, 10.0 + 1.0 / 24.0 + 1e-9),
+            1
+        );
+        assert_eq!(frame_due(84, 24.0, false, 10.0, 13.4), 81);
+        assert_eq!(frame_due(84, 24.0, false, 10.0, 99.0), 83);
+        assert_eq!(frame_due(84, 24.0, false, 10.0, 9.0), 0);
+        assert_eq!(frame_due(84, 24.0, true, 10.0, 14.0), 96);
+    }
+
+    /// Every frame of a stream, taken from the queue in order.
+    fn drain(stream: &ClipStream, frames: usize) -> Vec<Frame> {
+        let mut out = Vec::new();
+        let started = std::time::Instant::now();
+        while out.len() < frames {
+            match stream.queue().pop() {
+                Some(frame) => out.push(frame),
+                None => {
+                    if let Some(Err(e)) = stream.queue().finished() {
+                        panic!("decoding failed: {e}");
+                    }
+                    assert!(started.elapsed().as_secs() < 30, "the decoder stalled");
+                    std::thread::yield_now();
+                }
+            }
+        }
+        out
+    }
+
+    fn mean_red(frame: &Frame) -> f64 {
+        frame.rgba.chunks(4).map(|p| f64::from(p[0])).sum::<f64>()
+            / f64::from(frame.width * frame.height)
     }
 
     /// A real-world-style stream (made by ffmpeg/libx264, High profile, 3 B-frames between
-    /// P-frames; tests/data/make_bframes.sh): every frame comes out, in presentation order.
+    /// P-frames; tests/data/make_bframes.sh): probed from its header and first picture, then
+    /// streamed, every frame comes out in presentation order.
     #[test]
-    fn a_b_frame_stream_decodes_in_presentation_order() {
-        let clip = decode(include_bytes!("../tests/data/bframes-64x64-24fps.mp4")).unwrap();
-        assert_eq!((clip.width, clip.height, clip.frames.len()), (64, 64, 24));
-        assert!((clip.fps - 24.0).abs() < 1e-6, "{}", clip.fps);
-        let brightness: Vec<f64> = clip
-            .frames
-            .iter()
-            .map(|rgba| rgba.chunks(4).map(|p| f64::from(p[0])).sum::<f64>() / (64.0 * 64.0))
-            .collect();
+    fn a_b_frame_stream_is_probed_and_streams_in_presentation_order() {
+        let info = probe(Path::new(BFRAMES)).unwrap();
+        assert_eq!((info.width, info.height, info.frames), (64, 64, 24));
+        assert!((info.fps - 24.0).abs() < 1e-6, "{}", info.fps);
+        assert!((info.duration_s - 1.0).abs() < 1e-6, "{}", info.duration_s);
+        assert_eq!(info.codec, "H.264 High (100) 4:2:0 8-bit");
+        assert!(!info.has_audio);
+        let stream = ClipStream::start(Path::new(BFRAMES), info, false).unwrap();
+        let frames = drain(&stream, 24);
+        let brightness: Vec<f64> = frames.iter().map(mean_red).collect();
         for (n, pair) in brightness.windows(2).enumerate() {
             // Each source frame is 9 grey levels brighter than the one before.
             assert!(
@@ -172,16 +592,146 @@ mod tests {
                 n + 1
             );
         }
-        assert!(probe(include_bytes!("../tests/data/bframes-64x64-24fps.mp4")).is_ok());
+        assert_eq!(
+            frames.iter().map(|f| f.index).collect::<Vec<_>>(),
+            (0..24).collect::<Vec<_>>()
+        );
+        // The clip ends: nothing more comes, and the producer says it finished.
+        let started = std::time::Instant::now();
+        while stream.queue().finished().is_none() {
+            assert!(started.elapsed().as_secs() < 30);
+            std::thread::yield_now();
+        }
+        assert_eq!(stream.queue().finished(), Some(Ok(())));
+        assert!(stream.queue().pop().is_none());
+    }
+
+    /// The bound holds whatever the consumer does: a consumer that never takes a frame leaves
+    /// the decoder waiting at the queue's capacity, and one that takes frames slowly never
+    /// sees more than it either. A looping clip goes on past its end without a gap: frame 24 is
+    /// picture 0 again.
+    #[test]
+    fn the_decoder_never_runs_more_than_its_bound_ahead() {
+        let info = probe(Path::new(BFRAMES)).unwrap();
+        assert_eq!(info.queue_frames(), 6, "a quarter of a second at 24 fps");
+        let stream = ClipStream::start(Path::new(BFRAMES), info, true).unwrap();
+        let started = std::time::Instant::now();
+        while stream.queue().len() < stream.queue().capacity() {
+            assert!(started.elapsed().as_secs() < 30, "the decoder stalled");
+            std::thread::yield_now();
+        }
+        // The decoder is now blocked; give it every chance to overrun.
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        assert_eq!(stream.queue().len(), 6);
+        let frames = drain(&stream, 60);
+        assert_eq!(stream.queue().high_water(), 6);
+        assert_eq!(
+            frames.iter().map(|f| f.index).collect::<Vec<_>>(),
+            (0..60).collect::<Vec<_>>()
+        );
+        for (k, (first, again)) in frames.iter().zip(&frames[24..]).enumerate() {
+            assert_eq!(first.rgba, again.rgba, "frame {k} and the next pass's");
+        }
+        assert!(stream.queue().high_water() <= stream.queue().capacity());
+    }
+
+    #[test]
+    fn the_due_frame_is_the_newest_decoded_one_and_older_ones_are_dropped() {
+        let queue = FrameQueue::new(4);
+        for index in 0..4 {
+            assert!(queue.push(Frame {
+                index,
+                width: 1,
+                height: 1,
+                rgba: vec![index as u8; 4],
+            }));
+        }
+        let stream = ClipStream {
+            info: ClipInfo {
+                codec: String::new(),
+                width: 1,
+                height: 1,
+                fps: 24.0,
+                frames: 4,
+                duration_s: 4.0 / 24.0,
+                has_audio: false,
+            },
+            queue: Arc::new(queue),
+        };
+        assert_eq!(stream.take_due(2).map(|f| f.index), Some(2));
+        assert!(stream.take_due(2).is_none(), "frame 3 is not due yet");
+        assert_eq!(stream.take_due(9).map(|f| f.index), Some(3));
+        drop(stream); // closes the queue
+    }
+
+    #[test]
+    fn a_closed_queue_refuses_frames() {
+        let queue = FrameQueue::new(1);
+        queue.close();
+        assert!(!queue.push(Frame {
+            index: 0,
+            width: 1,
+            height: 1,
+            rgba: vec![],
+        }));
+    }
+
+    #[test]
+    fn sequence_parameter_sets_are_read_for_format() {
+        // x264's High profile SPS of the test clip (00 00 03 emulation bytes none here).
+        let mut demuxer = Demuxer::open(Path::new(BFRAMES)).unwrap();
+        assert!(demuxer.sample(1).unwrap().starts_with(&[0, 0, 0, 1, 0x67]));
+        // High 4:4:4 Predictive (244), chroma_format_idc 3, 8-bit: refused with the fix.
+        // Bits after the id: ue(3) = 00100, separate_colour_plane 0, ue(0), ue(0) = 1 1.
+        let sps_444 = [0x67, 244, 0, 30, 0b1001_0001, 0b1000_0000];
+        let error = sps_format(&sps_444).unwrap_err();
+        assert!(
+            error.contains("4:4:4") && error.contains("-pix_fmt yuv420p"),
+            "{error}"
+        );
+        // High 10 (110), 4:2:0, bit depth 10: ue(1) = 010, ue(2) = 011.
+        let sps_10 = [0x67, 110, 0, 30, 0b1010_0110, 0b1000_0000];
+        let error = sps_format(&sps_10).unwrap_err();
+        assert!(error.contains("10-bit"), "{error}");
+        assert_eq!(
+            sps_format(&[0x67, 66, 0, 30, 0b1000_0000]).unwrap(),
+            "H.264 Baseline (66) 4:2:0 8-bit"
+        );
+        assert!(sps_format(&[0x67, 100]).is_err());
+    }
+
+    /// Clips the app cannot show are refused by the probe, from their headers, with what they
+    /// are and the command that fixes them (tests/data/make_refused_clips.sh).
+    #[test]
+    fn clips_too_wide_or_not_8_bit_4_2_0_are_refused_with_the_fix() {
+        let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+        let wide = probe(&data.join("wide-4112x16.mp4")).unwrap_err();
+        assert!(
+            wide.contains("the clip is 4112 × 16 pixels")
+                && wide.contains("at most 4096 pixels a side")
+                && wide.contains("scale="),
+            "{wide}"
+        );
+        let chroma = probe(&data.join("yuv444-32x32.mp4")).unwrap_err();
+        assert!(
+            chroma.contains("4:4:4") && chroma.contains("-pix_fmt yuv420p"),
+            "{chroma}"
+        );
+        let deep = probe(&data.join("yuv420p10-32x32.mp4")).unwrap_err();
+        assert!(
+            deep.contains("High 10 (110) 4:2:0 10-bit") && deep.contains("-pix_fmt yuv420p"),
+            "{deep}"
+        );
     }
 
     #[test]
     fn malformed_files_are_explained() {
-        assert!(
-            decode(b"not an mp4")
-                .unwrap_err()
-                .contains("not a readable MP4")
-        );
+        let dir = std::env::temp_dir().join(format!("mien-clip-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let bad = dir.join("bad.mp4");
+        std::fs::write(&bad, b"not an mp4").unwrap();
+        assert!(probe(&bad).unwrap_err().contains("not a readable MP4"));
+        std::fs::remove_dir_all(&dir).unwrap();
         let mut out = vec![];
         assert!(
             annex_b(&[0, 0, 0, 9, 1, 2], &mut out)

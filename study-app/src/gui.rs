@@ -10,6 +10,7 @@ use protocols::Protocol;
 use protocols::model::{Question, QuestionKind};
 use protocols::record::ResponseValue;
 
+use crate::clip::{ClipInfo, ClipStream, Frame};
 use crate::launch::{LaunchRequest, Stimulus};
 use protocols::texts::{ClipPlayback, Progress};
 
@@ -46,9 +47,9 @@ struct Running {
     store: Store,
     /// Per trial: the image's texture (images are uploaded at the start).
     textures: Vec<Option<TextureHandle>>,
-    /// Per trial: the clip file's bytes (read and hash-checked at the start).
-    clips: Vec<Option<Vec<u8>>>,
-    /// The clip being shown: decoded and uploaded before its trial's stimulus onset.
+    /// Per trial: the clip file and what its probe found (hash-checked at the start).
+    clips: Vec<Option<(PathBuf, ClipInfo)>>,
+    /// The clip being shown: streaming from its trial's first paint.
     playing: Option<Playback>,
     /// Whether this run's consent is in the session file.
     consent_recorded: bool,
@@ -56,6 +57,8 @@ struct Running {
     consent_error: Option<String>,
     /// The questionnaire page being filled in.
     form: Option<Form>,
+    /// Where each clip's presented frames are logged (`run --frame-log`).
+    frame_log: Option<PathBuf>,
 }
 
 /// A questionnaire page's entries as typed, and what was wrong with them at the last Continue.
@@ -75,37 +78,96 @@ fn store(running: &mut Running, record: protocols::TrialRecord) {
     }
 }
 
-/// A clip on screen: its frames as textures and when each was first presented.
+/// A clip on screen: streamed from its file by a decoder thread, shown through one texture
+/// that each frame replaces as it falls due.
 struct Playback {
     trial: usize,
-    fps: f64,
-    frames: Vec<TextureHandle>,
-    /// Frame index → the app clock (s) of the first frame that drew it.
-    shown: std::collections::BTreeMap<usize, f64>,
-    /// Seconds the decode and upload took, and the clock when they were done.
-    decode_s: f64,
+    stream: ClipStream,
+    looping: bool,
+    /// The frame on screen; uploaded (frame 0) before the stimulus onset.
+    texture: Option<TextureHandle>,
+    /// The index of the frame on screen.
+    on_screen: u64,
+    /// Frame index (first pass) → the app clock (s) of the first paint that drew it.
+    shown: std::collections::BTreeMap<u64, f64>,
+    /// The app clock when the stream started (the trial's first paint) and when its first
+    /// frame was uploaded.
+    started_s: f64,
     ready_s: f64,
+    summary_printed: bool,
 }
 
 impl Playback {
     /// One line for the experimenter's terminal once the last frame is up: frames presented,
     /// and how late each presented frame came against its due time (onset + k / fps).
     fn timing_summary(&self, stimulus_id: &str, onset_s: f64) -> String {
+        let fps = self.stream.info.fps;
         let lateness_ms: Vec<f64> = self
             .shown
             .iter()
-            .map(|(&k, &at)| 1000.0 * (at - (onset_s + k as f64 / self.fps)))
+            .map(|(&k, &at)| 1000.0 * (at - (onset_s + k as f64 / fps)))
             .collect();
         let mean = lateness_ms.iter().sum::<f64>() / lateness_ms.len().max(1) as f64;
         let max = lateness_ms.iter().copied().fold(0.0, f64::max);
+        let queue = self.stream.queue();
         format!(
-            "clip {stimulus_id}: {}/{} frames presented; decoded and uploaded in {:.0} ms, onset {:.1} ms later; frames late by {mean:.1} ms on average, {max:.1} ms at most",
+            "clip {stimulus_id}: {}/{} frames presented, in order; first frame ready {:.0} ms after the trial began, onset {:.1} ms later; frames late by {mean:.1} ms on average, {max:.1} ms at most; decoder ahead by at most {} of {} frames",
             self.shown.len(),
-            self.frames.len(),
-            1000.0 * self.decode_s,
+            self.stream.info.frames,
+            1000.0 * (self.ready_s - self.started_s),
             1000.0 * (onset_s - self.ready_s),
+            queue.high_water(),
+            queue.capacity(),
         )
     }
+
+    /// The frame log's rows for this clip: one per presented frame (first pass).
+    fn frame_rows(&self, stimulus_id: &str, onset_s: f64) -> Vec<FrameLogRow> {
+        let fps = self.stream.info.fps;
+        self.shown
+            .iter()
+            .map(|(&frame, &at)| FrameLogRow {
+                trial: self.trial + 1,
+                stimulus_id: stimulus_id.to_owned(),
+                frame,
+                due_ms: 1000.0 * frame as f64 / fps,
+                presented_ms: 1000.0 * (at - onset_s),
+            })
+            .collect()
+    }
+}
+
+/// A row of `run --frame-log`: when a clip's frame was due and first drawn, in milliseconds
+/// from the stimulus onset.
+#[derive(Debug, serde::Serialize)]
+struct FrameLogRow {
+    trial: usize,
+    stimulus_id: String,
+    frame: u64,
+    due_ms: f64,
+    presented_ms: f64,
+}
+
+/// Appends `rows` to the frame log (a CSV with a header when new). A timing diagnostic for the
+/// lab, beside the session's own rows (which keep the counts).
+fn append_frame_log(path: &std::path::Path, rows: &[FrameLogRow]) -> std::io::Result<()> {
+    let new = !path.exists();
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)?;
+    let mut writer = csv::WriterBuilder::new().has_headers(new).from_writer(file);
+    for row in rows {
+        writer.serialize(row).map_err(std::io::Error::other)?;
+    }
+    writer.flush()
+}
+
+fn color_image(frame: &Frame) -> egui::ColorImage {
+    egui::ColorImage::from_rgba_unmultiplied(
+        [frame.width as usize, frame.height as usize],
+        &frame.rgba,
+    )
 }
 
 /// The whole app state; [`StudyApp::show`] draws it into any `Ui` (a window or a test).
@@ -120,6 +182,8 @@ pub struct StudyApp {
     pilot: bool,
     /// Whether the protocol's fonts are installed in the egui context.
     fonts_installed: bool,
+    /// `run --frame-log`: a CSV of every clip frame's due and presentation time.
+    frame_log: Option<PathBuf>,
 }
 
 impl std::fmt::Debug for StudyApp {
@@ -152,7 +216,15 @@ impl StudyApp {
             stage: Stage::Setup(setup),
             pilot: false,
             fonts_installed: false,
+            frame_log: None,
         }
+    }
+
+    /// Logs each clip's presented frames (trial, frame, due and presented milliseconds from
+    /// the onset) to a CSV at `path`, appending.
+    pub fn with_frame_log(mut self, path: PathBuf) -> Self {
+        self.frame_log = Some(path);
+        self
     }
 
     /// Pilot mode: the participant id is `pilot` (reserved for it), each run takes the next
@@ -420,8 +492,8 @@ impl StudyApp {
             .zip(launched.stimuli)
         {
             match stimulus {
-                Stimulus::Clip(bytes) => {
-                    clips.push(Some(bytes));
+                Stimulus::Clip { path, info } => {
+                    clips.push(Some((path, info)));
                     textures.push(None);
                 }
                 Stimulus::Image(image) => {
@@ -444,6 +516,7 @@ impl StudyApp {
             consent_recorded: false,
             consent_error: None,
             form: None,
+            frame_log: self.frame_log.clone(),
         })
     }
 
@@ -698,45 +771,32 @@ fn trial_view(
     if trial.is_practice {
         ui.label(RichText::new(texts.practice_label.as_str()).italics());
     }
-    // A clip is decoded and uploaded before its onset, so the first frame shows on time.
+    // A clip streams from the trial's first paint, so the decoder fills its queue during the
+    // interval and the fixation.
+    let looping = timeline.clip == ClipPlayback::Loop;
     if running.playing.as_ref().is_none_or(|p| p.trial != index)
-        && let Some(bytes) = running.clips.get(index).and_then(Option::as_ref)
+        && let Some((path, info)) = running.clips.get(index).and_then(Option::as_ref)
     {
-        let decoding = std::time::Instant::now();
-        match crate::clip::decode(bytes) {
-            Ok(clip) => {
-                let size = [clip.width as usize, clip.height as usize];
-                let frames = clip
-                    .frames
-                    .iter()
-                    .enumerate()
-                    .map(|(k, rgba)| {
-                        ui.ctx().load_texture(
-                            format!("{}#{k}", trial.stimulus_id),
-                            egui::ColorImage::from_rgba_unmultiplied(size, rgba),
-                            TextureOptions::LINEAR,
-                        )
-                    })
-                    .collect();
-                let decode_s = decoding.elapsed().as_secs_f64();
+        running.playing = None; // ends the previous clip's decoder
+        match ClipStream::start(path, info.clone(), looping) {
+            Ok(stream) => {
                 running.playing = Some(Playback {
                     trial: index,
-                    fps: clip.fps,
-                    frames,
+                    stream,
+                    looping,
+                    texture: None,
+                    on_screen: 0,
                     shown: Default::default(),
-                    decode_s,
-                    ready_s: now + decode_s,
+                    started_s: now,
+                    ready_s: now,
+                    summary_printed: false,
                 });
             }
             Err(e) => {
-                // Checked at the start; a failure now means the file changed under us.
                 ui.colored_label(Color32::RED, format!("{}: {e}", trial.stim_file));
                 return;
             }
         }
-        // The onset is the next frame, after the upload.
-        ui.ctx().request_repaint();
-        return;
     }
     // The stimulus area keeps its place through the interval, the fixation and the blank.
     let side = (ui.ctx().content_rect().height() * 0.45).clamp(240.0, 620.0);
@@ -755,30 +815,68 @@ fn trial_view(
         }
         TrialPhase::Stimulus | TrialPhase::Blank => {}
     }
+    // The clip's first frame is uploaded before the onset, so it shows on time: the onset
+    // waits (normally not at all) for the decoder's first frame, then for the paint after the
+    // upload.
+    if let Some(playback) = running.playing.as_mut().filter(|p| p.trial == index)
+        && playback.texture.is_none()
+    {
+        if let Some(frame) = playback.stream.take_due(0) {
+            playback.texture = Some(ui.ctx().load_texture(
+                format!("{}#clip", trial.stimulus_id),
+                color_image(&frame),
+                TextureOptions::LINEAR,
+            ));
+            playback.on_screen = frame.index;
+            playback.ready_s = now;
+        } else if let Some(Err(e)) = playback.stream.queue().finished() {
+            // Probed at the start; a failure now means the file changed under us.
+            ui.colored_label(Color32::RED, format!("{}: {e}", trial.stim_file));
+            return;
+        }
+        ui.with_layout(Layout::top_down(Align::Center), |ui| {
+            ui.allocate_exact_size(stimulus_size, egui::Sense::hover());
+        });
+        ui.ctx().request_repaint();
+        return;
+    }
     let _ = running.session.stimulus_onset(now, &storage::utc_now());
     let blank = running.session.trial_phase(now) == TrialPhase::Blank;
     ui.with_layout(Layout::top_down(Align::Center), |ui| {
         // The stimulus takes about 45 % of the screen height, leaving room for the questions.
-        if let Some(playback) = running.playing.as_mut().filter(|p| p.trial == index) {
+        if let Some(playback) = running.playing.as_mut().filter(|p| p.trial == index)
+            && let Some(texture) = playback.texture.as_mut()
+        {
             let onset = running.session.onset_s().unwrap_or(now);
-            let frames = playback.frames.len();
-            // A looping clip starts again from its first frame at the end of its duration.
-            let clock = match timeline.clip {
-                ClipPlayback::Loop if frames > 0 && playback.fps > 0.0 => {
-                    onset + (now - onset).max(0.0) % (frames as f64 / playback.fps)
-                }
-                _ => now,
-            };
-            let due = crate::clip::frame_due(frames, playback.fps, onset, clock);
-            ui.add(egui::Image::new(&playback.frames[due]).max_size(stimulus_size));
-            let first_time = !playback.shown.contains_key(&due);
-            playback.shown.entry(due).or_insert(now);
-            if due + 1 < frames || timeline.clip == ClipPlayback::Loop {
+            let info = &playback.stream.info;
+            let frames = u64::from(info.frames);
+            let due = crate::clip::frame_due(info.frames, info.fps, playback.looping, onset, now);
+            if let Some(frame) = playback.stream.take_due(due) {
+                texture.set(color_image(&frame), TextureOptions::LINEAR);
+                playback.on_screen = frame.index;
+            }
+            ui.add(egui::Image::new(&*texture).max_size(stimulus_size));
+            // Presentation is logged for the first pass of a looping clip.
+            if playback.on_screen < frames {
+                playback.shown.entry(playback.on_screen).or_insert(now);
+            }
+            // The clip has ended when its last frame is up — or, should the decoder give
+            // fewer pictures than the container's samples, when nothing more will come.
+            let decoded_all =
+                playback.stream.queue().finished().is_some() && playback.stream.queue().is_empty();
+            let ended = playback.on_screen + 1 >= frames || decoded_all;
+            if !ended || playback.looping {
                 ui.ctx().request_repaint();
             }
-            // Once, when the last frame first shows (a looping clip's first pass).
-            if first_time && due + 1 == frames {
+            if ended && !playback.summary_printed {
+                playback.summary_printed = true;
                 eprintln!("{}", playback.timing_summary(&trial.stimulus_id, onset));
+                if let Some(log) = &running.frame_log {
+                    let rows = playback.frame_rows(&trial.stimulus_id, onset);
+                    if let Err(e) = append_frame_log(log, &rows) {
+                        eprintln!("frame log {}: {e}", log.display());
+                    }
+                }
             }
         } else if blank {
             ui.allocate_exact_size(stimulus_size, egui::Sense::hover());
@@ -793,9 +891,7 @@ fn trial_view(
         ui.ctx().request_repaint(); // to end the trial on time
     }
     if let Some(playback) = running.playing.as_ref().filter(|p| p.trial == index) {
-        running
-            .session
-            .frames_expected(playback.frames.len() as u32);
+        running.session.frames_expected(playback.stream.info.frames);
         running
             .session
             .frames_presented(playback.shown.len() as u32);

@@ -1,7 +1,8 @@
 //! Starting (or resuming) a session, without any window: the schedule (the participant
 //! number's, an overriding condition's, or the existing session's own), the stimulus check
-//! against the manifest, storage, and every stimulus read and checked so that nothing is
-//! loaded from disk during a trial. The GUI only uploads what this returns.
+//! against the manifest, storage, and every stimulus read and checked: images decoded, clips
+//! probed (they stream from their files during their trials; see [`crate::clip`]). The GUI
+//! only uploads and plays what this returns.
 
 use std::path::Path;
 
@@ -32,9 +33,13 @@ pub struct LaunchRequest {
 pub enum Stimulus {
     /// Decoded RGBA pixels.
     Image(image::RgbaImage),
-    /// The clip file's bytes (kept encoded: a decoded session would not fit in memory; it is
-    /// decoded between trials, before the stimulus onset, never during a trial).
-    Clip(Vec<u8>),
+    /// A clip, probed (container, format, size, first picture) but not decoded: its trial
+    /// streams it from the file ([`crate::clip::ClipStream`]), so memory does not grow with
+    /// its length.
+    Clip {
+        path: std::path::PathBuf,
+        info: crate::clip::ClipInfo,
+    },
 }
 
 /// A started session: the state machine, its storage and one stimulus per trial.
@@ -127,9 +132,8 @@ pub fn launch(
         let path = stimuli.join(&trial.stim_file);
         let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
         if trial.stim_file.ends_with(".mp4") {
-            let bytes = std::fs::read(&path).map_err(|e| located(&e))?;
-            crate::clip::probe(&bytes).map_err(|e| located(&e))?;
-            loaded.push(Stimulus::Clip(bytes));
+            let info = crate::clip::probe(&path).map_err(|e| located(&e))?;
+            loaded.push(Stimulus::Clip { path, info });
         } else {
             loaded.push(Stimulus::Image(decode_image(&path)?));
         }
@@ -197,5 +201,20 @@ mod tests {
             (64, 32)
         );
         std::fs::remove_dir_all(&dir).expect("clean up");
+    }
+
+    /// 66 bytes whose header claims 50,000 × 50,000 (10 GB of RGBA; made by
+    /// tests/data/make_huge_header_png.py) are refused from the header, before decoding.
+    #[test]
+    fn a_png_claiming_fifty_thousand_pixels_a_side_is_refused_from_its_header() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/huge-header.png");
+        assert!(std::fs::metadata(&path).expect("the test file").len() < 100);
+        let error = decode_image(&path).expect_err("refused");
+        assert!(
+            error.contains("huge-header.png: the image is 50000 × 50000 pixels")
+                && error.contains("at most 8192")
+                && error.contains("help: scale it down"),
+            "{error}"
+        );
     }
 }

@@ -67,6 +67,10 @@ enum Command {
         /// left out of `analysis report`).
         #[arg(long)]
         pilot: bool,
+        /// Log every presented clip frame (trial, stimulus, frame, due and presented ms from
+        /// the onset) to this CSV, appending: for checking a lab machine's playback timing.
+        #[arg(long)]
+        frame_log: Option<PathBuf>,
     },
     /// Simulated participants answering as the protocol's [simulation] table plants (without
     /// one: at random), through the real session code and storage.
@@ -198,6 +202,7 @@ fn run(cli: Cli) -> Result<(), String> {
             stimuli,
             windowed,
             pilot,
+            frame_log,
         }) => {
             let seed = seed.unwrap_or(protocol.randomization.seed);
             let stimuli =
@@ -205,6 +210,9 @@ fn run(cli: Cli) -> Result<(), String> {
             let mut app = study_app::gui::StudyApp::new(protocol, seed, results, stimuli);
             if pilot {
                 app = app.pilot();
+            }
+            if let Some(log) = frame_log {
+                app = app.with_frame_log(log);
             }
             let viewport = egui::ViewportBuilder::default()
                 .with_title(if pilot {

@@ -10,9 +10,9 @@ use protocols::manifest::Manifest;
 /// The manifest's name inside a stimulus folder.
 pub const MANIFEST: &str = "manifest.json";
 
-/// SHA-256 of a file, as lowercase hex.
+/// SHA-256 of a file, as lowercase hex (streamed: the file is never held whole).
 pub fn sha256_file(path: &Path) -> std::io::Result<String> {
-    Ok(protocols::hex_sha256(&std::fs::read(path)?))
+    protocols::hex_sha256_reader(std::fs::File::open(path)?)
 }
 
 /// stim_file → SHA-256 for every trial of `schedule`, or a message saying what is wrong and

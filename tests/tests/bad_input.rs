@@ -114,6 +114,11 @@ impl Case {
         self.says.push(text);
         self
     }
+    /// A further file of the case (beside the one it is named for).
+    fn and_file(mut self, file: &str, bytes: impl Into<Vec<u8>>) -> Self {
+        self.files.push((file.to_owned(), bytes.into()));
+        self
+    }
     fn names(mut self, file: impl Into<String>) -> Self {
         self.names = file.into();
         self
@@ -379,6 +384,33 @@ fn cases(base: &Base) -> Vec<Case> {
         .says("needs format_version = 2"),
         case("protocol: missing file", ProtocolCheck, "p.toml", "").without("p.toml"),
         case(
+            "protocol: a session of 4.55 billion trials (an allocation bomb)",
+            ProtocolCheck,
+            "p.toml",
+            edit(
+                p,
+                "sets = [\"human\", \"characters\"]\n",
+                "sets = [\"human\", \"characters\"]\nrepeat = 50000000\n",
+            ),
+        )
+        .at(line_of(p, "sets = [\"human\", \"characters\"]\n") + 1)
+        .says("4550000000 trials"),
+        case(
+            "protocol: a factor of 3,007 levels",
+            ProtocolCheck,
+            "p.toml",
+            edit(
+                p,
+                "levels = [\"neutral\"",
+                &format!(
+                    "levels = [{}\"neutral\"",
+                    (0..3000).map(|k| format!("\"l{k}\", ")).collect::<String>()
+                ),
+            ),
+        )
+        .at(line_of(p, "levels = [\"neutral\""))
+        .says("has 3007 levels; a list of levels has at most 1000"),
+        case(
             "protocol through stimuli-gen render",
             RenderProtocol,
             "p.toml",
@@ -393,6 +425,26 @@ fn cases(base: &Base) -> Vec<Case> {
         )
         .at(line_of(p, "levels = [\"neutral\"")),
         // Character files.
+        case(
+            "character: a glTF head claiming 10^9 vertices",
+            RenderCharacters,
+            "chars/rafe.toml",
+            format!(
+                "{rafe}\n[gltf]\nfile = \"vertex-bomb.gltf\"\nlandmark_vertices = [{}]\n",
+                vec!["0"; 68].join(", ")
+            ),
+        )
+        .and_file(
+            "chars/vertex-bomb.gltf",
+            std::fs::read(
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("../stimuli-gen/tests/data/vertex-bomb.gltf"),
+            )
+            .unwrap(),
+        )
+        .names("chars/vertex-bomb.gltf")
+        .says("claims 1000000000 vertices")
+        .says("max_vertices = N"),
         case(
             "character: wrong type",
             RenderCharacters,

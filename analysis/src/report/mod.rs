@@ -469,7 +469,7 @@ pub fn run(
     options: &ReportOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Report, ReportError> {
-    let files = crate::input::find_files(inputs, options.mapping.input.path_pattern.as_ref())
+    let files = crate::input::find_files(inputs, &options.mapping.input)
         .map_err(trials::TrialsError::from)?;
     let out = &options.out;
     let out_abs = std::path::absolute(out).unwrap_or_else(|_| out.clone());

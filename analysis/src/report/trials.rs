@@ -165,7 +165,10 @@ pub enum TrialsError {
 /// Mien's trial files under `inputs`: folders are searched recursively for `*_trials.csv`
 /// ([`crate::input::find_files`] without a path pattern).
 pub fn find_trial_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, TrialsError> {
-    Ok(crate::input::find_files(inputs, None)?)
+    Ok(crate::input::find_files(
+        inputs,
+        &crate::input::ReadOptions::default(),
+    )?)
 }
 
 /// The file's column names and the rows the filters keep, read once with the csv crate.
