@@ -22,7 +22,7 @@ entries=()
 for take in a b; do
   clip="$work/stimuli/clips/long_$take.mp4"
   ffmpeg -hide_banner -loglevel error -y \
-    -f lavfi -i "testsrc2=size=1280x720:rate=$fps:duration=$seconds" \
+    -f lavfi -i "testsrc2=size=${MIEN_BENCH_SIZE:-1280x720}:rate=$fps:duration=$seconds" \
     -c:v libx264 -preset veryfast -profile:v high -pix_fmt yuv420p -g $((2 * fps)) "$clip"
   sha=$(sha256sum "$clip" | cut -d' ' -f1)
   frames=$((seconds * fps))
@@ -41,25 +41,35 @@ xvfb=$!
 trap 'kill $xvfb 2>/dev/null || true' EXIT
 sleep 1
 export DISPLAY=$display
+mkdir -p -m 700 /tmp/xdg-bench && export XDG_RUNTIME_DIR=/tmp/xdg-bench
 # (A build from before the frame log has no --frame-log: its own summary line still counts.)
 log_args=()
 if "$app" run --help | grep -q -- --frame-log; then log_args=(--frame-log "$work/frames.csv"); fi
-/usr/bin/time -v -o "$work/time.txt" "$app" --protocol "$work/protocol.toml" run \
+/usr/bin/time -v -o "$work/time.txt" "$app" --protocol "$work/protocol.toml" run --windowed \
   --results "$work/results" --stimuli "$work/stimuli" "${log_args[@]}" \
   2> "$work/app.log" &
 timed=$!
 sleep 4
-# The setup screen (full screen, 1280 × 720): type the participant id, then Start session.
-# The positions are those of this layout; MIEN_BENCH_SCREENSHOT=file.png saves what the
-# script saw, to find them again if the form changes.
+# Xvfb has no window manager to make the window full screen: it is sized to the display.
+# Then the setup form: type the participant id, press Start session. The positions are
+# this layout's; MIEN_BENCH_SCREENSHOT=file.png saves what the script saw, to find them again
+# if the form changes.
+window=$(xdotool search --sync --name "Mien study" | head -1)
+xdotool windowmove "$window" 0 0 windowsize "$window" ${MIEN_BENCH_WINDOW:-1280 720}
+sleep 1
 if [ -n "${MIEN_BENCH_SCREENSHOT:-}" ]; then import -window root "$MIEN_BENCH_SCREENSHOT"; fi
-xdotool mousemove ${MIEN_ID_X:-640} ${MIEN_ID_Y:-200} click 1
-xdotool type B01
-xdotool mousemove ${MIEN_START_X:-640} ${MIEN_START_Y:-400} click 1
+xdotool windowfocus --sync "$window"
+xdotool mousemove ${MIEN_ID_X:-270} ${MIEN_ID_Y:-50}; sleep 0.3; xdotool click 1; sleep 0.3
+xdotool type --delay 50 B01; sleep 0.3
+xdotool mousemove ${MIEN_START_X:-52} ${MIEN_START_Y:-147}; sleep 0.3; xdotool click 1
 sleep 2
 for screen in consent instructions; do xdotool key Return; sleep 1.5; done
 for take in a b; do
-  sleep $((seconds + 2))
+  if [ $take = a ] && [ -n "${MIEN_BENCH_TRIAL_SCREENSHOT:-}" ]; then
+    sleep 3; import -window root "$MIEN_BENCH_TRIAL_SCREENSHOT"; sleep $((seconds - 1))
+  else
+    sleep $((seconds + 2))
+  fi
   xdotool key 4; sleep 0.3; xdotool key Return; sleep 1
 done
 sleep 1

@@ -163,11 +163,14 @@ fn append_frame_log(path: &std::path::Path, rows: &[FrameLogRow]) -> std::io::Re
     writer.flush()
 }
 
-fn color_image(frame: &Frame) -> egui::ColorImage {
-    egui::ColorImage::from_rgba_unmultiplied(
-        [frame.width as usize, frame.height as usize],
-        &frame.rgba,
-    )
+/// A decoded frame as egui's image, without copying: video is opaque, so its RGBA bytes are
+/// already premultiplied `Color32`s (a 1280 × 720 frame is 3.7 MB, 30 times a second).
+fn color_image(frame: Frame) -> egui::ColorImage {
+    let size = [frame.width as usize, frame.height as usize];
+    match bytemuck::try_cast_vec::<u8, Color32>(frame.rgba) {
+        Ok(pixels) => egui::ColorImage::new(size, pixels),
+        Err((_, rgba)) => egui::ColorImage::from_rgba_premultiplied(size, &rgba),
+    }
 }
 
 /// The whole app state; [`StudyApp::show`] draws it into any `Ui` (a window or a test).
@@ -822,12 +825,12 @@ fn trial_view(
         && playback.texture.is_none()
     {
         if let Some(frame) = playback.stream.take_due(0) {
+            playback.on_screen = frame.index;
             playback.texture = Some(ui.ctx().load_texture(
                 format!("{}#clip", trial.stimulus_id),
-                color_image(&frame),
+                color_image(frame),
                 TextureOptions::LINEAR,
             ));
-            playback.on_screen = frame.index;
             playback.ready_s = now;
         } else if let Some(Err(e)) = playback.stream.queue().finished() {
             // Probed at the start; a failure now means the file changed under us.
@@ -852,8 +855,14 @@ fn trial_view(
             let frames = u64::from(info.frames);
             let due = crate::clip::frame_due(info.frames, info.fps, playback.looping, onset, now);
             if let Some(frame) = playback.stream.take_due(due) {
-                texture.set(color_image(&frame), TextureOptions::LINEAR);
                 playback.on_screen = frame.index;
+                let image = color_image(frame);
+                // Same size: written into the existing texture (no new GPU allocation).
+                if image.size == texture.size() {
+                    texture.set_partial([0, 0], image, TextureOptions::LINEAR);
+                } else {
+                    texture.set(image, TextureOptions::LINEAR);
+                }
             }
             ui.add(egui::Image::new(&*texture).max_size(stimulus_size));
             // Presentation is logged for the first pass of a looping clip.

@@ -149,24 +149,34 @@ pub fn launch(
 /// 8192 × 8192 RGBA image is already 256 MiB.
 pub const MAX_IMAGE_SIDE: u32 = 8192;
 
-/// A stimulus image decoded to RGBA, its size checked from the header before anything is
-/// decoded (the image crate's limits guard the decoder too).
-pub fn decode_image(path: &Path) -> Result<image::RgbaImage, String> {
+/// A stimulus image's size from its header, refused past [`MAX_IMAGE_SIDE`] — nothing is
+/// decoded.
+pub fn decode_image_header(path: &Path) -> Result<(u32, u32), String> {
     let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let bytes = std::fs::read(path).map_err(|e| located(&e))?;
-    let reader = || {
-        image::ImageReader::new(std::io::Cursor::new(&bytes))
-            .with_guessed_format()
-            .map_err(|e| located(&e))
-    };
-    let (width, height) = reader()?.into_dimensions().map_err(|e| located(&e))?;
+    let file = std::fs::File::open(path).map_err(|e| located(&e))?;
+    let (width, height) = image::ImageReader::new(std::io::BufReader::new(file))
+        .with_guessed_format()
+        .map_err(|e| located(&e))?
+        .into_dimensions()
+        .map_err(|e| located(&e))?;
     if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
         return Err(format!(
             "{}: the image is {width} × {height} pixels; a stimulus image has at most {MAX_IMAGE_SIDE} pixels a side\n  help: scale it down, e.g. `ffmpeg -i in.png -vf \"scale='min(2048,iw)':-2\" out.png` (it is shown letterboxed at screen size anyway)",
             path.display()
         ));
     }
-    let mut reader = reader()?;
+    Ok((width, height))
+}
+
+/// A stimulus image decoded to RGBA, its size checked from the header before anything is
+/// decoded (the image crate's limits guard the decoder too).
+pub fn decode_image(path: &Path) -> Result<image::RgbaImage, String> {
+    let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    decode_image_header(path)?;
+    let file = std::fs::File::open(path).map_err(|e| located(&e))?;
+    let mut reader = image::ImageReader::new(std::io::BufReader::new(file))
+        .with_guessed_format()
+        .map_err(|e| located(&e))?;
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(MAX_IMAGE_SIDE);
     limits.max_image_height = Some(MAX_IMAGE_SIDE);

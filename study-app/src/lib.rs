@@ -4,6 +4,7 @@
 
 pub mod clip;
 pub mod gui;
+pub mod inventory;
 pub mod launch;
 pub mod session;
 pub mod simulate;

@@ -91,6 +91,19 @@ enum Command {
         #[arg(long, default_value_t = 0, hide = true)]
         trial_pause_ms: u64,
     },
+    /// Check a folder of stimuli made elsewhere (Maya, Blender, a camera) against the
+    /// protocol — every file its templates name present, of a kind the app shows, readable —
+    /// and write the manifest.json a session verifies. Lists missing files, files of the
+    /// wrong kind and files the protocol never uses; writes nothing while a named file has a
+    /// problem.
+    Stimuli {
+        /// The stimulus folder (the templates' paths are relative to it).
+        #[arg(long)]
+        stimuli: PathBuf,
+        /// Only report; write no manifest.
+        #[arg(long)]
+        check: bool,
+    },
     /// Rebuild <results>/<study>/participants.tsv from every session's questionnaire answers
     /// (after merging folders from several computers).
     Participants {
@@ -153,6 +166,7 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
             csv,
         }) => plan(&protocol, participants, seed, json, csv),
+        Some(Command::Stimuli { stimuli, check }) => stimuli_command(&protocol, &stimuli, check),
         Some(Command::Participants { results }) => {
             let written = study_app::storage::write_participants_tsv(
                 &results.join(&protocol.study.id),
@@ -460,4 +474,42 @@ fn assignment_sheet(protocol: &Protocol, participants: u32, seed: u64) -> Result
         .map_err(write)?;
     }
     out.flush().map_err(|e| e.to_string())
+}
+
+/// `study-app stimuli`: the folder as the protocol sees it, then the manifest.
+fn stimuli_command(protocol: &Protocol, dir: &std::path::Path, check: bool) -> Result<(), String> {
+    if !dir.is_dir() {
+        return Err(format!("{}: not a folder", dir.display()));
+    }
+    let inventory = study_app::inventory::take(protocol, dir, &mut |_| {});
+    let clips = inventory.entries.iter().filter(|e| e.fps.is_some()).count();
+    println!(
+        "{}: {} file(s) the protocol names are ready ({} image(s), {clips} clip(s)); {} problem(s)",
+        dir.display(),
+        inventory.entries.len(),
+        inventory.entries.len() - clips,
+        inventory.problems.len()
+    );
+    for problem in &inventory.problems {
+        println!("  problem: {problem}");
+    }
+    if !inventory.unused.is_empty() {
+        println!(
+            "  not named by the protocol (left alone): {}",
+            protocols::diagnostic::short_list(&inventory.unused)
+        );
+    }
+    if check {
+        return if inventory.problems.is_empty() {
+            Ok(())
+        } else {
+            Err(format!(
+                "{} of the protocol's stimulus files have problems",
+                inventory.problems.len()
+            ))
+        };
+    }
+    let path = study_app::inventory::write(protocol, dir, &inventory)?;
+    println!("wrote {}", path.display());
+    Ok(())
 }

@@ -337,3 +337,107 @@ fn the_assignment_sheet_equals_plans_conditions() {
         assert_eq!(&row[3], "");
     }
 }
+
+/// Stimuli made elsewhere: `study-app stimuli` lists exactly what is wrong with a folder (a
+/// missing file, a file that is not an image, a file the protocol never names) and writes no
+/// manifest; once fixed, it writes one that a session's check accepts.
+#[test]
+fn a_folder_of_outside_stimuli_is_checked_and_gets_a_manifest() {
+    let protocol = example("display-intensity.toml");
+    let dir = std::env::temp_dir().join(format!("mien-outside-stimuli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let png = |path: &std::path::Path, shade: u8| {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        image::RgbaImage::from_pixel(48, 32, image::Rgba([shade, shade, shade, 255]))
+            .save(path)
+            .unwrap();
+    };
+    let mut named = 0;
+    for display in ["monitor", "headset", "phone"] {
+        for speaker in ["a", "b"] {
+            for expression in ["smile", "frown", "neutral"] {
+                png(
+                    &dir.join(format!("{display}/{speaker}_{expression}.png")),
+                    named * 10,
+                );
+                named += 1;
+            }
+        }
+    }
+    std::fs::remove_file(dir.join("phone/b_frown.png")).unwrap();
+    std::fs::write(dir.join("headset/a_smile.png"), b"not a png").unwrap();
+    std::fs::write(dir.join("notes.txt"), b"render settings").unwrap();
+    let dir_arg = dir.to_str().unwrap();
+    let refused = study_app(&["--protocol", &protocol, "stimuli", "--stimuli", dir_arg]);
+    let out = String::from_utf8_lossy(&refused.stdout);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(1), "{out}{err}");
+    assert!(
+        out.contains(
+            "16 file(s) the protocol names are ready (16 image(s), 0 clip(s)); 2 problem(s)"
+        ),
+        "{out}"
+    );
+    assert!(
+        out.contains("problem: phone/b_frown.png: missing (named by b_frown)"),
+        "{out}"
+    );
+    assert!(out.contains("problem: headset/a_smile.png: "), "{out}");
+    assert!(
+        out.contains("not named by the protocol (left alone): notes.txt"),
+        "{out}"
+    );
+    assert_eq!(out.matches("problem: ").count(), 2, "{out}");
+    assert!(
+        !dir.join("manifest.json").exists(),
+        "no manifest while files are missing"
+    );
+    png(&dir.join("phone/b_frown.png"), 200);
+    png(&dir.join("headset/a_smile.png"), 210);
+    let checked = study_app(&[
+        "--protocol",
+        &protocol,
+        "stimuli",
+        "--stimuli",
+        dir_arg,
+        "--check",
+    ]);
+    assert!(
+        checked.status.success(),
+        "{}",
+        String::from_utf8_lossy(&checked.stdout)
+    );
+    assert!(
+        !dir.join("manifest.json").exists(),
+        "--check writes nothing"
+    );
+    let written = study_app(&["--protocol", &protocol, "stimuli", "--stimuli", dir_arg]);
+    assert!(
+        written.status.success(),
+        "{}",
+        String::from_utf8_lossy(&written.stdout)
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["stimuli"].as_array().unwrap().len(), 18);
+    assert_eq!(manifest["stimuli"][0]["labels"]["display"], "monitor");
+    // A session's start accepts it: simulate checks every schedule against the manifest.
+    let results = dir.join("results");
+    let run = study_app(&[
+        "--protocol",
+        &protocol,
+        "simulate",
+        "--participants",
+        "3",
+        "--stimuli",
+        dir_arg,
+        "--out",
+        results.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,223 @@
+//! A manifest for any stimulus folder: stimuli rendered in Maya or Blender, or recorded video,
+//! checked against what the protocol names and written as the `manifest.json` a session
+//! verifies — the same file `stimuli-gen render` writes for its own stimuli.
+//!
+//! [`take`] looks at every file the protocol's templates name (each stimulus, in each between
+//! level): present, of a kind the app shows, readable (an image's header, a clip's probe), and
+//! its SHA-256; it also lists the files of the folder that no stimulus uses. [`write`] writes
+//! the manifest only when nothing named is missing or unreadable.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use protocols::Protocol;
+use protocols::manifest::{MANIFEST_VERSION, Manifest, StimulusEntry};
+
+/// What is wrong with one file the protocol names.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Problem {
+    /// Not in the folder; the stimulus ids that name it.
+    Missing { file: String, stimuli: Vec<String> },
+    /// A kind the app does not show (by its extension).
+    WrongKind { file: String, message: String },
+    /// There, but it does not open, decode or hash.
+    Unreadable { file: String, message: String },
+}
+
+impl std::fmt::Display for Problem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Problem::Missing { file, stimuli } => write!(
+                f,
+                "{file}: missing (named by {})",
+                protocols::diagnostic::short_list(stimuli)
+            ),
+            Problem::WrongKind { file, message } | Problem::Unreadable { file, message } => {
+                write!(f, "{file}: {message}")
+            }
+        }
+    }
+}
+
+/// The folder as the protocol sees it.
+#[derive(Debug, Clone, Default)]
+pub struct Inventory {
+    /// One entry per named file that is fine, in the protocol's order.
+    pub entries: Vec<StimulusEntry>,
+    pub problems: Vec<Problem>,
+    /// Files of the folder no stimulus names (the manifest and stimuli-gen's `tracks/` and
+    /// contact sheet left out), relative, sorted.
+    pub unused: Vec<String>,
+}
+
+/// The extensions the session shows, by kind.
+const IMAGES: &[&str] = &["png"];
+const CLIPS: &[&str] = &["mp4"];
+
+fn extension(file: &str) -> String {
+    Path::new(file)
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
+/// Every file the protocol's templates name: file → (stimulus id, labels), first naming kept.
+fn named_files(protocol: &Protocol) -> Vec<(String, Vec<String>, BTreeMap<String, String>)> {
+    let conditions: Vec<Option<&str>> = match &protocol.between {
+        Some(b) => b.levels.iter().map(|l| Some(l.name.as_str())).collect(),
+        None => vec![None],
+    };
+    let mut order: Vec<String> = Vec::new();
+    let mut named: BTreeMap<String, (Vec<String>, BTreeMap<String, String>)> = BTreeMap::new();
+    for set in &protocol.stimulus_sets {
+        for trial in protocols::design::set_trials(protocol, set) {
+            for condition in &conditions {
+                let Some(file) = trial.stimulus_file(protocol, condition.unwrap_or("default"))
+                else {
+                    continue;
+                };
+                let entry = named.entry(file.clone()).or_insert_with(|| {
+                    order.push(file.clone());
+                    let mut labels = trial.levels.clone();
+                    labels.insert("stimulus_set".into(), trial.stimulus_set.clone());
+                    labels.insert("kind".into(), trial.kind.as_str().into());
+                    if let (Some(between), Some(level)) = (&protocol.between, condition) {
+                        labels.insert(between.name.clone(), (*level).to_owned());
+                    }
+                    (Vec::new(), labels)
+                });
+                if !entry.0.contains(&trial.stimulus_id) {
+                    entry.0.push(trial.stimulus_id.clone());
+                }
+            }
+        }
+    }
+    order
+        .into_iter()
+        .map(|file| {
+            let (ids, labels) = named.remove(&file).unwrap_or_default();
+            (file, ids, labels)
+        })
+        .collect()
+}
+
+/// Looks at the folder. `progress` is told each file as it is probed and hashed.
+pub fn take(protocol: &Protocol, dir: &Path, progress: &mut dyn FnMut(&str)) -> Inventory {
+    let mut inventory = Inventory::default();
+    let named = named_files(protocol);
+    let mut used: BTreeSet<String> = BTreeSet::new();
+    for (file, stimuli, labels) in named {
+        used.insert(file.clone());
+        let path = dir.join(&file);
+        if !path.is_file() {
+            inventory.problems.push(Problem::Missing { file, stimuli });
+            continue;
+        }
+        progress(&file);
+        let ext = extension(&file);
+        let probed = if IMAGES.contains(&ext.as_str()) {
+            crate::launch::decode_image_header(&path).map(|_| (1, None, None))
+        } else if CLIPS.contains(&ext.as_str()) {
+            crate::clip::probe(&path)
+                .map(|info| (info.frames, Some(info.fps), Some(info.duration_s)))
+        } else {
+            inventory.problems.push(Problem::WrongKind {
+                message: format!(
+                    "the study app shows {} images and {} clips; convert it (e.g. `ffmpeg -i {file} out.png`, or `-c:v libx264 -pix_fmt yuv420p out.mp4` for a clip) and name the new file in the protocol",
+                    IMAGES.join("/").to_uppercase(),
+                    CLIPS.join("/").to_uppercase()
+                ),
+                file,
+            });
+            continue;
+        };
+        let probed = probed.map_err(|e| strip_path(&e, &path));
+        let hashed = crate::stimuli::sha256_file(&path).map_err(|e| e.to_string());
+        match (probed, hashed) {
+            (Ok((frames, fps, duration_s)), Ok(sha256)) => {
+                inventory.entries.push(StimulusEntry {
+                    stimulus_id: stimuli.first().cloned().unwrap_or_default(),
+                    labels,
+                    file,
+                    sha256,
+                    frames,
+                    fps,
+                    duration_s,
+                    apex_frame: None,
+                });
+            }
+            (Err(message), _) | (_, Err(message)) => {
+                inventory
+                    .problems
+                    .push(Problem::Unreadable { file, message });
+            }
+        }
+    }
+    inventory.unused = folder_files(dir)
+        .into_iter()
+        .filter(|f| !used.contains(f))
+        .filter(|f| f != crate::stimuli::MANIFEST && !f.starts_with("tracks/"))
+        .filter(|f| f != "contact-sheet.png")
+        .collect();
+    inventory
+}
+
+/// A message without its leading `path: ` (the report names the file already).
+fn strip_path(message: &str, path: &Path) -> String {
+    let prefix = format!("{}: ", path.display());
+    message.strip_prefix(&prefix).unwrap_or(message).to_owned()
+}
+
+/// Every file below `dir`, relative with `/`, sorted; unreadable folders are skipped (the
+/// named files are checked one by one anyway).
+fn folder_files(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack: Vec<PathBuf> = vec![dir.to_path_buf()];
+    while let Some(folder) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&folder) else {
+            continue;
+        };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if let Ok(relative) = path.strip_prefix(dir) {
+                let parts: Vec<String> = relative
+                    .components()
+                    .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                    .collect();
+                out.push(parts.join("/"));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Writes `dir/manifest.json` for the inventory's entries (a temporary file renamed into
+/// place, so a session never reads half a manifest). Refused while any named file has a
+/// problem: a manifest vouches for every stimulus of the protocol.
+pub fn write(protocol: &Protocol, dir: &Path, inventory: &Inventory) -> Result<PathBuf, String> {
+    if !inventory.problems.is_empty() {
+        return Err(format!(
+            "{}: no manifest written: {} of the protocol's stimulus files have problems",
+            dir.display(),
+            inventory.problems.len()
+        ));
+    }
+    let manifest = Manifest {
+        format_version: MANIFEST_VERSION,
+        study_id: protocol.study.id.clone(),
+        protocol_sha256: protocol.sha256.clone(),
+        generator: None,
+        stimuli: inventory.entries.clone(),
+    };
+    let text = serde_json::to_string_pretty(&manifest).map_err(|e| e.to_string())?;
+    let path = dir.join(crate::stimuli::MANIFEST);
+    let temporary = dir.join(format!(".{}.partial", crate::stimuli::MANIFEST));
+    std::fs::write(&temporary, text + "\n")
+        .and_then(|()| std::fs::rename(&temporary, &path))
+        .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+    Ok(path)
+}
