@@ -68,6 +68,9 @@ struct PowerArgs {
     /// Output folder (created; its power.* files are replaced).
     #[arg(long, default_value = "power")]
     out: PathBuf,
+    /// The most megabytes of pilot files read (default 1000), as for `report`.
+    #[arg(long, value_name = "MB")]
+    max_input_mb: Option<u64>,
     /// Worker threads (default: one per core); the result is the same for any number.
     #[arg(long)]
     threads: Option<usize>,
@@ -450,7 +453,9 @@ fn power(args: PowerArgs) -> Result<(), String> {
     let pilot = if args.pilot.is_empty() {
         None
     } else {
-        let report_options = analysis::report::ReportOptions::new(args.out.clone());
+        let mut report_options = analysis::report::ReportOptions::new(args.out.clone());
+        report_options.mapping.input.max_input_bytes =
+            args.max_input_mb.map(|mb| mb.saturating_mul(1_000_000));
         Some(
             analysis::power::pilot::read(&protocol, &args.pilot, &report_options, &mut progress)
                 .map_err(|e| e.to_string())?,

@@ -49,7 +49,7 @@ fn check_counts(mesh: &gltf::Mesh<'_>, gltf: &GltfMesh, path: &Path) -> Result<(
     let raise = format!(
         "if the head really has that many, set `max_vertices = N` in the character file's [gltf] section (at most {CEILING_VERTICES}); otherwise decimate it in Blender (Decimate modifier) and export again"
     );
-    let mut vertices = 0u64;
+    let (mut vertices, mut indices) = (0u64, 0u64);
     for (p, primitive) in mesh.primitives().enumerate() {
         let Some(positions) = primitive.get(&gltf::Semantic::Positions) else {
             continue;
@@ -67,17 +67,34 @@ fn check_counts(mesh: &gltf::Mesh<'_>, gltf: &GltfMesh, path: &Path) -> Result<(
                 Some(raise),
             ));
         }
-        let indices = primitive.indices().map_or(0, |a| a.count() as u64);
+        indices += primitive.indices().map_or(0, |a| a.count() as u64);
         if indices > 8 * limit {
             return Err(error(
                 path,
                 format!(
-                    "primitive {p} of mesh `{}` claims {indices} indices; a head of at most {limit} vertices has at most {}",
+                    "mesh `{}` claims {indices} indices (up to primitive {p}); a head of at most {limit} vertices has at most {}",
                     mesh.name().unwrap_or("0"),
                     8 * limit
                 ),
                 Some(raise),
             ));
+        }
+        // Every other attribute (colours, normals, UVs, …) has one value per vertex too.
+        for (semantic, accessor) in primitive.attributes() {
+            if accessor.count() as u64 != count {
+                return Err(error(
+                    path,
+                    format!(
+                        "primitive {p}'s {semantic:?} accessor {} has {} values for {count} vertices",
+                        accessor.index(),
+                        accessor.count()
+                    ),
+                    Some(
+                        "export the mesh again; every vertex attribute has one value per vertex"
+                            .into(),
+                    ),
+                ));
+            }
         }
         for (k, target) in primitive.morph_targets().enumerate() {
             for accessor in [target.positions(), target.normals(), target.tangents()]

@@ -27,7 +27,8 @@ pub const MAX_CLIP_SIDE: u32 = 4096;
 
 /// How far ahead of the screen the decoder may run.
 pub const QUEUE_SECONDS: f64 = 0.25;
-/// The most bytes of decoded frames the queue holds, whatever the frame rate.
+/// The most bytes of decoded frames the queue holds, whatever the frame rate (but never fewer
+/// than 2 frames: a 4,096 × 4,096 clip queues 2 frames of 64 MiB).
 pub const QUEUE_MAX_BYTES: usize = 64 << 20;
 
 /// What a clip is, read from its container (and its first picture) without decoding it whole.
@@ -46,8 +47,8 @@ pub struct ClipInfo {
 }
 
 impl ClipInfo {
-    /// Frames the queue may hold for this clip: [`QUEUE_SECONDS`] of it, at least 2, and no
-    /// more than [`QUEUE_MAX_BYTES`] of RGBA.
+    /// Frames the queue may hold for this clip: [`QUEUE_SECONDS`] of it, no more than
+    /// [`QUEUE_MAX_BYTES`] of RGBA, and at least 2.
     pub fn queue_frames(&self) -> usize {
         let frame_bytes = (self.width as usize * self.height as usize * 4).max(1);
         // (less a hair: 24.000001 fps from a container's rounded duration is still 6 frames)
@@ -260,6 +261,19 @@ impl Demuxer {
         } else {
             0.0
         };
+        // `read_sample` allocates what the sample table claims: a claim past the file's size is
+        // refused before any frame is read.
+        let stsz = &track.trak.mdia.minf.stbl.stsz;
+        let largest = if stsz.sample_size > 0 {
+            u64::from(stsz.sample_size)
+        } else {
+            stsz.sample_sizes.iter().copied().max().map_or(0, u64::from)
+        };
+        if largest > size {
+            return Err(format!(
+                "the sample table claims a frame of {largest} bytes in a file of {size}; the file is damaged (re-encode it)"
+            ));
+        }
         let (width, height) = (u32::from(track.width()), u32::from(track.height()));
         if width > MAX_CLIP_SIDE || height > MAX_CLIP_SIDE {
             return Err(format!(
@@ -448,13 +462,21 @@ fn sps_format(sps: &[u8]) -> Result<String, String> {
     bits.exp_golomb().ok_or_else(truncated)?; // seq_parameter_set_id
     let (mut chroma, mut depth) = (1, 8);
     if [100, 110, 122, 244, 44, 83, 86, 118, 128, 138, 139, 134, 135].contains(&profile) {
+        let invalid = || "the H.264 sequence parameter set is invalid".to_string();
         chroma = bits.exp_golomb().ok_or_else(truncated)?;
+        if chroma > 3 {
+            return Err(invalid());
+        }
         if chroma == 3 {
             bits.fixed(1).ok_or_else(truncated)?; // separate_colour_plane_flag
         }
-        depth = 8 + bits.exp_golomb().ok_or_else(truncated)?;
-        let depth_chroma = 8 + bits.exp_golomb().ok_or_else(truncated)?;
-        depth = depth.max(depth_chroma);
+        // bit_depth_luma_minus8 and bit_depth_chroma_minus8 lie in 0..=6 (§7.4.2.1.1).
+        let luma = bits.exp_golomb().ok_or_else(truncated)?;
+        let chroma_depth = bits.exp_golomb().ok_or_else(truncated)?;
+        if luma > 6 || chroma_depth > 6 {
+            return Err(invalid());
+        }
+        depth = 8 + luma.max(chroma_depth);
     }
     let profile_name = match profile {
         66 => "Baseline",
@@ -698,6 +720,17 @@ mod tests {
             "H.264 Baseline (66) 4:2:0 8-bit"
         );
         assert!(sps_format(&[0x67, 100]).is_err());
+        // chroma_format_idc 4 and bit_depth_luma_minus8 7 are outside the standard's ranges.
+        assert!(
+            sps_format(&[0x67, 100, 0, 30, 0b1001_0100, 0])
+                .unwrap_err()
+                .contains("invalid")
+        );
+        assert!(
+            sps_format(&[0x67, 100, 0, 30, 0b1010_0001, 0b0001_0000])
+                .unwrap_err()
+                .contains("invalid")
+        );
     }
 
     /// Clips the app cannot show are refused by the probe, from their headers, with what they

@@ -95,6 +95,10 @@ struct Playback {
     started_s: f64,
     ready_s: f64,
     summary_printed: bool,
+    /// Decoding stopped with an error (reported once).
+    failed: bool,
+    /// The stimulus id and onset, for the summary when the trial ends before the clip.
+    shown_as: Option<(String, f64)>,
 }
 
 impl Playback {
@@ -121,6 +125,21 @@ impl Playback {
         )
     }
 
+    /// Prints the summary and appends the frame log, once.
+    fn log(&mut self, stimulus_id: &str, onset_s: f64, frame_log: Option<&std::path::Path>) {
+        if self.summary_printed {
+            return;
+        }
+        self.summary_printed = true;
+        eprintln!("{}", self.timing_summary(stimulus_id, onset_s));
+        if let Some(log) = frame_log {
+            let rows = self.frame_rows(stimulus_id, onset_s);
+            if let Err(e) = append_frame_log(log, &rows) {
+                eprintln!("frame log {}: {e}", log.display());
+            }
+        }
+    }
+
     /// The frame log's rows for this clip: one per presented frame (first pass).
     fn frame_rows(&self, stimulus_id: &str, onset_s: f64) -> Vec<FrameLogRow> {
         let fps = self.stream.info.fps;
@@ -134,6 +153,16 @@ impl Playback {
                 presented_ms: 1000.0 * (at - onset_s),
             })
             .collect()
+    }
+}
+
+/// Ends the clip on screen: its summary and frame log if the trial ended before the clip
+/// did, then its decoder thread (dropping the stream closes its queue).
+fn end_playback(running: &mut Running) {
+    if let Some(mut playback) = running.playing.take()
+        && let Some((stimulus_id, onset)) = playback.shown_as.clone()
+    {
+        playback.log(&stimulus_id, onset, running.frame_log.as_deref());
     }
 }
 
@@ -598,6 +627,19 @@ impl StudyApp {
             }
             return;
         }
+        // A clip's playback ends with its trial (answered before the clip ended, or any other
+        // screen now): its summary and frame log are written and its decoder stops.
+        let on_trial = match running.session.screen() {
+            Screen::Trial { index } => Some(*index),
+            _ => None,
+        };
+        if running
+            .playing
+            .as_ref()
+            .is_some_and(|p| Some(p.trial) != on_trial)
+        {
+            end_playback(running);
+        }
         match running.session.screen().clone() {
             Screen::Consent => {
                 ui.heading(texts.consent_title.as_str());
@@ -780,7 +822,6 @@ fn trial_view(
     if running.playing.as_ref().is_none_or(|p| p.trial != index)
         && let Some((path, info)) = running.clips.get(index).and_then(Option::as_ref)
     {
-        running.playing = None; // ends the previous clip's decoder
         match ClipStream::start(path, info.clone(), looping) {
             Ok(stream) => {
                 running.playing = Some(Playback {
@@ -793,6 +834,8 @@ fn trial_view(
                     started_s: now,
                     ready_s: now,
                     summary_printed: false,
+                    failed: false,
+                    shown_as: None,
                 });
             }
             Err(e) => {
@@ -851,6 +894,9 @@ fn trial_view(
             && let Some(texture) = playback.texture.as_mut()
         {
             let onset = running.session.onset_s().unwrap_or(now);
+            if playback.shown_as.is_none() {
+                playback.shown_as = Some((trial.stimulus_id.clone(), onset));
+            }
             let info = &playback.stream.info;
             let frames = u64::from(info.frames);
             let due = crate::clip::frame_due(info.frames, info.fps, playback.looping, onset, now);
@@ -871,21 +917,22 @@ fn trial_view(
             }
             // The clip has ended when its last frame is up — or, should the decoder give
             // fewer pictures than the container's samples, when nothing more will come.
-            let decoded_all =
-                playback.stream.queue().finished().is_some() && playback.stream.queue().is_empty();
+            let finished = playback.stream.queue().finished();
+            if let Some(Err(e)) = &finished
+                && !playback.failed
+            {
+                // Probed at the start: the file changed or its later frames are damaged. The
+                // last good frame stays up; the row's frames_presented says how far it got.
+                playback.failed = true;
+                eprintln!("clip {}: decoding stopped: {e}", trial.stimulus_id);
+            }
+            let decoded_all = finished.is_some() && playback.stream.queue().is_empty();
             let ended = playback.on_screen + 1 >= frames || decoded_all;
             if !ended || playback.looping {
                 ui.ctx().request_repaint();
             }
-            if ended && !playback.summary_printed {
-                playback.summary_printed = true;
-                eprintln!("{}", playback.timing_summary(&trial.stimulus_id, onset));
-                if let Some(log) = &running.frame_log {
-                    let rows = playback.frame_rows(&trial.stimulus_id, onset);
-                    if let Err(e) = append_frame_log(log, &rows) {
-                        eprintln!("frame log {}: {e}", log.display());
-                    }
-                }
+            if ended {
+                playback.log(&trial.stimulus_id, onset, running.frame_log.as_deref());
             }
         } else if blank {
             ui.allocate_exact_size(stimulus_size, egui::Sense::hover());

@@ -54,12 +54,13 @@ pub struct Inventory {
 const IMAGES: &[&str] = &["png"];
 const CLIPS: &[&str] = &["mp4"];
 
-fn extension(file: &str) -> String {
+/// The file's extension as written: the session matches `.png` and `.mp4` exactly, so
+/// `FACE.PNG` is refused here too (with the rename that fixes it) rather than at the start.
+fn extension(file: &str) -> &str {
     Path::new(file)
         .extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
-        .to_ascii_lowercase()
 }
 
 /// Every file the protocol's templates name: file → (stimulus id, labels), first naming kept.
@@ -116,11 +117,24 @@ pub fn take(protocol: &Protocol, dir: &Path, progress: &mut dyn FnMut(&str)) -> 
         }
         progress(&file);
         let ext = extension(&file);
-        let probed = if IMAGES.contains(&ext.as_str()) {
+        let probed = if IMAGES.contains(&ext) {
             crate::launch::decode_image_header(&path).map(|_| (1, None, None))
-        } else if CLIPS.contains(&ext.as_str()) {
+        } else if CLIPS.contains(&ext) {
             crate::clip::probe(&path)
                 .map(|info| (info.frames, Some(info.fps), Some(info.duration_s)))
+        } else if IMAGES
+            .iter()
+            .chain(CLIPS)
+            .any(|known| known.eq_ignore_ascii_case(ext))
+        {
+            inventory.problems.push(Problem::WrongKind {
+                message: format!(
+                    "the session reads `.{}` in lower case: rename the file and write its template so",
+                    ext.to_ascii_lowercase()
+                ),
+                file,
+            });
+            continue;
         } else {
             inventory.problems.push(Problem::WrongKind {
                 message: format!(
@@ -169,8 +183,8 @@ fn strip_path(message: &str, path: &Path) -> String {
     message.strip_prefix(&prefix).unwrap_or(message).to_owned()
 }
 
-/// Every file below `dir`, relative with `/`, sorted; unreadable folders are skipped (the
-/// named files are checked one by one anyway).
+/// Every file below `dir`, relative with `/`, sorted; unreadable folders and links to folders
+/// are skipped (a link to a parent would loop; the named files are checked one by one anyway).
 fn folder_files(dir: &Path) -> Vec<String> {
     let mut out = Vec::new();
     let mut stack: Vec<PathBuf> = vec![dir.to_path_buf()];
@@ -180,8 +194,13 @@ fn folder_files(dir: &Path) -> Vec<String> {
         };
         for entry in entries.flatten() {
             let path = entry.path();
-            if path.is_dir() {
+            let Ok(kind) = entry.file_type() else {
+                continue;
+            };
+            if kind.is_dir() {
                 stack.push(path);
+            } else if kind.is_symlink() && path.is_dir() {
+                continue;
             } else if let Ok(relative) = path.strip_prefix(dir) {
                 let parts: Vec<String> = relative
                     .components()
@@ -218,6 +237,9 @@ pub fn write(protocol: &Protocol, dir: &Path, inventory: &Inventory) -> Result<P
     let temporary = dir.join(format!(".{}.partial", crate::stimuli::MANIFEST));
     std::fs::write(&temporary, text + "\n")
         .and_then(|()| std::fs::rename(&temporary, &path))
-        .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&temporary);
+            format!("{}: cannot write: {e}", path.display())
+        })?;
     Ok(path)
 }

@@ -39,9 +39,11 @@ fn collect(protocol: &protocols::Protocol, participants: u32, seed: u64, name: &
 }
 
 fn report_of(protocol: &protocols::Protocol, results: &Path) -> analysis::report::Report {
-    let files =
-        analysis::report::trials::find_trial_files(std::slice::from_ref(&results.to_path_buf()))
-            .unwrap();
+    let files = analysis::report::trials::find_trial_files(
+        std::slice::from_ref(&results.to_path_buf()),
+        &analysis::input::ReadOptions::default(),
+    )
+    .unwrap();
     let options = ReportOptions {
         allow_incomplete: true,
         ..ReportOptions::new(results.join("unused-report"))

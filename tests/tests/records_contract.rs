@@ -95,7 +95,11 @@ fn the_report_reads_what_the_session_wrote_for_every_example() {
         let _ = std::fs::remove_dir_all(&dir);
         study_app::simulate::simulate(protocol, &dir, 3, 11, std::time::Duration::ZERO, None)
             .unwrap();
-        let files = analysis::report::trials::find_trial_files(std::slice::from_ref(&dir)).unwrap();
+        let files = analysis::report::trials::find_trial_files(
+            std::slice::from_ref(&dir),
+            &analysis::input::ReadOptions::default(),
+        )
+        .unwrap();
         assert_eq!(files.len(), 3);
         let trials = analysis::report::trials::read_trials(
             &files,

@@ -48,7 +48,8 @@ pub fn read(
     progress: &mut dyn FnMut(&str),
 ) -> Result<PilotModel, PowerError> {
     let fail = |e: String| PowerError::Pilot(e);
-    let files = crate::report::trials::find_trial_files(inputs).map_err(|e| fail(e.to_string()))?;
+    let files = crate::report::trials::find_trial_files(inputs, &options.mapping.input)
+        .map_err(|e| fail(e.to_string()))?;
     progress(&format!("reading the pilot's {} file(s)", files.len()));
     let read = crate::report::trials::read_trials(&files, protocol, &options.mapping)
         .map_err(|e| fail(e.to_string()))?;

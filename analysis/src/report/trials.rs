@@ -163,12 +163,16 @@ pub enum TrialsError {
 }
 
 /// Mien's trial files under `inputs`: folders are searched recursively for `*_trials.csv`
-/// ([`crate::input::find_files`] without a path pattern).
-pub fn find_trial_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, TrialsError> {
-    Ok(crate::input::find_files(
-        inputs,
-        &crate::input::ReadOptions::default(),
-    )?)
+/// ([`crate::input::find_files`]; `options` for its size limit, without a path pattern).
+pub fn find_trial_files(
+    inputs: &[PathBuf],
+    options: &crate::input::ReadOptions,
+) -> Result<Vec<PathBuf>, TrialsError> {
+    let options = crate::input::ReadOptions {
+        path_pattern: None,
+        ..options.clone()
+    };
+    Ok(crate::input::find_files(inputs, &options)?)
 }
 
 /// The file's column names and the rows the filters keep, read once with the csv crate.
