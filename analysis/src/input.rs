@@ -340,6 +340,100 @@ fn walkdir(dir: &Path) -> Result<Vec<PathBuf>, FindError> {
     Ok(out)
 }
 
+/// Several files read as one table of the columns a command needs: each file must have them
+/// all (by name, in any order); each row remembers its file and line.
+#[derive(Debug, Clone, Default)]
+pub struct Combined {
+    /// The needed columns, in the order asked for.
+    pub names: Vec<String>,
+    pub rows: Vec<csv::StringRecord>,
+    /// Per row: its file (index into `files`) and the column numbers of `names` in that file.
+    origin: Vec<u32>,
+    layouts: Vec<Vec<usize>>,
+    pub files: Vec<PathBuf>,
+}
+
+impl Combined {
+    /// `file:line:column` of a row's value in column `name`.
+    pub fn place(&self, row: usize, name: &str) -> String {
+        let file = self.origin.get(row).copied().unwrap_or(0) as usize;
+        let line = self
+            .rows
+            .get(row)
+            .and_then(|r| r.position())
+            .map_or(0, csv::Position::line);
+        let column = self
+            .names
+            .iter()
+            .position(|n| n == name)
+            .and_then(|i| self.layouts.get(file).map(|l| l[i] + 1))
+            .unwrap_or(0);
+        format!("{}:{line}:{column}", self.files[file].display())
+    }
+}
+
+/// Reads `files` (as [`find_files`] found them), keeping the columns `needed` and the rows
+/// where every `filters` column has its value.
+pub fn read_combined(
+    files: &[PathBuf],
+    options: &ReadOptions,
+    needed: &[String],
+    filters: &[(String, String)],
+) -> Result<Combined, String> {
+    let mut names: Vec<String> = needed.to_vec();
+    for (column, _) in filters {
+        if !names.contains(column) {
+            names.push(column.clone());
+        }
+    }
+    let mut combined = Combined {
+        names: needed.to_vec(),
+        files: files.to_vec(),
+        ..Combined::default()
+    };
+    for (f, path) in files.iter().enumerate() {
+        let table = read_table(path, options).map_err(|e| e.describe(path))?;
+        let mut layout = Vec::with_capacity(names.len());
+        for name in &names {
+            let Some(i) = table.names.iter().position(|n| n == name) else {
+                let suggestion = table
+                    .names
+                    .iter()
+                    .map(|n| (strsim::jaro_winkler(n, name), n))
+                    .filter(|(s, _)| *s > 0.8)
+                    .max_by(|a, b| a.0.total_cmp(&b.0))
+                    .map_or(String::new(), |(_, n)| format!(" (did you mean `{n}`?)"));
+                return Err(format!(
+                    "{}:1: no column `{name}`{suggestion}\n  help: its columns are {}",
+                    path.display(),
+                    protocols::diagnostic::short_list(&table.names)
+                ));
+            };
+            layout.push(i);
+        }
+        let filter_columns: Vec<usize> = filters
+            .iter()
+            .map(|(c, _)| layout[names.iter().position(|n| n == c).unwrap_or(0)])
+            .collect();
+        'rows: for row in &table.rows {
+            for ((_, value), &i) in filters.iter().zip(&filter_columns) {
+                if row.get(i).map(str::trim) != Some(value.as_str()) {
+                    continue 'rows;
+                }
+            }
+            let mut record: csv::StringRecord = layout[..needed.len()]
+                .iter()
+                .map(|&i| row.get(i).unwrap_or(""))
+                .collect();
+            record.set_position(row.position().cloned());
+            combined.rows.push(record);
+            combined.origin.push(f as u32);
+        }
+        combined.layouts.push(layout[..needed.len()].to_vec());
+    }
+    Ok(combined)
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum FindError {
     #[error("{path}: cannot read: {message}")]

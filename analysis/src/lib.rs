@@ -8,6 +8,7 @@ pub mod anova;
 pub mod design;
 pub mod input;
 pub mod load;
+pub mod mixed;
 pub mod nonparametric;
 pub mod normality;
 pub mod posthoc;

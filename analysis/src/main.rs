@@ -40,6 +40,60 @@ enum Command {
     /// size, effects from the protocol's [simulation] table or a pilot, each analysed as the
     /// report would; power ± Monte-Carlo SE per effect as a table, JSON and power curves.
     Power(PowerArgs),
+    /// Mixed-effects models of trial-level data, as lme4: linear (REML or ML) or binomial
+    /// (logit, Laplace), crossed random intercepts and random slopes written as lme4 formulas;
+    /// likelihood-ratio tests per term (afex), Satterthwaite F tests (lmerTest), marginal
+    /// means and pairwise contrasts (emmeans).
+    Mixed(MixedArgs),
+}
+
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Example (accuracy per trial of the reference study):\n  \
+    analysis mixed results/miencap --where is_practice=false \\\n    \
+    --formula \"expression_correct ~ method * character + emotion + (1 | participant_id) + (1 | stimulus_id)\" \\\n    \
+    --family binomial --emmeans method"
+)]
+struct MixedArgs {
+    /// Long-format tables (CSV, TSV, .xlsx …): one row per trial; several files, globs and
+    /// folders are read as one.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    #[command(flatten)]
+    input: InputArgs,
+    /// The model as lme4 writes it: `y ~ a * b + (1 + a | participant) + (1 | item)`;
+    /// `cbind(successes, failures)` for binomial counts, `factor(x)` for a numeric factor,
+    /// `(x || g)` for uncorrelated random effects (lme4's expansion).
+    #[arg(long)]
+    formula: String,
+    /// gaussian (a linear mixed model) or binomial (logit link; 0/1 or cbind response).
+    #[arg(long, value_enum, default_value_t = FamilyArg::Gaussian)]
+    family: FamilyArg,
+    /// Fit a linear model by maximum likelihood instead of REML.
+    #[arg(long)]
+    ml: bool,
+    /// Keep only rows where COLUMN equals VALUE; repeatable.
+    #[arg(long = "where", value_name = "COLUMN=VALUE", value_parser = parse_pair)]
+    filters: Vec<(String, String)>,
+    /// Level order of a factor, e.g. `method=blendshape,nrt,rt` (default: byte order, as R in
+    /// the C locale); repeatable.
+    #[arg(long = "levels", value_name = "FACTOR=L1,L2,…", value_parser = parse_pair)]
+    levels: Vec<(String, String)>,
+    /// Marginal means and pairwise contrasts (Bonferroni and Holm) of these factors.
+    #[arg(long, value_delimiter = ',')]
+    emmeans: Vec<String>,
+    /// Skip the likelihood-ratio tests (one ML refit per fixed term).
+    #[arg(long)]
+    no_lrt: bool,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum FamilyArg {
+    Gaussian,
+    Binomial,
 }
 
 #[derive(Debug, clap::Args)]
@@ -283,6 +337,7 @@ fn main() -> ExitCode {
         Command::Anova(args) => anova(args),
         Command::Report(args) => report(args),
         Command::Power(args) => power(args),
+        Command::Mixed(args) => mixed(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -293,9 +348,9 @@ fn main() -> ExitCode {
     }
 }
 
-fn anova(args: AnovaArgs) -> Result<(), String> {
-    let level_order: BTreeMap<String, Vec<String>> = args
-        .levels
+/// `--levels factor=a,b,c` arguments as factor → levels.
+fn level_orders(pairs: &[(String, String)]) -> BTreeMap<String, Vec<String>> {
+    pairs
         .iter()
         .map(|(factor, levels)| {
             (
@@ -303,7 +358,63 @@ fn anova(args: AnovaArgs) -> Result<(), String> {
                 levels.split(',').map(|l| l.trim().to_owned()).collect(),
             )
         })
-        .collect();
+        .collect()
+}
+
+fn mixed(args: MixedArgs) -> Result<(), String> {
+    use analysis::mixed;
+    let formula = mixed::formula::parse(&args.formula).map_err(|e| e.to_string())?;
+    let read = args.input.options();
+    let files = analysis::input::find_files(&args.files, &read).map_err(|e| e.to_string())?;
+    let columns = formula.columns();
+    let data = analysis::input::read_combined(&files, &read, &columns, &args.filters)?;
+    if data.rows.is_empty() {
+        return Err(format!(
+            "no rows to analyse{}",
+            if args.filters.is_empty() {
+                String::new()
+            } else {
+                " where ".to_owned()
+                    + &args
+                        .filters
+                        .iter()
+                        .map(|(c, v)| format!("{c}={v}"))
+                        .collect::<Vec<_>>()
+                        .join(" and ")
+                    + "\n  help: check the --where values"
+            }
+        ));
+    }
+    let levels = level_orders(&args.levels);
+    let family = match args.family {
+        FamilyArg::Gaussian => mixed::Family::Gaussian,
+        FamilyArg::Binomial => mixed::Family::Binomial,
+    };
+    let design = mixed::design_from_table(&formula, &data, &read, family, &levels)?;
+    let options = mixed::FitOptions {
+        family,
+        reml: !args.ml,
+    };
+    if args.ml && family == mixed::Family::Binomial {
+        return Err("--ml applies to linear models; a binomial GLMM is always fitted by maximum likelihood (Laplace)".into());
+    }
+    let report_options = mixed::ReportOptions {
+        lrt: !args.no_lrt,
+        emmeans: args.emmeans,
+    };
+    let report = mixed::report(&formula, &design, options, &report_options)
+        .map_err(|e| format!("--formula `{}`: {e}", formula.text))?;
+    if args.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+        println!("{text}");
+    } else {
+        print!("{}", mixed::table::render(&report));
+    }
+    Ok(())
+}
+
+fn anova(args: AnovaArgs) -> Result<(), String> {
+    let level_order = level_orders(&args.levels);
     let spec = Spec {
         subject: args.subject,
         within: args.within,

@@ -7,7 +7,8 @@ use std::fmt::Write;
 use crate::report::apa::decimal as num;
 use crate::{Adjustment, AnovaReport};
 
-fn p_text(p: f64) -> String {
+/// A p-value as APA tables print it: `.034`, `<.001`.
+pub(crate) fn p_text(p: f64) -> String {
     if p.is_nan() {
         "n/a".into()
     } else if p < 0.001 {

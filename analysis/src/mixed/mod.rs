@@ -1,0 +1,594 @@
+//! Mixed-effects models for trial-level data, equal to lme4 (Bates, Mächler, Bolker & Walker
+//! 2015, J. Stat. Softw. 67(1)): linear mixed models by REML or ML, binomial (logit) GLMMs by
+//! the Laplace approximation; crossed random intercepts, correlated or uncorrelated random
+//! slopes; likelihood-ratio tests per term as afex `mixed(method = "LRT")`, Satterthwaite F
+//! tests as lmerTest, estimated marginal means and pairwise contrasts as emmeans.
+//!
+//! Pure: [`formula::parse`] and [`design::build`] turn text into matrices, [`fit`] and
+//! [`report`] turn matrices into numbers. Reading files is the binary's job.
+
+pub mod design;
+pub mod factor;
+pub mod formula;
+mod inference;
+pub mod model;
+pub mod optimize;
+pub mod table;
+
+use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
+
+pub use design::{Data, Design, DesignError, DesignOptions, Family};
+pub use formula::{Formula, FormulaError};
+pub use inference::{Contrast, MarginalMean, SatterthwaiteTest, TermLrt};
+
+use factor::Structure;
+use model::Counts;
+
+/// How to fit.
+#[derive(Debug, Clone, Copy)]
+pub struct FitOptions {
+    pub family: Family,
+    /// REML for a linear model (lme4's default); ML otherwise. Ignored for a GLMM (always ML).
+    pub reml: bool,
+}
+
+/// A fitted model: the estimates and what the inference needs.
+#[derive(Debug, Clone)]
+pub struct Fitted {
+    pub family: Family,
+    pub reml: bool,
+    /// The relative covariance factors' entries (lme4's θ), each diagonal ≥ 0.
+    pub theta: Vec<f64>,
+    pub beta: DVector<f64>,
+    /// The covariance of β̂: σ²(R_X'R_X)⁻¹ for a linear model; for a GLMM twice the inverse
+    /// Hessian of the Laplace deviance in (θ, β), its β block (lme4's `vcov` with
+    /// `use.hessian`, its default for a glmer fit).
+    pub cov_beta: DMatrix<f64>,
+    /// The residual SD of a linear model.
+    pub sigma: Option<f64>,
+    /// −2 log-likelihood at the optimum (the REML criterion for a REML fit).
+    pub criterion: f64,
+    pub converged: bool,
+    pub relative_gradient: f64,
+    pub evaluations: usize,
+    pub structure: Structure,
+    /// For Satterthwaite: (R_X'R_X)⁻¹ and the criterion in (θ, σ).
+    linear: Option<LinearInternals>,
+}
+
+#[derive(Debug, Clone)]
+struct LinearInternals {
+    y: DVector<f64>,
+}
+
+impl Fitted {
+    pub fn loglik(&self) -> f64 {
+        -self.criterion / 2.0
+    }
+
+    /// θ entries whose factor diagonal is below lme4's `isSingular` tolerance (1e-4).
+    pub fn singular(&self) -> bool {
+        let mut at = 0;
+        for &(p, _, _) in &self.structure.terms {
+            for c in 0..p {
+                for r in c..p {
+                    if r == c && self.theta[at] < 1e-4 {
+                        return true;
+                    }
+                    at += 1;
+                }
+            }
+        }
+        false
+    }
+
+    /// Number of parameters: fixed effects, θ, and σ for a linear model.
+    pub fn parameters(&self) -> usize {
+        self.beta.len() + self.theta.len() + usize::from(self.sigma.is_some())
+    }
+}
+
+/// What went wrong in a fit (the data are fine but the numbers are not).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitError(pub String);
+
+impl std::fmt::Display for FitError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Flips columns of each relative covariance factor so its diagonal is ≥ 0 (the likelihood
+/// depends on ΛΛ' only, so the optimiser runs unbounded and the sign is fixed afterwards).
+fn fold_theta(structure: &Structure, theta: &[f64]) -> Vec<f64> {
+    let mut folded = theta.to_vec();
+    let mut start = 0;
+    for &(p, _, _) in &structure.terms {
+        // offsets[r][c]: where T[r, c] is in θ (column-major lower triangle).
+        let mut offsets = vec![vec![0usize; p]; p];
+        let mut k = start;
+        for c in 0..p {
+            for row in offsets.iter_mut().skip(c) {
+                row[c] = k;
+                k += 1;
+            }
+        }
+        for c in 0..p {
+            if folded[offsets[c][c]] < 0.0 {
+                for row in offsets.iter().skip(c) {
+                    folded[row[c]] = -folded[row[c]];
+                }
+            }
+        }
+        start = k;
+    }
+    folded
+}
+
+/// The design of `formula` over a table read by [`crate::input::read_combined`]: each bad
+/// value is reported at its `file:line:column`.
+pub fn design_from_table(
+    formula: &Formula,
+    data: &crate::input::Combined,
+    read: &crate::input::ReadOptions,
+    family: Family,
+    levels: &std::collections::BTreeMap<String, Vec<String>>,
+) -> Result<Design, String> {
+    let number = |t: &str| read.number(t);
+    design::build(
+        formula,
+        Data {
+            names: &data.names,
+            rows: &data.rows,
+        },
+        &DesignOptions {
+            family,
+            number: &number,
+            levels,
+        },
+    )
+    .map_err(|e| match e {
+        DesignError::NoColumn { column, suggestion } => format!(
+            "--formula names the column `{column}`, which the data do not have{}",
+            suggestion.map_or(String::new(), |s| format!(" (did you mean `{s}`?)"))
+        ),
+        DesignError::Value {
+            row,
+            column,
+            message,
+        } => format!("{}: {message}", data.place(row, &column)),
+        DesignError::Model(message) => format!("--formula `{}`: {message}", formula.text),
+    })
+}
+
+/// Fits the model to its design.
+pub fn fit(design: &Design, options: FitOptions) -> Result<Fitted, FitError> {
+    fit_columns(design, &design.x, options)
+}
+
+/// Fits with the fixed-effects matrix `x` (the design's, or one without a term for a test).
+pub fn fit_columns(
+    design: &Design,
+    x: &DMatrix<f64>,
+    options: FitOptions,
+) -> Result<Fitted, FitError> {
+    let structure = Structure::new(&design.random);
+    let n = x.nrows();
+    let p = x.ncols();
+    let start = structure.theta_start();
+    match (&design.outcome, options.family) {
+        (design::Outcome::Numeric(y), Family::Gaussian) => {
+            let y = DVector::from_column_slice(y);
+            let reml = options.reml;
+            let mut criterion = |theta: &[f64]| {
+                model::linear_solution(&structure, x, &y, theta)
+                    .map_or(f64::INFINITY, |s| model::linear_criterion(&s, n, p, reml))
+            };
+            let minimum = optimize::minimize(&mut criterion, &start, 500, 1e-9);
+            let theta = fold_theta(&structure, &minimum.x);
+            let solution = model::linear_solution(&structure, x, &y, &theta)
+                .ok_or_else(|| FitError("the fixed effects are not estimable at the optimum".into()))?;
+            let dof = if reml { n - p } else { n } as f64;
+            let sigma2 = solution.pwrss / dof;
+            Ok(Fitted {
+                family: Family::Gaussian,
+                reml,
+                theta,
+                beta: solution.beta.clone(),
+                cov_beta: &solution.rx_inverse * sigma2,
+                sigma: Some(sigma2.sqrt()),
+                criterion: model::linear_criterion(&solution, n, p, reml),
+                converged: minimum.converged,
+                relative_gradient: minimum.relative_gradient,
+                evaluations: minimum.evaluations,
+                structure,
+                linear: Some(LinearInternals { y }),
+            })
+        }
+        (design::Outcome::Binomial { successes, trials }, Family::Binomial) => {
+            let counts = Counts::new(successes.clone(), trials.clone());
+            fit_binomial(structure, x, &counts)
+        }
+        _ => Err(FitError(
+            "the response does not match the family (a number for gaussian, 0/1 or cbind for binomial)".into(),
+        )),
+    }
+}
+
+fn fit_binomial(
+    structure: Structure,
+    x: &DMatrix<f64>,
+    counts: &Counts,
+) -> Result<Fitted, FitError> {
+    let q = structure.q;
+    let p = x.ncols();
+    let nt = structure.theta_len();
+    let beta0 = model::glm_start(x, counts);
+    // Stage 1 (lme4's nAGQ = 0 fit): θ alone, (u, β) at their joint conditional mode.
+    let mut u_warm = DVector::zeros(q);
+    let mut beta_warm = beta0.clone();
+    let mut stage1 = |theta: &[f64]| {
+        let zl = structure.z_lambda(theta);
+        match model::pirls(&zl, x, counts, &beta_warm, &u_warm, true) {
+            Some(mode) => {
+                u_warm = mode.u;
+                beta_warm = mode.beta;
+                mode.deviance
+            }
+            None => f64::INFINITY,
+        }
+    };
+    let first = optimize::minimize(&mut stage1, &structure.theta_start(), 200, 1e-7);
+    let theta1 = fold_theta(&structure, &first.x);
+    let zl = structure.z_lambda(&theta1);
+    let mode = model::pirls(&zl, x, counts, &beta0, &DVector::zeros(q), true)
+        .ok_or_else(|| FitError("PIRLS failed at the first stage's optimum".into()))?;
+    // Stage 2: (θ, β) together on the Laplace deviance, u at its conditional mode.
+    let mut start: Vec<f64> = theta1.clone();
+    start.extend(mode.beta.iter());
+    let mut u_warm = mode.u.clone();
+    let mut laplace = |params: &[f64]| {
+        let (theta, beta) = params.split_at(nt);
+        let zl = structure.z_lambda(theta);
+        let beta = DVector::from_column_slice(beta);
+        match model::pirls(&zl, x, counts, &beta, &u_warm, false) {
+            Some(mode) => {
+                if mode.converged {
+                    u_warm = mode.u;
+                }
+                mode.deviance
+            }
+            None => f64::INFINITY,
+        }
+    };
+    let second = optimize::minimize(&mut laplace, &start, 500, 1e-9);
+    let mut params = second.x.clone();
+    let theta = fold_theta(&structure, &params[..nt]);
+    params[..nt].copy_from_slice(&theta);
+    let hessian = optimize::hessian(&mut laplace, &params);
+    let inverse = hessian
+        .clone()
+        .try_inverse()
+        .ok_or_else(|| FitError("the Laplace deviance's Hessian is singular at the optimum; the model is not identified".into()))?;
+    let cov_beta = inverse.view((nt, nt), (p, p)).into_owned() * 2.0;
+    let cov_beta = (&cov_beta + cov_beta.transpose()) * 0.5;
+    let criterion = laplace(&params);
+    Ok(Fitted {
+        family: Family::Binomial,
+        reml: false,
+        theta,
+        beta: DVector::from_column_slice(&params[nt..]),
+        cov_beta,
+        sigma: None,
+        criterion,
+        converged: second.converged,
+        relative_gradient: second.relative_gradient,
+        evaluations: first.evaluations + second.evaluations,
+        structure,
+        linear: None,
+    })
+}
+
+/// A variance component of the report (lme4's `VarCorr`).
+#[derive(Debug, Clone, Serialize)]
+pub struct VarianceComponent {
+    pub group: String,
+    pub term: String,
+    pub variance: f64,
+    pub sd: f64,
+    /// Correlations with the term's earlier columns, in their order.
+    pub corr: Vec<Correlation>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Correlation {
+    pub with: String,
+    pub r: f64,
+}
+
+/// A fixed effect of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct FixedEffect {
+    pub term: String,
+    pub estimate: f64,
+    pub se: f64,
+    /// The Wald z of a GLMM, `None` for a linear model.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub z: Option<f64>,
+    /// The t of a linear model with its Satterthwaite df.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub df: Option<f64>,
+    pub p: f64,
+}
+
+/// The variance components of a fit, in lme4's order, with the residual last.
+pub fn variance_components(design: &Design, fitted: &Fitted) -> Vec<VarianceComponent> {
+    let scale = fitted.sigma.map_or(1.0, |s| s * s);
+    let factors = fitted.structure.factors(&fitted.theta);
+    let mut out = Vec::new();
+    for (block, t) in design.random.iter().zip(&factors) {
+        let cov = t * t.transpose() * scale;
+        for j in 0..block.columns.len() {
+            let sd = cov[(j, j)].sqrt();
+            let corr = (0..j)
+                .map(|k| Correlation {
+                    with: block.columns[k].clone(),
+                    r: cov[(j, k)] / (sd * cov[(k, k)].sqrt()),
+                })
+                .collect();
+            out.push(VarianceComponent {
+                group: block.group.clone(),
+                term: block.columns[j].clone(),
+                variance: cov[(j, j)],
+                sd,
+                corr,
+            });
+        }
+    }
+    if let Some(s) = fitted.sigma {
+        out.push(VarianceComponent {
+            group: "Residual".into(),
+            term: String::new(),
+            variance: s * s,
+            sd: s,
+            corr: Vec::new(),
+        });
+    }
+    out
+}
+
+/// Everything `analysis mixed` reports, in the shape of its `--json` output.
+#[derive(Debug, Clone, Serialize)]
+pub struct MixedReport {
+    pub formula: String,
+    pub family: &'static str,
+    pub method: &'static str,
+    pub nobs: usize,
+    pub rows_missing: usize,
+    /// Grouping factors and their number of levels.
+    pub groups: Vec<GroupSize>,
+    /// Factor → levels in the order coded (sum-to-zero: level k is minus the sum of the
+    /// others' columns).
+    pub levels: Vec<FactorLevels>,
+    pub loglik: f64,
+    #[serde(rename = "-2loglik")]
+    pub minus_two_loglik: f64,
+    pub reml_criterion: Option<f64>,
+    pub aic: f64,
+    pub bic: f64,
+    pub df: usize,
+    pub theta: Vec<f64>,
+    pub sigma: Option<f64>,
+    pub singular: bool,
+    pub converged: bool,
+    pub fixed: Vec<FixedEffect>,
+    pub random: Vec<VarianceComponent>,
+    pub lrt: Vec<TermLrt>,
+    pub satterthwaite: Vec<SatterthwaiteTest>,
+    pub emmeans: Vec<MarginalMean>,
+    pub contrasts: Vec<Contrast>,
+    pub warnings: Vec<String>,
+    pub conventions: Vec<(&'static str, &'static str)>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GroupSize {
+    pub group: String,
+    pub levels: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FactorLevels {
+    pub factor: String,
+    pub levels: Vec<String>,
+}
+
+/// What the report computes besides the fit.
+#[derive(Debug, Clone, Default)]
+pub struct ReportOptions {
+    /// Likelihood-ratio tests of every fixed term (ML refits).
+    pub lrt: bool,
+    /// Factors whose marginal means and pairwise contrasts are wanted.
+    pub emmeans: Vec<String>,
+}
+
+/// Fits and tests: the whole report of one model.
+pub fn report(
+    formula: &Formula,
+    design: &Design,
+    options: FitOptions,
+    report_options: &ReportOptions,
+) -> Result<MixedReport, FitError> {
+    let fitted = fit(design, options)?;
+    let n = design.x.nrows();
+    let mut warnings = Vec::new();
+    if !fitted.converged {
+        warnings.push(format!(
+            "the optimiser did not converge (max |relative gradient| {:.2e}); the estimates may be off: simplify the random effects or rescale covariates",
+            fitted.relative_gradient
+        ));
+    }
+    if fitted.singular() {
+        warnings.push(
+            "singular fit: a variance is estimated as (nearly) zero or a correlation as ±1 (lme4's isSingular, tolerance 1e-4); consider simplifying the random effects".into(),
+        );
+    }
+    if design.rows_missing > 0 {
+        warnings.push(format!(
+            "{} row{} with a missing value in a column the model reads left out",
+            design.rows_missing,
+            if design.rows_missing == 1 { "" } else { "s" }
+        ));
+    }
+    let satterthwaite = match options.family {
+        Family::Gaussian => inference::satterthwaite(design, &fitted),
+        Family::Binomial => Ok(Vec::new()),
+    };
+    let (satterthwaite, coefficient_df) = match satterthwaite {
+        Ok(tests) => {
+            let df = inference::coefficient_df(design, &fitted).unwrap_or_default();
+            (tests, df)
+        }
+        Err(e) => {
+            warnings.push(format!("no Satterthwaite tests: {e}"));
+            (Vec::new(), Vec::new())
+        }
+    };
+    let normal = statrs::distribution::Normal::standard();
+    let fixed = design
+        .x_names
+        .iter()
+        .enumerate()
+        .map(|(j, name)| {
+            let estimate = fitted.beta[j];
+            let se = fitted.cov_beta[(j, j)].sqrt();
+            let ratio = estimate / se;
+            match options.family {
+                Family::Binomial => FixedEffect {
+                    term: name.clone(),
+                    estimate,
+                    se,
+                    z: Some(ratio),
+                    t: None,
+                    df: None,
+                    p: 2.0 * statrs::distribution::ContinuousCDF::sf(&normal, ratio.abs()),
+                },
+                Family::Gaussian => {
+                    let df = coefficient_df.get(j).copied();
+                    let p = df.map_or(f64::NAN, |df| inference::t_two_sided(ratio, df));
+                    FixedEffect {
+                        term: name.clone(),
+                        estimate,
+                        se,
+                        z: None,
+                        t: Some(ratio),
+                        df,
+                        p,
+                    }
+                }
+            }
+        })
+        .collect();
+    let lrt = if report_options.lrt {
+        inference::likelihood_ratio_tests(design, options)?
+    } else {
+        Vec::new()
+    };
+    let (emmeans, contrasts) =
+        inference::marginal_means(design, &fitted, &report_options.emmeans).map_err(FitError)?;
+    let k = fitted.parameters();
+    let criterion = fitted.criterion;
+    let levels = design
+        .variables
+        .iter()
+        .filter_map(|(name, coding)| match coding {
+            design::Coding::Factor { levels } => Some(FactorLevels {
+                factor: name.clone(),
+                levels: levels.clone(),
+            }),
+            design::Coding::Numeric { .. } => None,
+        })
+        .collect();
+    Ok(MixedReport {
+        formula: formula.text.clone(),
+        family: match options.family {
+            Family::Gaussian => "gaussian",
+            Family::Binomial => "binomial",
+        },
+        method: match (options.family, fitted.reml) {
+            (Family::Binomial, _) => "Laplace (nAGQ = 1)",
+            (Family::Gaussian, true) => "REML",
+            (Family::Gaussian, false) => "ML",
+        },
+        nobs: n,
+        rows_missing: design.rows_missing,
+        groups: design
+            .random
+            .iter()
+            .map(|b| GroupSize {
+                group: b.group.clone(),
+                levels: b.levels.len(),
+            })
+            .collect(),
+        levels,
+        loglik: fitted.loglik(),
+        minus_two_loglik: criterion,
+        reml_criterion: fitted.reml.then_some(criterion),
+        aic: criterion + 2.0 * k as f64,
+        bic: criterion + (n as f64).ln() * k as f64,
+        df: k,
+        theta: fitted.theta.clone(),
+        sigma: fitted.sigma,
+        singular: fitted.singular(),
+        converged: fitted.converged,
+        fixed,
+        random: variance_components(design, &fitted),
+        lrt,
+        satterthwaite,
+        emmeans,
+        contrasts,
+        warnings,
+        conventions: conventions(),
+    })
+}
+
+/// The conventions behind the numbers.
+pub fn conventions() -> Vec<(&'static str, &'static str)> {
+    vec![
+        (
+            "coding",
+            "factors sum-to-zero coded (R's contr.sum): a factor of k levels has columns 1..k−1, level k is minus their sum; levels in byte order unless --levels orders them",
+        ),
+        (
+            "loglik",
+            "linear: the REML log-likelihood for a REML fit (lme4's logLik), the ML one otherwise; binomial: the Laplace approximation (lme4's logLik of a glmer fit). -2loglik is −2 × loglik; lme4's deviance() of a GLMM is a different quantity",
+        ),
+        (
+            "double_bar",
+            "(1 + x || g) is lme4's expansion (1 | g) + (0 + x | g): for a factor x that is one block of indicator columns with correlations among them",
+        ),
+        (
+            "optimizer",
+            "BFGS on central differences (lme4 uses bobyqa/Nelder-Mead); converged means the gradient vanished, as lme4's relative-gradient check",
+        ),
+        (
+            "vcov",
+            "linear: σ²(R_X'R_X)⁻¹; binomial: from the finite-difference Hessian of the Laplace deviance in (θ, β), lme4's default for glmer",
+        ),
+        (
+            "lrt",
+            "afex mixed(method = \"LRT\"): each term's columns dropped (others kept, type III-like), full and reduced model refitted by ML",
+        ),
+        (
+            "satterthwaite",
+            "lmerTest: denominator df from the Hessian of the unprofiled REML/ML criterion in (θ, σ) and the Jacobian of Var(β̂); F tests of a term's coefficient rows",
+        ),
+        (
+            "emmeans",
+            "equal weights over the other factors' levels, covariates at their mean; asymptotic (z) inference; binomial means back-transformed to probabilities (delta-method SE), contrasts on the logit scale",
+        ),
+    ]
+}
