@@ -363,7 +363,7 @@ fn level_orders(pairs: &[(String, String)]) -> BTreeMap<String, Vec<String>> {
 
 fn mixed(args: MixedArgs) -> Result<(), String> {
     use analysis::mixed;
-    let formula = mixed::formula::parse(&args.formula).map_err(|e| e.to_string())?;
+    let formula = mixed::formula::parse(&args.formula).map_err(|e| format!("--{e}"))?;
     let read = args.input.options();
     let files = analysis::input::find_files(&args.files, &read).map_err(|e| e.to_string())?;
     let columns = formula.columns();

@@ -734,3 +734,121 @@ fn data_files_beyond_the_input_limit_are_refused_before_reading() {
         stderr(&anova)
     );
 }
+
+fn mixed_fixture(name: &str) -> String {
+    fixture(&format!("mixed/{name}.csv"))
+}
+
+#[test]
+fn mixed_json_has_the_documented_keys_and_the_table_prints() {
+    let data = mixed_fixture("cbpp");
+    let formula = "cbind(incidence, size - incidence) ~ period + (1 | herd)";
+    let out = analysis(&[
+        "mixed",
+        &data,
+        "--formula",
+        formula,
+        "--family",
+        "binomial",
+        "--emmeans",
+        "period",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "loglik",
+        "-2loglik",
+        "reml_criterion",
+        "singular",
+        "converged",
+        "fixed",
+        "random",
+        "lrt",
+        "satterthwaite",
+        "emmeans",
+        "contrasts",
+        "warnings",
+        "levels",
+    ] {
+        assert!(json.get(key).is_some(), "--json lacks `{key}`");
+    }
+    for key in ["term", "estimate", "se", "z", "p"] {
+        assert!(json["fixed"][0].get(key).is_some(), "fixed[] lacks `{key}`");
+    }
+    for key in ["group", "term", "variance", "sd", "corr"] {
+        assert!(
+            json["random"][0].get(key).is_some(),
+            "random[] lacks `{key}`"
+        );
+    }
+    for key in ["term", "df", "chisq", "p"] {
+        assert!(json["lrt"][0].get(key).is_some(), "lrt[] lacks `{key}`");
+    }
+    assert_eq!(json["levels"][0]["levels"][0], "p1");
+    let table = analysis(&["mixed", &data, "--formula", formula, "--family", "binomial"]);
+    assert!(table.status.success(), "{}", stderr(&table));
+    let text = String::from_utf8_lossy(&table.stdout);
+    for line in [
+        "Laplace",
+        "period: 1 = p1",
+        "Random effects",
+        "Likelihood-ratio tests",
+    ] {
+        assert!(text.contains(line), "the table lacks {line}:\n{text}");
+    }
+}
+
+#[test]
+fn mixed_refuses_bad_models_naming_the_term() {
+    let sleep = mixed_fixture("sleepstudy_reml");
+    fails_with(
+        &[
+            "mixed",
+            &sleep,
+            "--formula",
+            "Reaction ~ Dayz + (1 | Subject)",
+        ],
+        &["`Dayz`", "did you mean `Days`"],
+    );
+    fails_with(
+        &[
+            "mixed",
+            &sleep,
+            "--formula",
+            "Reaction ~ log(Days) + (1 | Subject)",
+        ],
+        &["column 12", "unknown function `log`"],
+    );
+    fails_with(
+        &[
+            "mixed",
+            &sleep,
+            "--formula",
+            "Reaction ~ Days + (1 | Subject)",
+            "--family",
+            "binomial",
+        ],
+        &["sleepstudy_reml.csv:2:1", "neither 0 nor 1", "cbind"],
+    );
+    fails_with(
+        &[
+            "mixed",
+            &sleep,
+            "--formula",
+            "Reaction ~ Days + (1 | Subject)",
+            "--where",
+            "Subject=308",
+        ],
+        &["`Subject`", "1 level"],
+    );
+    fails_with(
+        &[
+            "mixed",
+            &sleep,
+            "--formula",
+            "Reaction ~ 1 + (1 + factor(Days) | Subject)",
+        ],
+        &["180 random effects (18 levels × 10 columns) for 180 observations"],
+    );
+}

@@ -380,3 +380,11 @@ fn the_reference_studys_accuracy_equals_glmer() {
     );
     compare_emmeans(&case, 1e-3);
 }
+
+#[test]
+fn the_display_intensity_example_equals_lme4() {
+    let case = compare("display_intensity_lmm", true);
+    compare_lrt(&case);
+    compare_satterthwaite(&case);
+    compare_emmeans(&case, 1e-4);
+}

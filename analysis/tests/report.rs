@@ -662,3 +662,97 @@ fn merged_folders_refuse_another_protocol_and_a_participant_in_two_groups() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The display-intensity example with a mixed model asked for in its `[[analyses]]` table.
+fn display_intensity_with(mixed_models: &str) -> String {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples/display-intensity.toml"),
+    )
+    .unwrap();
+    format!("{text}\n[[analyses]]\nmixed_models = [{mixed_models}]\n")
+}
+
+#[test]
+fn the_report_fits_the_mixed_models_its_analyses_ask_for() {
+    let dir = temp_out("mixed-protocol");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("display-intensity-mixed.toml");
+    let formula = "intensity ~ speaker * expression + display + (1 + speaker | participant)";
+    std::fs::write(&path, display_intensity_with(&format!("\"{formula}\""))).unwrap();
+    let protocol = protocols::load(&path).unwrap();
+    let out = temp_out("mixed");
+    let report = run(
+        &protocol,
+        &[fixture("afex/display_intensity_trials.csv")],
+        &ReportOptions::new(out.clone()),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(report.mixed_models.len(), 1);
+    let model = &report.mixed_models[0].model;
+    // The same model, fitted by lme4 on the same trials (fixtures/mixed).
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fixture("mixed/display_intensity_lmm.lme4.json")).unwrap(),
+    )
+    .unwrap();
+    let loglik = expected["loglik"].as_f64().unwrap();
+    assert!(
+        (model.loglik - loglik).abs() <= 1e-6 * loglik.abs(),
+        "report's logLik {} vs lme4 {loglik}",
+        model.loglik
+    );
+    for t in expected["lrt"].as_array().unwrap() {
+        let ours = model
+            .lrt
+            .iter()
+            .find(|x| x.term == t["term"].as_str().unwrap())
+            .unwrap();
+        let chisq = t["chisq"].as_f64().unwrap();
+        assert!(
+            (ours.chisq - chisq).abs() <= 1e-4 * chisq.max(1e-2),
+            "{}",
+            ours.term
+        );
+    }
+    let markdown = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(markdown.contains("## Mixed models"), "{markdown}");
+    assert!(markdown.contains(formula));
+    for table in ["fixed", "lrt", "emmeans"] {
+        assert!(
+            out.join(format!("tables/mixed_main_1_{table}.csv"))
+                .is_file()
+        );
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(json["mixed_models"][0]["model"]["formula"], formula);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_mixed_model_the_trials_cannot_have_is_refused_at_load() {
+    let dir = temp_out("mixed-refused");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bad.toml");
+    for (models, says) in [
+        (
+            "\"intensity ~ speakr + (1 | participant)\"",
+            "`speakr` is not a column",
+        ),
+        (
+            "\"intensity ~ log(speaker) + (1 | participant)\"",
+            "unknown function `log`",
+        ),
+        (
+            "\"speaker ~ expression + (1 | participant)\"",
+            "not a measured question",
+        ),
+    ] {
+        std::fs::write(&path, display_intensity_with(models)).unwrap();
+        let message = protocols::load(&path).unwrap_err().to_string();
+        assert!(message.contains(says), "{message}");
+        assert!(message.contains("bad.toml:"), "located: {message}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -110,6 +110,26 @@ pub struct AnalysisSpec {
     pub descriptives: Vec<Vec<String>>,
     pub bars: Bars,
     pub nonparametric: Nonparametric,
+    /// Trial-level mixed models fitted beside the ANOVAs.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub mixed_models: Vec<MixedModelSpec>,
+}
+
+/// The column of a mixed model's trial table that holds the participant.
+pub const MIXED_PARTICIPANT: &str = "participant";
+/// The column of a mixed model's trial table that holds the stimulus (the item).
+pub const MIXED_STIMULUS: &str = "stimulus";
+
+/// A trial-level mixed model of an analysis (`mixed_models = ["…"]`): fitted on every main
+/// trial of the analysis's sets (after the exclusions), one row per trial; the response is a
+/// question: a choice scored against a factor as its 0/1 correctness (a binomial GLMM), a
+/// scale or slider as its answer (a linear mixed model by REML).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MixedModelSpec {
+    pub formula: String,
+    /// The question id of the response.
+    pub response: String,
+    pub binomial: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -698,6 +718,7 @@ impl Validator<'_> {
                 }
             },
         };
+        let mixed_models = self.mixed_models(raw.mixed_models.as_ref(), &within, protocol);
         let id = match &raw.id {
             Some(id) => {
                 self.identifier(id, "analysis id");
@@ -724,7 +745,102 @@ impl Validator<'_> {
             descriptives,
             bars,
             nonparametric,
+            mixed_models,
         })
+    }
+
+    /// The `mixed_models` formulas of an analysis: parsed (a mistake located at its column in
+    /// the file), every variable one the trial table has.
+    fn mixed_models(
+        &mut self,
+        raw: Option<&Spanned<Vec<Str>>>,
+        within: &[String],
+        protocol: &Protocol,
+    ) -> Vec<MixedModelSpec> {
+        let Some(list) = raw else {
+            return Vec::new();
+        };
+        let mut out = Vec::new();
+        for text in list.get_ref() {
+            let span = text.span();
+            let formula = match crate::formula::parse(text.get_ref()) {
+                Ok(f) => f,
+                Err(e) => {
+                    // The string's first character follows its opening quote.
+                    let offset: usize = text
+                        .get_ref()
+                        .chars()
+                        .take(e.column.saturating_sub(1))
+                        .map(char::len_utf8)
+                        .sum();
+                    let at = span.start + 1 + offset;
+                    self.error(at..at + 1, e.message, None);
+                    continue;
+                }
+            };
+            let mut known: Vec<String> =
+                vec![MIXED_PARTICIPANT.to_owned(), MIXED_STIMULUS.to_owned()];
+            known.extend(within.iter().cloned());
+            if let Some(b) = &protocol.between {
+                known.push(b.name.clone());
+            }
+            known.extend(
+                protocol
+                    .questions
+                    .iter()
+                    .filter(|q| is_measure(&q.kind))
+                    .map(|q| q.id.clone()),
+            );
+            let unknown: Vec<String> = formula
+                .columns()
+                .into_iter()
+                .filter(|c| !known.contains(c))
+                .collect();
+            if let Some(first) = unknown.first() {
+                let names: Vec<&str> = known.iter().map(String::as_str).collect();
+                self.error(
+                    span.clone(),
+                    format!("mixed model `{}`: `{first}` is not a column of the analysis's trials", formula.text),
+                    Some(format!(
+                        "a mixed model reads `participant`, `stimulus`, the analysis's within factors, the between factor and the measured questions; {}",
+                        crate::diagnostic::suggestion_help(first, &names)
+                    )),
+                );
+                continue;
+            }
+            let response = match &formula.response {
+                crate::formula::Response::Column(c) => c.clone(),
+                crate::formula::Response::Counts { .. } => {
+                    self.error(
+                        span.clone(),
+                        "a mixed model of trials has a question as its response, not cbind(…)",
+                        Some("write the choice question's id: its trials are modelled as 0/1 correct".to_owned()),
+                    );
+                    continue;
+                }
+            };
+            let Some(question) = protocol.question(&response).filter(|q| is_measure(&q.kind))
+            else {
+                self.error(
+                    span.clone(),
+                    format!(
+                        "the response of mixed model `{}` is `{response}`, not a measured question",
+                        formula.text
+                    ),
+                    Some(
+                        "the response is a scale, a slider or a choice with `correct_factor`"
+                            .to_owned(),
+                    ),
+                );
+                continue;
+            };
+            out.push(MixedModelSpec {
+                formula: formula.text.clone(),
+                response,
+                binomial: matches!(question.kind, QuestionKind::Choice { .. }),
+            });
+        }
+        out
     }
 
     fn confusion(
@@ -914,6 +1030,7 @@ fn default_analysis(protocol: &Protocol) -> Option<AnalysisSpec> {
         sphericity: Sphericity::MauchlyThenGg,
         adjust: Adjust::Bonferroni,
         nonparametric: Nonparametric::Never,
+        mixed_models: Vec::new(),
     })
 }
 

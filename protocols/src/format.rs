@@ -105,6 +105,9 @@ pub struct RawAnalysis {
     /// With `when-not-normal`: the share of cells with Shapiro-Wilk p < .05 above which the
     /// nonparametric tests run.
     pub non_normal_share: Option<Spanned<f64>>,
+    /// Trial-level mixed models, lme4 formulas over the analysis's factors, the between
+    /// factor, `participant`, `stimulus` and question ids.
+    pub mixed_models: Option<Spanned<Vec<Str>>>,
 }
 
 #[derive(Debug, Deserialize)]

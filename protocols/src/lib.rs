@@ -15,6 +15,7 @@ pub mod analyses;
 pub mod design;
 pub mod diagnostic;
 mod format;
+pub mod formula;
 pub mod load;
 pub mod manifest;
 pub mod model;

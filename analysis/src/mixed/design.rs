@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 
 use nalgebra::DMatrix;
 
-use super::formula::{Failures, Formula, Response, Term, Terms, term_name};
+use protocols::formula::{Failures, Formula, Response, Term, Terms, term_name};
 
 /// A table as the model reads it: column names and rows of text.
 #[derive(Debug, Clone, Copy)]
@@ -101,6 +101,30 @@ pub enum DesignError {
     },
     /// The model cannot be fitted to these data (named term, what to do).
     Model(String),
+}
+
+impl std::fmt::Display for DesignError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NoColumn { column, suggestion } => write!(
+                f,
+                "the formula names the column `{column}`, which the data do not have{}",
+                suggestion
+                    .as_ref()
+                    .map_or(String::new(), |s| format!(" (did you mean `{s}`?)"))
+            ),
+            Self::Value {
+                row,
+                column,
+                message,
+            } => write!(
+                f,
+                "row {} of the data, column `{column}`: {message}",
+                row + 1
+            ),
+            Self::Model(message) => f.write_str(message),
+        }
+    }
 }
 
 impl DesignError {
@@ -701,8 +725,8 @@ fn dependent(name: &str, why: &str) -> DesignError {
 
 #[cfg(test)]
 mod tests {
-    use super::super::formula::parse;
     use super::*;
+    use protocols::formula::parse;
 
     fn data(names: &[&str], rows: &[&[&str]]) -> (Vec<String>, Vec<csv::StringRecord>) {
         (

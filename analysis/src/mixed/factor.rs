@@ -185,63 +185,200 @@ impl ZLambda {
         let p0 = self.lead_p;
         let levels = self.lead.checked_div(p0).unwrap_or(0);
         let rest = self.q - self.lead;
-        let mut a: Vec<DMatrix<f64>> = (0..levels).map(|_| DMatrix::identity(p0, p0)).collect();
-        let mut b: Vec<DMatrix<f64>> = (0..levels).map(|_| DMatrix::zeros(p0, rest)).collect();
+        // Flat row-major blocks: A_l (p0 × p0), B_l (p0 × rest); C dense.
+        let mut la = vec![0.0; levels * p0 * p0];
+        for l in 0..levels {
+            for r in 0..p0 {
+                la[(l * p0 + r) * p0 + r] = 1.0;
+            }
+        }
+        let mut f = vec![0.0; levels * p0 * rest];
         let mut c = DMatrix::identity(rest, rest);
         for i in 0..self.rows() {
             let (cols, vals) = self.row(i);
             let wi = w.map_or(1.0, |w| w[i]);
-            // The first p0 entries of a row belong to the leading term.
             let level = cols[0] / p0.max(1);
             for x in 0..self.width {
-                for y in 0..self.width {
-                    let value = wi * vals[x] * vals[y];
-                    match (x < p0, y < p0) {
-                        (true, true) => {
-                            a[level][(cols[x] - level * p0, cols[y] - level * p0)] += value;
+                let wx = wi * vals[x];
+                if wx == 0.0 {
+                    continue;
+                }
+                if x < p0 {
+                    let r = cols[x] - level * p0;
+                    for y in 0..self.width {
+                        if y < p0 {
+                            la[(level * p0 + r) * p0 + cols[y] - level * p0] += wx * vals[y];
+                        } else {
+                            f[(level * p0 + r) * rest + cols[y] - self.lead] += wx * vals[y];
                         }
-                        (true, false) => {
-                            b[level][(cols[x] - level * p0, cols[y] - self.lead)] += value;
-                        }
-                        (false, false) => {
-                            c[(cols[x] - self.lead, cols[y] - self.lead)] += value;
-                        }
-                        (false, true) => {}
+                    }
+                } else {
+                    for y in p0..self.width {
+                        c[(cols[x] - self.lead, cols[y] - self.lead)] += wx * vals[y];
                     }
                 }
             }
         }
-        let mut lead = Vec::with_capacity(levels);
-        let mut f = Vec::with_capacity(levels);
         let mut logdet = 0.0;
         let mut s = c;
-        for (a, b) in a.into_iter().zip(b) {
-            let l = Cholesky::new(a)?.unpack();
-            logdet += 2.0 * l.diagonal().iter().map(|d| d.ln()).sum::<f64>();
-            let fl = l.solve_lower_triangular(&b)?;
-            s -= fl.transpose() * &fl;
-            lead.push(l);
-            f.push(fl);
+        for l in 0..levels {
+            let block = &mut la[l * p0 * p0..(l + 1) * p0 * p0];
+            // Cholesky of the small block in place (lower triangle).
+            for j in 0..p0 {
+                let mut d = block[j * p0 + j];
+                for k in 0..j {
+                    d -= block[j * p0 + k] * block[j * p0 + k];
+                }
+                if d <= 0.0 || !d.is_finite() {
+                    return None;
+                }
+                let d = d.sqrt();
+                block[j * p0 + j] = d;
+                logdet += 2.0 * d.ln();
+                for i in j + 1..p0 {
+                    let mut v = block[i * p0 + j];
+                    for k in 0..j {
+                        v -= block[i * p0 + k] * block[j * p0 + k];
+                    }
+                    block[i * p0 + j] = v / d;
+                }
+                for i in 0..j {
+                    block[i * p0 + j] = 0.0;
+                }
+            }
+            // F_l = L_A⁻¹ B_l, then S −= F_l' F_l.
+            let fl = &mut f[l * p0 * rest..(l + 1) * p0 * rest];
+            for r in 0..p0 {
+                for k in 0..r {
+                    let lrk = block[r * p0 + k];
+                    if lrk != 0.0 {
+                        for col in 0..rest {
+                            fl[r * rest + col] -= lrk * fl[k * rest + col];
+                        }
+                    }
+                }
+                let d = block[r * p0 + r];
+                for col in 0..rest {
+                    fl[r * rest + col] /= d;
+                }
+            }
+            for r in 0..p0 {
+                let row = &fl[r * rest..(r + 1) * rest];
+                for (i, &fi) in row.iter().enumerate() {
+                    if fi != 0.0 {
+                        for (j, &fj) in row.iter().enumerate().take(i + 1) {
+                            s[(i, j)] -= fi * fj;
+                        }
+                    }
+                }
+            }
+        }
+        for i in 0..rest {
+            for j in 0..i {
+                s[(j, i)] = s[(i, j)];
+            }
         }
         let ls: Cholesky<f64, Dyn> = Cholesky::new(s)?;
         let ls = ls.unpack();
         logdet += 2.0 * ls.diagonal().iter().map(|d| d.ln()).sum::<f64>();
         Some(Factor {
             p0,
-            lead,
+            levels,
+            rest,
+            la,
             f,
             ls,
             logdet,
         })
     }
+
+    /// ‖L⁻¹ m_i‖² = m_i' (Λ'Z'WZΛ + I)⁻¹ m_i for every row m_i of ZΛ, which the derivative
+    /// of log|L|² needs. With v = r − F_l'y_A (y_A = L_A⁻¹ a, a the row's leading entries at
+    /// level l, r its other entries) it is ‖y_A‖² + v'S⁻¹v; S⁻¹, F_l S⁻¹ and F_l S⁻¹ F_l' are
+    /// formed once, so a row costs its few non-zeros, not a triangular solve of S.
+    pub fn leverages(&self, factor: &Factor) -> Vec<f64> {
+        let (p0, rest) = (factor.p0, factor.rest);
+        let s_inv = if rest > 0 {
+            let linv = factor
+                .ls
+                .solve_lower_triangular(&DMatrix::identity(rest, rest))
+                .unwrap_or_else(|| DMatrix::from_element(rest, rest, f64::NAN));
+            linv.transpose() * linv
+        } else {
+            DMatrix::zeros(0, 0)
+        };
+        // P_l = F_l S⁻¹ (p0 × rest) and Q_l = P_l F_l' (p0 × p0), per level.
+        let mut p = vec![0.0; factor.levels * p0 * rest];
+        let mut q = vec![0.0; factor.levels * p0 * p0];
+        for l in 0..factor.levels {
+            let fl = &factor.f[l * p0 * rest..(l + 1) * p0 * rest];
+            for r in 0..p0 {
+                for j in 0..rest {
+                    let mut v = 0.0;
+                    for i in 0..rest {
+                        v += fl[r * rest + i] * s_inv[(i, j)];
+                    }
+                    p[(l * p0 + r) * rest + j] = v;
+                }
+            }
+            for r in 0..p0 {
+                for t in 0..p0 {
+                    let mut v = 0.0;
+                    for j in 0..rest {
+                        v += p[(l * p0 + r) * rest + j] * fl[t * rest + j];
+                    }
+                    q[(l * p0 + r) * p0 + t] = v;
+                }
+            }
+        }
+        let mut out = Vec::with_capacity(self.rows());
+        let mut y = vec![0.0; p0];
+        for i in 0..self.rows() {
+            let (cols, vals) = self.row(i);
+            let l = cols[0] / p0.max(1);
+            let block = &factor.la[l * p0 * p0..(l + 1) * p0 * p0];
+            for r in 0..p0 {
+                let mut v = vals[r];
+                for k in 0..r {
+                    v -= block[r * p0 + k] * y[k];
+                }
+                y[r] = v / block[r * p0 + r];
+            }
+            let mut h: f64 = y.iter().map(|v| v * v).sum();
+            let others = cols[p0..].iter().zip(&vals[p0..]);
+            for (&ci, &vi) in others.clone() {
+                let i = ci - self.lead;
+                for (&cj, &vj) in others.clone() {
+                    h += vi * vj * s_inv[(i, cj - self.lead)];
+                }
+                let mut py = 0.0;
+                for (r, yr) in y.iter().enumerate() {
+                    py += p[(l * p0 + r) * rest + i] * yr;
+                }
+                h -= 2.0 * vi * py;
+            }
+            for r in 0..p0 {
+                for t in 0..p0 {
+                    h += y[r] * q[(l * p0 + r) * p0 + t] * y[t];
+                }
+            }
+            out.push(h);
+        }
+        out
+    }
 }
 
-/// L with L L' = Λ'Z'WZΛ + I, as [L_A 0; F' L_S].
+/// L with L L' = Λ'Z'WZΛ + I, as [L_A 0; F' L_S]: L_A block diagonal (one p0 × p0 block per
+/// level of the leading term), F = L_A⁻¹B, L_S the Cholesky factor of S = C − F'F.
 #[derive(Debug, Clone)]
 pub struct Factor {
     p0: usize,
-    lead: Vec<DMatrix<f64>>,
-    f: Vec<DMatrix<f64>>,
+    levels: usize,
+    rest: usize,
+    /// Per level, row-major p0 × p0 lower-triangular L_A.
+    la: Vec<f64>,
+    /// Per level, row-major p0 × rest F_l.
+    f: Vec<f64>,
     ls: DMatrix<f64>,
     /// log |L|² = log det(Λ'Z'WZΛ + I).
     pub logdet: f64,
@@ -250,40 +387,72 @@ pub struct Factor {
 impl Factor {
     /// L⁻¹ R for a q × k matrix R.
     pub fn forward(&self, r: &DMatrix<f64>) -> DMatrix<f64> {
-        let p0 = self.p0;
-        let lead_len = self.lead.len() * p0;
+        let (p0, rest) = (self.p0, self.rest);
+        let lead_len = self.levels * p0;
+        let k = r.ncols();
         let mut out = r.clone();
-        let mut rest = r.rows(lead_len, r.nrows() - lead_len).into_owned();
-        for (l, (la, fl)) in self.lead.iter().zip(&self.f).enumerate() {
-            let block = r.rows(l * p0, p0).into_owned();
-            let y = la
-                .solve_lower_triangular(&block)
-                .unwrap_or_else(|| block.clone());
-            rest -= fl.transpose() * &y;
-            out.rows_mut(l * p0, p0).copy_from(&y);
+        let mut rc = r.rows(lead_len, rest).into_owned();
+        let mut y = vec![0.0; p0];
+        for l in 0..self.levels {
+            let block = &self.la[l * p0 * p0..(l + 1) * p0 * p0];
+            let fl = &self.f[l * p0 * rest..(l + 1) * p0 * rest];
+            for j in 0..k {
+                for t in 0..p0 {
+                    let mut v = r[(l * p0 + t, j)];
+                    for m in 0..t {
+                        v -= block[t * p0 + m] * y[m];
+                    }
+                    y[t] = v / block[t * p0 + t];
+                    out[(l * p0 + t, j)] = y[t];
+                }
+                for (t, &yt) in y.iter().enumerate() {
+                    if yt != 0.0 {
+                        for i in 0..rest {
+                            rc[(i, j)] -= fl[t * rest + i] * yt;
+                        }
+                    }
+                }
+            }
         }
-        let yc = self.ls.solve_lower_triangular(&rest).unwrap_or(rest);
-        out.rows_mut(lead_len, out.nrows() - lead_len)
-            .copy_from(&yc);
+        if rest > 0 {
+            self.ls.solve_lower_triangular_mut(&mut rc);
+            out.rows_mut(lead_len, rest).copy_from(&rc);
+        }
         out
     }
 
     /// L'⁻¹ Y for a q × k matrix Y.
     pub fn backward(&self, y: &DMatrix<f64>) -> DMatrix<f64> {
-        let p0 = self.p0;
-        let lead_len = self.lead.len() * p0;
+        let (p0, rest) = (self.p0, self.rest);
+        let lead_len = self.levels * p0;
+        let k = y.ncols();
         let mut out = y.clone();
-        let yc = y.rows(lead_len, y.nrows() - lead_len).into_owned();
-        let xc = self.ls.tr_solve_lower_triangular(&yc).unwrap_or(yc);
-        for (l, (la, fl)) in self.lead.iter().zip(&self.f).enumerate() {
-            let block = y.rows(l * p0, p0).into_owned() - fl * &xc;
-            let x = la
-                .tr_solve_lower_triangular(&block)
-                .unwrap_or_else(|| block.clone());
-            out.rows_mut(l * p0, p0).copy_from(&x);
+        let mut xc = y.rows(lead_len, rest).into_owned();
+        if rest > 0 {
+            self.ls.tr_solve_lower_triangular_mut(&mut xc);
+            out.rows_mut(lead_len, rest).copy_from(&xc);
         }
-        out.rows_mut(lead_len, out.nrows() - lead_len)
-            .copy_from(&xc);
+        let mut v = vec![0.0; p0];
+        for l in 0..self.levels {
+            let block = &self.la[l * p0 * p0..(l + 1) * p0 * p0];
+            let fl = &self.f[l * p0 * rest..(l + 1) * p0 * rest];
+            for j in 0..k {
+                for t in 0..p0 {
+                    let mut value = y[(l * p0 + t, j)];
+                    for i in 0..rest {
+                        value -= fl[t * rest + i] * xc[(i, j)];
+                    }
+                    v[t] = value;
+                }
+                for t in (0..p0).rev() {
+                    let mut value = v[t];
+                    for m in t + 1..p0 {
+                        value -= block[m * p0 + t] * out[(l * p0 + m, j)];
+                    }
+                    out[(l * p0 + t, j)] = value / block[t * p0 + t];
+                }
+            }
+        }
         out
     }
 
@@ -348,5 +517,12 @@ mod tests {
         let x = factor.backward(&factor.forward(&r));
         let back = &dense * &x;
         assert!((back - r).abs().max() < 1e-12);
+        let inverse = dense.try_inverse().expect("invertible");
+        let leverages = zl.leverages(&factor);
+        for (i, leverage) in leverages.iter().enumerate() {
+            let row = m.row(i);
+            let expected = (row * &inverse * row.transpose())[(0, 0)];
+            assert!((leverage - expected).abs() < 1e-12, "row {i}");
+        }
     }
 }

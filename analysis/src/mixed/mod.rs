@@ -9,7 +9,6 @@
 
 pub mod design;
 pub mod factor;
-pub mod formula;
 mod inference;
 pub mod model;
 pub mod optimize;
@@ -19,11 +18,12 @@ use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
 pub use design::{Data, Design, DesignError, DesignOptions, Family};
-pub use formula::{Formula, FormulaError};
 pub use inference::{Contrast, MarginalMean, SatterthwaiteTest, TermLrt};
+pub use protocols::formula::{self, Formula, FormulaError};
 
 use factor::Structure;
 use model::Counts;
+use optimize::Objective;
 
 /// How to fit.
 #[derive(Debug, Clone, Copy)]
@@ -149,15 +149,12 @@ pub fn design_from_table(
         },
     )
     .map_err(|e| match e {
-        DesignError::NoColumn { column, suggestion } => format!(
-            "--formula names the column `{column}`, which the data do not have{}",
-            suggestion.map_or(String::new(), |s| format!(" (did you mean `{s}`?)"))
-        ),
         DesignError::Value {
             row,
             column,
             message,
         } => format!("{}: {message}", data.place(row, &column)),
+        DesignError::NoColumn { .. } => format!("--{e}"),
         DesignError::Model(message) => format!("--formula `{}`: {message}", formula.text),
     })
 }
@@ -239,46 +236,106 @@ fn fit_binomial(
             None => f64::INFINITY,
         }
     };
-    let first = optimize::minimize(&mut stage1, &structure.theta_start(), 200, 1e-7);
+    // A start for stage 2 only: a loose tolerance.
+    let first = optimize::minimize(&mut stage1, &structure.theta_start(), 200, 1e-3);
     let theta1 = fold_theta(&structure, &first.x);
     let zl = structure.z_lambda(&theta1);
     let mode = model::pirls(&zl, x, counts, &beta0, &DVector::zeros(q), true)
         .ok_or_else(|| FitError("PIRLS failed at the first stage's optimum".into()))?;
-    // Stage 2: (θ, β) together on the Laplace deviance, u at its conditional mode.
+    // Stage 2: the Laplace deviance in (θ, β) jointly, as lme4's second stage, by BFGS with
+    // the β gradient analytic and the θ gradient by differences, preconditioned by Newton's
+    // matrix for β (2S) and the deviance's curvature in each θ.
+    let mut laplace = Laplace {
+        structure: &structure,
+        x,
+        counts,
+        nt,
+        u_warm: mode.u.clone(),
+    };
+    let zl1 = structure.z_lambda(&theta1);
+    let (_, schur) = model::beta_gradient(&zl1, x, counts, &mode, true);
     let mut start: Vec<f64> = theta1.clone();
     start.extend(mode.beta.iter());
-    let mut u_warm = mode.u.clone();
-    let mut laplace = |params: &[f64]| {
-        let (theta, beta) = params.split_at(nt);
-        let zl = structure.z_lambda(theta);
-        let beta = DVector::from_column_slice(beta);
-        match model::pirls(&zl, x, counts, &beta, &u_warm, false) {
-            Some(mode) => {
-                if mode.converged {
-                    u_warm = mode.u;
-                }
-                mode.deviance
-            }
-            None => f64::INFINITY,
-        }
-    };
-    let second = optimize::minimize(&mut laplace, &start, 500, 1e-9);
+    let mut preconditioner = DMatrix::zeros(nt + p, nt + p);
+    if let Some(inverse) = schur.and_then(|s| (s * 2.0).try_inverse()) {
+        preconditioner
+            .view_mut((nt, nt), (p, p))
+            .copy_from(&inverse);
+    } else {
+        preconditioner
+            .view_mut((nt, nt), (p, p))
+            .fill_with_identity();
+    }
+    let centre = laplace.value(&start);
+    for k in 0..nt {
+        let h = 1e-3 * start[k].abs().max(1.0);
+        let mut point = start.clone();
+        point[k] += h;
+        let up = laplace.value(&point);
+        point[k] -= 2.0 * h;
+        let down = laplace.value(&point);
+        let curvature = (up - 2.0 * centre + down) / (h * h);
+        preconditioner[(k, k)] = 1.0 / curvature.max(1e-2);
+    }
+    let second =
+        optimize::minimize_objective(&mut laplace, &start, Some(preconditioner), 500, 1e-8);
     let mut params = second.x.clone();
     let theta = fold_theta(&structure, &params[..nt]);
     params[..nt].copy_from_slice(&theta);
-    let hessian = optimize::hessian(&mut laplace, &params);
+    let zl = structure.z_lambda(&theta);
+    let beta_hat = DVector::from_column_slice(&params[nt..]);
+    let mode = model::pirls(&zl, x, counts, &beta_hat, &laplace.u_warm, false)
+        .ok_or_else(|| FitError("PIRLS failed at the optimum".into()))?;
+    let criterion = mode.deviance;
+    laplace.u_warm = mode.u.clone();
+    // lme4's vcov of a glmer fit: twice the inverse Hessian of the deviance in (θ, β), its β
+    // block; the Hessian by central differences of the gradient. Where β moves only the β
+    // part of the gradient is needed: those columns' θ rows come from the θ columns.
+    let beta_gradient_at = |point: &[f64], u: &DVector<f64>| -> Option<DVector<f64>> {
+        let (th, be) = point.split_at(nt);
+        let zl = structure.z_lambda(th);
+        let centre = model::pirls(&zl, x, counts, &DVector::from_column_slice(be), u, false)?;
+        Some(model::beta_gradient(&zl, x, counts, &centre, false).0)
+    };
+    let d = params.len();
+    let mut hessian = DMatrix::zeros(d, d);
+    let mut point = params.clone();
+    for k in 0..d {
+        let h = 1e-4 * params[k].abs().max(1.0);
+        point[k] = params[k] + h;
+        if k < nt {
+            let up = DVector::from_vec(laplace.gradient(&point));
+            point[k] = params[k] - h;
+            let down = DVector::from_vec(laplace.gradient(&point));
+            let column = (up - down) / (2.0 * h);
+            hessian.set_column(k, &column);
+            for j in nt..d {
+                hessian[(k, j)] = column[j];
+            }
+        } else {
+            let failed =
+                || FitError("PIRLS failed near the optimum while computing the Hessian".into());
+            let up = beta_gradient_at(&point, &mode.u).ok_or_else(failed)?;
+            point[k] = params[k] - h;
+            let down = beta_gradient_at(&point, &mode.u).ok_or_else(failed)?;
+            let column = (up - down) / (2.0 * h);
+            for j in 0..p {
+                hessian[(nt + j, k)] = column[j];
+            }
+        }
+        point[k] = params[k];
+    }
+    let hessian = (&hessian + hessian.transpose()) * 0.5;
     let inverse = hessian
-        .clone()
         .try_inverse()
         .ok_or_else(|| FitError("the Laplace deviance's Hessian is singular at the optimum; the model is not identified".into()))?;
     let cov_beta = inverse.view((nt, nt), (p, p)).into_owned() * 2.0;
     let cov_beta = (&cov_beta + cov_beta.transpose()) * 0.5;
-    let criterion = laplace(&params);
     Ok(Fitted {
         family: Family::Binomial,
         reml: false,
         theta,
-        beta: DVector::from_column_slice(&params[nt..]),
+        beta: beta_hat,
         cov_beta,
         sigma: None,
         criterion,
@@ -288,6 +345,64 @@ fn fit_binomial(
         structure,
         linear: None,
     })
+}
+
+/// The Laplace deviance of a binomial GLMM in (θ, β), u at its conditional mode (warm-started
+/// from the last converged mode).
+struct Laplace<'a> {
+    structure: &'a Structure,
+    x: &'a DMatrix<f64>,
+    counts: &'a Counts,
+    nt: usize,
+    u_warm: DVector<f64>,
+}
+
+impl Laplace<'_> {
+    fn mode(&mut self, params: &[f64]) -> Option<model::Mode> {
+        let (theta, beta) = params.split_at(self.nt);
+        let zl = self.structure.z_lambda(theta);
+        let mode = model::pirls(
+            &zl,
+            self.x,
+            self.counts,
+            &DVector::from_column_slice(beta),
+            &self.u_warm,
+            false,
+        )?;
+        if mode.converged {
+            self.u_warm = mode.u.clone();
+        }
+        Some(mode)
+    }
+}
+
+impl optimize::Objective for Laplace<'_> {
+    fn value(&mut self, params: &[f64]) -> f64 {
+        self.mode(params).map_or(f64::INFINITY, |m| m.deviance)
+    }
+
+    /// θ by central differences of the deviance, β analytic ([`model::beta_gradient`]).
+    fn gradient(&mut self, params: &[f64]) -> Vec<f64> {
+        let nt = self.nt;
+        let Some(centre) = self.mode(params) else {
+            return vec![f64::NAN; params.len()];
+        };
+        let zl = self.structure.z_lambda(&params[..nt]);
+        let (g_beta, _) = model::beta_gradient(&zl, self.x, self.counts, &centre, false);
+        let mut g = vec![0.0; params.len()];
+        let mut shifted = params.to_vec();
+        for k in 0..nt {
+            let h = 1e-4 * params[k].abs().max(1.0);
+            shifted[k] = params[k] + h;
+            let up = self.value(&shifted);
+            shifted[k] = params[k] - h;
+            let down = self.value(&shifted);
+            shifted[k] = params[k];
+            g[k] = (up - down) / (2.0 * h);
+        }
+        g[nt..].copy_from_slice(g_beta.as_slice());
+        g
+    }
 }
 
 /// A variance component of the report (lme4's `VarCorr`).

@@ -140,21 +140,22 @@ impl Counts {
         }
     }
 
-    /// −2 Σ (y log μ + (m − y) log(1 − μ)) from η, without the binomial coefficients;
-    /// log μ = −log(1 + e^−η) computed stably.
-    fn deviance_part(&self, eta: &DVector<f64>) -> f64 {
-        let softplus = |t: f64| {
-            if t > 0.0 {
-                t + (-t).exp().ln_1p()
+    /// −2 Σ (y log μ + (m − y) log(1 − μ)) from η, without the binomial coefficients, and
+    /// μ per row. With e = exp(−|η|) and softplus(η) = max(η, 0) + log(1 + e), the term is
+    /// y η − m softplus(η): one exp and one log per row.
+    fn deviance_and_mu(&self, eta: &DVector<f64>, mu: &mut [f64]) -> f64 {
+        let mut total = 0.0;
+        for (i, &t) in eta.iter().enumerate() {
+            let e = (-t.abs()).exp();
+            let softplus = t.max(0.0) + e.ln_1p();
+            total += self.successes[i] * t - self.trials[i] * softplus;
+            mu[i] = if t >= 0.0 {
+                1.0 / (1.0 + e)
             } else {
-                t.exp().ln_1p()
-            }
-        };
-        -2.0 * eta
-            .iter()
-            .zip(self.successes.iter().zip(&self.trials))
-            .map(|(&e, (&y, &m))| -y * softplus(-e) - (m - y) * softplus(e))
-            .sum::<f64>()
+                e / (1.0 + e)
+            };
+        }
+        -2.0 * total
     }
 }
 
@@ -175,6 +176,10 @@ pub struct Mode {
     /// The Laplace approximation of −2 log-likelihood.
     pub deviance: f64,
     pub converged: bool,
+    /// The linear predictor at the mode.
+    pub eta: DVector<f64>,
+    /// L at the mode's weights.
+    pub factor: Factor,
 }
 
 /// PIRLS: Newton steps with step halving on the penalized deviance
@@ -191,20 +196,27 @@ pub fn pirls(
     let n = x.nrows();
     let mut u = start_u.clone();
     let mut beta = beta.clone();
-    let eta_of = |u: &DVector<f64>, beta: &DVector<f64>| x * beta + zl.times(u);
-    let penalized =
-        |eta: &DVector<f64>, u: &DVector<f64>| counts.deviance_part(eta) + u.norm_squared();
+    // Xβ is fixed while only u moves.
+    let fixed_part = (!update_beta).then(|| x * &beta);
+    let eta_of = |u: &DVector<f64>, beta: &DVector<f64>| match &fixed_part {
+        Some(xb) => xb + zl.times(u),
+        None => x * beta + zl.times(u),
+    };
+    let mut mu = vec![0.0; n];
+    let mut mu_next = vec![0.0; n];
     let mut eta = eta_of(&u, &beta);
-    let mut pd = penalized(&eta, &u);
+    let mut pd = counts.deviance_and_mu(&eta, &mut mu) + u.norm_squared();
     let mut converged = false;
     let mut w = vec![0.0; n];
     let mut r = vec![0.0; n];
-    for _ in 0..100 {
+    let weights = |mu: &[f64], w: &mut [f64], r: &mut [f64]| {
         for i in 0..n {
-            let mu = logistic(eta[i]);
-            w[i] = (counts.trials[i] * mu * (1.0 - mu)).max(1e-300);
-            r[i] = counts.successes[i] - counts.trials[i] * mu;
+            w[i] = (counts.trials[i] * mu[i] * (1.0 - mu[i])).max(1e-300);
+            r[i] = counts.successes[i] - counts.trials[i] * mu[i];
         }
+    };
+    for _ in 0..100 {
+        weights(&mu, &mut w, &mut r);
         let factor = zl.factor(Some(&w))?;
         let g_u = zl.t_times(None, &r) - &u;
         let (du, dbeta) = if update_beta {
@@ -223,13 +235,14 @@ pub fn pirls(
             let u_next = &u + &du * scale;
             let beta_next = &beta + &dbeta * scale;
             let eta_next = eta_of(&u_next, &beta_next);
-            let pd_next = penalized(&eta_next, &u_next);
+            let pd_next = counts.deviance_and_mu(&eta_next, &mut mu_next) + u_next.norm_squared();
             if pd_next.is_finite() && pd_next <= pd + 1e-10 * pd.abs().max(1.0) {
                 let change = pd - pd_next;
                 u = u_next;
                 beta = beta_next;
                 eta = eta_next;
                 pd = pd_next;
+                std::mem::swap(&mut mu, &mut mu_next);
                 improved = true;
                 let size = du.amax().max(dbeta.amax()) * scale;
                 if size < 1e-11 || change.abs() < 1e-14 * pd.abs().max(1.0) {
@@ -245,10 +258,7 @@ pub fn pirls(
         }
     }
     // The Laplace deviance with the weights at the mode.
-    for i in 0..n {
-        let mu = logistic(eta[i]);
-        w[i] = (counts.trials[i] * mu * (1.0 - mu)).max(1e-300);
-    }
+    weights(&mu, &mut w, &mut r);
     let factor = zl.factor(Some(&w))?;
     let deviance = pd - 2.0 * counts.log_choose + factor.logdet;
     Some(Mode {
@@ -256,7 +266,103 @@ pub fn pirls(
         beta,
         deviance,
         converged,
+        eta,
+        factor,
     })
+}
+
+/// The gradient in β of the Laplace deviance at a mode, and the Schur complement
+/// S = X'WX − X'WZΛ (Λ'Z'WZΛ + I)⁻¹ Λ'Z'WX (half the Hessian of the penalized deviance in β
+/// with u profiled out: Newton's matrix for β).
+///
+/// With u* the mode and H = Λ'Z'WZΛ + I: the penalized deviance's part is −2X'(y − mμ) by the
+/// envelope theorem; log|H| changes through the weights, ∂w_i/∂η_i = m μ(1−μ)(1−2μ), along
+/// dη/dβ = X + ZΛ du*/dβ with du*/dβ = −H⁻¹Λ'Z'WX (the mode condition differentiated), so
+/// ∂log|H|/∂β_k = Σ_i ∂w_i/∂η_i · h_i · (dη/dβ)_ik, h_i = (ZΛ H⁻¹ Λ'Z')_ii.
+pub fn beta_gradient(
+    zl: &ZLambda,
+    x: &DMatrix<f64>,
+    counts: &Counts,
+    mode: &Mode,
+    with_schur: bool,
+) -> (DVector<f64>, Option<DMatrix<f64>>) {
+    let n = x.nrows();
+    let mut w = vec![0.0; n];
+    let mut dw = vec![0.0; n];
+    let mut residual = DVector::zeros(n);
+    for i in 0..n {
+        let mu = logistic(mode.eta[i]);
+        w[i] = counts.trials[i] * mu * (1.0 - mu);
+        dw[i] = w[i] * (1.0 - 2.0 * mu);
+        residual[i] = counts.successes[i] - counts.trials[i] * mu;
+    }
+    let leverages = zl.leverages(&mode.factor);
+    let a = zl.t_times_matrix(Some(&w), x);
+    let h_inv_a = mode.factor.backward(&mode.factor.forward(&a));
+    let mut deta = x.clone();
+    for j in 0..x.ncols() {
+        let shift = zl.times(&h_inv_a.column(j).into_owned());
+        let mut column = deta.column_mut(j);
+        column -= shift;
+    }
+    let mut gradient = x.transpose() * residual * -2.0;
+    for i in 0..n {
+        let s = dw[i] * leverages[i];
+        if s != 0.0 {
+            for k in 0..x.ncols() {
+                gradient[k] += s * deta[(i, k)];
+            }
+        }
+    }
+    let schur = with_schur.then(|| {
+        let mut wx = x.clone();
+        for (i, &wi) in w.iter().enumerate() {
+            wx.row_mut(i).scale_mut(wi);
+        }
+        x.transpose() * wx - a.transpose() * &h_inv_a
+    });
+    (gradient, schur)
+}
+
+/// The Laplace deviance at θ with β at its minimum for that θ (Newton on
+/// [`beta_gradient`] with step halving), starting from `beta` and `u`.
+pub fn profiled_beta(
+    zl: &ZLambda,
+    x: &DMatrix<f64>,
+    counts: &Counts,
+    beta: &DVector<f64>,
+    u: &DVector<f64>,
+) -> Option<Mode> {
+    let mut mode = pirls(zl, x, counts, beta, u, false)?;
+    // Newton's matrix (2S) once per θ: a fixed preconditioner with step halving converges
+    // as fast here, the log-determinant's curvature in β being small beside X'WX.
+    let (mut gradient, schur) = beta_gradient(zl, x, counts, &mode, true);
+    let chol = Cholesky::new(schur? * 2.0)?;
+    for _ in 0..50 {
+        let step = chol.solve(&gradient);
+        let mut scale = 1.0;
+        let mut next = None;
+        for _ in 0..20 {
+            let candidate = &mode.beta - &step * scale;
+            if let Some(m) = pirls(zl, x, counts, &candidate, &mode.u, false)
+                && m.deviance <= mode.deviance
+            {
+                next = Some(m);
+                break;
+            }
+            scale *= 0.5;
+        }
+        let Some(next) = next else {
+            return Some(mode);
+        };
+        let size = step.amax() * scale;
+        mode = next;
+        if size < 1e-10 {
+            break;
+        }
+        gradient = beta_gradient(zl, x, counts, &mode, false).0;
+    }
+    Some(mode)
 }
 
 /// β of the model without random effects (a logistic regression by IRLS), PIRLS's start.

@@ -26,7 +26,7 @@ pub struct Minimum {
 
 /// Step of the central differences for parameter value `x`.
 fn step(x: f64) -> f64 {
-    1e-5 * x.abs().max(1.0)
+    1e-4 * x.abs().max(1.0)
 }
 
 /// Central-difference gradient of `f` at `x`.
@@ -53,7 +53,7 @@ pub fn hessian(f: &mut dyn FnMut(&[f64]) -> f64, x: &[f64]) -> DMatrix<f64> {
     let mut point = x.to_vec();
     let centre = f(x);
     for i in 0..d {
-        let hi = step(x[i]) * 10.0;
+        let hi = step(x[i]);
         point[i] = x[i] + hi;
         let up = f(&point);
         point[i] = x[i] - hi;
@@ -61,7 +61,7 @@ pub fn hessian(f: &mut dyn FnMut(&[f64]) -> f64, x: &[f64]) -> DMatrix<f64> {
         point[i] = x[i];
         h[(i, i)] = (up - 2.0 * centre + down) / (hi * hi);
         for j in 0..i {
-            let hj = step(x[j]) * 10.0;
+            let hj = step(x[j]);
             let mut value = 0.0;
             for (si, sj, sign) in [
                 (1.0, 1.0, 1.0),
@@ -83,24 +83,67 @@ pub fn hessian(f: &mut dyn FnMut(&[f64]) -> f64, x: &[f64]) -> DMatrix<f64> {
     h
 }
 
-/// Minimises `f` from `start`. `gradient_tolerance` is on max |g| scaled by max(1, |f|).
+/// A criterion and its gradient.
+pub trait Objective {
+    fn value(&mut self, x: &[f64]) -> f64;
+    fn gradient(&mut self, x: &[f64]) -> Vec<f64>;
+}
+
+/// A criterion whose gradient is taken by central differences.
+#[allow(missing_debug_implementations)] // holds a closure
+pub struct Differenced<F: FnMut(&[f64]) -> f64>(pub F);
+
+impl<F: FnMut(&[f64]) -> f64> Objective for Differenced<F> {
+    fn value(&mut self, x: &[f64]) -> f64 {
+        (self.0)(x)
+    }
+    fn gradient(&mut self, x: &[f64]) -> Vec<f64> {
+        let mut evaluations = 0;
+        gradient(&mut self.0, x, &mut evaluations)
+    }
+}
+
+/// Minimises `f` from `start` with central-difference gradients. `gradient_tolerance` is on
+/// max |g| scaled by max(1, |f|).
 pub fn minimize(
     f: &mut dyn FnMut(&[f64]) -> f64,
     start: &[f64],
     max_iterations: usize,
     gradient_tolerance: f64,
 ) -> Minimum {
+    minimize_objective(
+        &mut Differenced(f),
+        start,
+        None,
+        max_iterations,
+        gradient_tolerance,
+    )
+}
+
+/// Minimises an objective; `inverse_hessian` (a preconditioner) replaces the identity start
+/// and its first-step scaling.
+pub fn minimize_objective(
+    objective: &mut dyn Objective,
+    start: &[f64],
+    inverse_hessian: Option<DMatrix<f64>>,
+    max_iterations: usize,
+    gradient_tolerance: f64,
+) -> Minimum {
     let d = start.len();
     let mut evaluations = 0;
     let mut x = DVector::from_column_slice(start);
-    let mut fx = f(x.as_slice());
+    let mut fx = objective.value(x.as_slice());
     evaluations += 1;
-    let mut g = DVector::from_vec(gradient(f, x.as_slice(), &mut evaluations));
-    let mut inverse = DMatrix::<f64>::identity(d, d);
-    let mut first = true;
+    let mut g = DVector::from_vec(objective.gradient(x.as_slice()));
+    evaluations += 1;
+    let preconditioned = inverse_hessian.is_some();
+    let initial = inverse_hessian.unwrap_or_else(|| DMatrix::identity(d, d));
+    let mut inverse = initial.clone();
+    let mut first = !preconditioned;
     let mut converged = false;
     let mut iterations = 0;
     let mut stalled = 0;
+    let mut restarted = false;
     let small = |g: &DVector<f64>, fx: f64| g.amax() <= gradient_tolerance * fx.abs().max(1.0);
     while iterations < max_iterations {
         if small(&g, fx) {
@@ -112,9 +155,13 @@ pub fn minimize(
         let mut slope = direction.dot(&g);
         if slope >= 0.0 {
             // Not a descent direction (the update lost positive definiteness): restart.
-            inverse = DMatrix::identity(d, d);
-            direction = -g.clone();
+            inverse = initial.clone();
+            direction = -(&inverse * &g);
             slope = direction.dot(&g);
+            if slope >= 0.0 {
+                direction = -g.clone();
+                slope = direction.dot(&g);
+            }
         }
         // Backtracking: the unit step first, then halve until Armijo's condition holds.
         let mut alpha = if first {
@@ -125,7 +172,7 @@ pub fn minimize(
         let mut accepted = None;
         for _ in 0..60 {
             let candidate = &x + &direction * alpha;
-            let fc = f(candidate.as_slice());
+            let fc = objective.value(candidate.as_slice());
             evaluations += 1;
             if fc.is_finite() && fc <= fx + 1e-4 * alpha * slope {
                 accepted = Some((candidate, fc));
@@ -134,16 +181,18 @@ pub fn minimize(
             alpha *= 0.5;
         }
         let Some((next, f_next)) = accepted else {
-            // No decrease along the direction: at the precision of the criterion. Converged
-            // if the gradient is small in lme4's relative sense; a fresh start otherwise.
-            if !first && inverse != DMatrix::identity(d, d) {
-                inverse = DMatrix::identity(d, d);
-                first = true;
+            // No decrease along the direction: at the precision of the criterion. One fresh
+            // start from the initial matrix, then stop.
+            if !restarted {
+                restarted = true;
+                inverse = initial.clone();
+                first = !preconditioned;
                 continue;
             }
             break;
         };
-        let g_next = DVector::from_vec(gradient(f, next.as_slice(), &mut evaluations));
+        let g_next = DVector::from_vec(objective.gradient(next.as_slice()));
+        evaluations += 1;
         let s = &next - &x;
         let y = &g_next - &g;
         let sy = s.dot(&y);
@@ -177,7 +226,7 @@ pub fn minimize(
     if !converged {
         // At the precision of the criterion: converged in lme4's sense if the Newton step the
         // gradient asks for is small (its check.conv.grad tolerance, 0.002).
-        converged = small(&g, fx) || (stalled >= 3 && relative_gradient < 2e-3);
+        converged = small(&g, fx) || relative_gradient < 2e-3;
     }
     Minimum {
         x: x.as_slice().to_vec(),

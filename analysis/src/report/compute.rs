@@ -874,6 +874,7 @@ pub fn compute(
         }
     }
     let mut analyses = Vec::new();
+    let mut mixed_models = Vec::new();
     let several = plan.analyses.len() > 1;
     let mut all_measures: Vec<Measure> = Vec::new();
     for spec in &plan.analyses {
@@ -937,6 +938,10 @@ pub fn compute(
                 analyses.push(analyse(protocol, target, &rows)?);
             }
         }
+        if !spec.mixed_models.is_empty() {
+            progress(&format!("{} mixed models", spec.id));
+            mixed_models.extend(super::mixed::fit_models(protocol, spec, &rows)?);
+        }
     }
     progress("confusion matrices");
     let mut matrices = Vec::new();
@@ -982,6 +987,7 @@ pub fn compute(
         },
         plan: plan.clone(),
         analyses,
+        mixed_models,
         confusion: matrices,
         stimuli,
         conventions: crate::conventions(),

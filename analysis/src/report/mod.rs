@@ -15,6 +15,7 @@ pub mod apa;
 pub mod compute;
 pub mod confusion;
 pub mod from_data;
+pub mod mixed;
 pub mod plots;
 pub mod trials;
 pub(crate) mod write;
@@ -297,6 +298,9 @@ pub struct Report {
     /// What ran: the protocol's declared plan, or the defaults.
     pub plan: ReportPlan,
     pub analyses: Vec<Analysis>,
+    /// The analyses' trial-level mixed models (`mixed_models`), in plan order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub mixed_models: Vec<mixed::MixedModelResult>,
     pub confusion: Vec<ConfusionMatrix>,
     pub stimuli: Vec<StimulusRow>,
     pub conventions: BTreeMap<&'static str, &'static str>,
@@ -313,6 +317,8 @@ pub enum ReportError {
     },
     #[error("{context}: {source}")]
     Anova { context: String, source: AnovaError },
+    #[error("{context}: {message}")]
+    Mixed { context: String, message: String },
     #[error(
         "participant {participant} ({file}) has no trial for {missing} of the {cells} design cells of analysis `{analysis}` (first: {first})\n  help: an incomplete session cannot enter a repeated-measures ANOVA; resume the session, or pass --allow-incomplete to exclude incomplete participants listwise (they are listed in the report)"
     )]

@@ -482,6 +482,9 @@ pub(super) fn write_outputs(
         message: e.to_string(),
     })?;
     write_file(&out.join("results.json"), json.as_bytes())?;
+    for (name, text) in super::mixed::tables(&report.mixed_models) {
+        write_file(&tables.join(name), text.as_bytes())?;
+    }
     for a in &report.analyses {
         let stem = &a.stem;
         write_file(
@@ -983,6 +986,7 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
         );
     }
     md.push_str(&recognition_text(protocol, report));
+    md.push_str(&super::mixed::markdown(&report.mixed_models));
     if !report.stimuli.is_empty() {
         let _ = writeln!(
             md,

@@ -1,4 +1,5 @@
-//! Model formulas as lme4 users write them (Bates et al. 2015, J. Stat. Softw. 67(1), §2.1; R's
+//! Model formulas as lme4 users write them (here so that a protocol's mixed models are checked
+//! when it loads, and `analysis mixed` reads the same syntax) (Bates et al. 2015, J. Stat. Softw. 67(1), §2.1; R's
 //! `?formula`): `y ~ a * b + x + (1 + a | participant) + (1 | item)`.
 //!
 //! Parsed by hand (a formula is a dozen tokens; no parser crate reads R's formula language):
@@ -120,7 +121,7 @@ pub struct FormulaError {
 
 impl fmt::Display for FormulaError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "--formula, column {}: {}", self.column, self.message)
+        write!(f, "formula, column {}: {}", self.column, self.message)
     }
 }
 

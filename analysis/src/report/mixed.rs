@@ -1,0 +1,317 @@
+//! The report's trial-level mixed models: the `mixed_models` formulas of an `[[analyses]]`
+//! table, fitted by [`crate::mixed`] on every main trial of the analysis's sets (after the
+//! exclusions). The trial table a formula reads has `participant`, `stimulus`, the analysis's
+//! within factors (levels in the protocol's order), the between factor, and one column per
+//! measured question: a scored choice as 0/1 correct, a scale or slider as its answer.
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+use protocols::Protocol;
+use protocols::analyses::{AnalysisSpec, MIXED_PARTICIPANT, MIXED_STIMULUS, MixedModelSpec};
+use protocols::model::QuestionKind;
+use serde::Serialize;
+
+use super::ReportError;
+use super::trials::Trial;
+use crate::mixed::{self, Family, FitOptions, MixedReport, ReportOptions};
+
+/// One fitted model of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct MixedModelResult {
+    pub analysis: String,
+    pub response: String,
+    /// The file-name stem of its tables, e.g. `mixed_characters_1`.
+    pub stem: String,
+    pub model: MixedReport,
+}
+
+/// Fits every mixed model of `spec` on `rows`.
+pub fn fit_models(
+    protocol: &Protocol,
+    spec: &AnalysisSpec,
+    rows: &[&Trial],
+) -> Result<Vec<MixedModelResult>, ReportError> {
+    if spec.mixed_models.is_empty() {
+        return Ok(Vec::new());
+    }
+    let (names, records) = trial_table(protocol, spec, rows);
+    let mut levels: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for factor in &spec.within {
+        if let Some(f) = protocol.factor(factor) {
+            levels.insert(
+                factor.clone(),
+                f.levels.iter().map(|l| l.name.clone()).collect(),
+            );
+        }
+    }
+    if let Some(b) = &protocol.between {
+        levels.insert(
+            b.name.clone(),
+            b.levels.iter().map(|l| l.name.clone()).collect(),
+        );
+    }
+    spec.mixed_models
+        .iter()
+        .enumerate()
+        .map(|(i, model)| fit_one(spec, model, i, &names, &records, &levels, rows))
+        .collect()
+}
+
+fn fit_one(
+    spec: &AnalysisSpec,
+    model: &MixedModelSpec,
+    index: usize,
+    names: &[String],
+    records: &[csv::StringRecord],
+    levels: &BTreeMap<String, Vec<String>>,
+    rows: &[&Trial],
+) -> Result<MixedModelResult, ReportError> {
+    let context = format!("analysis `{}`, mixed model `{}`", spec.id, model.formula);
+    let failed = |message: String| ReportError::Mixed {
+        context: context.clone(),
+        message,
+    };
+    let formula = mixed::formula::parse(&model.formula).map_err(|e| failed(e.to_string()))?;
+    let family = if model.binomial {
+        Family::Binomial
+    } else {
+        Family::Gaussian
+    };
+    let number = |t: &str| t.trim().parse::<f64>().ok().filter(|x| x.is_finite());
+    let design = mixed::design::build(
+        &formula,
+        mixed::Data {
+            names,
+            rows: records,
+        },
+        &mixed::DesignOptions {
+            family,
+            number: &number,
+            levels,
+        },
+    )
+    .map_err(|e| match e {
+        mixed::DesignError::Value {
+            row,
+            column,
+            message,
+        } => failed(format!(
+            "{} (`{column}`): {message}",
+            rows.get(row).map_or_else(String::new, |t| t.place())
+        )),
+        other => failed(other.to_string()),
+    })?;
+    // Marginal means of every factor that is a main effect of the model.
+    let emmeans: Vec<String> = design
+        .fixed_terms
+        .iter()
+        .filter(|t| t.parts.len() == 1)
+        .filter_map(|t| {
+            let (name, coding) = &design.variables[t.parts[0].0];
+            matches!(coding, mixed::design::Coding::Factor { .. }).then(|| name.clone())
+        })
+        .collect();
+    let result = mixed::report(
+        &formula,
+        &design,
+        FitOptions { family, reml: true },
+        &ReportOptions { lrt: true, emmeans },
+    )
+    .map_err(|e| failed(e.to_string()))?;
+    Ok(MixedModelResult {
+        analysis: spec.id.clone(),
+        response: model.response.clone(),
+        stem: format!("mixed_{}_{}", spec.id, index + 1),
+        model: result,
+    })
+}
+
+/// The columns a formula may read, one row per trial.
+fn trial_table(
+    protocol: &Protocol,
+    spec: &AnalysisSpec,
+    rows: &[&Trial],
+) -> (Vec<String>, Vec<csv::StringRecord>) {
+    let mut names = vec![MIXED_PARTICIPANT.to_owned(), MIXED_STIMULUS.to_owned()];
+    names.extend(spec.within.iter().cloned());
+    if let Some(b) = &protocol.between {
+        names.push(b.name.clone());
+    }
+    let measured: Vec<(usize, bool)> = protocol
+        .questions
+        .iter()
+        .enumerate()
+        .filter_map(|(i, q)| match &q.kind {
+            QuestionKind::Choice {
+                correct_factor: Some(_),
+                ..
+            } => Some((i, true)),
+            QuestionKind::Choice { .. } => None,
+            QuestionKind::Scale { .. } | QuestionKind::Slider { .. } => Some((i, false)),
+        })
+        .collect();
+    names.extend(
+        measured
+            .iter()
+            .map(|&(i, _)| protocol.questions[i].id.clone()),
+    );
+    let records = rows
+        .iter()
+        .map(|t| {
+            let mut fields: Vec<String> = vec![
+                t.participant.clone(),
+                t.stimulus_id.clone().unwrap_or_default(),
+            ];
+            for f in &spec.within {
+                fields.push(t.levels.get(f).cloned().unwrap_or_default());
+            }
+            if protocol.between.is_some() {
+                fields.push(t.group.clone().unwrap_or_default());
+            }
+            for &(i, scored) in &measured {
+                let value = if scored { t.correct[i] } else { t.values[i] };
+                fields.push(value.map_or(String::new(), |v| v.to_string()));
+            }
+            csv::StringRecord::from(fields)
+        })
+        .collect();
+    (names, records)
+}
+
+fn num(x: f64, digits: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.digits$}")
+    } else {
+        "n/a".into()
+    }
+}
+
+/// The report's section.
+pub fn markdown(results: &[MixedModelResult]) -> String {
+    let mut md = String::new();
+    if results.is_empty() {
+        return md;
+    }
+    let _ = writeln!(md, "## Mixed models\n");
+    let _ = writeln!(
+        md,
+        "Trial-level models of the analyses' main trials after the exclusions, fitted as lme4 does (`analysis mixed`; factors sum-to-zero coded, levels in the protocol's order). Likelihood-ratio tests drop each term and refit by ML (afex `method = \"LRT\"`).\n"
+    );
+    for r in results {
+        let m = &r.model;
+        let kind = if m.family == "binomial" {
+            "binomial GLMM (logit), Laplace"
+        } else {
+            "linear mixed model, REML"
+        };
+        let _ = writeln!(
+            md,
+            "### `{}` ({kind})\n\nAnalysis `{}`; {} trials; {}. logLik = {}, AIC = {}, BIC = {}; converged: {}; singular: {}.\n",
+            m.formula,
+            r.analysis,
+            m.nobs,
+            m.groups
+                .iter()
+                .map(|g| format!("{} {} levels", g.group, g.levels))
+                .collect::<Vec<_>>()
+                .join(", "),
+            num(m.loglik, 2),
+            num(m.aic, 2),
+            num(m.bic, 2),
+            if m.converged { "yes" } else { "**no**" },
+            if m.singular { "**yes**" } else { "no" },
+        );
+        for w in &m.warnings {
+            let _ = writeln!(md, "> {w}\n");
+        }
+        let _ = writeln!(md, "| term | df | χ² | p |\n|---|---|---|---|");
+        for t in &m.lrt {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} |",
+                t.term,
+                t.df,
+                num(t.chisq, 2),
+                super::apa::p_cell(t.p)
+            );
+        }
+        let _ = writeln!(md, "\n| random effect | SD |\n|---|---|");
+        for v in &m.random {
+            let _ = writeln!(md, "| {} {} | {} |", v.group, v.term, num(v.sd, 3));
+        }
+        if !m.emmeans.is_empty() {
+            let scale = if m.family == "binomial" {
+                "probability"
+            } else {
+                "mean"
+            };
+            let _ = writeln!(md, "\n| factor | level | {scale} | SE |\n|---|---|---|---|");
+            for e in &m.emmeans {
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {} | {} |",
+                    e.factor,
+                    e.level,
+                    num(e.estimate, 3),
+                    num(e.se, 3)
+                );
+            }
+        }
+        let _ = writeln!(
+            md,
+            "\nFixed effects, marginal means and contrasts: `tables/{}_fixed.csv`, `tables/{}_emmeans.csv`; everything in `results.json`.\n",
+            r.stem, r.stem
+        );
+    }
+    md
+}
+
+/// Each model's tables as CSV: (file name, contents).
+pub fn tables(results: &[MixedModelResult]) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for r in results {
+        let m = &r.model;
+        let fixed = super::write::csv_text(
+            &["term", "estimate", "se", "statistic", "df", "p"],
+            m.fixed.iter().map(|f| {
+                vec![
+                    f.term.clone(),
+                    super::write::number(f.estimate),
+                    super::write::number(f.se),
+                    super::write::number(f.t.or(f.z).unwrap_or(f64::NAN)),
+                    f.df.map_or(String::new(), super::write::number),
+                    super::write::number(f.p),
+                ]
+            }),
+        );
+        out.push((format!("{}_fixed.csv", r.stem), fixed));
+        let lrt = super::write::csv_text(
+            &["term", "df", "chisq", "p"],
+            m.lrt.iter().map(|t| {
+                vec![
+                    t.term.clone(),
+                    t.df.to_string(),
+                    super::write::number(t.chisq),
+                    super::write::number(t.p),
+                ]
+            }),
+        );
+        out.push((format!("{}_lrt.csv", r.stem), lrt));
+        let emmeans = super::write::csv_text(
+            &["factor", "level", "estimate", "se", "link", "link_se"],
+            m.emmeans.iter().map(|e| {
+                vec![
+                    e.factor.clone(),
+                    e.level.clone(),
+                    super::write::number(e.estimate),
+                    super::write::number(e.se),
+                    super::write::number(e.link),
+                    super::write::number(e.link_se),
+                ]
+            }),
+        );
+        out.push((format!("{}_emmeans.csv", r.stem), emmeans));
+    }
+    out
+}
