@@ -388,3 +388,13 @@ fn the_display_intensity_example_equals_lme4() {
     compare_satterthwaite(&case);
     compare_emmeans(&case, 1e-4);
 }
+
+#[test]
+fn several_df_f_tests_use_lmertests_hypotheses() {
+    // One term: lmerTest falls back to its type I (Doolittle) hypotheses.
+    let one = compare("sleepstudy_phase", true);
+    compare_satterthwaite(&one);
+    // Several terms with an interaction: its type III construction.
+    let several = compare("sleepstudy_phase_days", true);
+    compare_satterthwaite(&several);
+}

@@ -170,35 +170,147 @@ pub fn coefficient_df(design: &Design, fitted: &Fitted) -> Result<Vec<f64>, Stri
         .collect())
 }
 
+/// lmerTest's type-III hypothesis matrix of every fixed term, in the fit's (sum-coded)
+/// parameters (lmerTest 3.1 `get_contrasts_type3` / `extract_contrasts_type3`): from the
+/// treatment-coded X_T and the over-parameterised indicator matrix rdX,
+/// L = (X_T⁺ rdX)' with each term's columns made orthogonal (by least-squares residuals, in
+/// decreasing order of degree) to those of the terms containing it, the rows named as X_T's
+/// columns kept, each term's columns transposed, then mapped by X_T⁺ X. The F statistic does
+/// not depend on the basis of a term's hypothesis; Satterthwaite's df of a term of several df
+/// does, so the basis is lmerTest's.
+fn type3_contrasts(design: &Design) -> Option<Vec<DMatrix<f64>>> {
+    use super::design::{Scheme, recoded};
+    if design.fixed_terms.len() <= 1 || design.x.ncols() <= 1 {
+        return Some(type1_contrasts(design));
+    }
+    let (xt, t_names, t_term) = recoded(design, Scheme::Treatment);
+    let (rd, rd_names, _) = recoded(design, Scheme::Indicators);
+    let pinv = xt.clone().pseudo_inverse(1e-10).ok()?;
+    let mut l = (&pinv * &rd).transpose();
+    let terms = &design.fixed_terms;
+    let variables_of = |t: usize| -> Vec<usize> { terms[t].parts.iter().map(|p| p.0).collect() };
+    let mut order: Vec<usize> = (0..terms.len()).collect();
+    order.sort_by_key(|&t| std::cmp::Reverse(terms[t].parts.len()));
+    let columns_of = |t: usize| -> Vec<usize> {
+        (0..t_term.len())
+            .filter(|&j| t_term[j] == Some(t))
+            .collect()
+    };
+    for &t in &order {
+        let own = variables_of(t);
+        let containing: Vec<usize> = (0..terms.len())
+            .filter(|&u| {
+                let other = variables_of(u);
+                u != t && other.len() > own.len() && own.iter().all(|v| other.contains(v))
+            })
+            .flat_map(columns_of)
+            .collect();
+        if containing.is_empty() {
+            continue;
+        }
+        let cols = columns_of(t);
+        let a = l.select_columns(&containing);
+        let y = l.select_columns(&cols);
+        let fitted = &a * (a.clone().pseudo_inverse(1e-10).ok()? * &y);
+        let residual = y - fitted;
+        for (k, &c) in cols.iter().enumerate() {
+            l.set_column(c, &residual.column(k));
+        }
+    }
+    let rows: Vec<usize> = t_names
+        .iter()
+        .map(|name| rd_names.iter().position(|r| r == name))
+        .collect::<Option<Vec<usize>>>()?;
+    let l = l.select_rows(&rows);
+    let map = &pinv * &design.x;
+    let mut out = Vec::with_capacity(terms.len());
+    for t in 0..terms.len() {
+        let term_l = l.select_columns(&columns_of(t)).transpose();
+        let keep: Vec<usize> = (0..term_l.nrows())
+            .filter(|&i| term_l.row(i).iter().map(|v| v.abs()).sum::<f64>() > 1e-8)
+            .collect();
+        out.push(term_l.select_rows(&keep) * &map);
+    }
+    Some(out)
+}
+
+/// lmerTest's sequential (type I) hypotheses, which its type III falls back to for a model of
+/// one term: the rows of the term's columns in t(L) of the Doolittle decomposition
+/// X'X = LU (`doolittle`, entries below 1e-6 set to 0).
+fn type1_contrasts(design: &Design) -> Vec<DMatrix<f64>> {
+    let xtx = design.x.transpose() * &design.x;
+    let p = xtx.nrows();
+    let eps = 1e-6;
+    let mut l = DMatrix::<f64>::identity(p, p);
+    let mut u = DMatrix::<f64>::zeros(p, p);
+    for i in 0..p {
+        for j in 0..p {
+            let mut v = xtx[(i, j)];
+            for k in 0..i {
+                v -= l[(i, k)] * u[(k, j)];
+            }
+            u[(i, j)] = v;
+        }
+        for j in i + 1..p {
+            let mut v = xtx[(j, i)];
+            for k in 0..i {
+                v -= l[(j, k)] * u[(k, i)];
+            }
+            l[(j, i)] = if u[(i, i)].abs() < eps {
+                0.0
+            } else {
+                v / u[(i, i)]
+            };
+        }
+    }
+    l.apply(|x| {
+        if x.abs() < eps {
+            *x = 0.0;
+        }
+    });
+    let lt = l.transpose();
+    (0..design.fixed_terms.len())
+        .map(|t| {
+            let rows: Vec<usize> = (0..p).filter(|&j| design.x_term[j] == Some(t)).collect();
+            lt.select_rows(&rows)
+        })
+        .collect()
+}
+
 /// F tests of every fixed term with Satterthwaite's denominator df (lmerTest's `contestMD`):
-/// the term's coefficient rows L, the eigen-decomposition of L Var(β̂) L', one df per
-/// eigen-direction and the combined df `2E/(E − q)`, E = Σ ν/(ν − 2).
+/// the term's type-III hypothesis L ([`type3_contrasts`]), the eigen-decomposition of
+/// L Var(β̂) L', one df per eigen-direction and the combined df `2E/(E − q)`,
+/// E = Σ ν/(ν − 2).
 pub fn satterthwaite(design: &Design, fitted: &Fitted) -> Result<Vec<SatterthwaiteTest>, String> {
     let vp = variance_parameters(design, fitted)?;
-    let p = design.x.ncols();
+    let hypotheses =
+        type3_contrasts(design).ok_or("the type-III hypotheses could not be formed")?;
     let mut tests = Vec::new();
-    for (t, term) in design.fixed_terms.iter().enumerate() {
-        let rows: Vec<usize> = (0..p).filter(|&j| design.x_term[j] == Some(t)).collect();
-        let q = rows.len();
-        let mut l = DMatrix::zeros(q, p);
-        for (i, &j) in rows.iter().enumerate() {
-            l[(i, j)] = 1.0;
-        }
-        let vl = &l * &fitted.cov_beta * l.transpose();
+    for (term, l) in design.fixed_terms.iter().zip(&hypotheses) {
+        let vl = l * &fitted.cov_beta * l.transpose();
         let eigen = nalgebra::SymmetricEigen::new(vl);
+        let largest = eigen.eigenvalues.iter().copied().fold(0.0, f64::max);
+        let tolerance = (f64::EPSILON.sqrt() * largest).max(0.0);
         let mut f = 0.0;
-        let mut nus = Vec::with_capacity(q);
-        for m in 0..q {
+        let mut nus = Vec::new();
+        for m in 0..eigen.eigenvalues.len() {
             let d = eigen.eigenvalues[m];
-            let direction = (eigen.eigenvectors.column(m).transpose() * &l).transpose();
+            if d <= tolerance {
+                continue;
+            }
+            let direction = (eigen.eigenvectors.column(m).transpose() * l).transpose();
             let estimate = direction.dot(&fitted.beta);
             f += estimate * estimate / d;
             nus.push(contrast_df(&direction, fitted, &vp));
         }
+        let q = nus.len();
+        if q == 0 {
+            continue;
+        }
         f /= q as f64;
         let den_df = if q == 1 {
             nus[0]
-        } else if nus.iter().all(|&nu| (nu - nus[0]).abs() < 1e-8) {
+        } else if nus.windows(2).all(|w| (w[1] - w[0]).abs() < 1e-8) {
             nus.iter().sum::<f64>() / q as f64
         } else if nus.iter().any(|&nu| nu <= 2.0) {
             2.0
