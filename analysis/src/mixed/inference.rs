@@ -81,11 +81,11 @@ pub fn likelihood_ratio_tests(
         reml: false,
         ..options
     };
-    let full = fit_columns(design, &design.x, ml)?;
+    let full = fit_columns(design, &design.x, ml, false)?;
     let refits: Vec<Result<TermLrt, FitError>> = (0..design.fixed_terms.len())
         .into_par_iter()
         .map(|t| {
-            let reduced = fit_columns(design, &without_term(design, t), ml)?;
+            let reduced = fit_columns(design, &without_term(design, t), ml, false)?;
             let df = design.fixed_terms[t].columns.len();
             let chisq = (reduced.criterion - full.criterion).max(0.0);
             let p = ChiSquared::new(df as f64).map_or(f64::NAN, |d| d.sf(chisq));

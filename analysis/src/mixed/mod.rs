@@ -161,14 +161,17 @@ pub fn design_from_table(
 
 /// Fits the model to its design.
 pub fn fit(design: &Design, options: FitOptions) -> Result<Fitted, FitError> {
-    fit_columns(design, &design.x, options)
+    fit_columns(design, &design.x, options, true)
 }
 
 /// Fits with the fixed-effects matrix `x` (the design's, or one without a term for a test).
-pub fn fit_columns(
+/// Without `covariance` a GLMM's Hessian is not computed (a likelihood-ratio refit needs only
+/// the likelihood) and `cov_beta` is NaN.
+pub(crate) fn fit_columns(
     design: &Design,
     x: &DMatrix<f64>,
     options: FitOptions,
+    covariance: bool,
 ) -> Result<Fitted, FitError> {
     let structure = Structure::new(&design.random);
     let n = x.nrows();
@@ -205,7 +208,7 @@ pub fn fit_columns(
         }
         (design::Outcome::Binomial { successes, trials }, Family::Binomial) => {
             let counts = Counts::new(successes.clone(), trials.clone());
-            fit_binomial(structure, x, &counts)
+            fit_binomial(structure, x, &counts, covariance)
         }
         _ => Err(FitError(
             "the response does not match the family (a number for gaussian, 0/1 or cbind for binomial)".into(),
@@ -217,6 +220,7 @@ fn fit_binomial(
     structure: Structure,
     x: &DMatrix<f64>,
     counts: &Counts,
+    covariance: bool,
 ) -> Result<Fitted, FitError> {
     let q = structure.q;
     let p = x.ncols();
@@ -288,49 +292,11 @@ fn fit_binomial(
         .ok_or_else(|| FitError("PIRLS failed at the optimum".into()))?;
     let criterion = mode.deviance;
     laplace.u_warm = mode.u.clone();
-    // lme4's vcov of a glmer fit: twice the inverse Hessian of the deviance in (θ, β), its β
-    // block; the Hessian by central differences of the gradient. Where β moves only the β
-    // part of the gradient is needed: those columns' θ rows come from the θ columns.
-    let beta_gradient_at = |point: &[f64], u: &DVector<f64>| -> Option<DVector<f64>> {
-        let (th, be) = point.split_at(nt);
-        let zl = structure.z_lambda(th);
-        let centre = model::pirls(&zl, x, counts, &DVector::from_column_slice(be), u, false)?;
-        Some(model::beta_gradient(&zl, x, counts, &centre, false).0)
+    let cov_beta = if covariance {
+        glmm_covariance(&structure, x, counts, &mut laplace, &params, &mode.u)?
+    } else {
+        DMatrix::from_element(p, p, f64::NAN)
     };
-    let d = params.len();
-    let mut hessian = DMatrix::zeros(d, d);
-    let mut point = params.clone();
-    for k in 0..d {
-        let h = 1e-4 * params[k].abs().max(1.0);
-        point[k] = params[k] + h;
-        if k < nt {
-            let up = DVector::from_vec(laplace.gradient(&point));
-            point[k] = params[k] - h;
-            let down = DVector::from_vec(laplace.gradient(&point));
-            let column = (up - down) / (2.0 * h);
-            hessian.set_column(k, &column);
-            for j in nt..d {
-                hessian[(k, j)] = column[j];
-            }
-        } else {
-            let failed =
-                || FitError("PIRLS failed near the optimum while computing the Hessian".into());
-            let up = beta_gradient_at(&point, &mode.u).ok_or_else(failed)?;
-            point[k] = params[k] - h;
-            let down = beta_gradient_at(&point, &mode.u).ok_or_else(failed)?;
-            let column = (up - down) / (2.0 * h);
-            for j in 0..p {
-                hessian[(nt + j, k)] = column[j];
-            }
-        }
-        point[k] = params[k];
-    }
-    let hessian = (&hessian + hessian.transpose()) * 0.5;
-    let inverse = hessian
-        .try_inverse()
-        .ok_or_else(|| FitError("the Laplace deviance's Hessian is singular at the optimum; the model is not identified".into()))?;
-    let cov_beta = inverse.view((nt, nt), (p, p)).into_owned() * 2.0;
-    let cov_beta = (&cov_beta + cov_beta.transpose()) * 0.5;
     Ok(Fitted {
         family: Family::Binomial,
         reml: false,
@@ -345,6 +311,67 @@ fn fit_binomial(
         structure,
         linear: None,
     })
+}
+
+/// lme4's vcov of a glmer fit: twice the inverse Hessian of the deviance in (θ, β), its β
+/// block; the Hessian by central differences of the gradient. Where β moves only the β part
+/// of the gradient is needed: those columns' θ rows come from the θ columns.
+fn glmm_covariance(
+    structure: &Structure,
+    x: &DMatrix<f64>,
+    counts: &Counts,
+    laplace: &mut Laplace<'_>,
+    params: &[f64],
+    u_mode: &DVector<f64>,
+) -> Result<DMatrix<f64>, FitError> {
+    let nt = laplace.nt;
+    let p = x.ncols();
+    let beta_gradient_at = |point: &[f64]| -> Option<DVector<f64>> {
+        let (th, be) = point.split_at(nt);
+        let zl = structure.z_lambda(th);
+        let centre = model::pirls(
+            &zl,
+            x,
+            counts,
+            &DVector::from_column_slice(be),
+            u_mode,
+            false,
+        )?;
+        Some(model::beta_gradient(&zl, x, counts, &centre, false).0)
+    };
+    let d = params.len();
+    let mut hessian = DMatrix::zeros(d, d);
+    let mut point = params.to_vec();
+    let failed = || FitError("PIRLS failed near the optimum while computing the Hessian".into());
+    for k in 0..d {
+        let h = 1e-4 * params[k].abs().max(1.0);
+        point[k] = params[k] + h;
+        if k < nt {
+            let up = DVector::from_vec(laplace.gradient(&point));
+            point[k] = params[k] - h;
+            let down = DVector::from_vec(laplace.gradient(&point));
+            let column = (up - down) / (2.0 * h);
+            hessian.set_column(k, &column);
+            for j in nt..d {
+                hessian[(k, j)] = column[j];
+            }
+        } else {
+            let up = beta_gradient_at(&point).ok_or_else(failed)?;
+            point[k] = params[k] - h;
+            let down = beta_gradient_at(&point).ok_or_else(failed)?;
+            let column = (up - down) / (2.0 * h);
+            for j in 0..p {
+                hessian[(nt + j, k)] = column[j];
+            }
+        }
+        point[k] = params[k];
+    }
+    let hessian = (&hessian + hessian.transpose()) * 0.5;
+    let inverse = hessian.try_inverse().ok_or_else(|| {
+        FitError("the Laplace deviance's Hessian is singular at the optimum; the model is not identified".into())
+    })?;
+    let cov_beta = inverse.view((nt, nt), (p, p)).into_owned() * 2.0;
+    Ok((&cov_beta + cov_beta.transpose()) * 0.5)
 }
 
 /// The Laplace deviance of a binomial GLMM in (θ, β), u at its conditional mode (warm-started
@@ -506,7 +533,7 @@ pub struct MixedReport {
     pub emmeans: Vec<MarginalMean>,
     pub contrasts: Vec<Contrast>,
     pub warnings: Vec<String>,
-    pub conventions: Vec<(&'static str, &'static str)>,
+    pub conventions: std::collections::BTreeMap<&'static str, &'static str>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -671,8 +698,8 @@ pub fn report(
 }
 
 /// The conventions behind the numbers.
-pub fn conventions() -> Vec<(&'static str, &'static str)> {
-    vec![
+pub fn conventions() -> std::collections::BTreeMap<&'static str, &'static str> {
+    std::collections::BTreeMap::from([
         (
             "coding",
             "factors sum-to-zero coded (R's contr.sum): a factor of k levels has columns 1..k−1, level k is minus their sum; levels in byte order unless --levels orders them",
@@ -705,5 +732,5 @@ pub fn conventions() -> Vec<(&'static str, &'static str)> {
             "emmeans",
             "equal weights over the other factors' levels, covariates at their mean; asymptotic (z) inference; binomial means back-transformed to probabilities (delta-method SE), contrasts on the logit scale",
         ),
-    ]
+    ])
 }
