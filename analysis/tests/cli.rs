@@ -851,4 +851,36 @@ fn mixed_refuses_bad_models_naming_the_term() {
         ],
         &["180 random effects (18 levels × 10 columns) for 180 observations"],
     );
+    fails_with(
+        &["mixed", &sleep, "--formula", "Reaction ~ Days"],
+        &["no random-effects term"],
+    );
+    fails_with(
+        &[
+            "mixed",
+            &sleep,
+            "--formula",
+            "Reaction ~ Reaction + (1 | Subject)",
+        ],
+        &["`Reaction` is the response and also a predictor"],
+    );
+}
+
+#[test]
+fn mixed_refuses_a_covariate_with_a_stray_text() {
+    let dir = TempDir::new("mixed-stray");
+    let mut text = String::from("y,x,g\n");
+    for i in 0..40 {
+        let x = if i == 17 {
+            "?".to_owned()
+        } else {
+            (i % 7).to_string()
+        };
+        text.push_str(&format!("{},{x},g{}\n", i % 5, i % 8));
+    }
+    let file = dir.file("stray.csv", text.as_bytes());
+    fails_with(
+        &["mixed", &file, "--formula", "y ~ x + (1 | g)"],
+        &["stray.csv:19:2", "`?` is not a number", "factor(x)"],
+    );
 }

@@ -157,6 +157,12 @@ fn compare(name: &str, identified: bool) -> Case {
         }
     }
     if identified {
+        // θ in lme4's order (its random-term order and column-major lower triangles).
+        let theta = e["theta"].as_array().expect("theta");
+        assert_eq!(theta.len(), r.theta.len(), "{name}: θ length");
+        for (i, (ours, theirs)) in r.theta.iter().zip(theta).enumerate() {
+            close(&format!("{name} θ[{i}]"), *ours, number(theirs), 1e-4);
+        }
         for v in e["random"].as_array().expect("random") {
             // as.data.frame(VarCorr) names a second term of the same factor `Subject.1`.
             let raw_group = v["group"].as_str().expect("group");

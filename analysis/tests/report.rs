@@ -717,7 +717,7 @@ fn the_report_fits_the_mixed_models_its_analyses_ask_for() {
     let markdown = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(markdown.contains("## Mixed models"), "{markdown}");
     assert!(markdown.contains(formula));
-    for table in ["fixed", "lrt", "emmeans"] {
+    for table in ["fixed", "lrt", "emmeans", "contrasts"] {
         assert!(
             out.join(format!("tables/mixed_main_1_{table}.csv"))
                 .is_file()

@@ -808,6 +808,14 @@ impl Validator<'_> {
                 );
                 continue;
             }
+            if formula.random.is_empty() {
+                self.error(
+                    span.clone(),
+                    format!("mixed model `{}` has no random-effects term", formula.text),
+                    Some("add one, e.g. + (1 | participant) + (1 | stimulus)".to_owned()),
+                );
+                continue;
+            }
             let response = match &formula.response {
                 crate::formula::Response::Column(c) => c.clone(),
                 crate::formula::Response::Counts { .. } => {

@@ -198,6 +198,25 @@ pub fn build(
             Failures::Difference { total, .. } => vec![successes.clone(), total.clone()],
         },
     };
+    if formula.random.is_empty() {
+        return Err(DesignError::model(
+            "the formula has no random-effects term, so it is not a mixed model\n  help: add one, e.g. + (1 | participant); a model of cell means without random effects is `analysis anova`",
+        ));
+    }
+    if let Some(both) = formula
+        .fixed
+        .terms
+        .iter()
+        .chain(formula.random.iter().flat_map(|r| r.terms.terms.iter()))
+        .flatten()
+        .map(|v| &v.column)
+        .chain(formula.random.iter().map(|r| &r.group))
+        .find(|c| response_columns.contains(c))
+    {
+        return Err(DesignError::model(format!(
+            "`{both}` is the response and also a predictor or group of the model\n  help: a column cannot explain itself; remove it from the right-hand side"
+        )));
+    }
     if matches!(formula.response, Response::Counts { .. }) && options.family != Family::Binomial {
         return Err(DesignError::model(
             "cbind(successes, failures) is a binomial response\n  help: add --family binomial",
@@ -314,6 +333,12 @@ pub fn build(
             x[(i, j)] = value;
         }
     }
+    if n <= x_names.len() {
+        return Err(DesignError::model(format!(
+            "{n} observations for {} fixed effects; a mixed model needs more observations than fixed effects\n  help: simplify the fixed part, or check --where",
+            x_names.len()
+        )));
+    }
     check_rank(&x, &x_names)?;
 
     // Random-effects blocks.
@@ -367,7 +392,13 @@ pub fn build(
             }
         }
         let effects = levels.len() * columns.len();
-        if effects >= n {
+        // lmer refuses as many random effects as observations; glmer allows equality (an
+        // observation-level random effect).
+        let too_many = match options.family {
+            Family::Gaussian => effects >= n,
+            Family::Binomial => effects > n,
+        };
+        if too_many {
             return Err(DesignError::model(format!(
                 "({}) has {} random effects ({} levels × {} columns) for {n} observations; lme4 refuses this too, the variances are not identifiable\n  help: simplify the term (e.g. random intercepts only) or collect more observations per {}",
                 term.text,
@@ -386,12 +417,19 @@ pub fn build(
             columns,
         });
     }
-    // lme4's order (mkReTrms: `rev(order(nl))`): by number of levels, most first; ties in
-    // reverse order of appearance.
-    let mut order: Vec<usize> = (0..random.len()).collect();
-    order.sort_by_key(|&i| random[i].levels.len());
-    order.reverse();
-    let random = order.into_iter().map(|i| random[i].clone()).collect();
+    // lme4's order (mkReTrms): as written when the numbers of levels never increase, else
+    // `rev(order(nl))` — most levels first, ties in reverse order of appearance.
+    let increases = random
+        .windows(2)
+        .any(|w| w[1].levels.len() > w[0].levels.len());
+    let random = if increases {
+        let mut order: Vec<usize> = (0..random.len()).collect();
+        order.sort_by_key(|&i| random[i].levels.len());
+        order.reverse();
+        order.into_iter().map(|i| random[i].clone()).collect()
+    } else {
+        random
+    };
 
     Ok(Design {
         response: response_columns.join(", "),
@@ -476,12 +514,19 @@ fn read_outcome<'t>(
                     )
                 }
             };
+            let failures_column = match failures {
+                Failures::Column(f) => f.clone(),
+                Failures::Difference { total, .. } => total.clone(),
+            };
             for (i, (&a, &b)) in s.iter().zip(&f).enumerate() {
-                for (value, name) in [(a, successes.as_str()), (b, failures_name.as_str())] {
+                for (value, name, column) in [
+                    (a, successes.as_str(), successes),
+                    (b, failures_name.as_str(), &failures_column),
+                ] {
                     if value < 0.0 || value.fract() != 0.0 {
                         return Err(DesignError::Value {
                             row: rows[i],
-                            column: successes.clone(),
+                            column: column.clone(),
                             message: format!(
                                 "{name} is {value} here; cbind needs whole numbers ≥ 0"
                             ),
@@ -514,10 +559,27 @@ fn code_variable<'t>(
     options: &DesignOptions<'_>,
 ) -> Result<(Coding, Vec<VariableValue>), DesignError> {
     if !forced_factor && !options.levels.contains_key(name) {
-        let numbers: Option<Vec<f64>> = rows
+        let parsed: Vec<Option<f64>> = rows
             .iter()
             .map(|&r| (options.number)(text(r, column)))
             .collect();
+        let numeric = parsed.iter().filter(|x| x.is_some()).count();
+        // Mostly numbers with a few stray texts is a mistake in a covariate, not a factor of
+        // many levels: refused at the first stray value.
+        if numeric * 10 >= parsed.len() * 9
+            && let Some(bad) = parsed.iter().position(Option::is_none)
+        {
+            return Err(DesignError::Value {
+                row: rows[bad],
+                column: name.to_owned(),
+                message: format!(
+                    "`{}` is not a number, though {numeric} of the {} values of `{name}` are\n  help: fix the value, or write factor({name}) to read the column as a factor",
+                    text(rows[bad], column),
+                    parsed.len()
+                ),
+            });
+        }
+        let numbers: Option<Vec<f64>> = parsed.into_iter().collect();
         if let Some(numbers) = numbers {
             let mean = numbers.iter().sum::<f64>() / numbers.len() as f64;
             return Ok((

@@ -9,7 +9,7 @@ use serde::Serialize;
 use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
 
 use super::design::{Coding, Design, Family, VariableValue, model_row};
-use super::{FitError, FitOptions, Fitted, fit_columns, model, optimize};
+use super::{FitOptions, Fitted, fit_columns, model, optimize};
 
 /// A likelihood-ratio test of one fixed term.
 #[derive(Debug, Clone, Serialize)]
@@ -72,32 +72,63 @@ fn without_term(design: &Design, term: usize) -> DMatrix<f64> {
 }
 
 /// Every fixed term's likelihood-ratio test: the model without the term's columns against
-/// the full model, both by ML.
-pub fn likelihood_ratio_tests(
-    design: &Design,
-    options: FitOptions,
-) -> Result<Vec<TermLrt>, FitError> {
+/// the full model, both by ML. A refit that fails, does not converge, or fits better than the
+/// full model (an optimiser failure) gives a warning instead of a test.
+pub fn likelihood_ratio_tests(design: &Design, options: FitOptions) -> (Vec<TermLrt>, Vec<String>) {
     let ml = FitOptions {
         reml: false,
         ..options
     };
-    let full = fit_columns(design, &design.x, ml, false)?;
-    let refits: Vec<Result<TermLrt, FitError>> = (0..design.fixed_terms.len())
+    let full = match fit_columns(design, &design.x, ml, false) {
+        Ok(f) => f,
+        Err(e) => {
+            return (
+                Vec::new(),
+                vec![format!(
+                    "no likelihood-ratio tests: the ML fit of the full model failed: {e}"
+                )],
+            );
+        }
+    };
+    let mut problems = Vec::new();
+    if !full.converged {
+        problems.push(
+            "the ML fit of the full model for the likelihood-ratio tests did not converge"
+                .to_owned(),
+        );
+    }
+    let refits: Vec<Result<TermLrt, String>> = (0..design.fixed_terms.len())
         .into_par_iter()
         .map(|t| {
-            let reduced = fit_columns(design, &without_term(design, t), ml, false)?;
+            let name = &design.fixed_terms[t].name;
+            let reduced = fit_columns(design, &without_term(design, t), ml, false)
+                .map_err(|e| format!("no likelihood-ratio test of `{name}`: the reduced model's fit failed: {e}"))?;
+            if !reduced.converged {
+                return Err(format!("no likelihood-ratio test of `{name}`: the model without it did not converge"));
+            }
             let df = design.fixed_terms[t].columns.len();
-            let chisq = (reduced.criterion - full.criterion).max(0.0);
+            let chisq = reduced.criterion - full.criterion;
+            if chisq < -1e-6 * full.criterion.abs().max(1.0) {
+                return Err(format!("no likelihood-ratio test of `{name}`: the model without it fits better (χ² = {chisq:.3e}), an optimiser failure"));
+            }
+            let chisq = chisq.max(0.0);
             let p = ChiSquared::new(df as f64).map_or(f64::NAN, |d| d.sf(chisq));
             Ok(TermLrt {
-                term: design.fixed_terms[t].name.clone(),
+                term: name.clone(),
                 df,
                 chisq,
                 p,
             })
         })
         .collect();
-    refits.into_iter().collect()
+    let mut tests = Vec::new();
+    for r in refits {
+        match r {
+            Ok(t) => tests.push(t),
+            Err(e) => problems.push(e),
+        }
+    }
+    (tests, problems)
 }
 
 /// The pieces of Satterthwaite's approximation: the asymptotic covariance of the variance
@@ -158,16 +189,15 @@ fn contrast_df(l: &DVector<f64>, fitted: &Fitted, vp: &VarianceParameters) -> f6
 }
 
 /// Satterthwaite's df of each coefficient's t test (lmerTest's `summary`).
-pub fn coefficient_df(design: &Design, fitted: &Fitted) -> Result<Vec<f64>, String> {
-    let vp = variance_parameters(design, fitted)?;
+fn coefficient_df(design: &Design, fitted: &Fitted, vp: &VarianceParameters) -> Vec<f64> {
     let p = design.x.ncols();
-    Ok((0..p)
+    (0..p)
         .map(|j| {
             let mut l = DVector::zeros(p);
             l[j] = 1.0;
-            contrast_df(&l, fitted, &vp)
+            contrast_df(&l, fitted, vp)
         })
-        .collect())
+        .collect()
 }
 
 /// lmerTest's type-III hypothesis matrix of every fixed term, in the fit's (sum-coded)
@@ -281,8 +311,14 @@ fn type1_contrasts(design: &Design) -> Vec<DMatrix<f64>> {
 /// the term's type-III hypothesis L ([`type3_contrasts`]), the eigen-decomposition of
 /// L Var(β̂) L', one df per eigen-direction and the combined df `2E/(E − q)`,
 /// E = Σ ν/(ν − 2).
-pub fn satterthwaite(design: &Design, fitted: &Fitted) -> Result<Vec<SatterthwaiteTest>, String> {
+///
+/// Returns the F tests and each coefficient's t-test df (lmerTest's `summary`).
+pub fn satterthwaite(
+    design: &Design,
+    fitted: &Fitted,
+) -> Result<(Vec<SatterthwaiteTest>, Vec<f64>), String> {
     let vp = variance_parameters(design, fitted)?;
+    let coefficient_df = coefficient_df(design, fitted, &vp);
     let hypotheses =
         type3_contrasts(design).ok_or("the type-III hypotheses could not be formed")?;
     let mut tests = Vec::new();
@@ -327,7 +363,7 @@ pub fn satterthwaite(design: &Design, fitted: &Fitted) -> Result<Vec<Satterthwai
             p: p_value,
         });
     }
-    Ok(tests)
+    Ok((tests, coefficient_df))
 }
 
 fn logistic(x: f64) -> f64 {

@@ -53,6 +53,8 @@ pub struct Fitted {
     pub relative_gradient: f64,
     pub evaluations: usize,
     pub structure: Structure,
+    /// What went wrong without stopping the fit (stated in the report and the JSON).
+    pub warnings: Vec<String>,
     /// For Satterthwaite: (R_X'R_X)⁻¹ and the criterion in (θ, σ).
     linear: Option<LinearInternals>,
 }
@@ -203,6 +205,7 @@ pub(crate) fn fit_columns(
                 relative_gradient: minimum.relative_gradient,
                 evaluations: minimum.evaluations,
                 structure,
+                warnings: Vec::new(),
                 linear: Some(LinearInternals { y }),
             })
         }
@@ -292,8 +295,18 @@ fn fit_binomial(
         .ok_or_else(|| FitError("PIRLS failed at the optimum".into()))?;
     let criterion = mode.deviance;
     laplace.u_warm = mode.u.clone();
+    let mut warnings = Vec::new();
+    if !mode.converged {
+        warnings.push("PIRLS (the random effects' conditional modes) did not converge at the optimum; the Laplace likelihood may be inaccurate".to_owned());
+    }
     let cov_beta = if covariance {
-        glmm_covariance(&structure, x, counts, &mut laplace, &params, &mode.u)?
+        match glmm_covariance(&structure, x, counts, &mut laplace, &params, &mode.u) {
+            Ok(v) => v,
+            Err(e) => {
+                warnings.push(format!("no standard errors: {e}"));
+                DMatrix::from_element(p, p, f64::NAN)
+            }
+        }
     } else {
         DMatrix::from_element(p, p, f64::NAN)
     };
@@ -309,6 +322,7 @@ fn fit_binomial(
         relative_gradient: second.relative_gradient,
         evaluations: first.evaluations + second.evaluations,
         structure,
+        warnings,
         linear: None,
     })
 }
@@ -367,8 +381,8 @@ fn glmm_covariance(
         point[k] = params[k];
     }
     let hessian = (&hessian + hessian.transpose()) * 0.5;
-    let inverse = hessian.try_inverse().ok_or_else(|| {
-        FitError("the Laplace deviance's Hessian is singular at the optimum; the model is not identified".into())
+    let inverse = nalgebra::Cholesky::new(hessian).map(|c| c.inverse()).ok_or_else(|| {
+        FitError("the Laplace deviance's Hessian in (θ, β) is not positive definite at the optimum (a boundary or unidentified fit)".into())
     })?;
     let cov_beta = inverse.view((nt, nt), (p, p)).into_owned() * 2.0;
     Ok((&cov_beta + cov_beta.transpose()) * 0.5)
@@ -566,7 +580,7 @@ pub fn report(
 ) -> Result<MixedReport, FitError> {
     let fitted = fit(design, options)?;
     let n = design.x.nrows();
-    let mut warnings = Vec::new();
+    let mut warnings = fitted.warnings.clone();
     if !fitted.converged {
         warnings.push(format!(
             "the optimiser did not converge (max |relative gradient| {:.2e}); the estimates may be off: simplify the random effects or rescale covariates",
@@ -587,13 +601,10 @@ pub fn report(
     }
     let satterthwaite = match options.family {
         Family::Gaussian => inference::satterthwaite(design, &fitted),
-        Family::Binomial => Ok(Vec::new()),
+        Family::Binomial => Ok((Vec::new(), Vec::new())),
     };
     let (satterthwaite, coefficient_df) = match satterthwaite {
-        Ok(tests) => {
-            let df = inference::coefficient_df(design, &fitted).unwrap_or_default();
-            (tests, df)
-        }
+        Ok(both) => both,
         Err(e) => {
             warnings.push(format!("no Satterthwaite tests: {e}"));
             (Vec::new(), Vec::new())
@@ -635,7 +646,9 @@ pub fn report(
         })
         .collect();
     let lrt = if report_options.lrt {
-        inference::likelihood_ratio_tests(design, options)?
+        let (tests, problems) = inference::likelihood_ratio_tests(design, options);
+        warnings.extend(problems);
+        tests
     } else {
         Vec::new()
     };

@@ -324,47 +324,6 @@ pub fn beta_gradient(
     (gradient, schur)
 }
 
-/// The Laplace deviance at θ with β at its minimum for that θ (Newton on
-/// [`beta_gradient`] with step halving), starting from `beta` and `u`.
-pub fn profiled_beta(
-    zl: &ZLambda,
-    x: &DMatrix<f64>,
-    counts: &Counts,
-    beta: &DVector<f64>,
-    u: &DVector<f64>,
-) -> Option<Mode> {
-    let mut mode = pirls(zl, x, counts, beta, u, false)?;
-    // Newton's matrix (2S) once per θ: a fixed preconditioner with step halving converges
-    // as fast here, the log-determinant's curvature in β being small beside X'WX.
-    let (mut gradient, schur) = beta_gradient(zl, x, counts, &mode, true);
-    let chol = Cholesky::new(schur? * 2.0)?;
-    for _ in 0..50 {
-        let step = chol.solve(&gradient);
-        let mut scale = 1.0;
-        let mut next = None;
-        for _ in 0..20 {
-            let candidate = &mode.beta - &step * scale;
-            if let Some(m) = pirls(zl, x, counts, &candidate, &mode.u, false)
-                && m.deviance <= mode.deviance
-            {
-                next = Some(m);
-                break;
-            }
-            scale *= 0.5;
-        }
-        let Some(next) = next else {
-            return Some(mode);
-        };
-        let size = step.amax() * scale;
-        mode = next;
-        if size < 1e-10 {
-            break;
-        }
-        gradient = beta_gradient(zl, x, counts, &mode, false).0;
-    }
-    Some(mode)
-}
-
 /// β of the model without random effects (a logistic regression by IRLS), PIRLS's start.
 pub fn glm_start(x: &DMatrix<f64>, counts: &Counts) -> DVector<f64> {
     let n = x.nrows();

@@ -260,8 +260,8 @@ pub fn markdown(results: &[MixedModelResult]) -> String {
         }
         let _ = writeln!(
             md,
-            "\nFixed effects, marginal means and contrasts: `tables/{}_fixed.csv`, `tables/{}_emmeans.csv`; everything in `results.json`.\n",
-            r.stem, r.stem
+            "\nTables: `tables/{0}_fixed.csv` (fixed effects), `tables/{0}_lrt.csv`, `tables/{0}_emmeans.csv`, `tables/{0}_contrasts.csv` (pairwise, Bonferroni and Holm); everything in `results.json`.\n",
+            r.stem
         );
     }
     md
@@ -312,6 +312,31 @@ pub fn tables(results: &[MixedModelResult]) -> Vec<(String, String)> {
             }),
         );
         out.push((format!("{}_emmeans.csv", r.stem), emmeans));
+        let contrasts = super::write::csv_text(
+            &[
+                "factor",
+                "contrast",
+                "estimate",
+                "se",
+                "z",
+                "p",
+                "p_bonferroni",
+                "p_holm",
+            ],
+            m.contrasts.iter().map(|c| {
+                vec![
+                    c.factor.clone(),
+                    c.contrast.clone(),
+                    super::write::number(c.estimate),
+                    super::write::number(c.se),
+                    super::write::number(c.z),
+                    super::write::number(c.p),
+                    super::write::number(c.p_bonferroni),
+                    super::write::number(c.p_holm),
+                ]
+            }),
+        );
+        out.push((format!("{}_contrasts.csv", r.stem), contrasts));
     }
     out
 }
