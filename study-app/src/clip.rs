@@ -225,8 +225,19 @@ impl Demuxer {
     fn open(path: &Path) -> Result<Demuxer, String> {
         let file = File::open(path).map_err(|e| e.to_string())?;
         let size = file.metadata().map_err(|e| e.to_string())?.len();
-        let reader = mp4::Mp4Reader::read_header(BufReader::new(file), size)
-            .map_err(|e| format!("not a readable MP4: {e}"))?;
+        let reader = mp4::Mp4Reader::read_header(BufReader::new(file), size).map_err(|e| {
+            let text = e.to_string();
+            // The mp4 crate reads ISO sound sample entries only; a QuickTime (MOV) sound
+            // description stops it before the video track is reached. The session plays clips
+            // silently, so the audio can go.
+            if text.contains("mp4a") || text.contains("sowt") || text.contains("lpcm") {
+                format!(
+                    "not a readable MP4/MOV: its audio track is in a form the reader does not parse ({text}); the session plays clips silently, so drop the audio: `ffmpeg -i in.mov -an -c:v copy out.mov`"
+                )
+            } else {
+                format!("not a readable MP4: {text}")
+            }
+        })?;
         let has_audio = reader
             .tracks()
             .values()

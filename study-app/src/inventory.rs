@@ -48,19 +48,8 @@ pub struct Inventory {
     /// Files of the folder no stimulus names (the manifest and stimuli-gen's `tracks/` and
     /// contact sheet left out), relative, sorted.
     pub unused: Vec<String>,
-}
-
-/// The extensions the session shows, by kind.
-const IMAGES: &[&str] = &["png"];
-const CLIPS: &[&str] = &["mp4"];
-
-/// The file's extension as written: the session matches `.png` and `.mp4` exactly, so
-/// `FACE.PNG` is refused here too (with the rename that fixes it) rather than at the start.
-fn extension(file: &str) -> &str {
-    Path::new(file)
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
+    /// Named clips with an audio track, which the session does not play (silent studies).
+    pub with_audio: Vec<String>,
 }
 
 /// Every file the protocol's templates name: file → (stimulus id, labels), first naming kept.
@@ -116,35 +105,23 @@ pub fn take(protocol: &Protocol, dir: &Path, progress: &mut dyn FnMut(&str)) -> 
             continue;
         }
         progress(&file);
-        let ext = extension(&file);
-        let probed = if IMAGES.contains(&ext) {
-            crate::launch::decode_image_header(&path).map(|_| (1, None, None))
-        } else if CLIPS.contains(&ext) {
-            crate::clip::probe(&path)
-                .map(|info| (info.frames, Some(info.fps), Some(info.duration_s)))
-        } else if IMAGES
-            .iter()
-            .chain(CLIPS)
-            .any(|known| known.eq_ignore_ascii_case(ext))
-        {
-            inventory.problems.push(Problem::WrongKind {
-                message: format!(
-                    "the session reads `.{}` in lower case: rename the file and write its template so",
-                    ext.to_ascii_lowercase()
-                ),
-                file,
-            });
-            continue;
-        } else {
-            inventory.problems.push(Problem::WrongKind {
-                message: format!(
-                    "the study app shows {} images and {} clips; convert it (e.g. `ffmpeg -i {file} out.png`, or `-c:v libx264 -pix_fmt yuv420p out.mp4` for a clip) and name the new file in the protocol",
-                    IMAGES.join("/").to_uppercase(),
-                    CLIPS.join("/").to_uppercase()
-                ),
-                file,
-            });
-            continue;
+        let probed = match crate::media::kind_of(&file) {
+            Some(crate::media::MediaKind::Image) => {
+                crate::launch::decode_image_header(&path).map(|_| (1, None, None))
+            }
+            Some(crate::media::MediaKind::Clip) => crate::clip::probe(&path).map(|info| {
+                if info.has_audio {
+                    inventory.with_audio.push(file.clone());
+                }
+                (info.frames, Some(info.fps), Some(info.duration_s))
+            }),
+            None => {
+                inventory.problems.push(Problem::WrongKind {
+                    message: crate::media::refusal(&file),
+                    file,
+                });
+                continue;
+            }
         };
         let probed = probed.map_err(|e| strip_path(&e, &path));
         let hashed = crate::stimuli::sha256_file(&path).map_err(|e| e.to_string());

@@ -87,12 +87,13 @@ pub fn launch(
     if let Some(other) = schedule
         .trials
         .iter()
-        .find(|t| !t.stim_file.ends_with(".png") && !t.stim_file.ends_with(".mp4"))
+        .find(|t| crate::media::kind_of(&t.stim_file).is_none())
     {
         // Never record ratings of a stimulus the participant could not see.
         return Err(format!(
-            "{}: the study app presents PNG images and H.264 MP4 clips; convert this stimulus",
-            other.stim_file
+            "{}: {}",
+            other.stim_file,
+            crate::media::refusal(&other.stim_file)
         ));
     }
     let hashes = crate::stimuli::verify(stimuli, &schedule)?;
@@ -131,7 +132,7 @@ pub fn launch(
     for trial in &store.session.schedule.trials {
         let path = stimuli.join(&trial.stim_file);
         let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-        if trial.stim_file.ends_with(".mp4") {
+        if crate::media::kind_of(&trial.stim_file) == Some(crate::media::MediaKind::Clip) {
             let info = crate::clip::probe(&path).map_err(|e| located(&e))?;
             loaded.push(Stimulus::Clip { path, info });
         } else {
@@ -226,5 +227,47 @@ mod tests {
                 && error.contains("help: scale it down"),
             "{error}"
         );
+    }
+    fn data(name: &str) -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data")
+            .join(name)
+    }
+
+    /// Stimuli from other tools (tests/data/make_outside_stimuli.sh): JPEG, WebP and a 16-bit
+    /// PNG decode at their size; the 16-bit ramp x·257 shows as 8-bit x, not clipped or
+    /// truncated to its high byte wrongly.
+    #[test]
+    fn jpeg_webp_and_sixteen_bit_png_stimuli_decode() {
+        for name in ["face-64x48.jpg", "face-64x48.webp"] {
+            let image = decode_image(&data(name)).expect("decodes");
+            assert_eq!(image.dimensions(), (64, 48), "{name}");
+        }
+        let ramp = decode_image(&data("gray16-256x4.png")).expect("decodes");
+        assert_eq!(ramp.dimensions(), (256, 4));
+        for x in 0..256u32 {
+            let p = ramp.get_pixel(x, 2);
+            assert_eq!(u32::from(p[0]), x, "column {x}: {p:?}");
+            assert_eq!(p[3], 255);
+        }
+    }
+
+    /// A QuickTime MOV of H.264 probes as an MP4 does.
+    #[test]
+    fn a_mov_clip_is_probed() {
+        let info = crate::clip::probe(&data("clip-64x48.mov")).expect("probes");
+        assert_eq!((info.width, info.height, info.frames), (64, 48, 12));
+        assert!((info.fps - 24.0).abs() < 1e-9, "{info:?}");
+        assert!(!info.has_audio);
+        // QuickTime's own sound description (AAC in MOV, as cameras write it) is beyond the
+        // mp4 crate: refused with the command that drops the audio, which the session would
+        // not play anyway.
+        let with_audio = crate::clip::probe(&data("clip-audio-64x48.mov")).expect_err("refused");
+        assert!(
+            with_audio.contains("ffmpeg -i in.mov -an -c:v copy out.mov"),
+            "{with_audio}"
+        );
+        let mp4 = crate::clip::probe(&data("clip-audio-64x48.mp4")).expect("probes");
+        assert!(mp4.has_audio && mp4.frames == 12, "{mp4:?}");
     }
 }

@@ -6,6 +6,7 @@ pub mod clip;
 pub mod gui;
 pub mod inventory;
 pub mod launch;
+pub mod media;
 pub mod session;
 pub mod simulate;
 pub mod stimuli;

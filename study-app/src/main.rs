@@ -493,6 +493,13 @@ fn stimuli_command(protocol: &Protocol, dir: &std::path::Path, check: bool) -> R
     for problem in &inventory.problems {
         println!("  problem: {problem}");
     }
+    if !inventory.with_audio.is_empty() {
+        println!(
+            "  note: {} clip(s) have an audio track, which the session does not play (silent studies): {}",
+            inventory.with_audio.len(),
+            protocols::diagnostic::short_list(&inventory.with_audio)
+        );
+    }
     if !inventory.unused.is_empty() {
         println!(
             "  not named by the protocol (left alone): {}",
