@@ -404,3 +404,12 @@ fn several_df_f_tests_use_lmertests_hypotheses() {
     let several = compare("sleepstudy_phase_days", true);
     compare_satterthwaite(&several);
 }
+
+#[test]
+fn a_binary_glmm_with_random_slopes_equals_glmer() {
+    // The participants' 2 × 2 block leads the factor: PIRLS and the β gradient through blocks
+    // of more than one column.
+    let case = compare("crossed_glmm_slopes", true);
+    assert!(!case.report.singular);
+    assert_eq!(case.report.theta.len(), 4);
+}
