@@ -684,11 +684,28 @@ fn the_report_fits_the_mixed_models_its_analyses_ask_for() {
     let report = run(
         &protocol,
         &[fixture("afex/display_intensity_trials.csv")],
-        &ReportOptions::new(out.clone()),
+        &ReportOptions {
+            emit_r: true,
+            ..ReportOptions::new(out.clone())
+        },
         &mut |_| {},
     )
     .unwrap();
     assert_eq!(report.mixed_models.len(), 1);
+    // The trials the model read, and their lme4 refit in report.R.
+    let data = std::fs::read_to_string(out.join("data/mixed_main_1.csv")).unwrap();
+    assert!(
+        data.starts_with("intensity,speaker,expression,display,participant\n"),
+        "{data}"
+    );
+    assert_eq!(data.lines().count(), 1 + report.mixed_models[0].model.nobs);
+    let script = std::fs::read_to_string(out.join("report.R")).unwrap();
+    assert!(
+        script.contains(&format!(
+            "check_mixed(\"mixed_main_1\", \"{formula}\", FALSE"
+        )),
+        "{script}"
+    );
     let model = &report.mixed_models[0].model;
     // The same model, fitted by lme4 on the same trials (fixtures/mixed).
     let expected: serde_json::Value = serde_json::from_str(

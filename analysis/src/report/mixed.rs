@@ -24,6 +24,12 @@ pub struct MixedModelResult {
     /// The file-name stem of its tables, e.g. `mixed_characters_1`.
     pub stem: String,
     pub model: MixedReport,
+    /// The trials the model read (its columns, the rows analysed): `data/<stem>.csv`.
+    #[serde(skip)]
+    pub data: String,
+    /// Its columns read as numbers (the response, covariates), for the R check.
+    #[serde(skip)]
+    pub numeric_columns: Vec<String>,
 }
 
 /// Fits every mixed model of `spec` on `rows`.
@@ -119,11 +125,36 @@ fn fit_one(
         &ReportOptions { lrt: true, emmeans },
     )
     .map_err(|e| failed(e.to_string()))?;
+    // What the model read, for `data/` and the R check: its columns of the rows analysed.
+    let columns = formula.columns();
+    let positions: Vec<usize> = columns
+        .iter()
+        .filter_map(|c| names.iter().position(|n| n == c))
+        .collect();
+    let data = super::write::csv_text(
+        &columns.iter().map(String::as_str).collect::<Vec<_>>(),
+        design.rows_used.iter().map(|&r| {
+            positions
+                .iter()
+                .map(|&c| records[r].get(c).unwrap_or("").to_owned())
+                .collect()
+        }),
+    );
+    let mut numeric_columns = vec![model.response.clone()];
+    numeric_columns.extend(
+        design
+            .variables
+            .iter()
+            .filter(|(_, coding)| matches!(coding, mixed::design::Coding::Numeric { .. }))
+            .map(|(name, _)| name.clone()),
+    );
     Ok(MixedModelResult {
         analysis: spec.id.clone(),
         response: model.response.clone(),
         stem: format!("mixed_{}_{}", spec.id, index + 1),
         model: result,
+        data,
+        numeric_columns,
     })
 }
 
@@ -238,7 +269,8 @@ pub fn markdown(results: &[MixedModelResult]) -> String {
         }
         let _ = writeln!(md, "\n| random effect | SD |\n|---|---|");
         for v in &m.random {
-            let _ = writeln!(md, "| {} {} | {} |", v.group, v.term, num(v.sd, 3));
+            let name = format!("{} {}", v.group, v.term);
+            let _ = writeln!(md, "| {} | {} |", name.trim(), num(v.sd, 3));
         }
         if !m.emmeans.is_empty() {
             let scale = if m.family == "binomial" {

@@ -456,6 +456,39 @@ check <- function(stem, within, between = NULL) {
         r#"cat(sprintf("largest difference from afex: F %.3g, p %.3g, GG p %.3g\n", largest["F"], largest["p"], largest["gg_p"]))
 "#,
     );
+    if !report.mixed_models.is_empty() {
+        r.push_str(
+            r#"
+# The mixed models, refitted by lme4 from data/ (the trials each model read) and compared in
+# logLik; glmer's inner tolerance tightened (its default 1e-7 stops PIRLS early).
+suppressPackageStartupMessages(library(lme4))
+options(contrasts = c("contr.sum", "contr.poly"))
+check_mixed <- function(stem, formula, binomial, numeric, loglik) {
+  d <- read.csv(file.path("data", paste0(stem, ".csv")), colClasses = "character")
+  for (v in names(d)) d[[v]] <- if (v %in% numeric) as.numeric(d[[v]]) else factor(d[[v]])
+  m <- if (binomial) glmer(as.formula(formula), d, family = binomial,
+                           control = glmerControl(tolPwrss = 1e-10))
+       else lmer(as.formula(formula), d)
+  cat(sprintf("%-24s logLik %.6f (lme4 %.6f)\n", stem, loglik, as.numeric(logLik(m))))
+}
+"#,
+        );
+        for m in &report.mixed_models {
+            let _ = writeln!(
+                r,
+                "check_mixed(\"{}\", \"{}\", {}, c({}), {:.10})",
+                m.stem,
+                m.model.formula.replace('\\', "\\\\").replace('"', "\\\""),
+                if m.model.family == "binomial" {
+                    "TRUE"
+                } else {
+                    "FALSE"
+                },
+                quoted(&m.numeric_columns),
+                m.model.loglik
+            );
+        }
+    }
     r
 }
 
@@ -484,6 +517,9 @@ pub(super) fn write_outputs(
     write_file(&out.join("results.json"), json.as_bytes())?;
     for (name, text) in super::mixed::tables(&report.mixed_models) {
         write_file(&tables.join(name), text.as_bytes())?;
+    }
+    for m in &report.mixed_models {
+        write_file(&data.join(format!("{}.csv", m.stem)), m.data.as_bytes())?;
     }
     for a in &report.analyses {
         let stem = &a.stem;
