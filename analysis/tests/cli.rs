@@ -884,3 +884,32 @@ fn mixed_refuses_a_covariate_with_a_stray_text() {
         &["stray.csv:19:2", "`?` is not a number", "factor(x)"],
     );
 }
+
+#[test]
+fn mixed_warns_of_complete_separation() {
+    let dir = TempDir::new("mixed-separation");
+    let mut text = String::from("y,cond,g\n");
+    for i in 0..200 {
+        // Every answer in condition a is 1.
+        let (cond, y) = if i % 2 == 0 {
+            ("a", 1)
+        } else {
+            ("b", (i / 2) % 3 % 2)
+        };
+        text.push_str(&format!("{y},{cond},g{}\n", i % 10));
+    }
+    let file = dir.file("separated.csv", text.as_bytes());
+    let out = analysis(&[
+        "mixed",
+        &file,
+        "--formula",
+        "y ~ cond + (1 | g)",
+        "--family",
+        "binomial",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let warnings = json["warnings"].to_string();
+    assert!(warnings.contains("complete separation"), "{warnings}");
+}

@@ -592,6 +592,21 @@ pub fn report(
             "singular fit: a variance is estimated as (nearly) zero or a correlation as ±1 (lme4's isSingular, tolerance 1e-4); consider simplifying the random effects".into(),
         );
     }
+    if options.family == Family::Binomial {
+        let far: Vec<&str> = design
+            .x_names
+            .iter()
+            .zip(fitted.beta.iter())
+            .filter(|(_, b)| b.abs() > 10.0)
+            .map(|(n, _)| n.as_str())
+            .collect();
+        if !far.is_empty() {
+            warnings.push(format!(
+                "{} beyond ±10 on the logit scale: the answers are probably all 0 or all 1 in some cell (complete separation), so those estimates and their tests are not meaningful",
+                far.join(", ")
+            ));
+        }
+    }
     if design.rows_missing > 0 {
         warnings.push(format!(
             "{} row{} with a missing value in a column the model reads left out",
