@@ -262,21 +262,12 @@ impl ZLambda {
                     fl[r * rest + col] /= d;
                 }
             }
-            for r in 0..p0 {
-                let row = &fl[r * rest..(r + 1) * rest];
-                for (i, &fi) in row.iter().enumerate() {
-                    if fi != 0.0 {
-                        for (j, &fj) in row.iter().enumerate().take(i + 1) {
-                            s[(i, j)] -= fi * fj;
-                        }
-                    }
-                }
-            }
         }
-        for i in 0..rest {
-            for j in 0..i {
-                s[(j, i)] = s[(i, j)];
-            }
+        // S = C − F'F in one product (matrixmultiply's kernel): the flat row-major F is F'
+        // column-major.
+        if rest > 0 && levels > 0 {
+            let ft = nalgebra::DMatrixView::from_slice(&f, rest, levels * p0);
+            s.gemm(-1.0, &ft, &ft.transpose(), 1.0);
         }
         let ls: Cholesky<f64, Dyn> = Cholesky::new(s)?;
         let ls = ls.unpack();
