@@ -773,3 +773,45 @@ fn a_mixed_model_the_trials_cannot_have_is_refused_at_load() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_mixed_model_the_data_cannot_support_is_reported_and_the_rest_goes_on() {
+    let dir = temp_out("mixed-unsupported");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("display-intensity-mixed.toml");
+    // The second model asks for 12 participants × 18 columns = 216 random effects from 144
+    // trials: the protocol is fine, these data cannot support it.
+    let good = "intensity ~ speaker + (1 | participant)";
+    let bad = "intensity ~ speaker + (1 + speaker * expression * display | participant)";
+    std::fs::write(
+        &path,
+        display_intensity_with(&format!("\"{good}\", \"{bad}\"")),
+    )
+    .unwrap();
+    let protocol = protocols::load(&path).unwrap();
+    let out = temp_out("mixed-unsupported-out");
+    let report = run(
+        &protocol,
+        &[fixture("afex/display_intensity_trials.csv")],
+        &ReportOptions::new(out.clone()),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(report.mixed_models.len(), 1);
+    assert_eq!(report.mixed_model_failures.len(), 1);
+    assert!(
+        report.mixed_model_failures[0]
+            .message
+            .contains("random effects"),
+        "{:?}",
+        report.mixed_model_failures
+    );
+    assert!(!report.analyses.is_empty(), "the ANOVAs are still reported");
+    let markdown = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        markdown.contains(&format!("### `{bad}` — not fitted")),
+        "{markdown}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&dir);
+}

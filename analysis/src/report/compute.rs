@@ -875,6 +875,7 @@ pub fn compute(
     }
     let mut analyses = Vec::new();
     let mut mixed_models = Vec::new();
+    let mut mixed_model_failures = Vec::new();
     let several = plan.analyses.len() > 1;
     let mut all_measures: Vec<Measure> = Vec::new();
     for spec in &plan.analyses {
@@ -940,7 +941,9 @@ pub fn compute(
         }
         if !spec.mixed_models.is_empty() {
             progress(&format!("{} mixed models", spec.id));
-            mixed_models.extend(super::mixed::fit_models(protocol, spec, &rows)?);
+            let (fitted, failed) = super::mixed::fit_models(protocol, spec, &rows);
+            mixed_models.extend(fitted);
+            mixed_model_failures.extend(failed);
         }
     }
     progress("confusion matrices");
@@ -988,6 +991,7 @@ pub fn compute(
         plan: plan.clone(),
         analyses,
         mixed_models,
+        mixed_model_failures,
         confusion: matrices,
         stimuli,
         conventions: crate::conventions(),

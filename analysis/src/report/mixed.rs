@@ -12,7 +12,6 @@ use protocols::analyses::{AnalysisSpec, MIXED_PARTICIPANT, MIXED_STIMULUS, Mixed
 use protocols::model::QuestionKind;
 use serde::Serialize;
 
-use super::ReportError;
 use super::trials::Trial;
 use crate::mixed::{self, Family, FitOptions, MixedReport, ReportOptions};
 
@@ -32,14 +31,23 @@ pub struct MixedModelResult {
     pub numeric_columns: Vec<String>,
 }
 
-/// Fits every mixed model of `spec` on `rows`.
+/// A model the data could not support (a factor with one level in these trials, too few
+/// observations…): the report says so in its section and goes on with the rest.
+#[derive(Debug, Clone, Serialize)]
+pub struct MixedModelFailure {
+    pub analysis: String,
+    pub formula: String,
+    pub message: String,
+}
+
+/// Fits every mixed model of `spec` on `rows`: the fitted ones, and the ones that could not be.
 pub fn fit_models(
     protocol: &Protocol,
     spec: &AnalysisSpec,
     rows: &[&Trial],
-) -> Result<Vec<MixedModelResult>, ReportError> {
+) -> (Vec<MixedModelResult>, Vec<MixedModelFailure>) {
     if spec.mixed_models.is_empty() {
-        return Ok(Vec::new());
+        return (Vec::new(), Vec::new());
     }
     let (names, records) = trial_table(protocol, spec, rows);
     let mut levels: BTreeMap<String, Vec<String>> = BTreeMap::new();
@@ -57,11 +65,19 @@ pub fn fit_models(
             b.levels.iter().map(|l| l.name.clone()).collect(),
         );
     }
-    spec.mixed_models
-        .iter()
-        .enumerate()
-        .map(|(i, model)| fit_one(spec, model, i, &names, &records, &levels, rows))
-        .collect()
+    let mut fitted = Vec::new();
+    let mut failed = Vec::new();
+    for (i, model) in spec.mixed_models.iter().enumerate() {
+        match fit_one(spec, model, i, &names, &records, &levels, rows) {
+            Ok(result) => fitted.push(result),
+            Err(message) => failed.push(MixedModelFailure {
+                analysis: spec.id.clone(),
+                formula: model.formula.clone(),
+                message,
+            }),
+        }
+    }
+    (fitted, failed)
 }
 
 fn fit_one(
@@ -72,13 +88,8 @@ fn fit_one(
     records: &[csv::StringRecord],
     levels: &BTreeMap<String, Vec<String>>,
     rows: &[&Trial],
-) -> Result<MixedModelResult, ReportError> {
-    let context = format!("analysis `{}`, mixed model `{}`", spec.id, model.formula);
-    let failed = |message: String| ReportError::Mixed {
-        context: context.clone(),
-        message,
-    };
-    let formula = mixed::formula::parse(&model.formula).map_err(|e| failed(e.to_string()))?;
+) -> Result<MixedModelResult, String> {
+    let formula = mixed::formula::parse(&model.formula).map_err(|e| e.to_string())?;
     let family = if model.binomial {
         Family::Binomial
     } else {
@@ -102,11 +113,11 @@ fn fit_one(
             row,
             column,
             message,
-        } => failed(format!(
+        } => format!(
             "{} (`{column}`): {message}",
             rows.get(row).map_or_else(String::new, |t| t.place())
-        )),
-        other => failed(other.to_string()),
+        ),
+        other => other.to_string(),
     })?;
     // Marginal means of every factor that is a main effect of the model.
     let emmeans: Vec<String> = design
@@ -124,7 +135,7 @@ fn fit_one(
         FitOptions { family, reml: true },
         &ReportOptions { lrt: true, emmeans },
     )
-    .map_err(|e| failed(e.to_string()))?;
+    .map_err(|e| e.to_string())?;
     // What the model read, for `data/` and the R check: its columns of the rows analysed.
     let columns = formula.columns();
     let positions: Vec<usize> = columns
@@ -219,9 +230,9 @@ fn num(x: f64, digits: usize) -> String {
 }
 
 /// The report's section.
-pub fn markdown(results: &[MixedModelResult]) -> String {
+pub fn markdown(results: &[MixedModelResult], failures: &[MixedModelFailure]) -> String {
     let mut md = String::new();
-    if results.is_empty() {
+    if results.is_empty() && failures.is_empty() {
         return md;
     }
     let _ = writeln!(md, "## Mixed models\n");
@@ -229,6 +240,13 @@ pub fn markdown(results: &[MixedModelResult]) -> String {
         md,
         "Trial-level models of the analyses' main trials after the exclusions, fitted as lme4 does (`analysis mixed`; factors sum-to-zero coded, levels in the protocol's order). Likelihood-ratio tests drop each term and refit by ML (afex `method = \"LRT\"`).\n"
     );
+    for f in failures {
+        let _ = writeln!(
+            md,
+            "### `{}` — not fitted\n\nAnalysis `{}`: {}\n",
+            f.formula, f.analysis, f.message
+        );
+    }
     for r in results {
         let m = &r.model;
         let kind = if m.family == "binomial" {

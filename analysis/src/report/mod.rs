@@ -301,6 +301,9 @@ pub struct Report {
     /// The analyses' trial-level mixed models (`mixed_models`), in plan order.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub mixed_models: Vec<mixed::MixedModelResult>,
+    /// The mixed models these data could not support, with the reason.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub mixed_model_failures: Vec<mixed::MixedModelFailure>,
     pub confusion: Vec<ConfusionMatrix>,
     pub stimuli: Vec<StimulusRow>,
     pub conventions: BTreeMap<&'static str, &'static str>,
@@ -317,8 +320,6 @@ pub enum ReportError {
     },
     #[error("{context}: {source}")]
     Anova { context: String, source: AnovaError },
-    #[error("{context}: {message}")]
-    Mixed { context: String, message: String },
     #[error(
         "participant {participant} ({file}) has no trial for {missing} of the {cells} design cells of analysis `{analysis}` (first: {first})\n  help: an incomplete session cannot enter a repeated-measures ANOVA; resume the session, or pass --allow-incomplete to exclude incomplete participants listwise (they are listed in the report)"
     )]

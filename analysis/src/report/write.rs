@@ -1022,7 +1022,10 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
         );
     }
     md.push_str(&recognition_text(protocol, report));
-    md.push_str(&super::mixed::markdown(&report.mixed_models));
+    md.push_str(&super::mixed::markdown(
+        &report.mixed_models,
+        &report.mixed_model_failures,
+    ));
     if !report.stimuli.is_empty() {
         let _ = writeln!(
             md,
