@@ -50,8 +50,8 @@ enum Command {
 #[derive(Debug, clap::Args)]
 #[command(
     after_help = "Example (accuracy per trial of the reference study):\n  \
-    analysis mixed results/miencap --where is_practice=false \\\n    \
-    --formula \"expression_correct ~ method * character + emotion + (1 | participant_id) + (1 | stimulus_id)\" \\\n    \
+    analysis mixed results/miencap --where is_practice=false --where stimulus_kind=character \\\n    \
+    --formula \"correct ~ method * character + target_emotion + (1 | participant_id) + (1 | stimulus_id)\" \\\n    \
     --family binomial --emmeans method"
 )]
 struct MixedArgs {

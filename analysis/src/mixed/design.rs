@@ -69,7 +69,6 @@ pub enum Outcome {
 /// Everything the fit needs, plain data.
 #[derive(Debug, Clone)]
 pub struct Design {
-    pub response: String,
     pub outcome: Outcome,
     pub x: DMatrix<f64>,
     pub x_names: Vec<String>,
@@ -432,7 +431,6 @@ pub fn build(
     };
 
     Ok(Design {
-        response: response_columns.join(", "),
         outcome,
         x,
         x_names,

@@ -148,12 +148,11 @@ impl ZLambda {
         )
     }
 
-    /// (ZΛ)' diag(w) r.
-    pub fn t_times(&self, w: Option<&[f64]>, r: &[f64]) -> DVector<f64> {
+    /// (ZΛ)' r.
+    pub fn t_times(&self, r: &[f64]) -> DVector<f64> {
         let mut out = DVector::zeros(self.q);
-        for i in 0..self.rows() {
+        for (i, &s) in r.iter().enumerate().take(self.rows()) {
             let (c, v) = self.row(i);
-            let s = w.map_or(1.0, |w| w[i]) * r[i];
             for (&c, &v) in c.iter().zip(v) {
                 out[c] += v * s;
             }

@@ -139,13 +139,15 @@ struct VarianceParameters {
 }
 
 fn variance_parameters(design: &Design, fitted: &Fitted) -> Result<VarianceParameters, String> {
-    let internals = fitted.linear.as_ref().ok_or("not a linear model")?;
+    let super::design::Outcome::Numeric(values) = &design.outcome else {
+        return Err("not a linear model".into());
+    };
+    let y = &DVector::from_column_slice(values);
     let sigma = fitted.sigma.ok_or("not a linear model")?;
     let (n, p) = (design.x.nrows(), design.x.ncols());
     let nt = fitted.theta.len();
     let structure = &fitted.structure;
     let x = &design.x;
-    let y = &internals.y;
     let reml = fitted.reml;
     let mut criterion = |psi: &[f64]| {
         model::linear_solution(structure, x, y, &psi[..nt]).map_or(f64::INFINITY, |s| {

@@ -51,17 +51,9 @@ pub struct Fitted {
     pub criterion: f64,
     pub converged: bool,
     pub relative_gradient: f64,
-    pub evaluations: usize,
     pub structure: Structure,
     /// What went wrong without stopping the fit (stated in the report and the JSON).
     pub warnings: Vec<String>,
-    /// For Satterthwaite: (R_X'R_X)⁻¹ and the criterion in (θ, σ).
-    linear: Option<LinearInternals>,
-}
-
-#[derive(Debug, Clone)]
-struct LinearInternals {
-    y: DVector<f64>,
 }
 
 impl Fitted {
@@ -203,10 +195,8 @@ pub(crate) fn fit_columns(
                 criterion: model::linear_criterion(&solution, n, p, reml),
                 converged: minimum.converged,
                 relative_gradient: minimum.relative_gradient,
-                evaluations: minimum.evaluations,
                 structure,
                 warnings: Vec::new(),
-                linear: Some(LinearInternals { y }),
             })
         }
         (design::Outcome::Binomial { successes, trials }, Family::Binomial) => {
@@ -320,10 +310,8 @@ fn fit_binomial(
         criterion,
         converged: second.converged,
         relative_gradient: second.relative_gradient,
-        evaluations: first.evaluations + second.evaluations,
         structure,
         warnings,
-        linear: None,
     })
 }
 

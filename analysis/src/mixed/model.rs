@@ -80,7 +80,7 @@ pub fn linear_solution(
 ) -> Option<Solution> {
     let zl = structure.z_lambda(theta);
     let factor = zl.factor(None)?;
-    let g_u = zl.t_times(None, y.as_slice());
+    let g_u = zl.t_times(y.as_slice());
     let g_beta = x.transpose() * y;
     let step = joint_step(&zl, &factor, x, None, &g_u, &g_beta)?;
     let fitted = x * &step.dbeta + zl.times(&step.du);
@@ -218,7 +218,7 @@ pub fn pirls(
     for _ in 0..100 {
         weights(&mu, &mut w, &mut r);
         let factor = zl.factor(Some(&w))?;
-        let g_u = zl.t_times(None, &r) - &u;
+        let g_u = zl.t_times(&r) - &u;
         let (du, dbeta) = if update_beta {
             let g_beta = x.transpose() * DVector::from_column_slice(&r);
             let step = joint_step(zl, &factor, x, Some(&w), &g_u, &g_beta)?;

@@ -6,11 +6,12 @@ use std::fmt::Write;
 use super::MixedReport;
 use crate::table::p_text;
 
-fn num(x: f64, digits: usize) -> String {
-    if x.is_nan() {
-        "n/a".into()
-    } else {
+/// A number to `digits` decimals, `n/a` when it is not finite.
+pub(crate) fn num(x: f64, digits: usize) -> String {
+    if x.is_finite() {
         format!("{x:.digits$}")
+    } else {
+        "n/a".into()
     }
 }
 

@@ -13,6 +13,7 @@ use protocols::model::QuestionKind;
 use serde::Serialize;
 
 use super::trials::Trial;
+use crate::mixed::table::num;
 use crate::mixed::{self, Family, FitOptions, MixedReport, ReportOptions};
 
 /// One fitted model of the report.
@@ -219,14 +220,6 @@ fn trial_table(
         })
         .collect();
     (names, records)
-}
-
-fn num(x: f64, digits: usize) -> String {
-    if x.is_finite() {
-        format!("{x:.digits$}")
-    } else {
-        "n/a".into()
-    }
 }
 
 /// The report's section.
