@@ -5,7 +5,8 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use crate::model::{
-    Phase, Protocol, STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE, StimulusKind, StimulusSet,
+    COPY_ATTRIBUTE, Phase, Protocol, STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE, StimulusKind,
+    StimulusSet, Template,
 };
 
 /// One trial of the design: which stimulus, and the level of every factor it fixes.
@@ -27,6 +28,8 @@ impl TrialSpec {
     }
 
     /// The stimulus file for a between-participants level (relative to the stimulus folder).
+    /// For a set that selects its files by name, the pattern with this trial's levels written
+    /// in: the file itself is bound by the folder's manifest ([`select_files`]).
     pub fn stimulus_file(&self, protocol: &Protocol, condition: &str) -> Option<String> {
         let set = protocol.stimulus_set(&self.stimulus_set)?;
         let template = set
@@ -34,11 +37,33 @@ impl TrialSpec {
             .get(condition)
             .or_else(|| set.files.get("default"))?;
         let mut values = self.levels.clone();
-        values.insert(STIMULUS_ID_ATTRIBUTE.to_owned(), self.stimulus_id.clone());
         if let Some(between) = &protocol.between {
             values.insert(between.name.clone(), condition.to_owned());
         }
+        if let Some(select) = &set.select {
+            for (field, value) in &select.keep {
+                values.insert(field.clone(), value.clone());
+            }
+            let encoded: BTreeMap<String, String> = values
+                .iter()
+                .map(|(field, value)| {
+                    let text = select
+                        .encode(field, value)
+                        .unwrap_or_else(|| format!("{{{field}}}"));
+                    (field.clone(), text)
+                })
+                .collect();
+            return Some(render_keeping_unknown(template, &encoded));
+        }
+        values.insert(STIMULUS_ID_ATTRIBUTE.to_owned(), self.stimulus_id.clone());
         Some(template.render(&values))
+    }
+
+    /// Whether this trial's file is picked from the folder by name (bound by the manifest).
+    pub fn is_selected(&self, protocol: &Protocol) -> bool {
+        protocol
+            .stimulus_set(&self.stimulus_set)
+            .is_some_and(|s| s.select.is_some())
     }
 }
 
@@ -55,7 +80,18 @@ pub(crate) fn attribute_of<'a>(
     }
 }
 
-/// Every combination of the set's crossed factors, the first factor varying slowest.
+/// A template with the given placeholders filled and the others left as `{name}`.
+fn render_keeping_unknown(template: &Template, values: &BTreeMap<String, String>) -> String {
+    let mut all = values.clone();
+    for name in template.placeholders().unwrap_or_default() {
+        all.entry(name.to_owned())
+            .or_insert_with(|| format!("{{{name}}}"));
+    }
+    template.render(&all)
+}
+
+/// Every combination of the set's crossed factors, the first factor varying slowest; a set
+/// selecting `per_cell` > 1 files gives that many stimuli per combination (`{copy}` 1, 2, …).
 pub fn set_trials(protocol: &Protocol, set: &StimulusSet) -> Vec<TrialSpec> {
     let mut combinations: Vec<BTreeMap<String, String>> = vec![set.fixed.clone()];
     for factor_name in &set.cross {
@@ -73,15 +109,179 @@ pub fn set_trials(protocol: &Protocol, set: &StimulusSet) -> Vec<TrialSpec> {
             })
             .collect();
     }
+    let copies = set.select.as_ref().map_or(1, |s| s.per_cell);
     combinations
         .into_iter()
-        .map(|levels| TrialSpec {
-            stimulus_set: set.id.clone(),
-            kind: set.kind,
-            stimulus_id: set.stimulus_id.render(&levels),
-            levels,
+        .flat_map(|levels| {
+            (1..=copies).map(move |copy| {
+                let mut values = levels.clone();
+                if copies > 1 {
+                    values.insert(COPY_ATTRIBUTE.to_owned(), copy.to_string());
+                }
+                TrialSpec {
+                    stimulus_set: set.id.clone(),
+                    kind: set.kind,
+                    stimulus_id: set.stimulus_id.render(&values),
+                    levels: levels.clone(),
+                }
+            })
         })
         .collect()
+}
+
+/// A selected file: the stimulus it shows, the file, and every field its name gave (after
+/// the codes), factors and others alike (`statement`, `repetition`, …) — the manifest keeps
+/// them as labels.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SelectedFile {
+    pub stimulus_id: String,
+    pub file: String,
+    pub fields: BTreeMap<String, String>,
+}
+
+/// What a set's pattern made of a folder's files, for one between level.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FileSelection {
+    /// One per stimulus of the set whose cell has its files, in design order.
+    pub selected: Vec<SelectedFile>,
+    /// Cells with fewer files than `per_cell`: the cell (`factor=level, …`), the stimulus ids
+    /// left without a file, and the files the cell did get.
+    pub short: Vec<(String, Vec<String>, Vec<String>)>,
+    /// Cells with more files than `per_cell`: the cell and all of its files.
+    pub crowded: Vec<(String, Vec<String>)>,
+    /// Files the pattern matches that no cell uses, each with why (a code the set does not
+    /// define, a `keep` it fails, a level the set does not cross…).
+    pub passed_over: Vec<(String, String)>,
+}
+
+/// Binds a selecting set's stimuli to `files` (relative paths with `/`, as in the folder):
+/// each file matching the set's pattern for `condition` whose fields pass the set's codes,
+/// `keep`, fixed levels and condition gives its cell's levels; within a cell the files go to
+/// copies 1, 2, … in path order. Pure: the caller lists the folder.
+pub fn select_files(
+    protocol: &Protocol,
+    set: &StimulusSet,
+    condition: &str,
+    files: &[String],
+) -> FileSelection {
+    let mut out = FileSelection::default();
+    let (Some(select), Some(template)) = (
+        &set.select,
+        set.files
+            .get(condition)
+            .or_else(|| set.files.get("default")),
+    ) else {
+        return out;
+    };
+    let Ok(pattern) = crate::pattern::PathPattern::parse(&template.0) else {
+        return out;
+    };
+    let depth = template.0.replace('\\', "/").split('/').count();
+    let between = protocol.between.as_ref().map(|b| b.name.as_str());
+    // Cell (factor, level pairs in `cross` order) → its files with their fields.
+    type Cell = Vec<(String, String)>;
+    type Found = Vec<(String, BTreeMap<String, String>)>;
+    let mut by_cell: BTreeMap<Cell, Found> = BTreeMap::new();
+    let mut sorted: Vec<&String> = files.iter().collect();
+    sorted.sort();
+    'files: for file in sorted {
+        if file.split('/').count() != depth {
+            continue;
+        }
+        let Some(raw) = pattern.matches(file) else {
+            continue;
+        };
+        let mut fields = BTreeMap::new();
+        for (field, text) in &raw {
+            match select.decode(field, text) {
+                Some(value) => {
+                    fields.insert(field.clone(), value.to_owned());
+                }
+                None => {
+                    out.passed_over.push((
+                        file.clone(),
+                        format!("`{text}` is not one of the codes of {{{field}}}"),
+                    ));
+                    continue 'files;
+                }
+            }
+        }
+        for (field, wanted) in select.keep.iter().chain(set.fixed.iter()) {
+            if let Some(value) = fields.get(field)
+                && value != wanted
+            {
+                out.passed_over.push((
+                    file.clone(),
+                    format!("{field} is `{value}`, not `{wanted}`"),
+                ));
+                continue 'files;
+            }
+        }
+        if let Some(between) = between
+            && let Some(value) = fields.get(between)
+            && value != condition
+        {
+            continue; // another condition's file
+        }
+        let mut cell = Vec::new();
+        for factor_name in &set.cross {
+            let value = fields.get(factor_name).cloned().unwrap_or_default();
+            let declared = protocol
+                .factor(factor_name)
+                .is_some_and(|f| f.level_names().any(|l| l == value));
+            if !declared {
+                out.passed_over.push((
+                    file.clone(),
+                    format!("{factor_name} `{value}` is not a level of the factor"),
+                ));
+                continue 'files;
+            }
+            cell.push((factor_name.clone(), value));
+        }
+        by_cell
+            .entry(cell)
+            .or_default()
+            .push((file.clone(), fields));
+    }
+    let trials = set_trials(protocol, set);
+    for chunk in trials.chunks(select.per_cell.max(1)) {
+        let Some(first) = chunk.first() else { continue };
+        let cell: Vec<(String, String)> = set
+            .cross
+            .iter()
+            .map(|f| (f.clone(), first.levels.get(f).cloned().unwrap_or_default()))
+            .collect();
+        let describe = || {
+            cell.iter()
+                .map(|(f, l)| format!("{f}={l}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let found = by_cell.remove(&cell).unwrap_or_default();
+        if found.len() > chunk.len() {
+            out.crowded
+                .push((describe(), found.into_iter().map(|(f, _)| f).collect()));
+            continue;
+        }
+        if found.len() < chunk.len() {
+            out.short.push((
+                describe(),
+                chunk[found.len()..]
+                    .iter()
+                    .map(|t| t.stimulus_id.clone())
+                    .collect(),
+                found.iter().map(|(f, _)| f.clone()).collect(),
+            ));
+        }
+        for (trial, (file, fields)) in chunk.iter().zip(found) {
+            out.selected.push(SelectedFile {
+                stimulus_id: trial.stimulus_id.clone(),
+                file,
+                fields,
+            });
+        }
+    }
+    out
 }
 
 /// The trials of a phase in design order: sets in order, each repeated `repeat` times.

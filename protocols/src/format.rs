@@ -183,6 +183,22 @@ pub struct RawStimulusSet {
     /// Stimulus file template per level of the between factor (or `default`), relative to the
     /// stimulus folder, e.g. `image = "images/{stimulus_id}.png"`.
     pub files: StrMap,
+    /// Files picked from the folder by name (format 2): the `files` are then patterns.
+    pub select: Option<Spanned<RawSelect>>,
+}
+
+/// `[stimulus_sets.select]`: the set's `files` are patterns ([`crate::pattern`]) whose
+/// `{fields}` are read from each file's name.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSelect {
+    /// Field → (text in the name → level or value), e.g. `emotion = { "05" = "anger" }`.
+    pub codes: Option<Spanned<BTreeMap<Str, StrMap>>>,
+    /// Field → the only value kept (after its codes), e.g. `modality = "02"`.
+    pub keep: Option<StrMap>,
+    /// Files per cell of the crossed factors (default 1); above 1 each is its own stimulus,
+    /// numbered by `{copy}` in the stimulus id.
+    pub per_cell: Option<Spanned<i64>>,
 }
 
 #[derive(Debug, Deserialize)]

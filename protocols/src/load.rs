@@ -18,10 +18,12 @@ use crate::format::{
     Str, StrMap,
 };
 use crate::model::{
-    Assignment, Between, Breaks, CharacterRole, Factor, KEY_NAMES, Level, OptionOrder, Order,
-    Phase, Protocol, Question, QuestionKind, Randomization, STIMULUS_ID_ATTRIBUTE,
-    STIMULUS_SET_ATTRIBUTE, StimulusKind, StimulusSet, Study, Template,
+    Assignment, Between, Breaks, COPY_ATTRIBUTE, CharacterRole, Factor, KEY_NAMES, Level,
+    OptionOrder, Order, Phase, Protocol, Question, QuestionKind, Randomization,
+    STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE, Selection, StimulusKind, StimulusSet, Study,
+    Template,
 };
+use crate::pattern::PathPattern;
 
 /// The protocol format version this build writes and documents; format 1 (MienCap's fixed
 /// results columns) is still read, without the keys format 2 added.
@@ -882,7 +884,20 @@ impl Validator<'_> {
             .chain(fixed.keys())
             .map(String::as_str)
             .collect();
-        let stimulus_id = self.template(&s.stimulus_id, &attributes, &context, "stimulus_id");
+        self.needs_format_2(&s.select, "select");
+        let per_cell = match s
+            .select
+            .as_ref()
+            .and_then(|x| x.get_ref().per_cell.as_ref())
+        {
+            Some(n) => self.positive(n, "per_cell").unwrap_or(1),
+            None => 1,
+        };
+        let mut id_attributes = attributes.clone();
+        if per_cell > 1 {
+            id_attributes.insert(COPY_ATTRIBUTE);
+        }
+        let stimulus_id = self.template(&s.stimulus_id, &id_attributes, &context, "stimulus_id");
         if let Some(template) = &stimulus_id {
             let used: BTreeSet<&str> = template
                 .placeholders()
@@ -892,6 +907,7 @@ impl Validator<'_> {
             let missing: Vec<&str> = cross
                 .iter()
                 .map(String::as_str)
+                .chain((per_cell > 1).then_some(COPY_ATTRIBUTE))
                 .filter(|c| !used.contains(c))
                 .collect();
             if !missing.is_empty() {
@@ -923,13 +939,26 @@ impl Validator<'_> {
                 );
                 continue;
             }
-            if let Some(template) = self.template(value, &file_attributes, &context, "file") {
+            if s.select.is_some() {
+                if let Some(pattern) = self.file_pattern(value, &cross, &context)
+                    && self.relative_path(value)
+                {
+                    files.insert(key.get_ref().clone(), Template(pattern.text().to_owned()));
+                }
+            } else if let Some(template) = self.template(value, &file_attributes, &context, "file")
+            {
                 if !self.relative_path(value) {
                     continue;
                 }
                 files.insert(key.get_ref().clone(), template);
             }
         }
+        let select = match &s.select {
+            Some(raw) if self.diagnostics.len() == errors_before_files => {
+                self.selection(raw, &files, factors, &cross, &fixed, per_cell, &context)
+            }
+            _ => None,
+        };
         if !files.contains_key("default") && self.diagnostics.len() == errors_before_files {
             let missing: Vec<&str> = condition_names
                 .iter()
@@ -959,6 +988,169 @@ impl Validator<'_> {
             fixed,
             stimulus_id: stimulus_id?,
             files,
+            select,
+        })
+    }
+
+    /// A `select` set's file pattern: valid [`PathPattern`] syntax, naming every crossed
+    /// factor (the level a file shows is read from its name), never `{stimulus_id}` or
+    /// `{copy}` (those come from the design, not from names).
+    fn file_pattern(
+        &mut self,
+        value: &Str,
+        cross: &[String],
+        context: &str,
+    ) -> Option<PathPattern> {
+        let pattern = match PathPattern::parse(value.get_ref()) {
+            Ok(p) => p,
+            Err(e) => {
+                let at = value.span().start
+                    + 1
+                    + value
+                        .get_ref()
+                        .char_indices()
+                        .nth(e.column.saturating_sub(1))
+                        .map_or(0, |(i, _)| i);
+                self.error(
+                    at..at + 1,
+                    format!("the file pattern of {context}: {}", e.message),
+                    Some("a pattern is a path with {field} placeholders and `*`, e.g. \"{actor}-{emotion}-*.mp4\"".to_owned()),
+                );
+                return None;
+            }
+        };
+        let fields = pattern.fields();
+        for reserved in [STIMULUS_ID_ATTRIBUTE, COPY_ATTRIBUTE] {
+            if fields.contains(&reserved) {
+                self.error(value.span(), format!("the file pattern of {context} uses `{{{reserved}}}`, but a selected file's name cannot say it: the design numbers the stimuli"), Some("name only the fields of the file names, e.g. {emotion}; the stimulus id comes from the stimulus_id template".to_owned()));
+                return None;
+            }
+        }
+        let missing: Vec<&str> = cross
+            .iter()
+            .map(String::as_str)
+            .filter(|c| !fields.contains(c))
+            .collect();
+        if !missing.is_empty() {
+            self.error(
+                value.span(),
+                format!(
+                    "the file pattern of {context} does not name the crossed factor(s) {}, so a file's name cannot say which level it shows",
+                    short_list(&missing)
+                ),
+                Some(format!(
+                    "put {} where the names hold the level",
+                    missing.iter().map(|m| format!("{{{m}}}")).collect::<Vec<_>>().join(" and ")
+                )),
+            );
+            return None;
+        }
+        Some(pattern)
+    }
+
+    /// `[stimulus_sets.select]`: codes and `keep` name fields of the patterns; a factor's codes
+    /// mean its declared levels; `keep` holds fields that are not crossed, at a value they can have.
+    #[allow(clippy::too_many_arguments)]
+    fn selection(
+        &mut self,
+        raw: &Spanned<crate::format::RawSelect>,
+        files: &BTreeMap<String, Template>,
+        factors: &[Factor],
+        cross: &[String],
+        fixed: &BTreeMap<String, String>,
+        per_cell: usize,
+        context: &str,
+    ) -> Option<Selection> {
+        let raw = raw.get_ref();
+        let mut fields: BTreeSet<String> = BTreeSet::new();
+        for template in files.values() {
+            if let Ok(pattern) = PathPattern::parse(&template.0) {
+                fields.extend(pattern.fields().into_iter().map(str::to_owned));
+            }
+        }
+        let field_names: Vec<&str> = fields.iter().map(String::as_str).collect();
+        let errors_before = self.diagnostics.len();
+        let mut codes = BTreeMap::new();
+        for (field, table) in raw.codes.iter().flat_map(|c| c.get_ref()) {
+            if !fields.contains(field.get_ref()) {
+                self.error(
+                    field.span(),
+                    format!(
+                        "codes for `{}`, which the file pattern of {context} does not name",
+                        field.get_ref()
+                    ),
+                    Some(suggestion_help(field.get_ref(), &field_names)),
+                );
+                continue;
+            }
+            let factor = factors.iter().find(|f| &f.name == field.get_ref());
+            let mut map = BTreeMap::new();
+            for (text, meaning) in table.get_ref() {
+                if let Some(factor) = factor {
+                    let names: Vec<&str> = factor.level_names().collect();
+                    if !names.contains(&meaning.get_ref().as_str()) {
+                        self.undeclared(meaning, "level", &factor.name, &names);
+                        continue;
+                    }
+                } else if !is_identifier(meaning.get_ref()) {
+                    self.identifier(meaning, "code meaning");
+                    continue;
+                }
+                map.insert(text.get_ref().clone(), meaning.get_ref().clone());
+            }
+            codes.insert(field.get_ref().clone(), map);
+        }
+        let mut keep = BTreeMap::new();
+        for (field, value) in raw.keep.iter().flat_map(|k| k.get_ref()) {
+            if !fields.contains(field.get_ref()) {
+                self.error(
+                    field.span(),
+                    format!(
+                        "keep names `{}`, which the file pattern of {context} does not name",
+                        field.get_ref()
+                    ),
+                    Some(suggestion_help(field.get_ref(), &field_names)),
+                );
+                continue;
+            }
+            if cross.contains(field.get_ref()) {
+                self.error(
+                    field.span(),
+                    format!("keep fixes `{}`, a factor {context} crosses", field.get_ref()),
+                    Some("a crossed factor takes each of its levels; to hold it at one, move it from `cross` to `fixed`".to_owned()),
+                );
+                continue;
+            }
+            if fixed.contains_key(field.get_ref()) {
+                self.error(
+                    field.span(),
+                    format!("keep repeats `{}`, which `fixed` already holds at `{}`", field.get_ref(), fixed[field.get_ref()]),
+                    Some("a fixed factor's files are those of its level already; remove it from keep".to_owned()),
+                );
+                continue;
+            }
+            if let Some(map) = codes.get(field.get_ref())
+                && !map.values().any(|v| v == value.get_ref())
+            {
+                let meanings: Vec<&str> = map.values().map(String::as_str).collect();
+                self.error(
+                    value.span(),
+                    format!(
+                        "keep `{}` = `{}`, but the codes of `{}` mean none such",
+                        field.get_ref(),
+                        value.get_ref(),
+                        field.get_ref()
+                    ),
+                    Some(suggestion_help(value.get_ref(), &meanings)),
+                );
+                continue;
+            }
+            keep.insert(field.get_ref().clone(), value.get_ref().clone());
+        }
+        (self.diagnostics.len() == errors_before).then_some(Selection {
+            codes,
+            keep,
+            per_cell,
         })
     }
 

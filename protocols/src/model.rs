@@ -8,6 +8,9 @@ use serde::Serialize;
 /// templates.
 pub const STIMULUS_ID_ATTRIBUTE: &str = "stimulus_id";
 pub const STIMULUS_SET_ATTRIBUTE: &str = "stimulus_set";
+/// The 1-based number of a stimulus among its cell's files, in the stimulus id of a set that
+/// selects several files per cell.
+pub const COPY_ATTRIBUTE: &str = "copy";
 
 /// A study design, loaded from a protocol file and validated.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -146,8 +149,50 @@ pub struct StimulusSet {
     /// Factor name → level, for every trial of the set.
     pub fixed: BTreeMap<String, String>,
     pub stimulus_id: Template,
-    /// Between level (or `default`) → file template.
+    /// Between level (or `default`) → file template (with `select`: the pattern its files'
+    /// names match).
     pub files: BTreeMap<String, Template>,
+    /// Files picked from the stimulus folder by name, instead of named by the template.
+    pub select: Option<Selection>,
+}
+
+/// How a set picks its files by name (`[stimulus_sets.select]`): each file whose name matches
+/// the set's pattern, whose fields pass `keep`, gives the levels of the crossed factors its
+/// fields name (through `codes`); every cell of the crossing needs exactly `per_cell` files.
+/// The files are bound to stimulus ids in the folder's manifest (`study-app stimuli`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Selection {
+    /// Field → text in a file's name → the level or value it stands for.
+    pub codes: BTreeMap<String, BTreeMap<String, String>>,
+    /// Field → the only value (after `codes`) a file may have to be used.
+    pub keep: BTreeMap<String, String>,
+    pub per_cell: usize,
+}
+
+impl Selection {
+    /// A field's value as read from a name: its code's meaning, or the text itself when the
+    /// field has no codes; `None` when the field has codes and this text is not one of them.
+    pub fn decode<'a>(&'a self, field: &str, text: &'a str) -> Option<&'a str> {
+        match self.codes.get(field) {
+            Some(codes) => codes.get(text).map(String::as_str),
+            None => Some(text),
+        }
+    }
+
+    /// The text a value is written as in names, when exactly one code means it (for showing a
+    /// cell's pattern before the folder is read).
+    pub fn encode(&self, field: &str, value: &str) -> Option<String> {
+        match self.codes.get(field) {
+            None => Some(value.to_owned()),
+            Some(codes) => {
+                let mut texts = codes.iter().filter(|(_, v)| *v == value).map(|(t, _)| t);
+                match (texts.next(), texts.next()) {
+                    (Some(text), None) => Some(text.clone()),
+                    _ => None,
+                }
+            }
+        }
+    }
 }
 
 /// A string with `{name}` placeholders, checked at load time to name only known attributes.

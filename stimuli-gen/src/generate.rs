@@ -85,6 +85,27 @@ pub struct RenderSummary {
     pub training_seconds: Option<f64>,
 }
 
+/// What a render reports as it goes: the library calls these, the caller shows them (a
+/// terminal bar in the CLI, a progress bar in study-app's window).
+pub trait Progress {
+    /// The number of frames the whole render will draw.
+    fn set_length(&mut self, frames: u64);
+    /// `frames` more are drawn.
+    fn advance(&mut self, frames: u64);
+    /// A line for the user (a stage begins, a note about a character).
+    fn note(&mut self, text: &str);
+}
+
+/// Reports nothing (tests, scripts).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Silent;
+
+impl Progress for Silent {
+    fn set_length(&mut self, _: u64) {}
+    fn advance(&mut self, _: u64) {}
+    fn note(&mut self, _: &str) {}
+}
+
 /// One stimulus to make: its trial spec and the files the protocol wants for it.
 #[derive(Debug, Clone)]
 struct Job {
@@ -110,6 +131,12 @@ fn jobs(protocol: &Protocol, only: &[String]) -> anyhow::Result<Vec<Job>> {
     };
     let mut seen = BTreeMap::new();
     let mut out = vec![];
+    if let Some(set) = protocol.stimulus_sets.iter().find(|s| s.select.is_some()) {
+        bail!(
+            "stimulus set `{}` picks its files from a folder by name ([stimulus_sets.select]); stimuli-gen renders only sets whose file templates it fills.\n  help: put those files in the stimulus folder and write its manifest with `study-app stimuli`",
+            set.id
+        );
+    }
     for set in &protocol.stimulus_sets {
         for trial in protocols::design::set_trials(protocol, set) {
             let pass = filters.iter().all(|(key, values)| {
@@ -329,7 +356,7 @@ pub fn train_models(
 pub fn render_protocol(
     protocol: &Protocol,
     options: &RenderOptions,
-    progress: &indicatif::ProgressBar,
+    progress: &mut dyn Progress,
 ) -> anyhow::Result<RenderSummary> {
     let started = Instant::now();
     if options.fps <= 0.0 || options.frames == 0 {
@@ -380,7 +407,7 @@ pub fn render_protocol(
             .is_some_and(|m| LEARNED_METHODS.contains(&m.as_str()))
     });
     let learned = if needs_models {
-        progress.println(
+        progress.note(
             "training the learned methods' models (databases, emotion model, NRT, RT, adaptation)…",
         );
         Some(train_models(protocol, options)?)
@@ -426,7 +453,7 @@ pub fn render_protocol(
             let file = character::find(&character_name, &options.character_dirs)?;
             let (rig, ignored) = Rig::for_character(&file)?;
             if !ignored.is_empty() {
-                progress.println(format!(
+                progress.note(&format!(
                     "note: {}: morph targets that are not ARKit blendshapes are not driven: {}",
                     file.path.display(),
                     ignored.join(", ")
@@ -478,7 +505,7 @@ pub fn render_protocol(
             let rgb = renderer.render(&positions, &normals, &rig.rest.colors, &model)?;
             render_seconds += begun.elapsed().as_secs_f64();
             frames_rendered += 1;
-            progress.inc(1);
+            progress.advance(1);
             let marks =
                 landmarks::project(&positions, &rig.landmarks, &model, &camera, options.size);
             let time = f as f64 / options.fps;
@@ -597,7 +624,6 @@ pub fn render_protocol(
         .unwrap_or_default();
     let sheet_png = contact_sheet::compose(&sheet, &emotions, options.size)?;
     write(&options.out, "contact-sheet.png", &sheet_png)?;
-    progress.finish_and_clear();
     Ok(RenderSummary {
         stimuli: jobs.len(),
         files,

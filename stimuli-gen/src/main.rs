@@ -125,6 +125,21 @@ enum Command {
     },
 }
 
+/// The render's progress as a terminal bar.
+struct TerminalBar(indicatif::ProgressBar);
+
+impl generate::Progress for TerminalBar {
+    fn set_length(&mut self, frames: u64) {
+        self.0.set_length(frames);
+    }
+    fn advance(&mut self, frames: u64) {
+        self.0.inc(frames);
+    }
+    fn note(&mut self, text: &str) {
+        self.0.println(text);
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
@@ -184,13 +199,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     Scale::REFERENCE
                 },
             };
-            let bar = indicatif::ProgressBar::new(0).with_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:40} {pos}/{len} frames {per_sec} eta {eta}",
-                )
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            let mut bar = TerminalBar(
+                indicatif::ProgressBar::new(0).with_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{bar:40} {pos}/{len} frames {per_sec} eta {eta}",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                ),
             );
-            let summary = generate::render_protocol(&protocol, &options, &bar)?;
+            let summary = generate::render_protocol(&protocol, &options, &mut bar)?;
+            bar.0.finish_and_clear();
             println!(
                 "rendered {} stimuli ({} files) into {}: {} frames in {:.1} s total, {:.1} s on the GPU path ({:.1} frames/s) on {}{}",
                 summary.stimuli,

@@ -283,6 +283,11 @@ impl StudyApp {
         self
     }
 
+    /// The protocol this app runs.
+    pub fn protocol(&self) -> &Protocol {
+        &self.protocol
+    }
+
     fn now(&self) -> f64 {
         self.clock.elapsed().as_secs_f64()
     }

@@ -22,6 +22,21 @@ pub enum Problem {
     WrongKind { file: String, message: String },
     /// There, but it does not open, decode or hash.
     Unreadable { file: String, message: String },
+    /// A cell of a set that selects files by name has fewer files than it needs.
+    ShortCell {
+        set: String,
+        pattern: String,
+        cell: String,
+        stimuli: Vec<String>,
+        found: Vec<String>,
+    },
+    /// A cell of a selecting set has more files than `per_cell`.
+    CrowdedCell {
+        set: String,
+        cell: String,
+        per_cell: usize,
+        files: Vec<String>,
+    },
 }
 
 impl std::fmt::Display for Problem {
@@ -35,6 +50,36 @@ impl std::fmt::Display for Problem {
             Problem::WrongKind { file, message } | Problem::Unreadable { file, message } => {
                 write!(f, "{file}: {message}")
             }
+            Problem::ShortCell {
+                set,
+                pattern,
+                cell,
+                stimuli,
+                found,
+            } => write!(
+                f,
+                "set `{set}`, {cell}: no file matching `{pattern}` for {}{}",
+                protocols::diagnostic::short_list(stimuli),
+                if found.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        " (it has only {})",
+                        protocols::diagnostic::short_list(found)
+                    )
+                }
+            ),
+            Problem::CrowdedCell {
+                set,
+                cell,
+                per_cell,
+                files,
+            } => write!(
+                f,
+                "set `{set}`, {cell}: {} files where the set takes {per_cell}: {} — narrow them with `keep`, or raise `per_cell`",
+                files.len(),
+                protocols::diagnostic::short_list(files)
+            ),
         }
     }
 }
@@ -50,6 +95,9 @@ pub struct Inventory {
     pub unused: Vec<String>,
     /// Named clips with an audio track, which the session does not play (silent studies).
     pub with_audio: Vec<String>,
+    /// Files a selecting set's pattern matched but no stimulus uses, with why (not repeated
+    /// in `unused`).
+    pub passed_over: Vec<String>,
 }
 
 /// Every file the protocol's templates name: file → (stimulus id, labels), first naming kept.
@@ -60,7 +108,7 @@ fn named_files(protocol: &Protocol) -> Vec<(String, Vec<String>, BTreeMap<String
     };
     let mut order: Vec<String> = Vec::new();
     let mut named: BTreeMap<String, (Vec<String>, BTreeMap<String, String>)> = BTreeMap::new();
-    for set in &protocol.stimulus_sets {
+    for set in protocol.stimulus_sets.iter().filter(|s| s.select.is_none()) {
         for trial in protocols::design::set_trials(protocol, set) {
             for condition in &conditions {
                 let Some(file) = trial.stimulus_file(protocol, condition.unwrap_or("default"))
@@ -95,63 +143,142 @@ fn named_files(protocol: &Protocol) -> Vec<(String, Vec<String>, BTreeMap<String
 /// Looks at the folder. `progress` is told each file as it is probed and hashed.
 pub fn take(protocol: &Protocol, dir: &Path, progress: &mut dyn FnMut(&str)) -> Inventory {
     let mut inventory = Inventory::default();
-    let named = named_files(protocol);
+    let everything = folder_files(dir);
     let mut used: BTreeSet<String> = BTreeSet::new();
-    for (file, stimuli, labels) in named {
+    for (file, stimuli, labels) in named_files(protocol) {
         used.insert(file.clone());
-        let path = dir.join(&file);
-        if !path.is_file() {
+        if !dir.join(&file).is_file() {
             inventory.problems.push(Problem::Missing { file, stimuli });
             continue;
         }
-        progress(&file);
-        let probed = match crate::media::kind_of(&file) {
-            Some(crate::media::MediaKind::Image) => {
-                crate::launch::decode_image_header(&path).map(|_| (1, None, None))
+        let stimulus_id = stimuli.first().cloned().unwrap_or_default();
+        look_at(dir, file, stimulus_id, labels, &mut inventory, progress);
+    }
+    let conditions: Vec<&str> = match &protocol.between {
+        Some(b) => b.levels.iter().map(|l| l.name.as_str()).collect(),
+        None => vec!["default"],
+    };
+    let mut passed_over = BTreeMap::new();
+    for set in protocol.stimulus_sets.iter().filter(|s| s.select.is_some()) {
+        for condition in &conditions {
+            let selection = protocols::design::select_files(protocol, set, condition, &everything);
+            let pattern = set
+                .files
+                .get(*condition)
+                .or_else(|| set.files.get("default"))
+                .map_or_else(String::new, |t| t.0.clone());
+            for (cell, stimuli, found) in selection.short {
+                inventory.problems.push(Problem::ShortCell {
+                    set: set.id.clone(),
+                    pattern: pattern.clone(),
+                    cell,
+                    stimuli,
+                    found,
+                });
             }
-            Some(crate::media::MediaKind::Clip) => crate::clip::probe(&path).map(|info| {
-                if info.has_audio {
-                    inventory.with_audio.push(file.clone());
+            for (cell, files) in selection.crowded {
+                used.extend(files.iter().cloned());
+                inventory.problems.push(Problem::CrowdedCell {
+                    set: set.id.clone(),
+                    cell,
+                    per_cell: set.select.as_ref().map_or(1, |s| s.per_cell),
+                    files,
+                });
+            }
+            for (file, why) in selection.passed_over {
+                passed_over.entry(file).or_insert(why);
+            }
+            for chosen in selection.selected {
+                if !used.insert(chosen.file.clone()) {
+                    continue; // the same file for another condition: listed once
                 }
-                (info.frames, Some(info.fps), Some(info.duration_s))
-            }),
-            None => {
-                inventory.problems.push(Problem::WrongKind {
-                    message: crate::media::refusal(&file),
-                    file,
-                });
-                continue;
-            }
-        };
-        let probed = probed.map_err(|e| strip_path(&e, &path));
-        let hashed = crate::stimuli::sha256_file(&path).map_err(|e| e.to_string());
-        match (probed, hashed) {
-            (Ok((frames, fps, duration_s)), Ok(sha256)) => {
-                inventory.entries.push(StimulusEntry {
-                    stimulus_id: stimuli.first().cloned().unwrap_or_default(),
+                let mut labels = chosen.fields;
+                labels.insert("stimulus_set".into(), set.id.clone());
+                labels.insert("kind".into(), set.kind.as_str().into());
+                if let Some(between) = &protocol.between
+                    && *condition != "default"
+                    && set.files.contains_key(*condition)
+                {
+                    labels.insert(between.name.clone(), (*condition).to_owned());
+                }
+                look_at(
+                    dir,
+                    chosen.file,
+                    chosen.stimulus_id,
                     labels,
-                    file,
-                    sha256,
-                    frames,
-                    fps,
-                    duration_s,
-                    apex_frame: None,
-                });
-            }
-            (Err(message), _) | (_, Err(message)) => {
-                inventory
-                    .problems
-                    .push(Problem::Unreadable { file, message });
+                    &mut inventory,
+                    progress,
+                );
             }
         }
     }
-    inventory.unused = folder_files(dir)
+    let passed_over: BTreeMap<String, String> = passed_over
         .into_iter()
-        .filter(|f| !used.contains(f))
+        .filter(|(file, _)| !used.contains(file))
+        .collect();
+    inventory.passed_over = passed_over
+        .iter()
+        .map(|(file, why)| format!("{file} ({why})"))
+        .collect();
+    inventory.unused = everything
+        .into_iter()
+        .filter(|f| !used.contains(f) && !passed_over.contains_key(f))
         .filter(|f| f != crate::stimuli::MANIFEST && !f.starts_with("tracks/"))
         .filter(|f| f != "contact-sheet.png")
         .collect();
     inventory
+}
+
+/// Probes and hashes one file the protocol uses, into the inventory's entries or problems.
+fn look_at(
+    dir: &Path,
+    file: String,
+    stimulus_id: String,
+    labels: BTreeMap<String, String>,
+    inventory: &mut Inventory,
+    progress: &mut dyn FnMut(&str),
+) {
+    let path = dir.join(&file);
+    progress(&file);
+    let probed = match crate::media::kind_of(&file) {
+        Some(crate::media::MediaKind::Image) => {
+            crate::launch::decode_image_header(&path).map(|_| (1, None, None))
+        }
+        Some(crate::media::MediaKind::Clip) => crate::clip::probe(&path).map(|info| {
+            if info.has_audio {
+                inventory.with_audio.push(file.clone());
+            }
+            (info.frames, Some(info.fps), Some(info.duration_s))
+        }),
+        None => {
+            inventory.problems.push(Problem::WrongKind {
+                message: crate::media::refusal(&file),
+                file,
+            });
+            return;
+        }
+    };
+    let probed = probed.map_err(|e| strip_path(&e, &path));
+    let hashed = crate::stimuli::sha256_file(&path).map_err(|e| e.to_string());
+    match (probed, hashed) {
+        (Ok((frames, fps, duration_s)), Ok(sha256)) => {
+            inventory.entries.push(StimulusEntry {
+                stimulus_id,
+                labels,
+                file,
+                sha256,
+                frames,
+                fps,
+                duration_s,
+                apex_frame: None,
+            });
+        }
+        (Err(message), _) | (_, Err(message)) => {
+            inventory
+                .problems
+                .push(Problem::Unreadable { file, message });
+        }
+    }
 }
 
 /// A message without its leading `path: ` (the report names the file already).

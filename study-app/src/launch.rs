@@ -80,10 +80,12 @@ pub fn launch(
         &request.participant_id,
         &request.session_id,
     );
-    let schedule = match &existing {
+    let mut schedule = match &existing {
         Some(file) => file.schedule.clone(),
         None => new_schedule(protocol, seed, request)?,
     };
+    // Binds the trials of sets that select files by name, then checks every file.
+    let hashes = crate::stimuli::verify(protocol, stimuli, &mut schedule)?;
     if let Some(other) = schedule
         .trials
         .iter()
@@ -96,7 +98,6 @@ pub fn launch(
             crate::media::refusal(&other.stim_file)
         ));
     }
-    let hashes = crate::stimuli::verify(stimuli, &schedule)?;
     let file = SessionFile {
         study_id: protocol.study.id.clone(),
         protocol_sha256: protocol.sha256.clone(),

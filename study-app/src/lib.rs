@@ -3,6 +3,7 @@
 //! stimuli.
 
 pub mod clip;
+pub mod first_start;
 pub mod gui;
 pub mod inventory;
 pub mod launch;

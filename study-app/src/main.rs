@@ -1,7 +1,5 @@
-//! `study-app`: runs a Mien protocol with participants.
-//!
-//! Today it validates protocols and plans sessions (each participant's condition and trial
-//! order); the session window itself is issue 7.
+//! `study-app`: runs a Mien protocol with participants — checks and plans it, opens the
+//! session window, simulates participants, writes manifests for outside stimuli.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,7 +13,7 @@ use protocols::{Protocol, load, schedule};
     version,
     about = "Run a Mien perceptual study protocol",
     after_help = "Examples:\n  \
-        study-app                                   # check the reference study and plan its 24 participants\n  \
+        study-app                                   # check and plan the reference study, then open its session window\n  \
         study-app check --protocol protocols/miencap/protocol.toml\n  \
         study-app plan --participants 24 --seed 7   # conditions and trial orders, one line each\n  \
         study-app plan --participants 2 --json      # full schedules as JSON\n  \
@@ -277,12 +275,45 @@ fn run(cli: Cli) -> Result<(), String> {
             print!("{}", summary(&protocol));
             println!();
             plan(&protocol, 24, None, false, false)?;
-            println!(
-                "\nA lab session: `stimuli-gen render` (the stimuli, into stimuli/<study>), then `study-app run` (the session window). Simulated participants: `study-app simulate`."
-            );
-            Ok(())
+            first_start(protocol, cli.protocol.is_none())
         }
     }
+}
+
+/// `study-app` with no command, after the check and plan: the session window, windowed, with
+/// the stimuli rendered first when the built-in study has none yet. Without a display it says
+/// so and ends (CI runs this).
+fn first_start(protocol: Protocol, built_in: bool) -> Result<(), String> {
+    use study_app::first_start::{FirstStart, has_stimuli, no_display_reason, reduced_render};
+    let stimuli = PathBuf::from("stimuli").join(&protocol.study.id);
+    if let Some(reason) = no_display_reason() {
+        println!(
+            "\n{reason}, so the session window does not open. On a computer with a display this command opens it, rendering the stimuli into {} first when they are missing. Simulated participants: `study-app simulate`.",
+            stimuli.display()
+        );
+        return Ok(());
+    }
+    let render = (built_in && !has_stimuli(&stimuli))
+        .then(|| reduced_render(stimuli.clone(), protocol.randomization.seed));
+    if render.is_some() {
+        println!(
+            "\nno stimuli in {} yet: rendering them (reduced size, a few minutes) before the session opens",
+            stimuli.display()
+        );
+    }
+    let seed = protocol.randomization.seed;
+    let app = study_app::gui::StudyApp::new(protocol, seed, PathBuf::from("results"), stimuli);
+    let viewport = egui::ViewportBuilder::default()
+        .with_title("Mien study")
+        .with_inner_size([1024.0, 768.0]);
+    let options = eframe::NativeOptions {
+        viewport,
+        renderer: eframe::Renderer::Wgpu,
+        ..Default::default()
+    };
+    let first = FirstStart::new(app, render);
+    eframe::run_native("Mien study", options, Box::new(|_| Ok(Box::new(first))))
+        .map_err(|e| format!("cannot open the window: {e}"))
 }
 
 fn summary(protocol: &Protocol) -> String {
@@ -498,6 +529,12 @@ fn stimuli_command(protocol: &Protocol, dir: &std::path::Path, check: bool) -> R
             "  note: {} clip(s) have an audio track, which the session does not play (silent studies): {}",
             inventory.with_audio.len(),
             protocols::diagnostic::short_list(&inventory.with_audio)
+        );
+    }
+    if !inventory.passed_over.is_empty() {
+        println!(
+            "  matched a set's pattern but not used: {}",
+            protocols::diagnostic::short_list(&inventory.passed_over)
         );
     }
     if !inventory.unused.is_empty() {

@@ -69,19 +69,28 @@ pub fn simulate(
     // Participants of one condition see the same files: each set is hashed once.
     let mut prepared = Vec::new();
     let mut verified: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
+    let mut manifest: Option<protocols::manifest::Manifest> = None;
     for index in 0..participants {
         let participant_id = format!("S{:02}", index + 1);
-        let schedule = protocols::schedule(protocol, seed, index)?;
+        let mut schedule = protocols::schedule(protocol, seed, index)?;
         let hashes = match (stimuli, verified.get(&schedule.condition)) {
             (None, _) => BTreeMap::new(),
-            (Some(_), Some(hashes)) => hashes.clone(),
+            (Some(_), Some(hashes)) => {
+                // Verified for this condition already: only the binding is applied.
+                if let Some(manifest) = &manifest {
+                    crate::stimuli::bind(protocol, manifest, &mut schedule);
+                }
+                hashes.clone()
+            }
             (Some(folder), None) => {
-                let hashes = crate::stimuli::verify(folder, &schedule).map_err(|message| {
-                    SimulateError::Stimuli {
-                        participant_id: participant_id.clone(),
-                        message,
-                    }
-                })?;
+                let hashes =
+                    crate::stimuli::verify(protocol, folder, &mut schedule).map_err(|message| {
+                        SimulateError::Stimuli {
+                            participant_id: participant_id.clone(),
+                            message,
+                        }
+                    })?;
+                manifest = crate::stimuli::read_manifest(folder).ok();
                 verified.insert(schedule.condition.clone(), hashes.clone());
                 hashes
             }

@@ -4,8 +4,8 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use protocols::Schedule;
 use protocols::manifest::Manifest;
+use protocols::{Protocol, Schedule};
 
 /// The manifest's name inside a stimulus folder.
 pub const MANIFEST: &str = "manifest.json";
@@ -16,13 +16,16 @@ pub fn sha256_file(path: &Path) -> std::io::Result<String> {
 }
 
 /// stim_file → SHA-256 for every trial of `schedule`, or a message saying what is wrong and
-/// what to do.
-pub fn verify(stimuli: &Path, schedule: &Schedule) -> Result<BTreeMap<String, String>, String> {
+/// what to do. The trials of sets that select their files by name are bound first: each
+/// gets the file the manifest lists for its stimulus id (and the schedule's condition).
+pub fn verify(
+    protocol: &Protocol,
+    stimuli: &Path,
+    schedule: &mut Schedule,
+) -> Result<BTreeMap<String, String>, String> {
     let manifest_path = stimuli.join(MANIFEST);
-    let text = std::fs::read_to_string(&manifest_path).map_err(|e| {
-        format!("{}: cannot read the stimuli manifest ({e}). Render the stimuli with stimuli-gen, or pass --stimuli with the folder that holds them.", manifest_path.display())
-    })?;
-    let manifest = Manifest::parse(&manifest_path, &text).map_err(|d| d.to_string())?;
+    let manifest = read_manifest(stimuli)?;
+    bind(protocol, &manifest, schedule);
     let mut hashes = BTreeMap::new();
     let mut unlisted = Vec::new();
     let mut missing = Vec::new();
@@ -67,4 +70,46 @@ pub fn verify(stimuli: &Path, schedule: &Schedule) -> Result<BTreeMap<String, St
         ));
     }
     Ok(hashes)
+}
+
+/// The folder's manifest, or what is wrong with it and what to do.
+pub fn read_manifest(stimuli: &Path) -> Result<Manifest, String> {
+    let manifest_path = stimuli.join(MANIFEST);
+    let text = std::fs::read_to_string(&manifest_path).map_err(|e| {
+        format!("{}: cannot read the stimuli manifest ({e}). Render the stimuli with stimuli-gen, or pass --stimuli with the folder that holds them.", manifest_path.display())
+    })?;
+    Manifest::parse(&manifest_path, &text).map_err(|d| d.to_string())
+}
+
+/// Gives each trial of a selecting set ([`protocols::model::Selection`]) the file the
+/// manifest binds to its stimulus id in the schedule's condition. A trial already bound (a
+/// resumed session's schedule) keeps its file when the manifest agrees; one the manifest does
+/// not bind keeps its pattern, which `verify` then reports as not in the manifest.
+pub fn bind(protocol: &Protocol, manifest: &Manifest, schedule: &mut Schedule) {
+    let between = protocol.between.as_ref().map(|b| b.name.as_str());
+    for trial in &mut schedule.trials {
+        let selects = protocol
+            .stimulus_set(&trial.stimulus_set)
+            .is_some_and(|s| s.select.is_some());
+        if !selects {
+            continue;
+        }
+        let bound = manifest
+            .entry_for_file(&trial.stim_file)
+            .is_some_and(|e| e.stimulus_id == trial.stimulus_id);
+        if bound {
+            continue;
+        }
+        let entry = manifest.stimuli.iter().find(|e| {
+            e.stimulus_id == trial.stimulus_id
+                && between.is_none_or(|b| {
+                    e.labels
+                        .get(b)
+                        .is_none_or(|level| *level == schedule.condition)
+                })
+        });
+        if let Some(entry) = entry {
+            trial.stim_file = entry.file.clone();
+        }
+    }
 }

@@ -1038,3 +1038,69 @@ fn a_lock_left_by_a_killed_study_app_is_offered_for_takeover() {
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
+
+/// The first start (`study-app` with no command, with a display): the stimuli are rendered
+/// with a progress bar, then the window is the experimenter's setup screen, and the folder
+/// holds the render's manifest. (Reduced here to the practice stimulus at 64 px.)
+#[test]
+fn the_first_start_renders_the_stimuli_then_opens_the_setup_screen() {
+    use study_app::first_start::{FirstStart, has_stimuli, reduced_render};
+    let protocol = protocols::miencap().unwrap();
+    let results = temp("first-start-results");
+    let stimuli = temp("first-start-stimuli");
+    assert!(!has_stimuli(&stimuli));
+    let mut render = reduced_render(stimuli.clone(), protocol.randomization.seed);
+    render.size = 64;
+    render.frames = 3;
+    render.only = vec!["stimulus_set=practice".into()];
+    let app = StudyApp::new(
+        protocol.clone(),
+        protocol.randomization.seed,
+        results.clone(),
+        stimuli.clone(),
+    );
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1024.0, 768.0))
+        .build_ui_state(
+            |ui, first: &mut FirstStart| first.show(ui),
+            FirstStart::new(app, Some(render)),
+        );
+    h.step();
+    assert!(h.state().rendering());
+    assert!(
+        h.query_by_label_contains("Rendering the study's stimuli")
+            .is_some(),
+        "the progress screen is shown while rendering"
+    );
+    let started = std::time::Instant::now();
+    while h.state().rendering() {
+        assert!(started.elapsed().as_secs() < 300, "the render did not end");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        h.step();
+    }
+    h.run();
+    assert!(
+        h.query_by_label_contains("could not be rendered").is_none(),
+        "the render failed"
+    );
+    assert!(h.state().app().is_some());
+    assert!(
+        h.query_by_label("Participant id").is_some(),
+        "the setup screen"
+    );
+    let text = std::fs::read_to_string(stimuli.join("manifest.json")).unwrap();
+    let manifest =
+        protocols::manifest::Manifest::parse(&stimuli.join("manifest.json"), &text).unwrap();
+    assert_eq!(manifest.study_id, "miencap");
+    assert_eq!(manifest.generator.as_ref().unwrap().size, 64);
+    assert!(
+        manifest
+            .stimuli
+            .iter()
+            .all(|e| e.stimulus_id.starts_with("practice_")),
+        "only the practice stimulus was asked for"
+    );
+    assert_eq!(manifest.stimuli.len(), 2, "its image and its clip");
+    let _ = std::fs::remove_dir_all(&results);
+    let _ = std::fs::remove_dir_all(&stimuli);
+}

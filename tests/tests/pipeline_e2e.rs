@@ -55,7 +55,7 @@ fn pipeline() -> Run {
     let rendered = stimuli_gen::generate::render_protocol(
         &protocol,
         &render,
-        &indicatif::ProgressBar::hidden(),
+        &mut stimuli_gen::generate::Silent,
     )
     .unwrap();
     assert_eq!(rendered.stimuli, 92, "the whole protocol, nothing skipped");
