@@ -298,3 +298,103 @@ pub fn phase_trials(protocol: &Protocol, phase: &Phase) -> Vec<TrialSpec> {
     }
     trials
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ravdess() -> Protocol {
+        crate::parse_bytes(
+            std::path::Path::new("ravdess-recognition.toml"),
+            include_bytes!("../examples/ravdess-recognition.toml"),
+        )
+        .unwrap()
+    }
+
+    /// RAVDESS names, read back: codes, keep, a name field used twice (folder and file), two
+    /// files per cell in path order, and the names passed over with their reasons.
+    #[test]
+    fn files_are_selected_by_their_names() {
+        let protocol = ravdess();
+        let set = protocol.stimulus_set("ravdess").unwrap();
+        let mut files = vec![];
+        for actor in ["01", "02"] {
+            for emotion in ["01", "03", "04", "05", "06", "07", "08"] {
+                for repetition in ["02", "01"] {
+                    files.push(format!(
+                        "Actor_{actor}/02-01-{emotion}-01-01-{repetition}-{actor}.mp4"
+                    ));
+                }
+            }
+        }
+        files.push("Actor_01/02-01-02-01-01-01-01.mp4".into()); // calm: no code
+        files.push("Actor_01/02-01-03-01-02-01-01.mp4".into()); // statement 02
+        files.push("Actor_02/02-01-03-01-01-01-01.mp4".into()); // actor 01 in actor 02's folder
+        files.push("README.txt".into());
+        let selection = select_files(&protocol, set, "default", &files);
+        assert_eq!(selection.selected.len(), 28);
+        assert!(selection.short.is_empty() && selection.crowded.is_empty());
+        let first = &selection.selected[0];
+        assert_eq!(first.stimulus_id, "neutral_01_1");
+        assert_eq!(
+            first.file, "Actor_01/02-01-01-01-01-01-01.mp4",
+            "repetition 01 first"
+        );
+        assert_eq!(first.fields["statement"], "kids");
+        assert_eq!(first.fields["repetition"], "01");
+        assert_eq!(
+            selection.selected[1].file,
+            "Actor_01/02-01-01-01-01-02-01.mp4"
+        );
+        let passed: Vec<&str> = selection
+            .passed_over
+            .iter()
+            .map(|(f, _)| f.as_str())
+            .collect();
+        assert_eq!(
+            passed,
+            [
+                "Actor_01/02-01-02-01-01-01-01.mp4",
+                "Actor_01/02-01-03-01-02-01-01.mp4"
+            ]
+        );
+        assert!(
+            selection.passed_over[1]
+                .1
+                .contains("statement is `dogs`, not `kids`")
+        );
+
+        // One file short of a cell, and a third repetition crowding another.
+        files.retain(|f| f != "Actor_02/02-01-05-01-01-02-02.mp4");
+        files.push("Actor_01/02-01-04-01-01-03-01.mp4".into());
+        let selection = select_files(&protocol, set, "default", &files);
+        assert_eq!(
+            selection.short,
+            [(
+                "emotion=angry, actor=02".to_owned(),
+                vec!["angry_02_2".to_owned()],
+                vec!["Actor_02/02-01-05-01-01-01-02.mp4".to_owned()]
+            )]
+        );
+        assert_eq!(selection.crowded.len(), 1);
+        assert_eq!(selection.crowded[0].0, "emotion=sad, actor=01");
+        assert_eq!(selection.crowded[0].1.len(), 3);
+        assert_eq!(selection.selected.len(), 28 - 2 - 1);
+    }
+
+    /// Before a folder binds them, a selected trial's file reads as its pattern with the
+    /// trial's levels and the kept values written in.
+    #[test]
+    fn an_unbound_file_shows_its_pattern_with_what_is_known() {
+        let protocol = ravdess();
+        let set = protocol.stimulus_set("ravdess").unwrap();
+        let trials = set_trials(&protocol, set);
+        assert_eq!(trials.len(), 28);
+        assert_eq!(trials[0].stimulus_id, "neutral_01_1");
+        assert_eq!(trials[1].stimulus_id, "neutral_01_2");
+        assert_eq!(
+            trials[0].stimulus_file(&protocol, "default").unwrap(),
+            "Actor_01/02-01-01-01-01-{repetition}-01.mp4"
+        );
+    }
+}

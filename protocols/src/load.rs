@@ -907,9 +907,15 @@ impl Validator<'_> {
             let missing: Vec<&str> = cross
                 .iter()
                 .map(String::as_str)
-                .chain((per_cell > 1).then_some(COPY_ATTRIBUTE))
                 .filter(|c| !used.contains(c))
                 .collect();
+            if per_cell > 1 && !used.contains(COPY_ATTRIBUTE) {
+                self.error(
+                    s.stimulus_id.span(),
+                    format!("{context} takes per_cell = {per_cell} files of each cell, but its stimulus_id template does not use {{copy}}, so they would share one stimulus id"),
+                    Some("number them with {copy}: append _{copy} to the template".to_owned()),
+                );
+            }
             if !missing.is_empty() {
                 self.error(s.stimulus_id.span(), format!("the stimulus_id template of {context} does not use the crossed factor(s) {}, so several trials would share one stimulus id", short_list(&missing)), Some(format!("include {} in the template", missing.iter().map(|m| format!("{{{m}}}")).collect::<Vec<_>>().join(" and "))));
             }

@@ -911,3 +911,105 @@ fn a_crossed_design_larger_than_a_session_is_refused_at_its_cross() {
         "{message}"
     );
 }
+
+/// Mistakes in a set that selects its files by name (the RAVDESS example), each located.
+#[test]
+fn selection_mistakes_are_located() {
+    let example = include_str!("../examples/ravdess-recognition.toml");
+    let cases = [
+        Case {
+            name: "pattern without a crossed factor",
+            find: "{channel}-{emotion}-",
+            replace: "{channel}-*-",
+            at: "\"Actor_",
+            says: &["does not name the crossed factor(s)", "put {emotion} where"],
+        },
+        Case {
+            name: "pattern syntax",
+            find: "{modality}-{channel}",
+            replace: "{modality}{channel}",
+            at: "{channel}",
+            says: &["follows another placeholder"],
+        },
+        Case {
+            name: "stimulus id in a pattern",
+            find: "-{actor}.mp4",
+            replace: "-{actor}-{stimulus_id}.mp4",
+            at: "\"Actor_",
+            says: &["uses `{stimulus_id}`"],
+        },
+        Case {
+            name: "code meaning an undeclared level",
+            find: "\"08\" = \"surprised\"",
+            replace: "\"08\" = \"surprise\"",
+            at: "\"surprise\"",
+            says: &[
+                "level `surprise` is not declared in `emotion`",
+                "did you mean `surprised`?",
+            ],
+        },
+        Case {
+            name: "codes for a field the pattern lacks",
+            find: "statement = { \"01\"",
+            replace: "statment = { \"01\"",
+            at: "statment",
+            says: &["codes for `statment`", "did you mean `statement`?"],
+        },
+        Case {
+            name: "keep on a crossed factor",
+            find: "keep = { modality",
+            replace: "keep = { emotion = \"happy\", modality",
+            at: "emotion = \"happy\"",
+            says: &[
+                "keep fixes `emotion`, a factor",
+                "move it from `cross` to `fixed`",
+            ],
+        },
+        Case {
+            name: "keep a value no code means",
+            find: "statement = \"kids\" }",
+            replace: "statement = \"kid\" }",
+            at: "\"kid\"",
+            says: &[
+                "the codes of `statement` mean none such",
+                "did you mean `kids`?",
+            ],
+        },
+        Case {
+            name: "several files per cell without {copy}",
+            find: "stimulus_id = \"{emotion}_{actor}_{copy}\"",
+            replace: "stimulus_id = \"{emotion}_{actor}\"",
+            at: "\"{emotion}_{actor}\"",
+            says: &["per_cell = 2", "does not use {copy}"],
+        },
+    ];
+    let mut failures = Vec::new();
+    for case in &cases {
+        assert!(example.contains(case.find), "{}: find text", case.name);
+        let text = example.replacen(case.find, case.replace, 1);
+        let Err(error) = parse_bytes(Path::new("bad.toml"), text.as_bytes()) else {
+            failures.push(format!("{}: loaded without error", case.name));
+            continue;
+        };
+        let message = error.to_string();
+        let (line, column) = line_column(&text, case.at);
+        if !message.contains(&format!("bad.toml:{line}:{column}: ")) {
+            failures.push(format!(
+                "{}: expected {line}:{column} in\n{message}",
+                case.name
+            ));
+        }
+        for says in case.says {
+            if !message.contains(says) {
+                failures.push(format!("{}: expected {says:?} in\n{message}", case.name));
+            }
+        }
+        if error.diagnostics().len() > 1 {
+            failures.push(format!(
+                "{}: more than one diagnostic\n{message}",
+                case.name
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}

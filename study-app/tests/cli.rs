@@ -3,9 +3,11 @@
 
 use std::process::Command;
 
+/// The binary, as on a machine without a display (with one, no command opens the window).
 fn study_app(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_study-app"))
         .args(args)
+        .env_remove("DISPLAY")
         .output()
         .expect("study-app runs")
 }
@@ -28,6 +30,10 @@ fn default_run_checks_the_reference_study_and_plans_24_participants() {
         .filter(|l| l.starts_with("participant "))
         .collect();
     assert_eq!(participants.len(), 24, "{text}");
+    assert!(
+        text.contains("no display (DISPLAY is not set), so the session window does not open"),
+        "{text}"
+    );
     assert_eq!(
         participants
             .iter()
@@ -439,5 +445,104 @@ fn a_folder_of_outside_stimuli_is_checked_and_gets_a_manifest() {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// RAVDESS-named clips (`data/make_ravdess_names.sh`) picked by the example protocol's
+/// pattern: a missing repetition and a third one crowding a cell are the only problems, the
+/// calm, second-statement, full-AV and strong clips are passed over with their reasons; once
+/// fixed the manifest binds every stimulus id to its clip, and sessions record those files.
+#[test]
+fn ravdess_named_clips_are_selected_by_their_names() {
+    let protocol = example("ravdess-recognition.toml");
+    let source = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/ravdess");
+    let dir = std::env::temp_dir().join(format!("mien-ravdess-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    for actor in ["Actor_01", "Actor_02"] {
+        std::fs::create_dir_all(dir.join(actor)).unwrap();
+        for entry in std::fs::read_dir(source.join(actor)).unwrap() {
+            let entry = entry.unwrap();
+            std::fs::copy(entry.path(), dir.join(actor).join(entry.file_name())).unwrap();
+        }
+    }
+    let missing = dir.join("Actor_02/02-01-05-01-01-02-02.mp4");
+    let extra = dir.join("Actor_01/02-01-04-01-01-03-01.mp4");
+    std::fs::rename(&missing, &extra).unwrap();
+    let dir_arg = dir.to_str().unwrap();
+    let refused = study_app(&["--protocol", &protocol, "stimuli", "--stimuli", dir_arg]);
+    let out = String::from_utf8_lossy(&refused.stdout);
+    assert_eq!(refused.status.code(), Some(1), "{out}");
+    assert_eq!(out.matches("problem: ").count(), 2, "{out}");
+    assert!(
+        out.contains("problem: set `ravdess`, emotion=angry, actor=02: no file matching `Actor_{actor}/{modality}-{channel}-{emotion}-{intensity}-{statement}-{repetition}-{actor}.mp4` for angry_02_2 (it has only Actor_02/02-01-05-01-01-01-02.mp4)"),
+        "{out}"
+    );
+    assert!(
+        out.contains(
+            "problem: set `ravdess`, emotion=sad, actor=01: 3 files where the set takes 2"
+        ),
+        "{out}"
+    );
+    for why in [
+        "Actor_01/02-01-02-01-01-01-01.mp4 (`02` is not one of the codes of {emotion})",
+        "Actor_01/02-01-03-01-02-01-01.mp4 (statement is `dogs`, not `kids`)",
+        "Actor_01/01-01-03-01-01-01-01.mp4 (modality is `audio-video`, not `video-only`)",
+        "Actor_01/02-01-05-02-01-01-01.mp4 (intensity is `strong`, not `normal`)",
+    ] {
+        assert!(out.contains(why), "{why} in {out}");
+    }
+    assert!(!dir.join("manifest.json").exists());
+    std::fs::rename(&extra, &missing).unwrap();
+    let written = study_app(&["--protocol", &protocol, "stimuli", "--stimuli", dir_arg]);
+    let out = String::from_utf8_lossy(&written.stdout);
+    assert!(written.status.success(), "{out}");
+    assert!(
+        out.contains(
+            "28 file(s) the protocol names are ready (0 image(s), 28 clip(s)); 0 problem(s)"
+        ),
+        "{out}"
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    let entries = manifest["stimuli"].as_array().unwrap();
+    assert_eq!(entries.len(), 28);
+    let angry = entries
+        .iter()
+        .find(|e| e["stimulus_id"] == "angry_02_2")
+        .unwrap();
+    assert_eq!(angry["file"], "Actor_02/02-01-05-01-01-02-02.mp4");
+    assert_eq!(angry["labels"]["repetition"], "02");
+    assert_eq!(angry["labels"]["modality"], "video-only");
+    let results = dir.join("results");
+    let run = study_app(&[
+        "--protocol",
+        &protocol,
+        "simulate",
+        "--participants",
+        "2",
+        "--stimuli",
+        dir_arg,
+        "--out",
+        results.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let recorded = rows(&results.join("ravdess-recognition/sub-S02/sub-S02_ses-1_trials.csv"));
+    assert_eq!(recorded.len(), 28);
+    for row in &recorded {
+        let entry = entries
+            .iter()
+            .find(|e| e["stimulus_id"] == row["stimulus_id"].as_str())
+            .unwrap();
+        assert_eq!(
+            entry["file"],
+            row["stim_file"].as_str(),
+            "the bound file is recorded"
+        );
+        assert_eq!(entry["sha256"], row["stim_sha256"].as_str());
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
