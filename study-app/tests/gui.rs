@@ -1104,3 +1104,58 @@ fn the_first_start_renders_the_stimuli_then_opens_the_setup_screen() {
     let _ = std::fs::remove_dir_all(&results);
     let _ = std::fs::remove_dir_all(&stimuli);
 }
+
+/// A study whose clips are picked by their names (the RAVDESS example and its committed
+/// folder): the manifest `study-app stimuli` writes binds each trial to its clip, and a
+/// session by keyboard shows all 28 and records each one's file.
+#[test]
+fn a_session_of_clips_picked_by_name_shows_each_bound_clip() {
+    let protocol = example("ravdess-recognition.toml");
+    let source = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/ravdess");
+    let (results, stimuli) = (temp("ravdess"), temp("ravdess-stimuli"));
+    for actor in ["Actor_01", "Actor_02"] {
+        std::fs::create_dir_all(stimuli.join(actor)).unwrap();
+        for entry in std::fs::read_dir(source.join(actor)).unwrap() {
+            let entry = entry.unwrap();
+            std::fs::copy(entry.path(), stimuli.join(actor).join(entry.file_name())).unwrap();
+        }
+    }
+    let inventory = study_app::inventory::take(&protocol, &stimuli, &mut |_| {});
+    assert!(inventory.problems.is_empty(), "{:?}", inventory.problems);
+    study_app::inventory::write(&protocol, &stimuli, &inventory).unwrap();
+    let mut h = window(&protocol, &results, &stimuli);
+    h.run();
+    start_and_begin(&mut h, "R01");
+    h.run_steps(4);
+    for index in 0..28 {
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
+        // The clip plays (0.25 s) before the answers.
+        let started = std::time::Instant::now();
+        while started.elapsed().as_secs_f64() < 0.35 {
+            h.step();
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        for key in [Key::Num2, Key::Num4, Key::Enter] {
+            h.key_press(key);
+            h.run_steps(2);
+        }
+    }
+    let rows = read_rows(&results.join("ravdess-recognition/sub-R01/sub-R01_ses-1_trials.csv"));
+    assert_eq!(rows.len(), 28);
+    let mut shown = std::collections::BTreeSet::new();
+    for row in &rows {
+        let entry = inventory
+            .entries
+            .iter()
+            .find(|e| e.stimulus_id == row["stimulus_id"])
+            .unwrap();
+        assert_eq!(row["stim_file"], entry.file);
+        assert_eq!(row["stim_sha256"], entry.sha256);
+        assert_eq!(row["frames_expected"], "6");
+        assert_ne!(row["frames_presented"], "0");
+        shown.insert(row["stim_file"].clone());
+    }
+    assert_eq!(shown.len(), 28, "every bound clip once");
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}
