@@ -185,6 +185,9 @@ pub struct RawStimulusSet {
     pub files: StrMap,
     /// Files picked from the folder by name (format 2): the `files` are then patterns.
     pub select: Option<Spanned<RawSelect>>,
+    /// Frames per second of the set's image sequences (format 2): file templates whose name
+    /// holds a run of `#` (`frames/{stimulus_id}/f_####.png`), one image per frame.
+    pub frame_rate: Option<Spanned<f64>>,
 }
 
 /// `[stimulus_sets.select]`: the set's `files` are patterns ([`crate::pattern`]) whose

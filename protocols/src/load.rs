@@ -557,8 +557,8 @@ impl Validator<'_> {
             .flat_map(|s| s.files.values())
             .map(|t| t.0.as_str())
             .collect();
-        let clips = templates.iter().any(|t| t.ends_with(".mp4"));
-        let images = templates.iter().any(|t| !t.ends_with(".mp4"));
+        let clips = templates.iter().any(|t| crate::model::is_clip_path(t));
+        let images = templates.iter().any(|t| !crate::model::is_clip_path(t));
         if let (Some(_), false, Some(ms)) =
             (timeline.stimulus_s, images, &raw.get_ref().stimulus_ms)
         {
@@ -959,6 +959,7 @@ impl Validator<'_> {
                 files.insert(key.get_ref().clone(), template);
             }
         }
+        let frame_rate = self.frame_rate(s, &files, &context);
         let select = match &s.select {
             Some(raw) if self.diagnostics.len() == errors_before_files => {
                 self.selection(raw, &files, factors, &cross, &fixed, per_cell, &context)
@@ -995,7 +996,73 @@ impl Validator<'_> {
             stimulus_id: stimulus_id?,
             files,
             select,
+            frame_rate,
         })
+    }
+
+    /// `frame_rate`: required by a set whose templates name image sequences (a `#` run in a
+    /// file name, only there, in one run), refused elsewhere; positive and at most 1,000.
+    fn frame_rate(
+        &mut self,
+        s: &RawStimulusSet,
+        files: &BTreeMap<String, Template>,
+        context: &str,
+    ) -> Option<f64> {
+        self.needs_format_2(&s.frame_rate, "frame_rate");
+        let mut sequences = false;
+        for (key, value) in s.files.get_ref() {
+            let text = value.get_ref();
+            if !files.contains_key(key.get_ref()) || !text.contains('#') {
+                continue;
+            }
+            let name = text.rsplit('/').next().unwrap_or(text);
+            let runs = name
+                .split(|c| c != '#')
+                .filter(|run| !run.is_empty())
+                .count();
+            if !name.contains('#') || runs > 1 {
+                self.error(
+                    value.span(),
+                    format!("`{text}` in {context}: `#` numbers the frames of an image sequence, as one run in the file name"),
+                    Some("e.g. \"frames/{stimulus_id}/f_####.png\" for f_0001.png, f_0002.png, …".to_owned()),
+                );
+                continue;
+            }
+            sequences = true;
+        }
+        match (&s.frame_rate, sequences) {
+            (None, true) => {
+                self.error(
+                    s.files.span(),
+                    format!(
+                        "{context} names image sequences (`#` in a file name) but no frame_rate"
+                    ),
+                    Some("add frame_rate = 24 (frames per second) to the set".to_owned()),
+                );
+                None
+            }
+            (Some(rate), false) => {
+                self.error(
+                    rate.span(),
+                    format!("frame_rate applies to image sequences, and {context} names none"),
+                    Some("number a sequence's frames with `#` in its file template, e.g. \"f_####.png\", or remove frame_rate".to_owned()),
+                );
+                None
+            }
+            (Some(rate), true) => {
+                let value = *rate.get_ref();
+                if !(value > 0.0 && value <= 1000.0) {
+                    self.error(
+                        rate.span(),
+                        format!("frame_rate = {value}: frames per second must be above 0 and at most 1000"),
+                        None,
+                    );
+                    return None;
+                }
+                Some(value)
+            }
+            (None, false) => None,
+        }
     }
 
     /// A `select` set's file pattern: valid [`PathPattern`] syntax, naming every crossed

@@ -154,6 +154,23 @@ pub struct StimulusSet {
     pub files: BTreeMap<String, Template>,
     /// Files picked from the stimulus folder by name, instead of named by the template.
     pub select: Option<Selection>,
+    /// Frames per second of the set's image sequences (templates with a `#` run).
+    pub frame_rate: Option<f64>,
+}
+
+/// Whether a stimulus path names an image sequence: its file name (not a folder) holds a run
+/// of `#`, one digit each (`f_####.png` is `f_0001.png`, `f_0002.png`, …), as Blender, Maya and
+/// Nuke write frame numbers.
+pub fn is_image_sequence(file: &str) -> bool {
+    file.rsplit(['/', '\\'])
+        .next()
+        .is_some_and(|name| name.contains('#'))
+}
+
+/// Whether a stimulus path is presented as a clip: a video file or an image sequence.
+pub fn is_clip_path(file: &str) -> bool {
+    let lower = file.to_ascii_lowercase();
+    lower.ends_with(".mp4") || lower.ends_with(".mov") || is_image_sequence(file)
 }
 
 /// How a set picks its files by name (`[stimulus_sets.select]`): each file whose name matches

@@ -1013,3 +1013,48 @@ fn selection_mistakes_are_located() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }
+
+/// Image sequences (`#` runs) and their frame rate, on the reference's character set.
+#[test]
+fn image_sequence_mistakes_are_located() {
+    let sequence = MIENCAP_PROTOCOL_TOML.replacen(
+        "video = \"clips/{stimulus_id}.mp4\" }\n\n# A stimulus outside",
+        "video = \"frames/{stimulus_id}/f_####.png\" }\nframe_rate = 24\n\n# A stimulus outside",
+        1,
+    );
+    assert_ne!(sequence, MIENCAP_PROTOCOL_TOML);
+    parse_bytes(Path::new("seq.toml"), sequence.as_bytes())
+        .expect("a sequence with its rate loads");
+    // (find, replace, where the error points: the text it starts at, and its n-th occurrence)
+    let cases = [
+        (
+            "frame_rate = 24\n",
+            "",
+            "{ image = \"images/{stimulus_id}.png\", video = \"frames",
+            "but no frame_rate",
+        ),
+        (
+            "frame_rate = 24",
+            "frame_rate = 0",
+            "0\n\n# A stimulus outside",
+            "frames per second must be above 0",
+        ),
+        (
+            "f_####.png",
+            "f_##_##.png",
+            "\"frames/",
+            "as one run in the file name",
+        ),
+    ];
+    for (find, replace, at, says) in cases {
+        let text = sequence.replacen(find, replace, 1);
+        let error = parse_bytes(Path::new("seq.toml"), text.as_bytes()).unwrap_err();
+        let message = error.to_string();
+        let (line, column) = line_column(&text, at);
+        assert!(
+            message.contains(&format!("seq.toml:{line}:{column}: ")),
+            "{says}: {line}:{column} in {message}"
+        );
+        assert!(message.contains(says), "{says} in {message}");
+    }
+}

@@ -137,6 +137,16 @@ fn jobs(protocol: &Protocol, only: &[String]) -> anyhow::Result<Vec<Job>> {
             set.id
         );
     }
+    if let Some(set) = protocol.stimulus_sets.iter().find(|s| {
+        s.files
+            .values()
+            .any(|t| protocols::model::is_image_sequence(&t.0))
+    }) {
+        bail!(
+            "stimulus set `{}` names image sequences (`#` in a file template); stimuli-gen writes clips as H.264 MP4.\n  help: name `.mp4` files for the render, or bring the sequences and write their manifest with `study-app stimuli`",
+            set.id
+        );
+    }
     for set in &protocol.stimulus_sets {
         for trial in protocols::design::set_trials(protocol, set) {
             let pass = filters.iter().all(|(key, values)| {

@@ -183,7 +183,11 @@ impl ClipStream {
         std::thread::Builder::new()
             .name("clip decoder".into())
             .spawn(move || {
-                let outcome = decode_into(&path, looping, &producer);
+                let outcome = if protocols::model::is_image_sequence(&path.to_string_lossy()) {
+                    crate::sequence::decode_into(&path, looping, &producer)
+                } else {
+                    decode_into(&path, looping, &producer)
+                };
                 producer.finish(outcome);
             })
             .map_err(|e| format!("cannot start the clip decoder: {e}"))?;
@@ -353,6 +357,21 @@ fn to_rgba(yuv: &DecodedYUV<'_>) -> Result<(u32, u32, Vec<u8>), String> {
     let mut out = vec![0; w * h * 4];
     yuv.write_rgba8(&mut out);
     Ok((w as u32, h as u32, out))
+}
+
+/// [`probe`] for any clip stimulus: an image sequence (at `frame_rate`, its set's) or a file.
+pub fn probe_stimulus(path: &Path, frame_rate: Option<f64>) -> Result<ClipInfo, String> {
+    if protocols::model::is_image_sequence(&path.to_string_lossy()) {
+        let fps = frame_rate.ok_or_else(|| {
+            format!(
+                "{}: an image sequence, but its stimulus set has no frame_rate",
+                path.display()
+            )
+        })?;
+        crate::sequence::probe(path, fps)
+    } else {
+        probe(path)
+    }
 }
 
 /// Checks that a clip will play and says what it is: the container, the H.264 track's format

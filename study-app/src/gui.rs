@@ -59,6 +59,8 @@ struct Running {
     form: Option<Form>,
     /// Where each clip's presented frames are logged (`run --frame-log`).
     frame_log: Option<PathBuf>,
+    /// The last stimulus painted: its trial, its area and the picture's rectangle within it.
+    stimulus_rects: Option<(usize, egui::Rect, egui::Rect)>,
 }
 
 /// A questionnaire page's entries as typed, and what was wrong with them at the last Continue.
@@ -192,6 +194,22 @@ fn append_frame_log(path: &std::path::Path, rows: &[FrameLogRow]) -> std::io::Re
     writer.flush()
 }
 
+/// A stimulus in its box: the box is always `area` (so the questions below never move), the
+/// picture scaled to fit it with its aspect ratio kept and centred — letterboxed or
+/// pillarboxed, never stretched. Returns the area and the picture's rectangle.
+fn letterboxed(
+    ui: &mut egui::Ui,
+    texture: &egui::TextureHandle,
+    area: egui::Vec2,
+) -> (egui::Rect, egui::Rect) {
+    let (rect, _) = ui.allocate_exact_size(area, egui::Sense::hover());
+    let size = texture.size_vec2();
+    let scale = (area.x / size.x.max(1.0)).min(area.y / size.y.max(1.0));
+    let fitted = egui::Rect::from_center_size(rect.center(), size * scale);
+    egui::Image::new(texture).paint_at(ui, fitted);
+    (rect, fitted)
+}
+
 /// A decoded frame as egui's image, without copying: video is opaque, so its RGBA bytes are
 /// already premultiplied `Color32`s (a 1280 × 720 frame is 3.7 MB, 30 times a second).
 fn color_image(frame: Frame) -> egui::ColorImage {
@@ -281,6 +299,20 @@ impl StudyApp {
             setup.session_id = free;
         }
         self
+    }
+
+    /// The current trial's stimulus area and the picture's rectangle in it, as last painted
+    /// (points), for checking sizes and letterboxing; `None` before its stimulus shows.
+    pub fn stimulus_rects(&self) -> Option<(egui::Rect, egui::Rect)> {
+        let Stage::Running(r) = &self.stage else {
+            return None;
+        };
+        let Screen::Trial { index } = r.session.screen() else {
+            return None;
+        };
+        r.stimulus_rects
+            .filter(|(trial, _, _)| trial == index)
+            .map(|(_, area, picture)| (area, picture))
     }
 
     /// The protocol this app runs.
@@ -554,6 +586,7 @@ impl StudyApp {
             consent_error: None,
             form: None,
             frame_log: self.frame_log.clone(),
+            stimulus_rects: None,
         })
     }
 
@@ -915,7 +948,8 @@ fn trial_view(
                     texture.set(image, TextureOptions::LINEAR);
                 }
             }
-            ui.add(egui::Image::new(&*texture).max_size(stimulus_size));
+            let (area, picture) = letterboxed(ui, &*texture, stimulus_size);
+            running.stimulus_rects = Some((index, area, picture));
             // Presentation is logged for the first pass of a looping clip.
             if playback.on_screen < frames {
                 playback.shown.entry(playback.on_screen).or_insert(now);
@@ -942,7 +976,8 @@ fn trial_view(
         } else if blank {
             ui.allocate_exact_size(stimulus_size, egui::Sense::hover());
         } else if let Some(texture) = running.textures.get(index).and_then(Option::as_ref) {
-            ui.add(egui::Image::new(texture).max_size(stimulus_size));
+            let (area, picture) = letterboxed(ui, texture, stimulus_size);
+            running.stimulus_rects = Some((index, area, picture));
             if timeline.stimulus_s.is_some() {
                 ui.ctx().request_repaint(); // to blank it on time
             }

@@ -147,12 +147,25 @@ pub fn take(protocol: &Protocol, dir: &Path, progress: &mut dyn FnMut(&str)) -> 
     let mut used: BTreeSet<String> = BTreeSet::new();
     for (file, stimuli, labels) in named_files(protocol) {
         used.insert(file.clone());
-        if !dir.join(&file).is_file() {
+        let sequence = protocols::model::is_image_sequence(&file);
+        if !sequence && !dir.join(&file).is_file() {
             inventory.problems.push(Problem::Missing { file, stimuli });
             continue;
         }
         let stimulus_id = stimuli.first().cloned().unwrap_or_default();
-        look_at(dir, file, stimulus_id, labels, &mut inventory, progress);
+        let frame_rate = labels
+            .get("stimulus_set")
+            .and_then(|id| protocol.stimulus_set(id))
+            .and_then(|s| s.frame_rate);
+        used.extend(look_at(
+            dir,
+            file,
+            stimulus_id,
+            labels,
+            frame_rate,
+            &mut inventory,
+            progress,
+        ));
     }
     let conditions: Vec<&str> = match &protocol.between {
         Some(b) => b.levels.iter().map(|l| l.name.as_str()).collect(),
@@ -206,6 +219,7 @@ pub fn take(protocol: &Protocol, dir: &Path, progress: &mut dyn FnMut(&str)) -> 
                     chosen.file,
                     chosen.stimulus_id,
                     labels,
+                    set.frame_rate,
                     &mut inventory,
                     progress,
                 );
@@ -229,37 +243,60 @@ pub fn take(protocol: &Protocol, dir: &Path, progress: &mut dyn FnMut(&str)) -> 
     inventory
 }
 
-/// Probes and hashes one file the protocol uses, into the inventory's entries or problems.
+/// Probes and hashes one stimulus the protocol uses, into the inventory's entries or
+/// problems; returns the frames of an image sequence (files of the folder it uses).
 fn look_at(
     dir: &Path,
     file: String,
     stimulus_id: String,
     labels: BTreeMap<String, String>,
+    frame_rate: Option<f64>,
     inventory: &mut Inventory,
     progress: &mut dyn FnMut(&str),
-) {
+) -> Vec<String> {
     let path = dir.join(&file);
     progress(&file);
+    let mut frames = Vec::new();
+    if protocols::model::is_image_sequence(&file) {
+        match crate::sequence::frames(&path) {
+            Ok(files) => {
+                frames = files
+                    .iter()
+                    .filter_map(|f| f.strip_prefix(dir).ok())
+                    .map(|f| f.to_string_lossy().replace('\\', "/"))
+                    .collect();
+            }
+            Err(message) => {
+                inventory.problems.push(Problem::Unreadable {
+                    message: strip_path(&message, &path),
+                    file,
+                });
+                return frames;
+            }
+        }
+    }
     let probed = match crate::media::kind_of(&file) {
         Some(crate::media::MediaKind::Image) => {
             crate::launch::decode_image_header(&path).map(|_| (1, None, None))
         }
-        Some(crate::media::MediaKind::Clip) => crate::clip::probe(&path).map(|info| {
-            if info.has_audio {
-                inventory.with_audio.push(file.clone());
-            }
-            (info.frames, Some(info.fps), Some(info.duration_s))
-        }),
+        Some(crate::media::MediaKind::Clip) => {
+            crate::clip::probe_stimulus(&path, frame_rate).map(|info| {
+                if info.has_audio {
+                    inventory.with_audio.push(file.clone());
+                }
+                (info.frames, Some(info.fps), Some(info.duration_s))
+            })
+        }
         None => {
             inventory.problems.push(Problem::WrongKind {
                 message: crate::media::refusal(&file),
                 file,
             });
-            return;
+            return frames;
         }
     };
     let probed = probed.map_err(|e| strip_path(&e, &path));
-    let hashed = crate::stimuli::sha256_file(&path).map_err(|e| e.to_string());
+    let hashed = crate::stimuli::sha256_stimulus(&path).map_err(|e| e.to_string());
     match (probed, hashed) {
         (Ok((frames, fps, duration_s)), Ok(sha256)) => {
             inventory.entries.push(StimulusEntry {
@@ -279,6 +316,7 @@ fn look_at(
                 .push(Problem::Unreadable { file, message });
         }
     }
+    frames
 }
 
 /// A message without its leading `path: ` (the report names the file already).

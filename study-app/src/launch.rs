@@ -134,7 +134,10 @@ pub fn launch(
         let path = stimuli.join(&trial.stim_file);
         let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
         if crate::media::kind_of(&trial.stim_file) == Some(crate::media::MediaKind::Clip) {
-            let info = crate::clip::probe(&path).map_err(|e| located(&e))?;
+            let frame_rate = protocol
+                .stimulus_set(&trial.stimulus_set)
+                .and_then(|s| s.frame_rate);
+            let info = crate::clip::probe_stimulus(&path, frame_rate).map_err(|e| located(&e))?;
             loaded.push(Stimulus::Clip { path, info });
         } else {
             loaded.push(Stimulus::Image(decode_image(&path)?));

@@ -8,6 +8,7 @@ pub mod gui;
 pub mod inventory;
 pub mod launch;
 pub mod media;
+pub mod sequence;
 pub mod session;
 pub mod simulate;
 pub mod stimuli;

@@ -23,10 +23,13 @@ pub fn extension(file: &str) -> &str {
         .unwrap_or("")
 }
 
-/// The kind of `file` by its extension, matched exactly (lower case, as templates write it).
+/// The kind of `file` by its extension, matched exactly (lower case, as templates write it);
+/// an image sequence (`f_####.png`, see [`crate::sequence`]) is a clip.
 pub fn kind_of(file: &str) -> Option<MediaKind> {
     let ext = extension(file);
-    if IMAGE_EXTENSIONS.contains(&ext) {
+    if IMAGE_EXTENSIONS.contains(&ext) && protocols::model::is_image_sequence(file) {
+        Some(MediaKind::Clip)
+    } else if IMAGE_EXTENSIONS.contains(&ext) {
         Some(MediaKind::Image)
     } else if CLIP_EXTENSIONS.contains(&ext) {
         Some(MediaKind::Clip)
@@ -65,6 +68,8 @@ mod tests {
         assert_eq!(kind_of("a/face.jpg"), Some(MediaKind::Image));
         assert_eq!(kind_of("face.webp"), Some(MediaKind::Image));
         assert_eq!(kind_of("clip.mov"), Some(MediaKind::Clip));
+        assert_eq!(kind_of("frames/smile/f_####.png"), Some(MediaKind::Clip));
+        assert_eq!(kind_of("frames/#1/f.png"), Some(MediaKind::Image));
         assert_eq!(kind_of("FACE.PNG"), None);
         assert!(refusal("FACE.PNG").contains("`.png` in lower case"));
         assert!(refusal("face.tiff").contains("convert it"));

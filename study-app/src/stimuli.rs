@@ -15,6 +15,16 @@ pub fn sha256_file(path: &Path) -> std::io::Result<String> {
     protocols::hex_sha256_reader(std::fs::File::open(path)?)
 }
 
+/// A stimulus's SHA-256 as the manifest holds it: the file's, or an image sequence's
+/// ([`crate::sequence::sha256`]).
+pub fn sha256_stimulus(path: &Path) -> std::io::Result<String> {
+    if protocols::model::is_image_sequence(&path.to_string_lossy()) {
+        crate::sequence::sha256(path)
+    } else {
+        sha256_file(path)
+    }
+}
+
 /// stim_file → SHA-256 for every trial of `schedule`, or a message saying what is wrong and
 /// what to do. The trials of sets that select their files by name are bound first: each
 /// gets the file the manifest lists for its stimulus id (and the schedule's condition).
@@ -36,7 +46,7 @@ pub fn verify(
             continue;
         };
         let path = stimuli.join(&entry.file);
-        match sha256_file(&path) {
+        match sha256_stimulus(&path) {
             Err(e) => missing.push(format!("{} ({e})", path.display())),
             Ok(hash) if hash != entry.sha256 => changed.push(path.display().to_string()),
             Ok(hash) => {

@@ -1159,3 +1159,187 @@ fn a_session_of_clips_picked_by_name_shows_each_bound_clip() {
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
+
+/// Copies `names` from this crate's `tests/data` into `dir/sub`.
+fn copy_data(dir: &std::path::Path, sub: &str, names: &[&str]) {
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    std::fs::create_dir_all(dir.join(sub)).unwrap();
+    for name in names {
+        let from = data.join(name);
+        let to = dir.join(sub).join(from.file_name().unwrap());
+        std::fs::copy(&from, &to).unwrap_or_else(|e| panic!("{}: {e}", from.display()));
+    }
+}
+
+/// Stimuli from elsewhere, one of each kind (`data/outside-stimuli.toml`): JPEG, WebP, a
+/// 16-bit PNG, an H.264 MOV, a 4:4:4 MP4, an image sequence and RAVDESS clips picked by name.
+/// The folder's two problems — the 4:4:4 clip (refused with its ffmpeg command) and a frame
+/// missing from the sequence — are exactly what `study-app stimuli` lists, and no manifest is
+/// written; once fixed, a session presents all eight, each rendered (wgpu) at its aspect ratio
+/// in the same square area, letterboxed or pillarboxed, the 16-bit ramp dark to light.
+#[test]
+fn every_kind_of_outside_stimulus_is_checked_then_presented_letterboxed() {
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let protocol = protocols::load(&data.join("outside-stimuli.toml")).unwrap();
+    let (results, dir) = (temp("outside-results"), temp("outside-stimuli"));
+    copy_data(
+        &dir,
+        "images",
+        &["face-64x48.jpg", "face-64x48.webp", "gray16-256x4.png"],
+    );
+    copy_data(&dir, "clips", &["clip-64x48.mov", "yuv444-32x32.mp4"]);
+    copy_data(
+        &dir,
+        "sequence",
+        &(1..=6)
+            .filter(|n| *n != 3)
+            .map(|n| format!("sequence/f_000{n}.png"))
+            .collect::<Vec<_>>()
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    let ravdess: Vec<String> = std::fs::read_dir(data.join("ravdess/Actor_01"))
+        .unwrap()
+        .map(|e| {
+            format!(
+                "ravdess/Actor_01/{}",
+                e.unwrap().file_name().to_string_lossy()
+            )
+        })
+        .collect();
+    copy_data(
+        &dir,
+        "ravdess/Actor_01",
+        &ravdess.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+
+    let inventory = study_app::inventory::take(&protocol, &dir, &mut |_| {});
+    let problems: Vec<String> = inventory.problems.iter().map(ToString::to_string).collect();
+    assert_eq!(problems.len(), 2, "{problems:#?}");
+    assert!(
+        problems[0].starts_with("clips/yuv444-32x32.mp4: the clip is H.264 High 4:4:4")
+            && problems[0].contains("ffmpeg -i in.mp4 -c:v libx264 -pix_fmt yuv420p"),
+        "{problems:#?}"
+    );
+    assert!(
+        problems[1].starts_with("sequence/f_####.png: ")
+            && problems[1].contains("frame 3 is missing (the frames run from 1 to 6)"),
+        "{problems:#?}"
+    );
+    assert!(study_app::inventory::write(&protocol, &dir, &inventory).is_err());
+    assert!(!dir.join("manifest.json").exists());
+
+    // Fixed: the clip converted by the command the refusal gives, the frame put back.
+    std::fs::copy(
+        data.join("yuv444-32x32-as-420.mp4"),
+        dir.join("clips/yuv444-32x32.mp4"),
+    )
+    .unwrap();
+    copy_data(&dir, "sequence", &["sequence/f_0003.png"]);
+    let inventory = study_app::inventory::take(&protocol, &dir, &mut |_| {});
+    assert!(inventory.problems.is_empty(), "{:?}", inventory.problems);
+    assert_eq!(inventory.entries.len(), 8);
+    assert!(inventory.unused.is_empty(), "{:?}", inventory.unused);
+    let sequence = inventory
+        .entries
+        .iter()
+        .find(|e| e.stimulus_id == "sequence")
+        .unwrap();
+    assert_eq!((sequence.frames, sequence.fps), (6, Some(12.0)));
+    study_app::inventory::write(&protocol, &dir, &inventory).unwrap();
+
+    let app = StudyApp::new(
+        protocol.clone(),
+        protocol.randomization.seed,
+        results.clone(),
+        dir.clone(),
+    );
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1024.0, 768.0))
+        .build_ui_state(|ui, app: &mut StudyApp| app.show(ui), app);
+    h.run();
+    start_and_begin(&mut h, "O01");
+    // (stimulus id, picture width, height) in the fixed order of the sets.
+    let expected = [
+        ("jpeg", 64.0, 48.0),
+        ("webp", 64.0, 48.0),
+        ("png16", 256.0, 4.0),
+        ("mov", 64.0, 48.0),
+        ("h264", 32.0, 32.0),
+        ("sequence", 48.0, 64.0),
+        ("ravdess_neutral", 64.0, 48.0),
+        ("ravdess_happy", 64.0, 48.0),
+    ];
+    for (index, (id, width, height)) in expected.into_iter().enumerate() {
+        wait_until(&mut h, 10.0, |h| {
+            h.state().screen() == Some(&Screen::Trial { index })
+                && h.state().stimulus_rects().is_some()
+        });
+        h.step();
+        let (area, picture) = h.state().stimulus_rects().unwrap();
+        assert!(
+            (area.width() - area.height()).abs() < 0.5,
+            "{id}: a square area"
+        );
+        let aspect = picture.width() / picture.height();
+        assert!(
+            (aspect - width / height).abs() < 0.02 * (width / height),
+            "{id}: {aspect} for {width} × {height}"
+        );
+        assert!(
+            (picture.width() - area.width()).abs() < 0.5
+                || (picture.height() - area.height()).abs() < 0.5,
+            "{id}: fills the area on its long side"
+        );
+        assert!(
+            area.contains_rect(picture.shrink(0.5))
+                && (picture.center() - area.center()).length() < 0.5,
+            "{id}: centred"
+        );
+        let frame = h.render().unwrap();
+        let pixel = |x: f32, y: f32| *frame.get_pixel(x as u32, y as u32);
+        // The screen just left of the area (nothing is drawn there).
+        let background = pixel(area.left() - 4.0, area.center().y);
+        let inside = pixel(picture.center().x, picture.center().y);
+        if id != "png16" {
+            assert_ne!(inside, background, "{id}: the picture is drawn");
+        }
+        // The bars of the area outside the picture are the screen's background.
+        if picture.height() + 8.0 < area.height() {
+            assert_eq!(
+                pixel(area.center().x, area.top() + 2.0),
+                background,
+                "{id}: letterbox"
+            );
+        }
+        if picture.width() + 8.0 < area.width() {
+            assert_eq!(
+                pixel(area.left() + 2.0, area.center().y),
+                background,
+                "{id}: pillarbox"
+            );
+        }
+        if id == "png16" {
+            // The 16-bit ramp: column x holds x·257, shown as 8-bit x.
+            let y = picture.center().y;
+            let left = pixel(picture.left() + picture.width() * 0.05, y);
+            let right = pixel(picture.left() + picture.width() * 0.95, y);
+            assert!(left.0[0] < 40 && right.0[0] > 215, "{left:?} … {right:?}");
+        }
+        h.key_press(Key::Num4);
+        h.run_steps(2);
+        h.key_press(Key::Enter);
+        h.run_steps(2);
+    }
+    let rows = read_rows(&results.join("outside-stimuli/sub-O01/sub-O01_ses-1_trials.csv"));
+    assert_eq!(rows.len(), 8);
+    assert_eq!(rows[5]["stim_file"], "sequence/f_####.png");
+    assert_eq!(rows[5]["frames_expected"], "6");
+    assert_eq!(
+        rows[6]["stim_file"],
+        "ravdess/Actor_01/02-01-01-01-01-01-01.mp4"
+    );
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -21,3 +21,11 @@ ff -f lavfi -i "testsrc2=size=64x48:rate=24:duration=0.5" -f lavfi -i "sine=freq
   -c:v libx264 -pix_fmt yuv420p -c:a aac -shortest clip-audio-64x48.mov
 ff -f lavfi -i "testsrc2=size=64x48:rate=24:duration=0.5" -f lavfi -i "sine=frequency=440:duration=0.5" \
   -c:v libx264 -pix_fmt yuv420p -c:a aac -shortest clip-audio-64x48.mp4
+# An image sequence as Blender renders one: sequence/f_0001.png … f_0006.png, 48 × 64 (portrait,
+# so it is pillarboxed in the square stimulus area), one shade of blue per frame.
+rm -rf sequence && mkdir -p sequence
+for n in 1 2 3 4 5 6; do
+  ff -f lavfi -i "color=c=0x0000$(printf '%02x' $((n * 40))):size=48x64" -frames:v 1 "sequence/f_000$n.png"
+done
+# The 4:4:4 clip (make_refused_clips.sh) converted by the command its refusal gives.
+ff -i yuv444-32x32.mp4 -c:v libx264 -pix_fmt yuv420p yuv444-32x32-as-420.mp4
