@@ -375,4 +375,9 @@ pub struct RawTimeline {
     pub timeout_ms: Option<Spanned<i64>>,
     /// `none`, `text` or `bar`.
     pub progress: Option<Str>,
+    /// The stimulus area's side in screen pixels.
+    pub stimulus_px: Option<Spanned<i64>>,
+    /// The stimulus area's side in degrees of visual angle (the lab machine's display profile
+    /// converts it to pixels).
+    pub stimulus_degrees: Option<Spanned<f64>>,
 }

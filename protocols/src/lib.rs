@@ -14,6 +14,7 @@
 pub mod analyses;
 pub mod design;
 pub mod diagnostic;
+pub mod display;
 mod format;
 pub mod formula;
 pub mod load;

@@ -159,6 +159,21 @@ pub struct Timeline {
     /// answered; `None`: it waits for the answers.
     pub timeout_s: Option<f64>,
     pub progress: Progress,
+    /// How large the (square) stimulus area is on screen.
+    pub stimulus_size: StimulusSize,
+}
+
+/// The side of the square area a stimulus is fitted into (letterboxed, never stretched).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StimulusSize {
+    /// 45 % of the screen height, leaving room for the questions.
+    Screen,
+    /// This many screen pixels.
+    Pixels(u32),
+    /// This many degrees of visual angle, through the lab machine's display profile
+    /// ([`crate::display`]).
+    Degrees(f64),
 }
 
 impl Default for Timeline {
@@ -170,6 +185,7 @@ impl Default for Timeline {
             clip: ClipPlayback::Once,
             timeout_s: None,
             progress: Progress::None,
+            stimulus_size: StimulusSize::Screen,
         }
     }
 }
@@ -406,6 +422,41 @@ impl Validator<'_> {
                 }
             };
         }
+        timeline.stimulus_size = match (&t.stimulus_px, &t.stimulus_degrees) {
+            (Some(_), Some(degrees)) => {
+                self.error(
+                    degrees.span(),
+                    "the stimulus size is given twice, in pixels and in degrees",
+                    Some("keep stimulus_px (the same pixels on every screen) or stimulus_degrees (the same visual angle)".to_owned()),
+                );
+                StimulusSize::Screen
+            }
+            (Some(px), None) => match u32::try_from(*px.get_ref()) {
+                Ok(n) if (16..=8192).contains(&n) => StimulusSize::Pixels(n),
+                _ => {
+                    self.error(
+                        px.span(),
+                        format!("stimulus_px = {} must be 16 to 8192 pixels", px.get_ref()),
+                        None,
+                    );
+                    StimulusSize::Screen
+                }
+            },
+            (None, Some(degrees)) => {
+                let d = *degrees.get_ref();
+                if d > 0.0 && d <= 90.0 {
+                    StimulusSize::Degrees(d)
+                } else {
+                    self.error(
+                        degrees.span(),
+                        format!("stimulus_degrees = {d} must be above 0 and at most 90 degrees of visual angle"),
+                        None,
+                    );
+                    StimulusSize::Screen
+                }
+            }
+            (None, None) => StimulusSize::Screen,
+        };
         if let Some(progress) = &t.progress {
             timeline.progress = match progress.get_ref().as_str() {
                 "none" => Progress::None,

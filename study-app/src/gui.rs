@@ -194,6 +194,31 @@ fn append_frame_log(path: &std::path::Path, rows: &[FrameLogRow]) -> std::io::Re
     writer.flush()
 }
 
+/// The side of the stimulus area in points: the protocol's pixels, its degrees of visual angle
+/// through the display profile (the screen's width in pixels is the monitor's, or the window's
+/// when the monitor is unknown, as in a full-screen session), or 45 % of the screen height.
+fn stimulus_side(
+    ctx: &egui::Context,
+    size: protocols::texts::StimulusSize,
+    display: Option<&protocols::display::DisplayProfile>,
+) -> f32 {
+    use protocols::texts::StimulusSize;
+    let per_point = ctx.pixels_per_point();
+    let by_screen = (ctx.content_rect().height() * 0.45).clamp(240.0, 620.0);
+    match (size, display) {
+        (StimulusSize::Pixels(px), _) => px as f32 / per_point,
+        (StimulusSize::Degrees(degrees), Some(profile)) => {
+            let screen_points = ctx
+                .input(|i| i.viewport().monitor_size)
+                .map_or(ctx.content_rect().width(), |s| s.x);
+            let pixels = profile.pixels(degrees, f64::from(screen_points * per_point));
+            pixels as f32 / per_point
+        }
+        // A session in degrees starts only with a profile (`launch::display_for`).
+        (StimulusSize::Degrees(_), None) | (StimulusSize::Screen, _) => by_screen,
+    }
+}
+
 /// A stimulus in its box: the box is always `area` (so the questions below never move), the
 /// picture scaled to fit it with its aspect ratio kept and centred — letterboxed or
 /// pillarboxed, never stretched. Returns the area and the picture's rectangle.
@@ -234,6 +259,28 @@ pub struct StudyApp {
     fonts_installed: bool,
     /// `run --frame-log`: a CSV of every clip frame's due and presentation time.
     frame_log: Option<PathBuf>,
+    /// `<results>/display.toml`, as read when the app opened (or why it cannot be read).
+    display: Result<Option<protocols::display::DisplayProfile>, String>,
+    /// The setup screen's paint times (s), for the refresh rate the profile expects.
+    paints: Vec<f64>,
+}
+
+/// Paints timed on the setup screen before the refresh rate is reported.
+const REFRESH_SAMPLES: usize = 61;
+
+/// The refresh rate from paint times of a continuously repainted (vsynced) window: the median
+/// interval's inverse, robust to the odd late frame.
+pub fn refresh_rate(paint_times_s: &[f64]) -> Option<f64> {
+    let mut intervals: Vec<f64> = paint_times_s
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
+    if intervals.is_empty() {
+        return None;
+    }
+    intervals.sort_by(f64::total_cmp);
+    Some(1.0 / intervals[intervals.len() / 2])
 }
 
 impl std::fmt::Debug for StudyApp {
@@ -260,13 +307,15 @@ impl StudyApp {
         Self {
             protocol,
             seed,
-            results,
             stimuli,
             clock: Instant::now(),
             stage: Stage::Setup(setup),
             pilot: false,
             fonts_installed: false,
             frame_log: None,
+            display: protocols::display::read(&results),
+            paints: Vec::new(),
+            results,
         }
     }
 
@@ -420,6 +469,44 @@ impl StudyApp {
         ui.label(format!(
             "Condition assigned by the protocol's balanced scheme: {assigned}"
         ));
+        match &self.display {
+            Err(message) => {
+                ui.colored_label(Color32::RED, message.as_str());
+            }
+            Ok(None) => {}
+            Ok(Some(profile)) => {
+                let size = match self.protocol.timeline.stimulus_size {
+                    protocols::texts::StimulusSize::Degrees(d) => {
+                        format!("; stimuli {d}° = {:.1} cm", profile.centimetres(d))
+                    }
+                    _ => String::new(),
+                };
+                ui.label(format!(
+                    "Display profile: {} × {} cm at {} cm{size}",
+                    profile.width_cm, profile.height_cm, profile.distance_cm
+                ));
+                if let Some(expected) = profile.refresh_hz {
+                    if self.paints.len() < REFRESH_SAMPLES {
+                        self.paints.push(ui.input(|i| i.time));
+                        ui.ctx().request_repaint();
+                    } else if let Some(measured) = refresh_rate(&self.paints) {
+                        if (measured - expected).abs() <= 0.05 * expected {
+                            ui.label(format!(
+                                "Refresh rate {measured:.1} Hz, as the profile expects."
+                            ));
+                        } else {
+                            ui.colored_label(
+                            Color32::YELLOW,
+                            format!(
+                                "The display profile expects {expected} Hz, but this screen refreshes at {measured:.1} Hz: set the display's mode (or correct refresh_hz in {}) before a session.",
+                                self.results.join(protocols::display::DISPLAY_PROFILE).display()
+                            ),
+                        );
+                        }
+                    }
+                }
+            }
+        }
         if let Some(between) = &self.protocol.between {
             ui.horizontal(|ui| {
                 ui.label("Override:");
@@ -883,7 +970,11 @@ fn trial_view(
         }
     }
     // The stimulus area keeps its place through the interval, the fixation and the blank.
-    let side = (ui.ctx().content_rect().height() * 0.45).clamp(240.0, 620.0);
+    let side = stimulus_side(
+        ui.ctx(),
+        timeline.stimulus_size,
+        running.store.session.display.as_ref(),
+    );
     let stimulus_size = egui::vec2(side, side);
     match running.session.trial_phase(now) {
         TrialPhase::Interval | TrialPhase::Fixation => {
@@ -1295,5 +1386,19 @@ fn next_participant_number(study_results: &std::path::Path) -> u32 {
 impl eframe::App for StudyApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.show(ui);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_refresh_rate_is_the_median_paint_interval() {
+        // 60 Hz with one late frame and one repeated timestamp.
+        let mut times: Vec<f64> = (0..30).map(|k| f64::from(k) / 60.0).collect();
+        times.push(times[29] + 0.05);
+        times.push(times[30]);
+        let hz = super::refresh_rate(&times).unwrap();
+        assert!((hz - 60.0).abs() < 1e-6, "{hz}");
+        assert_eq!(super::refresh_rate(&[1.0]), None);
     }
 }

@@ -50,6 +50,24 @@ pub struct Launched {
     pub stimuli: Vec<Stimulus>,
 }
 
+/// The lab machine's display profile (`<results>/display.toml`), required when the protocol
+/// sizes its stimuli in degrees of visual angle.
+pub fn display_for(
+    protocol: &Protocol,
+    results: &Path,
+) -> Result<Option<protocols::display::DisplayProfile>, String> {
+    let profile = protocols::display::read(results)?;
+    if let protocols::texts::StimulusSize::Degrees(degrees) = protocol.timeline.stimulus_size
+        && profile.is_none()
+    {
+        return Err(format!(
+            "the protocol shows stimuli {degrees}° wide, so this computer needs its display profile: write {} with width_cm, height_cm (the visible picture), distance_cm (eyes to screen) and refresh_hz",
+            results.join(protocols::display::DISPLAY_PROFILE).display()
+        ));
+    }
+    Ok(profile)
+}
+
 /// The schedule of a new session: the participant number's order and assigned condition, or
 /// the overriding condition's stimulus files.
 pub fn new_schedule(
@@ -84,6 +102,7 @@ pub fn launch(
         Some(file) => file.schedule.clone(),
         None => new_schedule(protocol, seed, request)?,
     };
+    let display = display_for(protocol, results)?;
     // Binds the trials of sets that select files by name, then checks every file.
     let hashes = crate::stimuli::verify(protocol, stimuli, &mut schedule)?;
     if let Some(other) = schedule
@@ -112,6 +131,7 @@ pub fn launch(
         pilot: request.pilot,
         schedule,
         consent: None,
+        display,
     };
     let store = storage::open_with(results, protocol, file, request.take_over_stale_lock)
         .map_err(|e| e.to_string())?;

@@ -112,6 +112,7 @@ pub fn simulate(
             pilot: false,
             schedule: schedule.clone(),
             consent: None,
+            display: None,
         };
         // A simulated session left open by a killed simulate resumes: its lock is taken over.
         let mut store = storage::open_with(results, protocol, session_file, true)?;

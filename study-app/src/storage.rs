@@ -22,7 +22,7 @@ use protocols::{Protocol, Schedule};
 use serde::{Deserialize, Serialize};
 
 /// Everything needed to check that a resumed session is the same session.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SessionFile {
     pub study_id: String,
     pub protocol_sha256: String,
@@ -39,6 +39,10 @@ pub struct SessionFile {
     /// The participant's consent, once given (absent before, and in simulated sessions).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub consent: Option<Consent>,
+    /// The lab machine's display profile at the session's start (`<results>/display.toml`),
+    /// when there is one: what a stimulus size in degrees was computed from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub display: Option<protocols::display::DisplayProfile>,
 }
 
 /// A participant's agreement, as recorded in the session file.

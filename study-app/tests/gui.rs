@@ -320,6 +320,7 @@ fn an_incomplete_session_is_offered_and_resumed_in_the_same_order() {
         pilot: false,
         schedule: schedule.clone(),
         consent: None,
+        display: None,
     };
     let mut store = study_app::storage::open(&results, &protocol, file).unwrap();
     let info = study_app::session::SessionInfo {
@@ -1342,4 +1343,134 @@ fn every_kind_of_outside_stimulus_is_checked_then_presented_letterboxed() {
     );
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The display-intensity example with its timeline's stimulus size replaced.
+fn sized_example(size: &str) -> protocols::Protocol {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../protocols/examples/display-intensity.toml");
+    let text = std::fs::read_to_string(&path).unwrap().replacen(
+        "[timeline]\nprogress = \"bar\"",
+        &format!("[timeline]\nprogress = \"bar\"\n{size}"),
+        1,
+    );
+    assert!(text.contains(size));
+    protocols::parse_bytes(&path, text.as_bytes()).unwrap()
+}
+
+/// Stimulus sizes: in pixels the area is that many pixels; in degrees of visual angle a
+/// session needs the lab machine's display profile (`results/display.toml`) — refused without
+/// one, saying what to write — and the area is 2·d·tan(θ/2) of the screen's width in pixels.
+#[test]
+fn stimuli_are_sized_in_pixels_or_in_degrees_through_the_display_profile() {
+    let screen = egui::vec2(1024.0, 768.0);
+    let sized_window = |protocol: &protocols::Protocol, name: &str| {
+        let (results, stimuli) = (
+            temp(&format!("{name}-results")),
+            temp(&format!("{name}-stimuli")),
+        );
+        write_stimuli(&stimuli, protocol);
+        (results, stimuli)
+    };
+    let area_side =
+        |protocol: &protocols::Protocol, results: &std::path::Path, stimuli: &std::path::Path| {
+            let mut h = Harness::builder().with_size(screen).build_ui_state(
+                |ui, app: &mut StudyApp| app.show(ui),
+                StudyApp::new(
+                    protocol.clone(),
+                    protocol.randomization.seed,
+                    results.to_path_buf(),
+                    stimuli.to_path_buf(),
+                ),
+            );
+            h.run();
+            start_and_begin_in(&mut h, "P01", &protocol.texts);
+            wait_until(&mut h, 5.0, |h| h.state().stimulus_rects().is_some());
+            h.state().stimulus_rects().unwrap().0.width()
+        };
+
+    let pixels = sized_example("stimulus_px = 300");
+    let (results, stimuli) = sized_window(&pixels, "px");
+    assert!((area_side(&pixels, &results, &stimuli) - 300.0).abs() < 0.01);
+
+    let degrees = sized_example("stimulus_degrees = 10");
+    let (results, stimuli) = sized_window(&degrees, "deg");
+    let mut h = window(&degrees, &results, &stimuli);
+    h.run();
+    enter_participant(&mut h, "P01");
+    h.get_by_label("Start session").click();
+    h.run();
+    assert!(
+        h.query_by_label_contains("needs its display profile: write")
+            .is_some(),
+        "refused without a profile"
+    );
+    assert_eq!(h.state().screen(), None);
+    drop(h);
+    std::fs::create_dir_all(&results).unwrap();
+    std::fs::write(
+        results.join("display.toml"),
+        "width_cm = 53\nheight_cm = 30\ndistance_cm = 57\n",
+    )
+    .unwrap();
+    let side = area_side(&degrees, &results, &stimuli);
+    // 2 · 57 · tan(5°) = 9.9738 cm of a 53 cm screen 1024 px wide.
+    let expected = 2.0 * 57.0 * (5.0f64).to_radians().tan() * 1024.0 / 53.0;
+    // (egui places rectangles on a 1/16-point grid)
+    assert!(
+        (f64::from(side) - expected).abs() < 0.07,
+        "{side} for {expected}"
+    );
+    let session: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            results.join("display-intensity/sub-P01/sub-P01_ses-1_session.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        session["display"]["distance_cm"], 57.0,
+        "recorded with the session"
+    );
+}
+
+/// The setup screen times its paints and warns when the screen's refresh rate is not the one
+/// the display profile expects (here the harness paints at 60 Hz).
+#[test]
+fn a_refresh_rate_other_than_the_profiles_is_warned_about() {
+    let protocol = example("display-intensity.toml");
+    for (expected, warned) in [(120, true), (60, false)] {
+        let results = temp(&format!("refresh-{expected}"));
+        std::fs::create_dir_all(&results).unwrap();
+        std::fs::write(
+            results.join("display.toml"),
+            format!("width_cm = 53\nheight_cm = 30\ndistance_cm = 60\nrefresh_hz = {expected}\n"),
+        )
+        .unwrap();
+        let mut h = Harness::builder()
+            .with_size(egui::vec2(1024.0, 768.0))
+            .with_step_dt(1.0 / 60.0)
+            .build_ui_state(
+                |ui, app: &mut StudyApp| app.show(ui),
+                StudyApp::new(
+                    protocol.clone(),
+                    1,
+                    results.clone(),
+                    temp("refresh-stimuli"),
+                ),
+            );
+        h.run_steps(80);
+        assert_eq!(
+            h.query_by_label_contains("this screen refreshes at 60.0 Hz")
+                .is_some(),
+            warned,
+            "profile {expected} Hz"
+        );
+        assert_eq!(
+            h.query_by_label_contains("Refresh rate 60.0 Hz, as the profile expects")
+                .is_some(),
+            !warned
+        );
+        std::fs::remove_dir_all(&results).unwrap();
+    }
 }

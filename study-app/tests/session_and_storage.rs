@@ -34,6 +34,7 @@ fn session_file(participant: &str) -> SessionFile {
         pilot: false,
         schedule: protocols::schedule(&protocol, 3, 0).unwrap(),
         consent: None,
+        display: None,
     }
 }
 
