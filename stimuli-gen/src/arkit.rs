@@ -60,6 +60,24 @@ pub const NAMES: [&str; COUNT] = [
     "tongueOut",
 ];
 
+/// The rig's blendshapes: ARKit-52 followed by the two rig-only halves of `browInnerUp`.
+pub const SHAPE_NAMES: [&str; 54] = {
+    let mut names = [""; 54];
+    let mut i = 0;
+    while i < COUNT {
+        names[i] = NAMES[i];
+        i += 1;
+    }
+    names[52] = "browInnerUpLeft";
+    names[53] = "browInnerUpRight";
+    names
+};
+
+/// Index of a blendshape in [`SHAPE_NAMES`].
+pub fn shape_index(name: &str) -> Option<usize> {
+    SHAPE_NAMES.iter().position(|n| *n == name)
+}
+
 /// Index of an ARKit name (exact, case-sensitive).
 pub fn index(name: &str) -> Option<usize> {
     NAMES.iter().position(|n| *n == name)

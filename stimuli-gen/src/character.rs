@@ -13,7 +13,7 @@ use protocols::diagnostic::{Diagnostic, SourceMap};
 use serde::{Deserialize, Serialize};
 
 use crate::arkit;
-use crate::rig::SHAPE_NAMES;
+use crate::arkit::SHAPE_NAMES;
 
 pub const CHARACTER_FORMAT_VERSION: u32 = 1;
 

@@ -72,7 +72,7 @@ pub fn evaluate(
     }
     for character_name in factor.level_names() {
         let file = character::find(character_name, &options.character_dirs)?;
-        let rig: Rig = Rig::for_character(&file)?.0;
+        let rig: Rig = crate::rigs::load(&file)?.0;
         let landmarks = LandmarkRig::new(&rig);
         for method in EVALUATED {
             let (mut hits, mut distance, mut frames) = (0usize, 0.0f64, 0usize);

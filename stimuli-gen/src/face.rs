@@ -8,6 +8,7 @@
 //! left (image right); the head centre is the origin.
 
 use crate::character::{CharacterSpec, HairStyle, Rgb};
+use crate::mesh::Mesh;
 
 /// Index of the character's left side in per-side pose fields.
 pub const LEFT: usize = 0;
@@ -64,14 +65,6 @@ pub struct FacePose {
     pub tongue: f32,
 }
 
-/// A coloured triangle mesh. `colors` are linear RGB plus a specular strength in `w`.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Mesh {
-    pub positions: Vec<[f32; 3]>,
-    pub colors: Vec<[f32; 4]>,
-    pub indices: Vec<u32>,
-}
-
 /// The head for one pose, with its 68 iBUG landmarks as vertex indices.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FaceGeometry {
@@ -116,7 +109,7 @@ fn add(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
 }
 
 impl Mesh {
-    fn vertex(&mut self, p: [f32; 3], c: [f32; 4]) -> u32 {
+    pub(crate) fn vertex(&mut self, p: [f32; 3], c: [f32; 4]) -> u32 {
         self.positions.push(p);
         self.colors.push(c);
         (self.positions.len() - 1) as u32

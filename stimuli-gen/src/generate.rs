@@ -346,9 +346,9 @@ pub fn train_models(
     let mut rigs = vec![];
     for name in &names {
         let file = character::find(name, &options.character_dirs)?;
-        rigs.push((name.clone(), Rig::for_character(&file)?.0));
+        rigs.push((name.clone(), crate::rigs::load(&file)?.0));
     }
-    let performer = Rig::for_character(&character::find("performer", &options.character_dirs)?)?.0;
+    let performer = crate::rigs::load(&character::find("performer", &options.character_dirs)?)?.0;
     let (primary, secondaries) = rigs.split_first().context("no characters")?;
     let secondaries: Vec<(&str, &Rig)> = secondaries.iter().map(|(n, r)| (n.as_str(), r)).collect();
     let models = learned::train(
@@ -461,7 +461,7 @@ pub fn render_protocol(
         };
         if !rigs.contains_key(&character_name) {
             let file = character::find(&character_name, &options.character_dirs)?;
-            let (rig, ignored) = Rig::for_character(&file)?;
+            let (rig, ignored) = crate::rigs::load(&file)?;
             if !ignored.is_empty() {
                 progress.note(&format!(
                     "note: {}: morph targets that are not ARKit blendshapes are not driven: {}",
@@ -490,25 +490,24 @@ pub fn render_protocol(
         };
 
         let mut rgb_frames = Vec::with_capacity(frame_range.len());
-        let mut landmark_rows = String::from("frame,time_s");
+        // The tracks, as CSV (the csv crate quotes a controller name with a comma in it).
+        let mut landmark_rows = csv::Writer::from_writer(Vec::new());
+        let mut header = vec!["frame".to_owned(), "time_s".to_owned()];
         for k in 0..68 {
-            landmark_rows.push_str(&format!(",x{k},y{k}"));
+            header.push(format!("x{k}"));
+            header.push(format!("y{k}"));
         }
-        for name in FEATURE_NAMES {
-            landmark_rows.push(',');
-            landmark_rows.push_str(name);
-        }
-        landmark_rows.push('\n');
-        let mut controller_rows = String::from("frame,time_s");
-        for c in &rig.controllers {
-            controller_rows.push(',');
-            controller_rows.push_str(&c.name);
-        }
-        controller_rows.push('\n');
+        header.extend(FEATURE_NAMES.iter().map(|n| (*n).to_owned()));
+        landmark_rows.write_record(&header)?;
+        let mut controller_rows = csv::Writer::from_writer(Vec::new());
+        let mut header = vec!["frame".to_owned(), "time_s".to_owned()];
+        header.extend(rig.controllers.iter().map(|c| c.name.clone()));
+        controller_rows.write_record(&header)?;
         let mut apex_rgb = None;
         for &f in &frame_range {
             let frame = &performance.frames[f];
-            let model = render::head_pose_matrix(frame.head[0], frame.head[1], frame.head[2]);
+            let model =
+                crate::camera::head_pose_matrix(frame.head[0], frame.head[1], frame.head[2]);
             let positions = rig.evaluate(&weights[f]);
             let normals = render::vertex_normals(&positions, &rig.rest.indices, weld);
             let begun = Instant::now();
@@ -519,19 +518,20 @@ pub fn render_protocol(
             let marks =
                 landmarks::project(&positions, &rig.landmarks, &model, &camera, options.size);
             let time = f as f64 / options.fps;
-            landmark_rows.push_str(&format!("{f},{time:.6}"));
+            let mut row = vec![f.to_string(), format!("{time:.6}")];
             for p in &marks {
-                landmark_rows.push_str(&format!(",{:.3},{:.3}", p[0], p[1]));
+                row.push(format!("{:.3}", p[0]));
+                row.push(format!("{:.3}", p[1]));
             }
-            for v in landmarks::features(&marks) {
-                landmark_rows.push_str(&format!(",{v:.5}"));
-            }
-            landmark_rows.push('\n');
-            controller_rows.push_str(&format!("{f},{time:.6}"));
-            for v in &output.controllers[f] {
-                controller_rows.push_str(&format!(",{v:.5}"));
-            }
-            controller_rows.push('\n');
+            row.extend(
+                landmarks::features(&marks)
+                    .iter()
+                    .map(|v| format!("{v:.5}")),
+            );
+            landmark_rows.write_record(&row)?;
+            let mut row = vec![f.to_string(), format!("{time:.6}")];
+            row.extend(output.controllers[f].iter().map(|v| format!("{v:.5}")));
+            controller_rows.write_record(&row)?;
             if f == performance.apex_frame {
                 apex_rgb = Some(rgb.clone());
             }
@@ -544,12 +544,12 @@ pub fn render_protocol(
         write(
             &options.out,
             &format!("tracks/{id}_landmarks.csv"),
-            landmark_rows.as_bytes(),
+            &landmark_rows.into_inner().map_err(|e| e.into_error())?,
         )?;
         write(
             &options.out,
             &format!("tracks/{id}_controllers.csv"),
-            controller_rows.as_bytes(),
+            &controller_rows.into_inner().map_err(|e| e.into_error())?,
         )?;
         let mut labels: BTreeMap<String, String> = t.levels.clone();
         labels.insert("stimulus_set".into(), t.stimulus_set.clone());

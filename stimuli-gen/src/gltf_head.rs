@@ -4,7 +4,7 @@
 //! come from `COLOR_0`, else the material's base colour. The character file supplies the 68
 //! landmark vertices, a scale to head units and the controllers.
 //!
-//! [`export_glb`] writes a built rig the same way, so a built-in character can be opened in a
+//! [`export_glb`] writes a head the same way, so a built-in character can be opened in a
 //! modelling tool, edited and brought back.
 
 use std::borrow::Cow;
@@ -12,9 +12,19 @@ use std::path::Path;
 
 use protocols::diagnostic::Diagnostic;
 
-use crate::character::{CharacterSpec, GltfMesh};
-use crate::face::Mesh;
-use crate::rig::{MorphTarget, Rig, SHAPE_NAMES};
+use crate::arkit::SHAPE_NAMES;
+use crate::character::GltfMesh;
+use crate::mesh::{Mesh, MorphTarget};
+
+/// A glTF head as read: the rest mesh in head units, one morph target per rig blendshape
+/// (indexed like [`SHAPE_NAMES`]; empty where the file has no such target) and the 68
+/// landmark vertices. `rig::Rig::from_parts` makes it a rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportedHead {
+    pub rest: Mesh,
+    pub targets: Vec<MorphTarget>,
+    pub landmarks: [u32; 68],
+}
 
 fn error(path: &Path, message: String, help: Option<String>) -> Diagnostic {
     Diagnostic {
@@ -127,13 +137,9 @@ fn shape_of(name: &str) -> Option<usize> {
         .position(|n| n.eq_ignore_ascii_case(name))
 }
 
-/// Loads the rig of a character whose file has a `[gltf]` section. Morph targets whose names
+/// Reads the head of a character whose file has a `[gltf]` section. Morph targets whose names
 /// are not blendshapes are returned by name so the caller can report them.
-pub fn load_rig(
-    spec: &CharacterSpec,
-    gltf: &GltfMesh,
-    path: &Path,
-) -> Result<(Rig, Vec<String>), Diagnostic> {
+pub fn load_head(gltf: &GltfMesh, path: &Path) -> Result<(ImportedHead, Vec<String>), Diagnostic> {
     let (document, buffers, _) = gltf::import(path).map_err(|e| {
         error(
             path,
@@ -237,24 +243,21 @@ pub fn load_rig(
         }
         landmarks[k] = *v;
     }
-    let procedural = Rig::procedural_controllers(spec);
     Ok((
-        Rig {
-            name: spec.name.clone(),
+        ImportedHead {
             rest,
             targets,
             landmarks,
-            controllers: procedural,
-            gain_svd: Default::default(),
         },
         ignored,
     ))
 }
 
-/// Writes a rig as a binary glTF (GLB): one mesh with `COLOR_0` and one morph target per
-/// blendshape, named in `extras.targetNames`.
-pub fn export_glb(rig: &Rig) -> Result<Vec<u8>, String> {
-    let n = rig.rest.positions.len();
+/// Writes a head as a binary glTF (GLB): one mesh named `name` with `COLOR_0` and one morph
+/// target per blendshape (`targets` indexed like [`SHAPE_NAMES`]), named in
+/// `extras.targetNames`.
+pub fn export_glb(name: &str, rest: &Mesh, targets: &[MorphTarget]) -> Result<Vec<u8>, String> {
+    let n = rest.positions.len();
     let mut bin: Vec<u8> = vec![];
     let mut views = vec![];
     let mut accessors = vec![];
@@ -286,13 +289,13 @@ pub fn export_glb(rig: &Rig) -> Result<Vec<u8>, String> {
             (min, max)
         }
     };
-    let (min, max) = bounds(&rig.rest.positions);
+    let (min, max) = bounds(&rest.positions);
     let position = push(
         &mut bin,
-        bytemuck::cast_slice(&rig.rest.positions),
+        bytemuck::cast_slice(&rest.positions),
         serde_json::json!({"componentType": 5126, "count": n, "type": "VEC3", "min": min, "max": max}),
     );
-    let colours: Vec<[f32; 3]> = rig.rest.colors.iter().map(|c| [c[0], c[1], c[2]]).collect();
+    let colours: Vec<[f32; 3]> = rest.colors.iter().map(|c| [c[0], c[1], c[2]]).collect();
     let colour = push(
         &mut bin,
         bytemuck::cast_slice(&colours),
@@ -300,11 +303,11 @@ pub fn export_glb(rig: &Rig) -> Result<Vec<u8>, String> {
     );
     let indices = push(
         &mut bin,
-        bytemuck::cast_slice(&rig.rest.indices),
-        serde_json::json!({"componentType": 5125, "count": rig.rest.indices.len(), "type": "SCALAR"}),
+        bytemuck::cast_slice(&rest.indices),
+        serde_json::json!({"componentType": 5125, "count": rest.indices.len(), "type": "SCALAR"}),
     );
-    let mut targets = vec![];
-    for target in &rig.targets {
+    let mut target_accessors = vec![];
+    for target in targets {
         let mut dense = vec![[0.0f32; 3]; n];
         for (v, d) in target.vertices.iter().zip(&target.deltas) {
             dense[*v as usize] = *d;
@@ -315,7 +318,7 @@ pub fn export_glb(rig: &Rig) -> Result<Vec<u8>, String> {
             bytemuck::cast_slice(&dense),
             serde_json::json!({"componentType": 5126, "count": n, "type": "VEC3", "min": min, "max": max}),
         );
-        targets.push(serde_json::json!({"POSITION": a}));
+        target_accessors.push(serde_json::json!({"POSITION": a}));
     }
     while !bin.len().is_multiple_of(4) {
         bin.push(0);
@@ -324,11 +327,11 @@ pub fn export_glb(rig: &Rig) -> Result<Vec<u8>, String> {
         "asset": {"version": "2.0", "generator": "Mien stimuli-gen"},
         "scene": 0,
         "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0, "name": rig.name}],
+        "nodes": [{"mesh": 0, "name": name}],
         "meshes": [{
-            "name": rig.name,
-            "primitives": [{"attributes": {"POSITION": position, "COLOR_0": colour}, "indices": indices, "targets": targets}],
-            "weights": vec![0.0; rig.targets.len()],
+            "name": name,
+            "primitives": [{"attributes": {"POSITION": position, "COLOR_0": colour}, "indices": indices, "targets": target_accessors}],
+            "weights": vec![0.0; targets.len()],
             "extras": {"targetNames": SHAPE_NAMES.to_vec()},
         }],
         "buffers": [{"byteLength": bin.len()}],
@@ -353,12 +356,26 @@ pub fn export_glb(rig: &Rig) -> Result<Vec<u8>, String> {
 mod tests {
     use super::*;
     use crate::character;
+    use crate::rig::Rig;
+
+    fn load_rig(
+        spec: &crate::character::CharacterSpec,
+        gltf: &GltfMesh,
+        path: &Path,
+    ) -> Result<(Rig, Vec<String>), Diagnostic> {
+        load_head(gltf, path).map(|(head, ignored)| {
+            (
+                Rig::from_parts(spec, head.rest, head.targets, head.landmarks),
+                ignored,
+            )
+        })
+    }
 
     #[test]
     fn a_rig_round_trips_through_glb() {
         let spec = character::built_in("juno").unwrap().spec;
         let rig = Rig::procedural(&spec);
-        let glb = export_glb(&rig).unwrap();
+        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
         let dir = std::env::temp_dir().join(format!("mien-gltf-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("juno.glb");
@@ -373,8 +390,8 @@ mod tests {
         assert!(ignored.is_empty());
         assert_eq!(back.rest.indices, rig.rest.indices);
         let mut weights = vec![0.0; SHAPE_NAMES.len()];
-        weights[crate::rig::shape_index("jawOpen").unwrap()] = 0.7;
-        weights[crate::rig::shape_index("mouthSmileLeft").unwrap()] = 0.4;
+        weights[crate::arkit::shape_index("jawOpen").unwrap()] = 0.7;
+        weights[crate::arkit::shape_index("mouthSmileLeft").unwrap()] = 0.4;
         for (a, b) in rig.evaluate(&weights).iter().zip(back.evaluate(&weights)) {
             for k in 0..3 {
                 assert!((a[k] - b[k]).abs() < 1e-6);

@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix4, Vector4};
 
-use crate::render::Camera;
+use crate::camera::Camera;
 
 /// 49-point (IntraFace) layout as indices into the 68 (face-domain note §3.4).
 pub const FROM_68_TO_49: [usize; 49] = {
@@ -97,9 +97,9 @@ pub fn features(p: &[[f32; 2]; 68]) -> [f32; 13] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::camera::head_pose_matrix;
     use crate::character;
     use crate::performance::prototype;
-    use crate::render::head_pose_matrix;
     use crate::rig::{Rig, from_arkit};
 
     fn features_of(rig: &Rig, emotion: &str) -> [f32; 13] {

@@ -6,6 +6,7 @@
 //! data; [`render`], [`video`] and [`generate`] are the GPU and disk shells.
 
 pub mod arkit;
+pub mod camera;
 pub mod character;
 pub mod contact_sheet;
 pub mod evaluate;
@@ -14,7 +15,9 @@ pub mod generate;
 pub mod gltf_head;
 pub mod landmarks;
 pub mod learned;
+pub mod mesh;
 pub mod performance;
 pub mod render;
 pub mod rig;
+pub mod rigs;
 pub mod video;

@@ -5,7 +5,7 @@ use clap::{Parser, Subcommand};
 use stimuli_gen::generate::{self, RenderOptions};
 use stimuli_gen::learned::Scale;
 use stimuli_gen::performance::{self, Actor, Intensity};
-use stimuli_gen::{arkit, character, render, rig};
+use stimuli_gen::{arkit, character, render};
 
 #[derive(Parser)]
 #[command(
@@ -330,8 +330,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
         } => {
             let file = character::find(&character, &characters)?;
-            let (rig, _) = rig::Rig::for_character(&file)?;
-            let glb = stimuli_gen::gltf_head::export_glb(&rig)
+            let (rig, _) = stimuli_gen::rigs::load(&file)?;
+            let glb = stimuli_gen::gltf_head::export_glb(&rig.name, &rig.rest, &rig.targets)
                 .map_err(|e| anyhow::anyhow!("writing glTF: {e}"))?;
             std::fs::write(&out, glb)?;
             eprintln!(
@@ -363,13 +363,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
         } => {
             let file = character::find(&character, &characters)?;
-            let (rig, _) = rig::Rig::for_character(&file)?;
-            let mut weights = vec![0.0f32; rig::SHAPE_NAMES.len()];
+            let (rig, _) = stimuli_gen::rigs::load(&file)?;
+            let mut weights = vec![0.0f32; arkit::SHAPE_NAMES.len()];
             for item in &set {
                 let (name, value) = item
                     .split_once('=')
                     .ok_or_else(|| anyhow::anyhow!("--set {item}: expected NAME=VALUE"))?;
-                let index = rig::shape_index(name).ok_or_else(|| {
+                let index = arkit::shape_index(name).ok_or_else(|| {
                     anyhow::anyhow!(
                         "--set {item}: unknown blendshape `{name}`{}",
                         arkit::closest(name)
@@ -388,7 +388,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 &positions,
                 &normals,
                 &rig.rest.colors,
-                &render::head_pose_matrix(0.0, 0.0, 0.0),
+                &stimuli_gen::camera::head_pose_matrix(0.0, 0.0, 0.0),
             )?;
             image::save_buffer(&out, &rgb, size, size, image::ExtendedColorType::Rgb8)?;
             eprintln!("wrote {} ({})", out.display(), renderer.adapter());

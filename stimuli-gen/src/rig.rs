@@ -10,27 +10,10 @@ use std::sync::OnceLock;
 
 use nalgebra::{DMatrix, DVector, Dyn, SVD};
 
-use crate::arkit;
+use crate::arkit::{self, SHAPE_NAMES, shape_index};
 use crate::character::CharacterSpec;
-use crate::face::{self, FacePose, LEFT, Mesh, RIGHT};
-
-/// ARKit-52 followed by the two rig-only halves of `browInnerUp`.
-pub const SHAPE_NAMES: [&str; 54] = {
-    let mut names = [""; 54];
-    let mut i = 0;
-    while i < arkit::COUNT {
-        names[i] = arkit::NAMES[i];
-        i += 1;
-    }
-    names[52] = "browInnerUpLeft";
-    names[53] = "browInnerUpRight";
-    names
-};
-
-/// Index of a blendshape in [`SHAPE_NAMES`].
-pub fn shape_index(name: &str) -> Option<usize> {
-    SHAPE_NAMES.iter().position(|n| *n == name)
-}
+use crate::face::{self, FacePose, LEFT, RIGHT};
+use crate::mesh::{Mesh, MorphTarget};
 
 /// What a blendshape at weight 1 does to the face, before the character's expressiveness.
 /// These follow the FACS action each ARKit shape stands for (shared/notes/face-domain.md §2.3).
@@ -135,13 +118,6 @@ pub fn shape_pose(name: &str) -> FacePose {
     p
 }
 
-/// One morph target, stored sparsely: the vertices it moves and by how much.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MorphTarget {
-    pub vertices: Vec<u32>,
-    pub deltas: Vec<[f32; 3]>,
-}
-
 /// A rig controller: its name and its column of blendshape gains.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RigController {
@@ -193,27 +169,24 @@ impl Rig {
                 target
             })
             .collect();
-        Self {
-            name: spec.name.clone(),
-            rest: rest.mesh,
-            targets,
-            landmarks: rest.landmarks,
-            controllers: Self::procedural_controllers(spec),
-            gain_svd: OnceLock::new(),
-        }
+        Self::from_parts(spec, rest.mesh, targets, rest.landmarks)
     }
 
-    /// The rig of a character file: its glTF head when it names one (relative to the file),
-    /// else the procedural head. Also returns glTF morph targets that are not blendshapes.
-    pub fn for_character(
-        file: &crate::character::CharacterFile,
-    ) -> Result<(Self, Vec<String>), protocols::Diagnostic> {
-        match &file.spec.gltf {
-            Some(gltf) => {
-                let base = file.path.parent().unwrap_or(std::path::Path::new("."));
-                crate::gltf_head::load_rig(&file.spec, gltf, &base.join(&gltf.file))
-            }
-            None => Ok((Self::procedural(&file.spec), vec![])),
+    /// A rig from a head's parts (an imported glTF head, say) and the character file's
+    /// controllers.
+    pub fn from_parts(
+        spec: &CharacterSpec,
+        rest: Mesh,
+        targets: Vec<MorphTarget>,
+        landmarks: [u32; 68],
+    ) -> Self {
+        Self {
+            name: spec.name.clone(),
+            rest,
+            targets,
+            landmarks,
+            controllers: Self::procedural_controllers(spec),
+            gain_svd: OnceLock::new(),
         }
     }
 

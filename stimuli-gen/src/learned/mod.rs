@@ -26,9 +26,9 @@ use rand_chacha::ChaCha20Rng;
 use serde::Serialize;
 
 use crate::arkit;
+use crate::camera::{Camera, head_pose_matrix};
 use crate::landmarks;
 use crate::performance::{self, Actor, Intensity, Performance, is_upper_face, normal, prototype};
-use crate::render::{Camera, head_pose_matrix};
 use crate::rig::{Rig, from_arkit};
 use mlp::{Head, Mlp, Training};
 

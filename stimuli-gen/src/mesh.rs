@@ -1,0 +1,18 @@
+//! Geometry as plain data: a coloured triangle mesh and a sparse morph target. The procedural
+//! head (`face`) builds them, the glTF import (`gltf_head`) reads them, the rig (`rig`)
+//! evaluates them; none of those needs another's code for it.
+
+/// A coloured triangle mesh. `colors` are linear RGB plus a specular strength in `w`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Mesh {
+    pub positions: Vec<[f32; 3]>,
+    pub colors: Vec<[f32; 4]>,
+    pub indices: Vec<u32>,
+}
+
+/// One morph target, stored sparsely: the vertices it moves and by how much.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MorphTarget {
+    pub vertices: Vec<u32>,
+    pub deltas: Vec<[f32; 3]>,
+}
