@@ -58,13 +58,6 @@ impl TrialSpec {
         values.insert(STIMULUS_ID_ATTRIBUTE.to_owned(), self.stimulus_id.clone());
         Some(template.render(&values))
     }
-
-    /// Whether this trial's file is picked from the folder by name (bound by the manifest).
-    pub fn is_selected(&self, protocol: &Protocol) -> bool {
-        protocol
-            .stimulus_set(&self.stimulus_set)
-            .is_some_and(|s| s.select.is_some())
-    }
 }
 
 pub(crate) fn attribute_of<'a>(

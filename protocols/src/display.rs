@@ -56,7 +56,13 @@ impl DisplayProfile {
         ];
         for (key, value, low, high) in checks {
             if !(low..=high).contains(&value) {
-                let offset = text.find(key).unwrap_or(0);
+                // The key where it starts a line (not in a comment).
+                let offset = text
+                    .match_indices(key)
+                    .find(|(i, _)| {
+                        text[..*i].trim_end_matches([' ', '\t']).ends_with('\n') || *i == 0
+                    })
+                    .map_or(0, |(i, _)| i);
                 return Err(map.diagnostic(
                     offset..offset + key.len(),
                     format!("{key} = {value} is outside {low}–{high}"),

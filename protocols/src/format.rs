@@ -197,7 +197,7 @@ pub struct RawStimulusSet {
 pub struct RawSelect {
     /// Field → (text in the name → level or value), e.g. `emotion = { "05" = "anger" }`.
     pub codes: Option<Spanned<BTreeMap<Str, StrMap>>>,
-    /// Field → the only value kept (after its codes), e.g. `modality = "02"`.
+    /// Field → the only value kept (after its codes), e.g. `modality = "video-only"`.
     pub keep: Option<StrMap>,
     /// Files per cell of the crossed factors (default 1); above 1 each is its own stimulus,
     /// numbered by `{copy}` in the stimulus id.

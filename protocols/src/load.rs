@@ -43,6 +43,8 @@ pub const CEILING_TRIALS_PER_SESSION: usize = 1_000_000;
 pub const CEILING_LEVELS_PER_FACTOR: usize = 100_000;
 /// The most points a rating scale may have (each is a button on screen).
 pub const MAX_SCALE_POINTS: i64 = 101;
+/// The most files a selecting set takes per cell (`[stimulus_sets.select] per_cell`).
+pub const MAX_PER_CELL: usize = 100;
 /// The study seed when a protocol names none.
 pub const DEFAULT_SEED: u64 = 1;
 /// Backtracking budget for constrained shuffles when a protocol names none.
@@ -890,7 +892,18 @@ impl Validator<'_> {
             .as_ref()
             .and_then(|x| x.get_ref().per_cell.as_ref())
         {
-            Some(n) => self.positive(n, "per_cell").unwrap_or(1),
+            Some(n) => match self.positive(n, "per_cell") {
+                Some(k) if k > MAX_PER_CELL => {
+                    self.error(
+                        n.span(),
+                        format!("per_cell = {k}: a cell takes at most {MAX_PER_CELL} files"),
+                        Some("more files per cell than that are better a factor of their own, read from the names".to_owned()),
+                    );
+                    1
+                }
+                Some(k) => k,
+                None => 1,
+            },
             None => 1,
         };
         let mut id_attributes = attributes.clone();
@@ -1012,10 +1025,18 @@ impl Validator<'_> {
         let mut sequences = false;
         for (key, value) in s.files.get_ref() {
             let text = value.get_ref();
-            if !files.contains_key(key.get_ref()) || !text.contains('#') {
+            // (a selecting set's patterns refuse `#` themselves; a clip may have one in its name)
+            let image = [".png", ".jpg", ".jpeg", ".webp"]
+                .iter()
+                .any(|ext| text.to_ascii_lowercase().ends_with(ext));
+            if s.select.is_some()
+                || !image
+                || !files.contains_key(key.get_ref())
+                || !text.contains('#')
+            {
                 continue;
             }
-            let name = text.rsplit('/').next().unwrap_or(text);
+            let name = text.rsplit(['/', '\\']).next().unwrap_or(text);
             let runs = name
                 .split(|c| c != '#')
                 .filter(|run| !run.is_empty())
@@ -1087,15 +1108,29 @@ impl Validator<'_> {
                 self.error(
                     at..at + 1,
                     format!("the file pattern of {context}: {}", e.message),
-                    Some("a pattern is a path with {field} placeholders and `*`, e.g. \"{actor}-{emotion}-*.mp4\"".to_owned()),
+                    Some("a pattern is a path with {field} placeholders and `*`, e.g. \"{speaker}-{level}-*.mp4\"".to_owned()),
                 );
                 return None;
             }
         };
+        if value.get_ref().contains('#') {
+            self.error(
+                value.span(),
+                format!("the file pattern of {context} holds `#`, which numbers the frames of an image sequence; a set that selects files by name picks files, not sequences"),
+                Some("name the sequences with a template in a set without [stimulus_sets.select]".to_owned()),
+            );
+            return None;
+        }
         let fields = pattern.fields();
+        for reserved in ["kind", STIMULUS_SET_ATTRIBUTE] {
+            if fields.contains(&reserved) {
+                self.error(value.span(), format!("the file pattern of {context} names a field `{{{reserved}}}`, which the manifest uses for the stimulus's own {reserved}"), Some(format!("call the field something else, e.g. {{{reserved}_code}}")));
+                return None;
+            }
+        }
         for reserved in [STIMULUS_ID_ATTRIBUTE, COPY_ATTRIBUTE] {
             if fields.contains(&reserved) {
-                self.error(value.span(), format!("the file pattern of {context} uses `{{{reserved}}}`, but a selected file's name cannot say it: the design numbers the stimuli"), Some("name only the fields of the file names, e.g. {emotion}; the stimulus id comes from the stimulus_id template".to_owned()));
+                self.error(value.span(), format!("the file pattern of {context} uses `{{{reserved}}}`, but a selected file's name cannot say it: the design numbers the stimuli"), Some("name only the fields of the file names, e.g. {level}; the stimulus id comes from the stimulus_id template".to_owned()));
                 return None;
             }
         }
@@ -1265,7 +1300,7 @@ impl Validator<'_> {
                 self.error(
                     at..at + 1,
                     format!("unclosed `{{` in the {what} template of {context}"),
-                    Some("placeholders look like {emotion}".to_owned()),
+                    Some("placeholders look like {factor}, a factor's name in braces".to_owned()),
                 );
                 None
             }
@@ -1326,8 +1361,10 @@ impl Validator<'_> {
     /// multiplication (checked) before anything is expanded. False when one is not.
     fn design_sizes(&mut self, raw: &RawProtocol, protocol: &Protocol) -> bool {
         let errors_before = self.diagnostics.len();
+        // A selecting set has per_cell stimuli in each cell of its crossing.
         let set_size = |set: &StimulusSet| -> Option<usize> {
-            set.cross.iter().try_fold(1usize, |n, name| {
+            let copies = set.select.as_ref().map_or(1, |s| s.per_cell);
+            set.cross.iter().try_fold(copies, |n, name| {
                 n.checked_mul(protocol.factor(name).map_or(1, |f| f.levels.len()))
             })
         };

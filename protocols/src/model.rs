@@ -158,13 +158,15 @@ pub struct StimulusSet {
     pub frame_rate: Option<f64>,
 }
 
-/// Whether a stimulus path names an image sequence: its file name (not a folder) holds a run
-/// of `#`, one digit each (`f_####.png` is `f_0001.png`, `f_0002.png`, …), as Blender, Maya and
+/// Whether a stimulus path names an image sequence: an image whose file name (not a folder)
+/// holds a run of `#`, one digit each (`f_####.png` is `f_0001.png`, `f_0002.png`, …), as Blender, Maya and
 /// Nuke write frame numbers.
 pub fn is_image_sequence(file: &str) -> bool {
-    file.rsplit(['/', '\\'])
-        .next()
-        .is_some_and(|name| name.contains('#'))
+    let name = file.rsplit(['/', '\\']).next().unwrap_or(file);
+    let image = [".png", ".jpg", ".jpeg", ".webp"]
+        .iter()
+        .any(|ext| name.to_ascii_lowercase().ends_with(ext));
+    image && name.contains('#')
 }
 
 /// Whether a stimulus path is presented as a clip: a video file or an image sequence.

@@ -1058,3 +1058,54 @@ fn image_sequence_mistakes_are_located() {
         assert!(message.contains(says), "{says} in {message}");
     }
 }
+
+/// What a selecting set cannot hold: too many files per cell, `#` in its pattern, a field
+/// named like the manifest's own labels; and per_cell counts towards the session's trials.
+#[test]
+fn selection_limits_are_located() {
+    let example = include_str!("../examples/ravdess-recognition.toml");
+    let cases = [
+        (
+            "per_cell = 2",
+            "per_cell = 100000",
+            "100000",
+            "a cell takes at most 100 files",
+        ),
+        (
+            "{repetition}-{actor}.mp4",
+            "{repetition}-{actor}-####.mp4",
+            "\"Actor_",
+            "holds `#`",
+        ),
+        (
+            "{statement}-{repetition}",
+            "{statement}-{kind}",
+            "\"Actor_",
+            "names a field `{kind}`",
+        ),
+    ];
+    for (find, replace, at, says) in cases {
+        assert!(example.contains(find), "{find}");
+        let text = example.replacen(find, replace, 1);
+        let error = parse_bytes(Path::new("bad.toml"), text.as_bytes()).unwrap_err();
+        let message = error.to_string();
+        let (line, column) = line_column(&text, at);
+        assert!(
+            message.contains(&format!("bad.toml:{line}:{column}: ")),
+            "{says}: {message}"
+        );
+        assert!(message.contains(says), "{says}: {message}");
+    }
+    // 2 actors × 7 emotions × 100 files = 1,400 trials: within a raised limit only.
+    let text = example
+        .replacen("per_cell = 2", "per_cell = 100", 1)
+        .replacen("expected_trials = 28\n", "expected_trials = 1400\n", 1)
+        .replacen("[main]", "[limits]\ntrials_per_session = 1000\n\n[main]", 1);
+    let error = parse_bytes(Path::new("bad.toml"), text.as_bytes()).unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains("1400 stimuli; a session has at most 1000 trials"),
+        "{error}"
+    );
+}

@@ -97,6 +97,7 @@ enum Stage {
         status: Arc<Mutex<RenderStatus>>,
         started: std::time::Instant,
         out: PathBuf,
+        worker: std::thread::JoinHandle<()>,
     },
     Failed(String),
     Ready,
@@ -147,7 +148,7 @@ impl FirstStart {
             };
             let protocol = self.app.protocol().clone();
             let out = options.out.clone();
-            std::thread::spawn(move || {
+            let worker = std::thread::spawn(move || {
                 let outcome =
                     stimuli_gen::generate::render_protocol(&protocol, &options, &mut progress)
                         .map(|s| {
@@ -163,10 +164,22 @@ impl FirstStart {
                 status,
                 started: std::time::Instant::now(),
                 out,
+                worker,
             };
         }
         let finished = match &self.stage {
-            Stage::Rendering { status, .. } => status.lock().ok().and_then(|s| s.outcome.clone()),
+            Stage::Rendering { status, worker, .. } => {
+                let outcome = status.lock().ok().and_then(|s| s.outcome.clone());
+                // A worker that ended without an outcome panicked (its message is on stderr).
+                outcome.or_else(|| {
+                    worker.is_finished().then(|| {
+                        Err(
+                            "the render stopped unexpectedly; its message is in the terminal"
+                                .into(),
+                        )
+                    })
+                })
+            }
             _ => None,
         };
         match finished {
@@ -183,6 +196,7 @@ impl FirstStart {
                 status,
                 started,
                 out,
+                ..
             } => {
                 let (done, total, notes) = status
                     .lock()

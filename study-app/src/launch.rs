@@ -103,8 +103,13 @@ pub fn launch(
         None => new_schedule(protocol, seed, request)?,
     };
     let display = display_for(protocol, results)?;
-    // Binds the trials of sets that select files by name, then checks every file.
-    let hashes = crate::stimuli::verify(protocol, stimuli, &mut schedule)?;
+    // A new schedule's selected files are bound to the folder's; a resumed session keeps the
+    // files it began with (verify checks they are still listed as the same stimuli).
+    if existing.is_none() {
+        let manifest = crate::stimuli::read_manifest(stimuli)?;
+        crate::stimuli::bind(protocol, &manifest, &mut schedule)?;
+    }
+    let hashes = crate::stimuli::verify(protocol, stimuli, &schedule)?;
     if let Some(other) = schedule
         .trials
         .iter()

@@ -43,6 +43,14 @@ pub fn frames(path: &Path) -> Result<Vec<PathBuf>, String> {
         }
     }
     numbered.sort();
+    if let Some(pair) = numbered.windows(2).find(|w| w[0].0 == w[1].0) {
+        return Err(format!(
+            "{} and {} are both frame {}; keep one",
+            pair[0].1.display(),
+            pair[1].1.display(),
+            pair[0].0
+        ));
+    }
     let Some(&(first, _)) = numbered.first() else {
         return Err(format!(
             "{}: no frames ({prefix}{}{suffix})",
@@ -176,6 +184,10 @@ mod tests {
             .collect();
         assert_eq!(reds, [40, 80, 120], "frames in number order");
 
+        std::fs::copy(dir.join("f_0002.png"), dir.join("f_00002.png")).unwrap();
+        let twice = frames(&pattern).unwrap_err();
+        assert!(twice.contains("are both frame 2; keep one"), "{twice}");
+        std::fs::remove_file(dir.join("f_00002.png")).unwrap();
         let before = sha256(&pattern).unwrap();
         write_frames(&dir, &[5], (8, 6));
         let gap = frames(&pattern).unwrap_err();

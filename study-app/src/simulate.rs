@@ -73,26 +73,29 @@ pub fn simulate(
     for index in 0..participants {
         let participant_id = format!("S{:02}", index + 1);
         let mut schedule = protocols::schedule(protocol, seed, index)?;
-        let hashes = match (stimuli, verified.get(&schedule.condition)) {
-            (None, _) => BTreeMap::new(),
-            (Some(_), Some(hashes)) => {
-                // Verified for this condition already: only the binding is applied.
-                if let Some(manifest) = &manifest {
-                    crate::stimuli::bind(protocol, manifest, &mut schedule);
+        let hashes = match stimuli {
+            None => BTreeMap::new(),
+            Some(folder) => {
+                let failed = |message| SimulateError::Stimuli {
+                    participant_id: participant_id.clone(),
+                    message,
+                };
+                if manifest.is_none() {
+                    manifest = Some(crate::stimuli::read_manifest(folder).map_err(failed)?);
                 }
-                hashes.clone()
-            }
-            (Some(folder), None) => {
-                let hashes =
-                    crate::stimuli::verify(protocol, folder, &mut schedule).map_err(|message| {
-                        SimulateError::Stimuli {
-                            participant_id: participant_id.clone(),
-                            message,
-                        }
-                    })?;
-                manifest = crate::stimuli::read_manifest(folder).ok();
-                verified.insert(schedule.condition.clone(), hashes.clone());
-                hashes
+                if let Some(manifest) = &manifest {
+                    crate::stimuli::bind(protocol, manifest, &mut schedule).map_err(failed)?;
+                }
+                match verified.get(&schedule.condition) {
+                    // Verified for this condition already: the same files.
+                    Some(hashes) => hashes.clone(),
+                    None => {
+                        let hashes =
+                            crate::stimuli::verify(protocol, folder, &schedule).map_err(failed)?;
+                        verified.insert(schedule.condition.clone(), hashes.clone());
+                        hashes
+                    }
+                }
             }
         };
         prepared.push((index, participant_id, schedule, hashes));

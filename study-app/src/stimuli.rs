@@ -26,16 +26,15 @@ pub fn sha256_stimulus(path: &Path) -> std::io::Result<String> {
 }
 
 /// stim_file → SHA-256 for every trial of `schedule`, or a message saying what is wrong and
-/// what to do. The trials of sets that select their files by name are bound first: each
-/// gets the file the manifest lists for its stimulus id (and the schedule's condition).
+/// what to do. A selected file (a set that selects files by name, bound by [`bind`]) must be
+/// listed for the trial's own stimulus id.
 pub fn verify(
     protocol: &Protocol,
     stimuli: &Path,
-    schedule: &mut Schedule,
+    schedule: &Schedule,
 ) -> Result<BTreeMap<String, String>, String> {
     let manifest_path = stimuli.join(MANIFEST);
     let manifest = read_manifest(stimuli)?;
-    bind(protocol, &manifest, schedule);
     let mut hashes = BTreeMap::new();
     let mut unlisted = Vec::new();
     let mut missing = Vec::new();
@@ -45,6 +44,15 @@ pub fn verify(
             unlisted.push(trial.stim_file.clone());
             continue;
         };
+        if selects(protocol, &trial.stimulus_set) && entry.stimulus_id != trial.stimulus_id {
+            return Err(format!(
+                "{}: {} is listed for stimulus {}, but this session shows it as {}: the folder's files were bound again after the session's schedule was made. Restore the manifest the session began with, or start a new session.",
+                manifest_path.display(),
+                trial.stim_file,
+                entry.stimulus_id,
+                trial.stimulus_id
+            ));
+        }
         let path = stimuli.join(&entry.file);
         match sha256_stimulus(&path) {
             Err(e) => missing.push(format!("{} ({e})", path.display())),
@@ -56,7 +64,7 @@ pub fn verify(
     }
     if !unlisted.is_empty() {
         return Err(format!(
-            "{}: {} of the session's {} stimulus files are not in the manifest (first: {}). Render the stimuli for this protocol with stimuli-gen, or pass --stimuli with the folder rendered for it.",
+            "{}: {} of the session's {} stimulus files are not in the manifest (first: {}). Render the stimuli for this protocol with stimuli-gen, or write the manifest of a folder of stimuli made elsewhere with `study-app stimuli --stimuli <folder>`, or pass --stimuli with the folder made for it.",
             manifest_path.display(),
             unlisted.len(),
             schedule.trials.len(),
@@ -91,35 +99,52 @@ pub fn read_manifest(stimuli: &Path) -> Result<Manifest, String> {
     Manifest::parse(&manifest_path, &text).map_err(|d| d.to_string())
 }
 
-/// Gives each trial of a selecting set ([`protocols::model::Selection`]) the file the
-/// manifest binds to its stimulus id in the schedule's condition. A trial already bound (a
-/// resumed session's schedule) keeps its file when the manifest agrees; one the manifest does
-/// not bind keeps its pattern, which `verify` then reports as not in the manifest.
-pub fn bind(protocol: &Protocol, manifest: &Manifest, schedule: &mut Schedule) {
-    let between = protocol.between.as_ref().map(|b| b.name.as_str());
-    for trial in &mut schedule.trials {
-        let selects = protocol
-            .stimulus_set(&trial.stimulus_set)
-            .is_some_and(|s| s.select.is_some());
-        if !selects {
-            continue;
-        }
-        let bound = manifest
-            .entry_for_file(&trial.stim_file)
-            .is_some_and(|e| e.stimulus_id == trial.stimulus_id);
-        if bound {
-            continue;
-        }
-        let entry = manifest.stimuli.iter().find(|e| {
-            e.stimulus_id == trial.stimulus_id
-                && between.is_none_or(|b| {
-                    e.labels
-                        .get(b)
-                        .is_none_or(|level| *level == schedule.condition)
-                })
-        });
-        if let Some(entry) = entry {
-            trial.stim_file = entry.file.clone();
+/// Whether a stimulus set selects its files by name.
+fn selects(protocol: &Protocol, set: &str) -> bool {
+    protocol
+        .stimulus_set(set)
+        .is_some_and(|s| s.select.is_some())
+}
+
+/// Gives each trial of a new schedule's selecting sets ([`protocols::model::Selection`]) its
+/// file: the protocol's selection applied to the files the manifest lists, for the
+/// schedule's condition — the same binding `study-app stimuli` made, unless the protocol's
+/// codes, `keep` or pattern changed since, which is refused: the manifest would show one
+/// stimulus as another.
+pub fn bind(
+    protocol: &Protocol,
+    manifest: &Manifest,
+    schedule: &mut Schedule,
+) -> Result<(), String> {
+    let files: Vec<String> = manifest.stimuli.iter().map(|e| e.file.clone()).collect();
+    let condition = if protocol.between.is_some() {
+        schedule.condition.as_str()
+    } else {
+        "default"
+    };
+    let mut chosen: BTreeMap<String, String> = BTreeMap::new();
+    for set in protocol.stimulus_sets.iter().filter(|s| s.select.is_some()) {
+        for selected in protocols::design::select_files(protocol, set, condition, &files).selected {
+            let listed = manifest
+                .entry_for_file(&selected.file)
+                .map(|e| e.stimulus_id.as_str());
+            if listed != Some(selected.stimulus_id.as_str()) {
+                return Err(format!(
+                    "the stimuli manifest lists {} for stimulus {}, but the protocol's selection now picks it for {}: the protocol changed after the manifest was written. Write it again with `study-app stimuli`.",
+                    selected.file,
+                    listed.unwrap_or("none"),
+                    selected.stimulus_id
+                ));
+            }
+            chosen.insert(selected.stimulus_id, selected.file);
         }
     }
+    for trial in &mut schedule.trials {
+        if let Some(file) = chosen.get(&trial.stimulus_id)
+            && selects(protocol, &trial.stimulus_set)
+        {
+            trial.stim_file = file.clone();
+        }
+    }
+    Ok(())
 }

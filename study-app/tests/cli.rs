@@ -544,5 +544,35 @@ fn ravdess_named_clips_are_selected_by_their_names() {
         );
         assert_eq!(entry["sha256"], row["stim_sha256"].as_str());
     }
+    // The codes edited after the manifest was written (happy and sad swapped): the manifest
+    // would show one as the other, so no session starts on it.
+    let swapped = dir.join("swapped.toml");
+    std::fs::write(
+        &swapped,
+        std::fs::read_to_string(&protocol).unwrap().replacen(
+            "\"03\" = \"happy\", \"04\" = \"sad\"",
+            "\"03\" = \"sad\", \"04\" = \"happy\"",
+            1,
+        ),
+    )
+    .unwrap();
+    let stale = study_app(&[
+        "--protocol",
+        swapped.to_str().unwrap(),
+        "simulate",
+        "--participants",
+        "1",
+        "--stimuli",
+        dir_arg,
+        "--out",
+        dir.join("stale").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&stale.stderr);
+    assert_eq!(stale.status.code(), Some(1), "{err}");
+    assert!(err.contains("the protocol changed after the manifest was written. Write it again with `study-app stimuli`"), "{err}");
+    assert!(
+        !dir.join("stale/ravdess-recognition").exists(),
+        "no session written"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
