@@ -88,6 +88,111 @@ pub fn index_ignore_case(name: &str) -> Option<usize> {
     NAMES.iter().position(|n| n.eq_ignore_ascii_case(name))
 }
 
+/// Exporters' names for the rig's shapes that word-matching (see [`resolve`]) does not find:
+/// (the name's key — its words in lower case, a side word moved to the end —, rig shape).
+/// Character Creator 4's ARKit-like set, Faceshift's 51 (ARKit's predecessor) and VRoid's
+/// eye closing, the only VRoid `Fcl_*` expression with an ARKit equivalent.
+pub const ALIASES: &[(&str, &str)] = &[
+    // Character Creator 4 (Reallusion), per side where CC splits it.
+    ("browraiseinnerleft", "browInnerUpLeft"),
+    ("browraiseinnerright", "browInnerUpRight"),
+    ("browraiseouterleft", "browOuterUpLeft"),
+    ("browraiseouterright", "browOuterUpRight"),
+    ("browdropleft", "browDownLeft"),
+    ("browdropright", "browDownRight"),
+    ("cheekraiseleft", "cheekSquintLeft"),
+    ("cheekraiseright", "cheekSquintRight"),
+    ("mouthrollinupper", "mouthRollUpper"),
+    ("mouthrollinlower", "mouthRollLower"),
+    ("mouthupupperleft", "mouthUpperUpLeft"),
+    ("mouthupupperright", "mouthUpperUpRight"),
+    ("mouthdownlowerleft", "mouthLowerDownLeft"),
+    ("mouthdownlowerright", "mouthLowerDownRight"),
+    // Faceshift.
+    ("browsdleft", "browDownLeft"),
+    ("browsdright", "browDownRight"),
+    ("browsuc", "browInnerUp"),
+    ("browsuleft", "browOuterUpLeft"),
+    ("browsuright", "browOuterUpRight"),
+    ("lipsfunnel", "mouthFunnel"),
+    ("lipspucker", "mouthPucker"),
+    ("puff", "cheekPuff"),
+    // VRoid.
+    ("fcleyecloseleft", "eyeBlinkLeft"),
+    ("fcleyecloseright", "eyeBlinkRight"),
+];
+
+/// A name's key for matching across conventions: a namespace (`blendShape1.`, `Head:`) dropped,
+/// split into words at `_`, `-`, `.`, spaces and lower-to-upper case changes, lower-cased, a
+/// side word (`l`, `left`, `r`, `right`) moved to the end as `left`/`right`. So `eyeBlink_L`,
+/// `Eye_Blink_L`, `EyeBlinkLeft`, `eyeBlinkL` and `Eye_L_Blink` all key as `eyeblinkleft`.
+pub fn key(name: &str) -> String {
+    let name = name.rsplit(['.', ':', '|']).next().unwrap_or(name);
+    let mut words: Vec<String> = Vec::new();
+    let mut word = String::new();
+    let mut previous_lower = false;
+    for c in name.chars() {
+        if matches!(c, '_' | '-' | ' ') {
+            if !word.is_empty() {
+                words.push(std::mem::take(&mut word));
+            }
+            previous_lower = false;
+            continue;
+        }
+        if c.is_uppercase() && previous_lower && !word.is_empty() {
+            words.push(std::mem::take(&mut word));
+        }
+        previous_lower = c.is_lowercase() || c.is_ascii_digit();
+        word.extend(c.to_lowercase());
+    }
+    if !word.is_empty() {
+        words.push(word);
+    }
+    let mut side = None;
+    words.retain(|w| match w.as_str() {
+        "l" | "left" => {
+            side = Some("left");
+            false
+        }
+        "r" | "right" => {
+            side = Some("right");
+            false
+        }
+        _ => true,
+    });
+    let mut out = words.concat();
+    if let Some(side) = side {
+        out.push_str(side);
+    }
+    out
+}
+
+/// The rig shape (index in [`SHAPE_NAMES`]) a morph target's name stands for: the character's
+/// own `aliases` first (name → shape, exact), then the name itself in any capitalisation,
+/// then its [`key`] against the shapes' keys and [`ALIASES`]. `None`: not a blendshape (a
+/// viseme, a corrective).
+pub fn resolve(name: &str, aliases: &std::collections::BTreeMap<String, String>) -> Option<usize> {
+    if let Some(shape) = aliases.get(name) {
+        return shape_index(shape);
+    }
+    if let Some(i) = SHAPE_NAMES
+        .iter()
+        .position(|n| n.eq_ignore_ascii_case(name))
+    {
+        return Some(i);
+    }
+    let wanted = key(name);
+    SHAPE_NAMES
+        .iter()
+        .position(|n| key(n) == wanted)
+        .or_else(|| {
+            ALIASES
+                .iter()
+                .find(|(k, _)| *k == wanted)
+                .and_then(|(_, shape)| shape_index(shape))
+        })
+}
+
 /// The closest ARKit name, for "did you mean" help.
 pub fn closest(name: &str) -> Option<&'static str> {
     NAMES
@@ -109,6 +214,47 @@ pub type Weights = [f32; COUNT];
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exporters_names_resolve_to_the_rig_shapes() {
+        let none = std::collections::BTreeMap::new();
+        let cases = [
+            ("eyeBlinkLeft", "eyeBlinkLeft"),
+            ("EyeBlinkLeft", "eyeBlinkLeft"),
+            ("eyeBlink_L", "eyeBlinkLeft"),
+            ("Eye_Blink_L", "eyeBlinkLeft"),
+            ("eyeBlinkL", "eyeBlinkLeft"),
+            ("Eye_L_Look_Down", "eyeLookDownLeft"),
+            ("blendShape1.mouthSmile_R", "mouthSmileRight"),
+            ("Head:jawOpen", "jawOpen"),
+            ("Jaw_L", "jawLeft"),
+            ("Mouth_Roll_In_Upper", "mouthRollUpper"),
+            ("Brow_Raise_Inner_L", "browInnerUpLeft"),
+            ("Cheek_Raise_R", "cheekSquintRight"),
+            ("BrowsU_C", "browInnerUp"),
+            ("LipsFunnel", "mouthFunnel"),
+            ("Fcl_EYE_Close_R", "eyeBlinkRight"),
+        ];
+        for (name, shape) in cases {
+            assert_eq!(
+                resolve(name, &none).map(|i| SHAPE_NAMES[i]),
+                Some(shape),
+                "{name}"
+            );
+        }
+        for name in ["viseme_aa", "Fcl_MTH_A", "eyeLashes", "mouthSmile"] {
+            assert_eq!(resolve(name, &none), None, "{name}");
+        }
+        let own: std::collections::BTreeMap<String, String> =
+            [("Smile_Big".to_owned(), "mouthSmileLeft".to_owned())].into();
+        assert_eq!(
+            resolve("Smile_Big", &own).map(|i| SHAPE_NAMES[i]),
+            Some("mouthSmileLeft")
+        );
+        // Every shape's own key is distinct, so word-matching never picks between two.
+        let keys: std::collections::BTreeSet<String> = SHAPE_NAMES.iter().map(|n| key(n)).collect();
+        assert_eq!(keys.len(), SHAPE_NAMES.len());
+    }
 
     #[test]
     fn names_are_unique_and_found() {

@@ -187,6 +187,10 @@ pub struct CharacterSpec {
     #[serde(default)]
     pub gltf: Option<GltfMesh>,
     pub controllers: Vec<Controller>,
+    /// A glTF head's morph target name → the rig shape it is (`[aliases]`), for names no
+    /// exporter convention explains (`arkit::resolve` tries this map first).
+    #[serde(default)]
+    pub aliases: BTreeMap<String, String>,
 }
 
 /// A loaded character: its spec and where it came from (for resolving a glTF path).
@@ -323,6 +327,20 @@ pub fn parse(path: &Path, text: &str) -> Result<CharacterFile, Diagnostic> {
             }
         }
     }
+    for (name, shape) in &spec.aliases {
+        if !SHAPE_NAMES.contains(&shape.as_str()) {
+            let close = arkit::closest(shape)
+                .map(|n| format!("did you mean `{n}`?"))
+                .unwrap_or_else(|| {
+                    "an alias names an ARKit-52 blendshape (or browInnerUpLeft/Right)".into()
+                });
+            return Err(fail(
+                &format!("\"{shape}\""),
+                format!("alias `{name}` names unknown blendshape `{shape}`"),
+                Some(close),
+            ));
+        }
+    }
     if let Some(gltf) = &spec.gltf
         && gltf.landmark_vertices.len() != 68
     {
@@ -454,6 +472,26 @@ mod tests {
         assert_eq!(err.help.as_deref(), Some("did you mean `jawOpen`?"));
         let line = text.lines().position(|l| l.contains("jawOpn")).unwrap() + 1;
         assert_eq!(err.line, line);
+    }
+
+    #[test]
+    fn aliases_name_known_blendshapes() {
+        let with = |aliases: &str| format!("{}\n[aliases]\n{aliases}\n", BUILT_IN[0].1);
+        let good = parse(
+            Path::new("mira.toml"),
+            &with("\"Smile_Big_R\" = \"mouthSmileRight\""),
+        )
+        .unwrap();
+        assert_eq!(good.spec.aliases["Smile_Big_R"], "mouthSmileRight");
+        let text = with("\"Smile_Big_R\" = \"mouthSmileRigth\"");
+        let err = parse(Path::new("mira.toml"), &text).unwrap_err();
+        assert!(
+            err.message
+                .contains("alias `Smile_Big_R` names unknown blendshape `mouthSmileRigth`"),
+            "{err}"
+        );
+        assert_eq!(err.help.as_deref(), Some("did you mean `mouthSmileRight`?"));
+        assert_eq!(err.line, text.lines().count());
     }
 
     #[test]

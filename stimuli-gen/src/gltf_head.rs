@@ -131,15 +131,13 @@ fn check_counts(mesh: &gltf::Mesh<'_>, gltf: &GltfMesh, path: &Path) -> Result<(
     Ok(())
 }
 
-fn shape_of(name: &str) -> Option<usize> {
-    SHAPE_NAMES
-        .iter()
-        .position(|n| n.eq_ignore_ascii_case(name))
-}
-
 /// Reads the head of a character whose file has a `[gltf]` section. Morph targets whose names
 /// are not blendshapes are returned by name so the caller can report them.
-pub fn load_head(gltf: &GltfMesh, path: &Path) -> Result<(ImportedHead, Vec<String>), Diagnostic> {
+pub fn load_head(
+    gltf: &GltfMesh,
+    aliases: &std::collections::BTreeMap<String, String>,
+    path: &Path,
+) -> Result<(ImportedHead, Vec<String>), Diagnostic> {
     let (document, buffers, _) = gltf::import(path).map_err(|e| {
         error(
             path,
@@ -208,7 +206,7 @@ pub fn load_head(gltf: &GltfMesh, path: &Path) -> Result<(ImportedHead, Vec<Stri
                 .get(k)
                 .cloned()
                 .unwrap_or_else(|| format!("target {k}"));
-            let Some(shape) = shape_of(&name) else {
+            let Some(shape) = crate::arkit::resolve(&name, aliases) else {
                 if !ignored.contains(&name) {
                     ignored.push(name);
                 }
@@ -363,7 +361,7 @@ mod tests {
         gltf: &GltfMesh,
         path: &Path,
     ) -> Result<(Rig, Vec<String>), Diagnostic> {
-        load_head(gltf, path).map(|(head, ignored)| {
+        load_head(gltf, &spec.aliases, path).map(|(head, ignored)| {
             (
                 Rig::from_parts(spec, head.rest, head.targets, head.landmarks),
                 ignored,
@@ -410,6 +408,72 @@ mod tests {
                 .message
                 .contains("cannot read the glTF head")
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A head exported with another tool's names (Character Creator's `Eye_Blink_L`, a
+    /// Maya namespace, Live Link's capitals, a viseme) reads back as the same rig, the viseme
+    /// listed as not a blendshape; a name only the character's `[aliases]` explain is used too.
+    #[test]
+    fn exporters_names_and_the_characters_aliases_are_matched() {
+        let spec = character::built_in("juno").unwrap().spec;
+        let rig = Rig::procedural(&spec);
+        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
+        let parsed = gltf::binary::Glb::from_slice(&glb).unwrap();
+        let mut json: serde_json::Value = serde_json::from_slice(&parsed.json).unwrap();
+        let renamed: Vec<String> = SHAPE_NAMES
+            .iter()
+            .map(|n| match *n {
+                "eyeBlinkLeft" => "Eye_Blink_L".to_owned(),
+                "jawOpen" => "blendShape1.JawOpen".to_owned(),
+                "mouthSmileLeft" => "MouthSmileLeft".to_owned(),
+                "mouthSmileRight" => "Smile_Big_R".to_owned(),
+                "tongueOut" => "viseme_aa".to_owned(),
+                other => other.to_owned(),
+            })
+            .collect();
+        json["meshes"][0]["extras"]["targetNames"] = serde_json::json!(renamed);
+        let json_bytes = serde_json::to_vec(&json).unwrap();
+        let glb = gltf::binary::Glb {
+            header: parsed.header,
+            json: Cow::Owned(json_bytes),
+            bin: parsed.bin.clone(),
+        }
+        .to_vec()
+        .unwrap();
+        let dir = std::env::temp_dir().join(format!("mien-gltf-names-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("juno-cc.glb");
+        std::fs::write(&path, &glb).unwrap();
+        let gltf = GltfMesh {
+            file: path.clone(),
+            landmark_vertices: rig.landmarks.to_vec(),
+            scale: 1.0,
+            max_vertices: None,
+        };
+        let mut with_alias = spec.clone();
+        with_alias
+            .aliases
+            .insert("Smile_Big_R".into(), "mouthSmileRight".into());
+        let (back, ignored) = load_rig(&with_alias, &gltf, &path).unwrap();
+        assert_eq!(ignored, ["viseme_aa"]);
+        for shape in [
+            "eyeBlinkLeft",
+            "jawOpen",
+            "mouthSmileLeft",
+            "mouthSmileRight",
+        ] {
+            let i = crate::arkit::shape_index(shape).unwrap();
+            assert_eq!(back.targets[i], rig.targets[i], "{shape}");
+        }
+        let tongue = crate::arkit::shape_index("tongueOut").unwrap();
+        assert!(
+            back.targets[tongue].vertices.is_empty(),
+            "a viseme is not tongueOut"
+        );
+        // Without the alias, `Smile_Big_R` is not a blendshape.
+        let (_, ignored) = load_rig(&spec, &gltf, &path).unwrap();
+        assert_eq!(ignored, ["Smile_Big_R", "viseme_aa"]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 

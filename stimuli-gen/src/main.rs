@@ -96,8 +96,18 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Lists the built-in characters.
-    Characters,
+    /// Lists the built-in characters; with --check NAME, reports which of the 52 ARKit
+    /// blendshapes a character's rig has (a glTF head's morph targets matched by name,
+    /// exporters' conventions and the file's [aliases]) and which morph targets are not
+    /// blendshapes.
+    Characters {
+        /// The character to check (a built-in, or a file in --characters).
+        #[arg(long)]
+        check: Option<String>,
+        /// Folders with character files, searched before the built-ins.
+        #[arg(long)]
+        characters: Vec<PathBuf>,
+    },
     /// Writes a character's rig as binary glTF (morph targets named after ARKit blendshapes),
     /// to edit in a modelling tool and bring back with a `[gltf]` section in a character file.
     ExportGltf {
@@ -343,7 +353,42 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Command::Characters => {
+        Command::Characters {
+            check: Some(name),
+            characters,
+        } => {
+            let file = character::find(&name, &characters)?;
+            let (rig, ignored) = stimuli_gen::rigs::load(&file)?;
+            let (mut present, mut missing) = (Vec::new(), Vec::new());
+            for (i, shape) in arkit::NAMES.iter().enumerate() {
+                let moves = rig.targets.get(i).is_some_and(|t| !t.vertices.is_empty());
+                if moves {
+                    present.push(*shape);
+                } else {
+                    missing.push(*shape);
+                }
+            }
+            println!(
+                "{name} ({}): {} of the {} ARKit blendshapes",
+                file.path.display(),
+                present.len(),
+                arkit::COUNT
+            );
+            if !missing.is_empty() {
+                println!(
+                    "  missing: {} (they stay at rest; a controller driving one moves nothing)",
+                    missing.join(", ")
+                );
+            }
+            if !ignored.is_empty() {
+                println!(
+                    "  morph targets that are not blendshapes (not driven; name them in [aliases] if they are): {}",
+                    ignored.join(", ")
+                );
+            }
+            Ok(())
+        }
+        Command::Characters { check: None, .. } => {
             for (name, _) in character::BUILT_IN {
                 if let Some(file) = character::built_in(name) {
                     println!(

@@ -12,7 +12,8 @@ pub fn load(file: &CharacterFile) -> Result<(Rig, Vec<String>), Diagnostic> {
     match &file.spec.gltf {
         Some(gltf) => {
             let base = file.path.parent().unwrap_or(std::path::Path::new("."));
-            let (head, ignored) = crate::gltf_head::load_head(gltf, &base.join(&gltf.file))?;
+            let (head, ignored) =
+                crate::gltf_head::load_head(gltf, &file.spec.aliases, &base.join(&gltf.file))?;
             let rig = Rig::from_parts(&file.spec, head.rest, head.targets, head.landmarks);
             Ok((rig, ignored))
         }

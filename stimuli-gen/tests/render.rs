@@ -411,3 +411,74 @@ fn a_render_killed_midway_leaves_no_manifest_vouching_for_unfinished_files() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// `characters --check`: a built-in has all 52 shapes; a glTF head exported with a shape
+/// renamed to a viseme lacks that one and lists the viseme as not a blendshape.
+#[test]
+fn characters_check_reports_the_shapes_a_character_has() {
+    let out = bin()
+        .args(["characters", "--check", "mira"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("mira (") && text.contains("52 of the 52 ARKit blendshapes"),
+        "{text}"
+    );
+    assert!(!text.contains("missing"), "{text}");
+
+    let dir = scratch("check");
+    std::fs::create_dir_all(&dir).unwrap();
+    let exported = bin()
+        .args(["export-gltf", "--character", "juno", "--out"])
+        .arg(dir.join("juno.glb"))
+        .output()
+        .unwrap();
+    assert!(
+        exported.status.success(),
+        "{}",
+        String::from_utf8_lossy(&exported.stderr)
+    );
+    let mut glb = std::fs::read(dir.join("juno.glb")).unwrap();
+    // Renamed in place, to a name of the same length (the GLB's chunk sizes stay valid).
+    let at = glb.windows(11).position(|w| w == b"\"tongueOut\"").unwrap();
+    glb[at..at + 11].copy_from_slice(b"\"viseme_aa\"");
+    std::fs::write(dir.join("juno.glb"), &glb).unwrap();
+    let juno = include_str!("../characters/juno.toml").replacen(
+        "name = \"juno\"",
+        "name = \"juno_cc\"",
+        1,
+    );
+    let landmarks =
+        stimuli_gen::rig::Rig::procedural(&stimuli_gen::character::built_in("juno").unwrap().spec)
+            .landmarks;
+    std::fs::write(
+        dir.join("juno_cc.toml"),
+        format!(
+            "{juno}\n[gltf]\nfile = \"juno.glb\"\nlandmark_vertices = {:?}\n",
+            landmarks.to_vec()
+        ),
+    )
+    .unwrap();
+    let out = bin()
+        .args(["characters", "--check", "juno_cc", "--characters"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("51 of the 52 ARKit blendshapes"), "{text}");
+    assert!(text.contains("missing: tongueOut"), "{text}");
+    assert!(
+        text.contains(
+            "not blendshapes (not driven; name them in [aliases] if they are): viseme_aa"
+        ),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
