@@ -369,21 +369,31 @@ mod tests {
         })
     }
 
-    #[test]
-    fn a_rig_round_trips_through_glb() {
-        let spec = character::built_in("juno").unwrap().spec;
-        let rig = Rig::procedural(&spec);
-        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
-        let dir = std::env::temp_dir().join(format!("mien-gltf-{}", std::process::id()));
+    /// `glb` written into a fresh temporary folder, with a `[gltf]` section naming it.
+    fn written(
+        folder: &str,
+        glb: &[u8],
+        rig: &Rig,
+    ) -> (std::path::PathBuf, std::path::PathBuf, GltfMesh) {
+        let dir = std::env::temp_dir().join(format!("{folder}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("juno.glb");
-        std::fs::write(&path, &glb).unwrap();
+        let path = dir.join("head.glb");
+        std::fs::write(&path, glb).unwrap();
         let gltf = GltfMesh {
             file: path.clone(),
             landmark_vertices: rig.landmarks.to_vec(),
             scale: 1.0,
             max_vertices: None,
         };
+        (dir, path, gltf)
+    }
+
+    #[test]
+    fn a_rig_round_trips_through_glb() {
+        let spec = character::built_in("juno").unwrap().spec;
+        let rig = Rig::procedural(&spec);
+        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
+        let (dir, path, gltf) = written("mien-gltf", &glb, &rig);
         let (back, ignored) = load_rig(&spec, &gltf, &path).unwrap();
         assert!(ignored.is_empty());
         assert_eq!(back.rest.indices, rig.rest.indices);
@@ -441,16 +451,7 @@ mod tests {
         }
         .to_vec()
         .unwrap();
-        let dir = std::env::temp_dir().join(format!("mien-gltf-names-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("juno-cc.glb");
-        std::fs::write(&path, &glb).unwrap();
-        let gltf = GltfMesh {
-            file: path.clone(),
-            landmark_vertices: rig.landmarks.to_vec(),
-            scale: 1.0,
-            max_vertices: None,
-        };
+        let (dir, path, gltf) = written("mien-gltf-names", &glb, &rig);
         let mut with_alias = spec.clone();
         with_alias
             .aliases
