@@ -263,6 +263,42 @@ pub struct StudyApp {
     display: Result<Option<protocols::display::DisplayProfile>, String>,
     /// The setup screen's paint times (s), for the refresh rate the profile expects.
     paints: Vec<f64>,
+    /// When the stimulus folder was last looked at, what the setup screen says of it, and
+    /// whether it has a manifest.
+    stimuli_line: Option<(f64, String, bool)>,
+}
+
+/// The setup screen's line about the stimulus folder: its manifest's size and maker (naming the
+/// first start's reduced set as such), or what to do without one.
+fn stimuli_line(stimuli: &std::path::Path) -> (String, bool) {
+    match crate::stimuli::read_manifest(stimuli) {
+        Ok(manifest) => {
+            let made = manifest.generator.as_ref().map_or_else(String::new, |g| {
+                let reduced = if g.size == crate::first_start::REDUCED_SIZE {
+                    " — the first start's reduced set; `stimuli-gen render` makes the full one"
+                } else {
+                    ""
+                };
+                format!(
+                    ", rendered by {} {} at {} px{reduced}",
+                    g.name, g.version, g.size
+                )
+            });
+            let line = format!(
+                "Stimuli: {} files in {}{made}",
+                manifest.stimuli.len(),
+                stimuli.display()
+            );
+            (line, true)
+        }
+        Err(_) => (
+            format!(
+                "No stimuli manifest in {}: render the stimuli, or write the manifest of a folder made elsewhere with `study-app stimuli`.",
+                stimuli.display()
+            ),
+            false,
+        ),
+    }
 }
 
 /// Paints timed on the setup screen before the refresh rate is reported.
@@ -315,6 +351,7 @@ impl StudyApp {
             frame_log: None,
             display: protocols::display::read(&results),
             paints: Vec::new(),
+            stimuli_line: None,
             results,
         }
     }
@@ -469,6 +506,37 @@ impl StudyApp {
         ui.label(format!(
             "Condition assigned by the protocol's balanced scheme: {assigned}"
         ));
+        // What the stimulus folder holds, read again at most once a second.
+        let now = self.clock.elapsed().as_secs_f64();
+        if self
+            .stimuli_line
+            .as_ref()
+            .is_none_or(|(at, _, _)| now - at > 1.0)
+        {
+            let (line, found) = stimuli_line(&self.stimuli);
+            self.stimuli_line = Some((now, line, found));
+        }
+        if let Some((_, line, found)) = &self.stimuli_line {
+            if *found {
+                ui.label(line.as_str());
+            } else {
+                ui.colored_label(Color32::YELLOW, line.as_str());
+            }
+        }
+        let side = stimulus_side(
+            ui.ctx(),
+            self.protocol.timeline.stimulus_size,
+            self.display.as_ref().ok().and_then(Option::as_ref),
+        );
+        let height = ui.ctx().content_rect().height();
+        if side > 0.8 * height {
+            ui.colored_label(
+                Color32::YELLOW,
+                format!(
+                    "The stimulus area is {side:.0} points on a screen {height:.0} points tall: the questions will not fit below it. Check the protocol's stimulus size and the display profile."
+                ),
+            );
+        }
         match &self.display {
             Err(message) => {
                 ui.colored_label(Color32::RED, message.as_str());

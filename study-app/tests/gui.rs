@@ -268,6 +268,11 @@ fn missing_stimuli_stop_the_start_with_a_clear_message() {
         temp("no-stimuli"),
     ));
     h.run();
+    assert!(
+        h.query_by_label_contains("No stimuli manifest in")
+            .is_some(),
+        "said before the start"
+    );
     enter_participant(&mut h, "P02");
     h.get_by_label("Start session").click();
     h.run();
@@ -1088,6 +1093,11 @@ fn the_first_start_renders_the_stimuli_then_opens_the_setup_screen() {
     assert!(
         h.query_by_label("Participant id").is_some(),
         "the setup screen"
+    );
+    assert!(
+        h.query_by_label_contains("Stimuli: 2 files in").is_some()
+            && h.query_by_label_contains("at 64 px").is_some(),
+        "the setup screen says what the folder holds"
     );
     let text = std::fs::read_to_string(stimuli.join("manifest.json")).unwrap();
     let manifest =
