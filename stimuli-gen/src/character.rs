@@ -147,17 +147,15 @@ pub struct GltfMesh {
     /// The 68 iBUG landmark vertices (0-based indices into the glTF mesh's vertex order).
     pub landmark_vertices: Vec<u32>,
     /// Multiplies the file's coordinates into head units (a head is about 1.2 tall; a head
-    /// modelled in metres wants about 5).
-    #[serde(default = "unit_scale")]
-    pub scale: f32,
+    /// modelled in metres wants about 5). Absent: the head is framed automatically, its face
+    /// (the vertices its blendshapes move) scaled and moved onto the built-in performer's, so
+    /// every character of a study is framed by one rule.
+    #[serde(default)]
+    pub scale: Option<f32>,
     /// Raises the vertex limit (default [`crate::gltf_head::MAX_VERTICES`]) for a dense head,
     /// such as a photogrammetry scan.
     #[serde(default)]
     pub max_vertices: Option<u64>,
-}
-
-fn unit_scale() -> f32 {
-    1.0
 }
 
 /// One rig controller: a named slider in `[0, 1]` that drives blendshapes with gains.

@@ -12,6 +12,8 @@ use std::path::Path;
 
 use protocols::diagnostic::Diagnostic;
 
+use nalgebra::{Matrix4, Vector3};
+
 use crate::arkit::SHAPE_NAMES;
 use crate::character::GltfMesh;
 use crate::mesh::{Mesh, MorphTarget};
@@ -45,7 +47,12 @@ pub const CEILING_VERTICES: u64 = u32::MAX as u64;
 
 /// Refuses a mesh whose accessors claim more vertices or indices than the limit, from the
 /// counts the file declares, before any of them is read (a few bytes of JSON can claim 10⁹).
-fn check_counts(mesh: &gltf::Mesh<'_>, gltf: &GltfMesh, path: &Path) -> Result<(), Diagnostic> {
+fn check_counts(
+    mesh: &gltf::Mesh<'_>,
+    gltf: &GltfMesh,
+    already: u64,
+    path: &Path,
+) -> Result<u64, Diagnostic> {
     let limit = gltf.max_vertices.unwrap_or(MAX_VERTICES);
     if limit > CEILING_VERTICES {
         return Err(error(
@@ -59,7 +66,7 @@ fn check_counts(mesh: &gltf::Mesh<'_>, gltf: &GltfMesh, path: &Path) -> Result<(
     let raise = format!(
         "if the head really has that many, set `max_vertices = N` in the character file's [gltf] section (at most {CEILING_VERTICES}); otherwise decimate it in Blender (Decimate modifier) and export again"
     );
-    let (mut vertices, mut indices) = (0u64, 0u64);
+    let (mut vertices, mut indices) = (already, 0u64);
     for (p, primitive) in mesh.primitives().enumerate() {
         let Some(positions) = primitive.get(&gltf::Semantic::Positions) else {
             continue;
@@ -128,7 +135,85 @@ fn check_counts(mesh: &gltf::Mesh<'_>, gltf: &GltfMesh, path: &Path) -> Result<(
             }
         }
     }
-    Ok(())
+    Ok(vertices)
+}
+
+/// A mesh as the scene places it: the node's world matrix, its skin, and every node's world
+/// matrix (for the skin's joints).
+struct MeshInstance<'a> {
+    mesh: gltf::Mesh<'a>,
+    world: Matrix4<f32>,
+    skin: Option<gltf::Skin<'a>>,
+    worlds: std::rc::Rc<Vec<Matrix4<f32>>>,
+}
+
+/// Every mesh node of the file's scene (its default scene, else the first, else every root),
+/// in depth-first order, with world matrices from the node transforms (the rest pose).
+fn mesh_instances(document: &gltf::Document) -> Vec<MeshInstance<'_>> {
+    let roots: Vec<gltf::Node<'_>> = match document
+        .default_scene()
+        .or_else(|| document.scenes().next())
+    {
+        Some(scene) => scene.nodes().collect(),
+        None => {
+            let children: std::collections::BTreeSet<usize> = document
+                .nodes()
+                .flat_map(|n| n.children().map(|c| c.index()).collect::<Vec<_>>())
+                .collect();
+            document
+                .nodes()
+                .filter(|n| !children.contains(&n.index()))
+                .collect()
+        }
+    };
+    let mut worlds = vec![Matrix4::identity(); document.nodes().len()];
+    let mut order = Vec::new();
+    // (node, parent's world); a node met twice (a malformed cycle) is not walked again.
+    let mut stack: Vec<(gltf::Node<'_>, Matrix4<f32>)> = roots
+        .into_iter()
+        .rev()
+        .map(|n| (n, Matrix4::identity()))
+        .collect();
+    let mut seen = vec![false; worlds.len()];
+    while let Some((node, parent)) = stack.pop() {
+        if std::mem::replace(&mut seen[node.index()], true) {
+            continue;
+        }
+        let world = parent * Matrix4::from(node.transform().matrix());
+        worlds[node.index()] = world;
+        order.push(node.clone());
+        let children: Vec<_> = node.children().collect();
+        for child in children.into_iter().rev() {
+            stack.push((child, world));
+        }
+    }
+    let worlds = std::rc::Rc::new(worlds);
+    order
+        .into_iter()
+        .filter_map(|node| {
+            Some(MeshInstance {
+                mesh: node.mesh()?,
+                world: worlds[node.index()],
+                skin: node.skin(),
+                worlds: worlds.clone(),
+            })
+        })
+        .collect()
+}
+
+/// A mesh's morph target names (`extras.targetNames`, the Blender / three.js convention).
+fn target_names(mesh: &gltf::Mesh<'_>) -> Vec<String> {
+    mesh.extras()
+        .as_ref()
+        .and_then(|raw| serde_json::from_str::<serde_json::Value>(raw.get()).ok())
+        .and_then(|v| {
+            v.get("targetNames")?.as_array().map(|a| {
+                a.iter()
+                    .filter_map(|s| s.as_str().map(String::from))
+                    .collect()
+            })
+        })
+        .unwrap_or_default()
 }
 
 /// Reads the head of a character whose file has a `[gltf]` section. Morph targets whose names
@@ -145,23 +230,18 @@ pub fn load_head(
             Some("export a glTF 2.0 (.glb or .gltf) with morph targets".into()),
         )
     })?;
-    let mesh = document
-        .meshes()
-        .next()
-        .ok_or_else(|| error(path, "the glTF file has no mesh".into(), None))?;
-    check_counts(&mesh, gltf, path)?;
-    let names: Vec<String> = mesh
-        .extras()
-        .as_ref()
-        .and_then(|raw| serde_json::from_str::<serde_json::Value>(raw.get()).ok())
-        .and_then(|v| {
-            v.get("targetNames")?.as_array().map(|a| {
-                a.iter()
-                    .filter_map(|s| s.as_str().map(String::from))
-                    .collect()
-            })
-        })
-        .unwrap_or_default();
+    let instances = mesh_instances(&document);
+    if instances.is_empty() {
+        return Err(error(
+            path,
+            "the glTF file's scene has no mesh".into(),
+            Some("export the head's meshes in the file's scene".into()),
+        ));
+    }
+    let mut claimed = 0u64;
+    for instance in &instances {
+        claimed = check_counts(&instance.mesh, gltf, claimed, path)?;
+    }
     let mut rest = Mesh::default();
     let mut targets: Vec<MorphTarget> = SHAPE_NAMES
         .iter()
@@ -171,58 +251,129 @@ pub fn load_head(
         })
         .collect();
     let mut ignored = vec![];
-    for primitive in mesh.primitives() {
-        let reader = primitive.reader(|b| buffers.get(b.index()).map(|d| &d[..]));
-        let base = rest.positions.len() as u32;
-        let positions: Vec<[f32; 3]> = reader
-            .read_positions()
-            .ok_or_else(|| error(path, "a primitive has no POSITION attribute".into(), None))?
-            .map(|p| p.map(|v| v * gltf.scale))
-            .collect();
-        let colour = primitive
-            .material()
-            .pbr_metallic_roughness()
-            .base_color_factor();
-        let colours: Vec<[f32; 4]> = match reader.read_colors(0) {
-            Some(c) => c.into_rgb_f32().map(|c| [c[0], c[1], c[2], 0.15]).collect(),
-            None => vec![[colour[0], colour[1], colour[2], 0.15]; positions.len()],
-        };
-        let indices: Vec<u32> = match reader.read_indices() {
-            Some(i) => i.into_u32().collect(),
-            None => (0..positions.len() as u32).collect(),
-        };
-        if let Some(bad) = indices.iter().find(|i| **i as usize >= positions.len()) {
-            return Err(error(
-                path,
-                format!(
-                    "index {bad} is past the primitive's {} vertices",
-                    positions.len()
-                ),
-                None,
-            ));
-        }
-        for (k, (deltas, _, _)) in reader.read_morph_targets().enumerate() {
-            let name = names
-                .get(k)
-                .cloned()
-                .unwrap_or_else(|| format!("target {k}"));
-            let Some(shape) = crate::arkit::resolve(&name, aliases) else {
-                if !ignored.contains(&name) {
-                    ignored.push(name);
-                }
-                continue;
+    let scale = gltf.scale.unwrap_or(1.0);
+    let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(|d| &d[..]);
+    for instance in &instances {
+        let names = target_names(&instance.mesh);
+        // Per skinned vertex its joints' blended matrix; else the node's world matrix.
+        let joint_matrices: Option<Vec<Matrix4<f32>>> = instance.skin.as_ref().map(|skin| {
+            let inverse: Vec<Matrix4<f32>> = skin
+                .reader(get)
+                .read_inverse_bind_matrices()
+                .map(|m| m.map(Matrix4::from).collect())
+                .unwrap_or_default();
+            skin.joints()
+                .enumerate()
+                .map(|(k, joint)| {
+                    let world = instance
+                        .worlds
+                        .get(joint.index())
+                        .copied()
+                        .unwrap_or_else(Matrix4::identity);
+                    world * inverse.get(k).copied().unwrap_or_else(Matrix4::identity)
+                })
+                .collect()
+        });
+        for primitive in instance.mesh.primitives() {
+            let reader = primitive.reader(get);
+            let base = rest.positions.len() as u32;
+            let local: Vec<[f32; 3]> = reader
+                .read_positions()
+                .ok_or_else(|| error(path, "a primitive has no POSITION attribute".into(), None))?
+                .collect();
+            // The matrix that places each vertex: skinned at the rest pose (Σ wᵢ · joint
+            // matrix ᵢ, glTF 2.0 §3.7.3.3), or the node's world transform.
+            let placement: Vec<Matrix4<f32>> = match (
+                &joint_matrices,
+                reader.read_joints(0),
+                reader.read_weights(0),
+            ) {
+                (Some(joints), Some(indices), Some(weights)) => indices
+                    .into_u16()
+                    .zip(weights.into_f32())
+                    .map(|(j, w)| {
+                        let mut m = Matrix4::zeros();
+                        for k in 0..4 {
+                            if let Some(joint) = joints.get(j[k] as usize) {
+                                m += joint * w[k];
+                            }
+                        }
+                        m
+                    })
+                    .collect(),
+                _ => vec![instance.world; local.len()],
             };
-            for (v, d) in deltas.into_iter().flatten().enumerate() {
-                let d = d.map(|x| x * gltf.scale);
-                if d.iter().any(|x| x.abs() > 1e-7) {
-                    targets[shape].vertices.push(base + v as u32);
-                    targets[shape].deltas.push(d);
+            if placement.len() != local.len() {
+                return Err(error(
+                    path,
+                    format!(
+                        "mesh `{}`: {} joint weights for {} vertices",
+                        instance.mesh.name().unwrap_or("?"),
+                        placement.len(),
+                        local.len()
+                    ),
+                    Some(
+                        "export the skin again; every vertex has one JOINTS_0 and WEIGHTS_0 value"
+                            .into(),
+                    ),
+                ));
+            }
+            let positions: Vec<[f32; 3]> = local
+                .iter()
+                .zip(&placement)
+                .map(|(p, m)| {
+                    let v = m.transform_point(&nalgebra::Point3::from(*p));
+                    [v.x * scale, v.y * scale, v.z * scale]
+                })
+                .collect();
+            let colour = primitive
+                .material()
+                .pbr_metallic_roughness()
+                .base_color_factor();
+            let colours: Vec<[f32; 4]> = match reader.read_colors(0) {
+                Some(c) => c.into_rgb_f32().map(|c| [c[0], c[1], c[2], 0.15]).collect(),
+                None => vec![[colour[0], colour[1], colour[2], 0.15]; positions.len()],
+            };
+            let indices: Vec<u32> = match reader.read_indices() {
+                Some(i) => i.into_u32().collect(),
+                None => (0..positions.len() as u32).collect(),
+            };
+            if let Some(bad) = indices.iter().find(|i| **i as usize >= positions.len()) {
+                return Err(error(
+                    path,
+                    format!(
+                        "index {bad} is past the primitive's {} vertices",
+                        positions.len()
+                    ),
+                    None,
+                ));
+            }
+            for (k, (deltas, _, _)) in reader.read_morph_targets().enumerate() {
+                let name = names
+                    .get(k)
+                    .cloned()
+                    .unwrap_or_else(|| format!("target {k}"));
+                let Some(shape) = crate::arkit::resolve(&name, aliases) else {
+                    if !ignored.contains(&name) {
+                        ignored.push(name);
+                    }
+                    continue;
+                };
+                // One weight drives every mesh that has the target: its deltas join the one
+                // shape, placed as their vertices are.
+                for (v, d) in deltas.into_iter().flatten().enumerate() {
+                    let m = placement.get(v).copied().unwrap_or_else(Matrix4::identity);
+                    let moved = m.transform_vector(&Vector3::from(d)) * scale;
+                    if moved.iter().any(|x| x.abs() > 1e-7) {
+                        targets[shape].vertices.push(base + v as u32);
+                        targets[shape].deltas.push([moved.x, moved.y, moved.z]);
+                    }
                 }
             }
+            rest.indices.extend(indices.iter().map(|i| i + base));
+            rest.positions.extend(positions);
+            rest.colors.extend(colours);
         }
-        rest.indices.extend(indices.iter().map(|i| i + base));
-        rest.positions.extend(positions);
-        rest.colors.extend(colours);
     }
     let mut landmarks = [0u32; 68];
     for (k, v) in gltf.landmark_vertices.iter().enumerate().take(68) {
@@ -382,7 +533,7 @@ mod tests {
         let gltf = GltfMesh {
             file: path.clone(),
             landmark_vertices: rig.landmarks.to_vec(),
-            scale: 1.0,
+            scale: Some(1.0),
             max_vertices: None,
         };
         (dir, path, gltf)
@@ -478,6 +629,107 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// A scene of two meshes, as exporters write avatars: a static mesh under two node
+    /// transforms (a translation and a scale), and a skinned one whose node transform is
+    /// ignored and whose joint is moved and turned 90° about z — placed at the rest pose by its
+    /// joint matrix. Each mesh's morph target joins its shape, turned and scaled with it.
+    #[test]
+    fn every_mesh_of_the_scene_is_placed_by_its_nodes_and_skin() {
+        let mut bin: Vec<u8> = Vec::new();
+        let mut views = Vec::new();
+        let mut push = |bytes: &[u8]| {
+            views.push(serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
+            bin.extend_from_slice(bytes);
+        };
+        let triangle: [[f32; 3]; 3] = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let delta: [[f32; 3]; 3] = [[0.0; 3], [0.0; 3], [0.0, 0.5, 0.0]];
+        push(bytemuck::cast_slice(&triangle));
+        push(bytemuck::cast_slice(&delta));
+        push(bytemuck::cast_slice(&[[0u16; 4]; 3]));
+        push(bytemuck::cast_slice(&[[1.0f32, 0.0, 0.0, 0.0]; 3]));
+        let identity: [f32; 16] = [
+            1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1.,
+        ];
+        push(bytemuck::cast_slice(&identity));
+        let half = std::f32::consts::FRAC_1_SQRT_2;
+        let json = serde_json::json!({
+            "asset": {"version": "2.0"},
+            "scene": 0,
+            "scenes": [{"nodes": [0]}],
+            "nodes": [
+                {"name": "root", "translation": [0.0, 0.0, -1.0], "children": [1, 2, 3]},
+                {"name": "static", "mesh": 0, "translation": [2.0, 0.0, 0.0], "scale": [2.0, 2.0, 2.0]},
+                {"name": "skinned", "mesh": 1, "skin": 0, "translation": [100.0, 100.0, 100.0]},
+                {"name": "joint", "translation": [0.0, 0.0, 5.0], "rotation": [0.0, 0.0, half, half]}
+            ],
+            "skins": [{"joints": [3], "inverseBindMatrices": 4}],
+            "meshes": [
+                {"name": "face", "primitives": [{"attributes": {"POSITION": 0}, "targets": [{"POSITION": 1}]}],
+                 "extras": {"targetNames": ["jawOpen"]}},
+                {"name": "eyes", "primitives": [{"attributes": {"POSITION": 0, "JOINTS_0": 2, "WEIGHTS_0": 3}, "targets": [{"POSITION": 1}]}],
+                 "extras": {"targetNames": ["Eye_Blink_L"]}}
+            ],
+            "buffers": [{"byteLength": bin.len()}],
+            "bufferViews": views,
+            "accessors": [
+                {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0.0, 0.0, 0.0], "max": [1.0, 1.0, 0.0]},
+                {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0.0, 0.0, 0.0], "max": [0.0, 0.5, 0.0]},
+                {"bufferView": 2, "componentType": 5123, "count": 3, "type": "VEC4"},
+                {"bufferView": 3, "componentType": 5126, "count": 3, "type": "VEC4"},
+                {"bufferView": 4, "componentType": 5126, "count": 1, "type": "MAT4"}
+            ]
+        });
+        let glb = gltf::binary::Glb {
+            header: gltf::binary::Header {
+                magic: *b"glTF",
+                version: 2,
+                length: 0,
+            },
+            json: Cow::Owned(serde_json::to_vec(&json).unwrap()),
+            bin: Some(Cow::Owned(bin)),
+        }
+        .to_vec()
+        .unwrap();
+        let dir = std::env::temp_dir().join(format!("mien-gltf-scene-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("scene.glb");
+        std::fs::write(&path, &glb).unwrap();
+        let gltf = GltfMesh {
+            file: path.clone(),
+            landmark_vertices: vec![0; 68],
+            scale: Some(1.0),
+            max_vertices: None,
+        };
+        let (head, ignored) = load_head(&gltf, &Default::default(), &path).unwrap();
+        assert!(ignored.is_empty());
+        let close = |a: [f32; 3], b: [f32; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5);
+        let expected = [
+            // static: translated (0, 0, −1) + (2, 0, 0), scaled 2
+            [2.0, 0.0, -1.0],
+            [4.0, 0.0, -1.0],
+            [2.0, 2.0, -1.0],
+            // skinned: the joint's world, (0, 0, 4) and 90° about z; its node's (100, …) ignored
+            [0.0, 0.0, 4.0],
+            [0.0, 1.0, 4.0],
+            [-1.0, 0.0, 4.0],
+        ];
+        assert_eq!(head.rest.positions.len(), 6);
+        for (got, want) in head.rest.positions.iter().zip(expected) {
+            assert!(close(*got, want), "{got:?} for {want:?}");
+        }
+        let jaw = &head.targets[crate::arkit::shape_index("jawOpen").unwrap()];
+        assert_eq!(jaw.vertices, [2]);
+        assert!(close(jaw.deltas[0], [0.0, 1.0, 0.0]), "{:?}", jaw.deltas);
+        let blink = &head.targets[crate::arkit::shape_index("eyeBlinkLeft").unwrap()];
+        assert_eq!(blink.vertices, [5]);
+        assert!(
+            close(blink.deltas[0], [-0.5, 0.0, 0.0]),
+            "{:?}",
+            blink.deltas
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// A few hundred bytes of glTF claiming 10⁹ vertices (tests/data/make_vertex_bomb.py) are
     /// refused from the declared count, with the limit and how to raise it; raising it past
     /// what a rig can index is refused too.
@@ -488,7 +740,7 @@ mod tests {
         let gltf = GltfMesh {
             file: path.clone(),
             landmark_vertices: vec![0; 68],
-            scale: 1.0,
+            scale: Some(1.0),
             max_vertices: None,
         };
         let error = load_rig(&spec, &gltf, &path).unwrap_err();
