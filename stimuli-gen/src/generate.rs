@@ -473,7 +473,7 @@ pub fn render_protocol(
             rigs.insert(character_name.clone(), (rig, weld));
         }
         let (rig, weld) = &rigs[&character_name];
-        renderer.set_indices(&rig.rest.indices);
+        renderer.set_mesh(&rig.rest);
         let output = run_method(
             &method,
             &character_name,

@@ -201,6 +201,28 @@ fn mesh_instances(document: &gltf::Document) -> Vec<MeshInstance<'_>> {
         .collect()
 }
 
+/// A decoded glTF image as RGBA8; `None` for formats a base colour does not use (16-bit,
+/// float).
+fn rgba_image(data: &gltf::image::Data) -> Option<image::RgbaImage> {
+    use gltf::image::Format;
+    let pixels: Vec<u8> = match data.format {
+        Format::R8G8B8A8 => data.pixels.clone(),
+        Format::R8G8B8 => data
+            .pixels
+            .chunks_exact(3)
+            .flat_map(|p| [p[0], p[1], p[2], 255])
+            .collect(),
+        Format::R8 => data.pixels.iter().flat_map(|v| [*v, *v, *v, 255]).collect(),
+        Format::R8G8 => data
+            .pixels
+            .chunks_exact(2)
+            .flat_map(|p| [p[0], p[0], p[0], p[1]])
+            .collect(),
+        _ => return None,
+    };
+    image::RgbaImage::from_raw(data.width, data.height, pixels)
+}
+
 /// A mesh's morph target names (`extras.targetNames`, the Blender / three.js convention).
 fn target_names(mesh: &gltf::Mesh<'_>) -> Vec<String> {
     mesh.extras()
@@ -223,7 +245,7 @@ pub fn load_head(
     aliases: &std::collections::BTreeMap<String, String>,
     path: &Path,
 ) -> Result<(ImportedHead, Vec<String>), Diagnostic> {
-    let (document, buffers, _) = gltf::import(path).map_err(|e| {
+    let (document, buffers, images) = gltf::import(path).map_err(|e| {
         error(
             path,
             format!("cannot read the glTF head: {e}"),
@@ -252,6 +274,8 @@ pub fn load_head(
         .collect();
     let mut ignored = vec![];
     let scale = gltf.scale.unwrap_or(1.0);
+    // glTF image index → texture layer (1-based; 0 is untextured).
+    let mut texture_layers: std::collections::BTreeMap<usize, u32> = Default::default();
     let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(|d| &d[..]);
     for instance in &instances {
         let names = target_names(&instance.mesh);
@@ -334,6 +358,41 @@ pub fn load_head(
                 Some(c) => c.into_rgb_f32().map(|c| [c[0], c[1], c[2], 0.15]).collect(),
                 None => vec![[colour[0], colour[1], colour[2], 0.15]; positions.len()],
             };
+            // The base-colour texture, if the material has one and the primitive its UVs.
+            let texture = primitive
+                .material()
+                .pbr_metallic_roughness()
+                .base_color_texture()
+                .and_then(|info| {
+                    let image = info.texture().source().index();
+                    let layer = match texture_layers.get(&image) {
+                        Some(layer) => *layer,
+                        None => {
+                            let rgba = rgba_image(images.get(image)?)?;
+                            rest.textures.push(std::sync::Arc::new(rgba));
+                            let layer = rest.textures.len() as u32;
+                            texture_layers.insert(image, layer);
+                            layer
+                        }
+                    };
+                    let uvs: Vec<[f32; 2]> = reader
+                        .read_tex_coords(info.tex_coord())
+                        .map(|t| t.into_f32().collect())?;
+                    Some((layer, uvs))
+                });
+            let (layer, uvs) = texture.unwrap_or_else(|| (0, vec![[0.0, 0.0]; positions.len()]));
+            if uvs.len() != positions.len() {
+                return Err(error(
+                    path,
+                    format!(
+                        "mesh `{}`: {} texture coordinates for {} vertices",
+                        instance.mesh.name().unwrap_or("?"),
+                        uvs.len(),
+                        positions.len()
+                    ),
+                    None,
+                ));
+            }
             let indices: Vec<u32> = match reader.read_indices() {
                 Some(i) => i.into_u32().collect(),
                 None => (0..positions.len() as u32).collect(),
@@ -371,6 +430,9 @@ pub fn load_head(
                 }
             }
             rest.indices.extend(indices.iter().map(|i| i + base));
+            rest.texture_of
+                .extend(std::iter::repeat_n(layer, positions.len()));
+            rest.uvs.extend(uvs);
             rest.positions.extend(positions);
             rest.colors.extend(colours);
         }
@@ -651,6 +713,21 @@ mod tests {
             1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1.,
         ];
         push(bytemuck::cast_slice(&identity));
+        let uvs: [[f32; 2]; 3] = [[0.25, 0.5], [0.75, 0.5], [0.25, 0.0]];
+        push(bytemuck::cast_slice(&uvs));
+        // A 2 × 1 base-colour texture, red then blue, as a PNG inside the GLB (last: a PNG's
+        // length need not keep the accessors' 4-byte alignment).
+        let mut png = Vec::new();
+        image::RgbaImage::from_fn(2, 1, |x, _| {
+            image::Rgba(if x == 0 {
+                [255, 0, 0, 255]
+            } else {
+                [0, 0, 255, 255]
+            })
+        })
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .unwrap();
+        push(&png);
         let half = std::f32::consts::FRAC_1_SQRT_2;
         let json = serde_json::json!({
             "asset": {"version": "2.0"},
@@ -663,8 +740,11 @@ mod tests {
                 {"name": "joint", "translation": [0.0, 0.0, 5.0], "rotation": [0.0, 0.0, half, half]}
             ],
             "skins": [{"joints": [3], "inverseBindMatrices": 4}],
+            "images": [{"bufferView": 6, "mimeType": "image/png"}],
+            "textures": [{"source": 0}],
+            "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
             "meshes": [
-                {"name": "face", "primitives": [{"attributes": {"POSITION": 0}, "targets": [{"POSITION": 1}]}],
+                {"name": "face", "primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 5}, "material": 0, "targets": [{"POSITION": 1}]}],
                  "extras": {"targetNames": ["jawOpen"]}},
                 {"name": "eyes", "primitives": [{"attributes": {"POSITION": 0, "JOINTS_0": 2, "WEIGHTS_0": 3}, "targets": [{"POSITION": 1}]}],
                  "extras": {"targetNames": ["Eye_Blink_L"]}}
@@ -676,7 +756,8 @@ mod tests {
                 {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0.0, 0.0, 0.0], "max": [0.0, 0.5, 0.0]},
                 {"bufferView": 2, "componentType": 5123, "count": 3, "type": "VEC4"},
                 {"bufferView": 3, "componentType": 5126, "count": 3, "type": "VEC4"},
-                {"bufferView": 4, "componentType": 5126, "count": 1, "type": "MAT4"}
+                {"bufferView": 4, "componentType": 5126, "count": 1, "type": "MAT4"},
+                {"bufferView": 5, "componentType": 5126, "count": 3, "type": "VEC2"}
             ]
         });
         let glb = gltf::binary::Glb {
@@ -727,6 +808,12 @@ mod tests {
             "{:?}",
             blink.deltas
         );
+        // The textured mesh samples layer 1, the other none; its UVs as written.
+        assert_eq!(head.rest.texture_of, [1, 1, 1, 0, 0, 0]);
+        assert_eq!(&head.rest.uvs[..3], &uvs);
+        assert_eq!(head.rest.textures.len(), 1);
+        assert_eq!(head.rest.textures[0].dimensions(), (2, 1));
+        assert_eq!(head.rest.textures[0].get_pixel(1, 0).0, [0, 0, 255, 255]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -425,7 +425,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 weights[index] = value.parse()?;
             }
             let mut renderer = render::Renderer::new(size)?;
-            renderer.set_indices(&rig.rest.indices);
+            renderer.set_mesh(&rig.rest);
             let positions = rig.evaluate(&weights);
             let weld = render::weld_map(&rig.rest.positions);
             let normals = render::vertex_normals(&positions, &rig.rest.indices, &weld);

@@ -8,6 +8,13 @@ pub struct Mesh {
     pub positions: Vec<[f32; 3]>,
     pub colors: Vec<[f32; 4]>,
     pub indices: Vec<u32>,
+    /// Texture coordinates per vertex (glTF's TEXCOORD_0); empty for an untextured mesh.
+    pub uvs: Vec<[f32; 2]>,
+    /// Per vertex, 1 + the index in `textures` of its base-colour texture, or 0 for none.
+    pub texture_of: Vec<u32>,
+    /// Base-colour textures (sRGB RGBA8), multiplied with the vertex colours; shared by
+    /// clones of the mesh.
+    pub textures: Vec<std::sync::Arc<image::RgbaImage>>,
 }
 
 /// One morph target, stored sparsely: the vertices it moves and by how much.

@@ -13,6 +13,9 @@ struct Vertex {
     position: [f32; 3],
     normal: [f32; 3],
     color: [f32; 4],
+    uv: [f32; 2],
+    /// The texture array layer (0: white, untextured).
+    layer: f32,
 }
 
 #[repr(C)]
@@ -26,22 +29,29 @@ struct Uniforms {
 const SHADER: &str = r#"
 struct Uniforms { view_projection: mat4x4<f32>, model: mat4x4<f32>, eye: vec4<f32> };
 @group(0) @binding(0) var<uniform> u: Uniforms;
+@group(0) @binding(1) var base_color: texture_2d_array<f32>;
+@group(0) @binding(2) var base_sampler: sampler;
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
     @location(1) normal: vec3<f32>,
     @location(2) color: vec4<f32>,
+    @location(3) uv: vec2<f32>,
+    @location(4) @interpolate(flat) layer: f32,
 };
 
 @vertex
-fn vs(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>, @location(2) color: vec4<f32>) -> VertexOut {
+fn vs(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>, @location(2) color: vec4<f32>,
+      @location(3) uv: vec2<f32>, @location(4) layer: f32) -> VertexOut {
     var out: VertexOut;
     let world = u.model * vec4<f32>(position, 1.0);
     out.clip = u.view_projection * world;
     out.world = world.xyz;
     out.normal = (u.model * vec4<f32>(normal, 0.0)).xyz;
     out.color = color;
+    out.uv = uv;
+    out.layer = layer;
     return out;
 }
 
@@ -59,7 +69,8 @@ fn fs(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
                 + vec3<f32>(0.75, 0.82, 1.0) * 0.28 * max(dot(n, fill), 0.0);
     let h = normalize(key + to_eye);
     let specular = in.color.a * pow(max(dot(n, h), 0.0), 48.0);
-    let rgb = in.color.rgb * (ambient + diffuse) + vec3<f32>(specular);
+    let albedo = in.color.rgb * textureSample(base_color, base_sampler, in.uv, i32(round(in.layer))).rgb;
+    let rgb = albedo * (ambient + diffuse) + vec3<f32>(specular);
     return vec4<f32>(rgb, 1.0);
 }
 "#;
@@ -91,7 +102,11 @@ pub struct Renderer {
     queue: wgpu::Queue,
     pipeline: wgpu::RenderPipeline,
     uniforms: wgpu::Buffer,
+    layout: wgpu::BindGroupLayout,
+    sampler: wgpu::Sampler,
     bind_group: wgpu::BindGroup,
+    /// Per vertex of the current mesh: texture coordinates and array layer.
+    surface: Vec<([f32; 2], f32)>,
     msaa: wgpu::TextureView,
     depth: wgpu::TextureView,
     resolve: wgpu::Texture,
@@ -142,31 +157,51 @@ impl Renderer {
         });
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("uniforms"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
                 },
-                count: None,
-            }],
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2Array,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
         });
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("uniforms"),
-            layout: &layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: uniforms.as_entire_binding(),
-            }],
+        // glTF's default sampler: linear, repeating.
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("base colour"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
         });
+        let bind_group = textures_bind_group(&device, &queue, &layout, &uniforms, &sampler, &[]);
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("face"),
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4];
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2, 4 => Float32];
         let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("face"),
             layout: Some(&pipeline_layout),
@@ -258,7 +293,10 @@ impl Renderer {
             queue,
             pipeline,
             uniforms,
+            layout,
+            sampler,
             bind_group,
+            surface: Vec::new(),
             msaa,
             depth,
             resolve,
@@ -278,16 +316,33 @@ impl Renderer {
         &self.adapter
     }
 
-    /// Sets the triangle list used by the following [`Renderer::render`] calls.
-    pub fn set_indices(&mut self, indices: &[u32]) {
+    /// Sets the mesh the following [`Renderer::render`] calls draw: its triangles, texture
+    /// coordinates and base-colour textures (the vertex positions, normals and colours come
+    /// with each frame).
+    pub fn set_mesh(&mut self, mesh: &crate::mesh::Mesh) {
         let buffer = self
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("indices"),
-                contents: bytemuck::cast_slice(indices),
+                contents: bytemuck::cast_slice(&mesh.indices),
                 usage: wgpu::BufferUsages::INDEX,
             });
-        self.indices = Some((buffer, indices.len() as u32));
+        self.indices = Some((buffer, mesh.indices.len() as u32));
+        self.surface = (0..mesh.positions.len())
+            .map(|v| {
+                let uv = mesh.uvs.get(v).copied().unwrap_or([0.0, 0.0]);
+                let layer = mesh.texture_of.get(v).copied().unwrap_or(0);
+                (uv, layer as f32)
+            })
+            .collect();
+        self.bind_group = textures_bind_group(
+            &self.device,
+            &self.queue,
+            &self.layout,
+            &self.uniforms,
+            &self.sampler,
+            &mesh.textures,
+        );
     }
 
     /// Renders one frame and returns it as tightly packed RGB8, top row first.
@@ -302,10 +357,16 @@ impl Renderer {
             .iter()
             .zip(normals)
             .zip(colors)
-            .map(|((p, n), c)| Vertex {
-                position: *p,
-                normal: *n,
-                color: *c,
+            .enumerate()
+            .map(|(v, ((p, n), c))| {
+                let (uv, layer) = self.surface.get(v).copied().unwrap_or(([0.0, 0.0], 0.0));
+                Vertex {
+                    position: *p,
+                    normal: *n,
+                    color: *c,
+                    uv,
+                    layer,
+                }
             })
             .collect();
         let vertex_buffer = self
@@ -411,6 +472,112 @@ impl Renderer {
     }
 }
 
+/// The largest side a base-colour texture keeps (the downlevel limit of every adapter).
+const MAX_TEXTURE_SIDE: u32 = 2048;
+
+/// The bind group of the uniforms and a texture array of `textures` after a white layer 0
+/// (untextured vertices), every layer resized to the largest texture's size.
+fn textures_bind_group(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    layout: &wgpu::BindGroupLayout,
+    uniforms: &wgpu::Buffer,
+    sampler: &wgpu::Sampler,
+    textures: &[std::sync::Arc<image::RgbaImage>],
+) -> wgpu::BindGroup {
+    let side = |f: fn(&image::RgbaImage) -> u32| {
+        textures
+            .iter()
+            .map(|t| f(t))
+            .max()
+            .unwrap_or(1)
+            .clamp(1, MAX_TEXTURE_SIDE)
+    };
+    let (width, height) = (
+        side(image::RgbaImage::width),
+        side(image::RgbaImage::height),
+    );
+    let layers = textures.len() as u32 + 1;
+    let texture = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("base colour"),
+        size: wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: layers,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba8UnormSrgb,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    let white = image::RgbaImage::from_pixel(width, height, image::Rgba([255; 4]));
+    for layer in 0..layers {
+        let source: &image::RgbaImage = match layer {
+            0 => &white,
+            k => &textures[k as usize - 1],
+        };
+        let resized;
+        let pixels = if source.dimensions() == (width, height) {
+            source
+        } else {
+            resized = image::imageops::resize(
+                source,
+                width,
+                height,
+                image::imageops::FilterType::Triangle,
+            );
+            &resized
+        };
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d {
+                    x: 0,
+                    y: 0,
+                    z: layer,
+                },
+                aspect: wgpu::TextureAspect::All,
+            },
+            pixels.as_raw(),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(4 * width),
+                rows_per_image: Some(height),
+            },
+            wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
+    let view = texture.create_view(&wgpu::TextureViewDescriptor {
+        dimension: Some(wgpu::TextureViewDimension::D2Array),
+        ..Default::default()
+    });
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("uniforms and textures"),
+        layout,
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniforms.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::TextureView(&view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: wgpu::BindingResource::Sampler(sampler),
+            },
+        ],
+    })
+}
+
 fn column_major(m: &Matrix4<f32>) -> [f32; 16] {
     let mut out = [0.0; 16];
     out.copy_from_slice(m.as_slice());
@@ -462,4 +629,74 @@ pub fn weld_map(positions: &[[f32; 3]]) -> Vec<u32> {
             *first.entry(key).or_insert(i as u32)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A square facing the camera with a red | blue texture renders red on its left half and
+    /// blue on its right: base-colour textures are sampled per pixel at their UVs.
+    #[test]
+    fn a_textured_mesh_shows_its_texture() {
+        let texture = image::RgbaImage::from_fn(2, 1, |x, _| {
+            image::Rgba(if x == 0 {
+                [255, 0, 0, 255]
+            } else {
+                [0, 0, 255, 255]
+            })
+        });
+        let mesh = crate::mesh::Mesh {
+            positions: vec![
+                [-0.5, -0.5, 0.0],
+                [0.5, -0.5, 0.0],
+                [0.5, 0.5, 0.0],
+                [-0.5, 0.5, 0.0],
+            ],
+            colors: vec![[1.0, 1.0, 1.0, 0.0]; 4],
+            indices: vec![0, 1, 2, 0, 2, 3],
+            uvs: vec![[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]],
+            texture_of: vec![1; 4],
+            textures: vec![std::sync::Arc::new(texture)],
+        };
+        let mut renderer = Renderer::new(64).unwrap();
+        renderer.set_mesh(&mesh);
+        let normals = vec![[0.0, 0.0, 1.0]; 4];
+        let rgb = renderer
+            .render(
+                &mesh.positions,
+                &normals,
+                &mesh.colors,
+                &Matrix4::identity(),
+            )
+            .unwrap();
+        let pixel = |x: usize, y: usize| &rgb[(y * 64 + x) * 3..(y * 64 + x) * 3 + 3];
+        let (left, right) = (pixel(22, 32), pixel(42, 32));
+        assert!(left[0] > 3 * left[2].max(10) && left[0] > 100, "{left:?}");
+        assert!(
+            right[2] > 3 * right[0].max(10) && right[2] > 100,
+            "{right:?}"
+        );
+        // An untextured mesh (layer 0) keeps its vertex colours.
+        let plain = crate::mesh::Mesh {
+            uvs: vec![],
+            texture_of: vec![],
+            textures: vec![],
+            ..mesh
+        };
+        renderer.set_mesh(&plain);
+        let rgb = renderer
+            .render(
+                &plain.positions,
+                &normals,
+                &plain.colors,
+                &Matrix4::identity(),
+            )
+            .unwrap();
+        let centre = &rgb[(32 * 64 + 32) * 3..(32 * 64 + 32) * 3 + 3];
+        assert!(
+            centre[0] > 150 && centre[0].abs_diff(centre[2]) < 40,
+            "{centre:?}"
+        );
+    }
 }
