@@ -16,7 +16,7 @@ use nalgebra::{Matrix4, Vector3};
 
 use crate::arkit::SHAPE_NAMES;
 use crate::character::GltfMesh;
-use crate::mesh::{Mesh, MorphTarget};
+use crate::mesh::{Alpha, Mesh, MorphTarget};
 
 /// A glTF head as read: the rest mesh in head units, one morph target per rig blendshape
 /// (indexed like [`SHAPE_NAMES`]; empty where the file has no such target) and the 68
@@ -430,6 +430,20 @@ pub fn load_head(
                 }
             }
             rest.indices.extend(indices.iter().map(|i| i + base));
+            let alpha = {
+                let material = primitive.material();
+                let opacity = colour[3];
+                match material.alpha_mode() {
+                    gltf::material::AlphaMode::Opaque => Alpha::Opaque,
+                    gltf::material::AlphaMode::Mask => Alpha::Mask {
+                        cutoff: material.alpha_cutoff().unwrap_or(0.5),
+                        opacity,
+                    },
+                    gltf::material::AlphaMode::Blend => Alpha::Blend { opacity },
+                }
+            };
+            rest.alpha_of
+                .extend(std::iter::repeat_n(alpha, positions.len()));
             rest.texture_of
                 .extend(std::iter::repeat_n(layer, positions.len()));
             rest.uvs.extend(uvs);

@@ -15,6 +15,19 @@ pub struct Mesh {
     /// Base-colour textures (sRGB RGBA8), multiplied with the vertex colours; shared by
     /// clones of the mesh.
     pub textures: Vec<std::sync::Arc<image::RgbaImage>>,
+    /// Per vertex, how its material's alpha is used (glTF `alphaMode`); empty: all opaque.
+    pub alpha_of: Vec<Alpha>,
+}
+
+/// A material's alpha (glTF 2.0 `alphaMode`), with the base colour factor's alpha.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Alpha {
+    #[default]
+    Opaque,
+    /// Cut out where opacity × the texture's alpha is below `cutoff` (lashes, hair cards).
+    Mask { cutoff: f32, opacity: f32 },
+    /// Blended over what is behind it, drawn after everything opaque, far to near.
+    Blend { opacity: f32 },
 }
 
 /// One morph target, stored sparsely: the vertices it moves and by how much.

@@ -16,6 +16,9 @@ struct Vertex {
     uv: [f32; 2],
     /// The texture array layer (0: white, untextured).
     layer: f32,
+    /// The base colour factor's alpha, and the mask cutoff (0: no cut-out).
+    opacity: f32,
+    cutoff: f32,
 }
 
 #[repr(C)]
@@ -39,11 +42,14 @@ struct VertexOut {
     @location(2) color: vec4<f32>,
     @location(3) uv: vec2<f32>,
     @location(4) @interpolate(flat) layer: f32,
+    @location(5) @interpolate(flat) opacity: f32,
+    @location(6) @interpolate(flat) cutoff: f32,
 };
 
 @vertex
 fn vs(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>, @location(2) color: vec4<f32>,
-      @location(3) uv: vec2<f32>, @location(4) layer: f32) -> VertexOut {
+      @location(3) uv: vec2<f32>, @location(4) layer: f32, @location(5) opacity: f32,
+      @location(6) cutoff: f32) -> VertexOut {
     var out: VertexOut;
     let world = u.model * vec4<f32>(position, 1.0);
     out.clip = u.view_projection * world;
@@ -52,6 +58,8 @@ fn vs(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>, @locatio
     out.color = color;
     out.uv = uv;
     out.layer = layer;
+    out.opacity = opacity;
+    out.cutoff = cutoff;
     return out;
 }
 
@@ -69,9 +77,12 @@ fn fs(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
                 + vec3<f32>(0.75, 0.82, 1.0) * 0.28 * max(dot(n, fill), 0.0);
     let h = normalize(key + to_eye);
     let specular = in.color.a * pow(max(dot(n, h), 0.0), 48.0);
-    let albedo = in.color.rgb * textureSample(base_color, base_sampler, in.uv, i32(round(in.layer))).rgb;
-    let rgb = albedo * (ambient + diffuse) + vec3<f32>(specular);
-    return vec4<f32>(rgb, 1.0);
+    let texel = textureSample(base_color, base_sampler, in.uv, i32(round(in.layer)));
+    let alpha = in.opacity * texel.a;
+    if (in.cutoff > 0.0 && alpha < in.cutoff) { discard; }
+    let rgb = in.color.rgb * texel.rgb * (ambient + diffuse) + vec3<f32>(specular);
+    // (the opaque pipeline does not blend, so its alpha is never used)
+    return vec4<f32>(rgb, alpha);
 }
 "#;
 
@@ -101,12 +112,16 @@ pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
     pipeline: wgpu::RenderPipeline,
+    /// For `Alpha::Blend` triangles: alpha blending, no depth writes.
+    blend_pipeline: wgpu::RenderPipeline,
+    /// The current mesh's blended triangles, sorted far to near before each frame.
+    blended: Vec<[u32; 3]>,
     uniforms: wgpu::Buffer,
     layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
     bind_group: wgpu::BindGroup,
-    /// Per vertex of the current mesh: texture coordinates and array layer.
-    surface: Vec<([f32; 2], f32)>,
+    /// Per vertex of the current mesh: texture coordinates, array layer, opacity, cutoff.
+    surface: Vec<([f32; 2], f32, f32, f32)>,
     msaa: wgpu::TextureView,
     depth: wgpu::TextureView,
     resolve: wgpu::Texture,
@@ -201,48 +216,53 @@ impl Renderer {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2, 4 => Float32];
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("face"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<Vertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &attributes,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState {
-                count: SAMPLES,
-                ..Default::default()
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: COLOR_FORMAT,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2, 4 => Float32, 5 => Float32, 6 => Float32];
+        let make_pipeline = |blended: bool| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("face"),
+                layout: Some(&pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<Vertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &attributes,
+                    })],
+                },
+                primitive: wgpu::PrimitiveState {
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    // Blended surfaces are depth-tested but do not hide what is drawn after them.
+                    depth_write_enabled: Some(!blended),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: SAMPLES,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: COLOR_FORMAT,
+                        blend: blended.then_some(wgpu::BlendState::ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let pipeline = make_pipeline(false);
+        let blend_pipeline = make_pipeline(true);
         let extent = wgpu::Extent3d {
             width: size,
             height: size,
@@ -292,6 +312,8 @@ impl Renderer {
             device,
             queue,
             pipeline,
+            blend_pipeline,
+            blended: Vec::new(),
             uniforms,
             layout,
             sampler,
@@ -320,19 +342,35 @@ impl Renderer {
     /// coordinates and base-colour textures (the vertex positions, normals and colours come
     /// with each frame).
     pub fn set_mesh(&mut self, mesh: &crate::mesh::Mesh) {
+        use crate::mesh::Alpha;
+        let alpha = |v: u32| mesh.alpha_of.get(v as usize).copied().unwrap_or_default();
+        // Opaque and cut-out triangles are drawn first, in one call; blended ones after.
+        let (mut solid, mut blended) = (Vec::new(), Vec::new());
+        for t in mesh.indices.chunks_exact(3) {
+            match alpha(t[0]) {
+                Alpha::Blend { .. } => blended.push([t[0], t[1], t[2]]),
+                _ => solid.extend_from_slice(t),
+            }
+        }
         let buffer = self
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("indices"),
-                contents: bytemuck::cast_slice(&mesh.indices),
+                contents: bytemuck::cast_slice(&solid),
                 usage: wgpu::BufferUsages::INDEX,
             });
-        self.indices = Some((buffer, mesh.indices.len() as u32));
+        self.indices = Some((buffer, solid.len() as u32));
+        self.blended = blended;
         self.surface = (0..mesh.positions.len())
             .map(|v| {
                 let uv = mesh.uvs.get(v).copied().unwrap_or([0.0, 0.0]);
-                let layer = mesh.texture_of.get(v).copied().unwrap_or(0);
-                (uv, layer as f32)
+                let layer = mesh.texture_of.get(v).copied().unwrap_or(0) as f32;
+                let (opacity, cutoff) = match alpha(v as u32) {
+                    Alpha::Opaque => (1.0, 0.0),
+                    Alpha::Mask { cutoff, opacity } => (opacity, cutoff.max(f32::MIN_POSITIVE)),
+                    Alpha::Blend { opacity } => (opacity, 0.0),
+                };
+                (uv, layer, opacity, cutoff)
             })
             .collect();
         self.bind_group = textures_bind_group(
@@ -359,13 +397,19 @@ impl Renderer {
             .zip(colors)
             .enumerate()
             .map(|(v, ((p, n), c))| {
-                let (uv, layer) = self.surface.get(v).copied().unwrap_or(([0.0, 0.0], 0.0));
+                let (uv, layer, opacity, cutoff) =
+                    self.surface
+                        .get(v)
+                        .copied()
+                        .unwrap_or(([0.0, 0.0], 0.0, 1.0, 0.0));
                 Vertex {
                     position: *p,
                     normal: *n,
                     color: *c,
                     uv,
                     layer,
+                    opacity,
+                    cutoff,
                 }
             })
             .collect();
@@ -388,6 +432,34 @@ impl Renderer {
         };
         self.queue
             .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&uniforms));
+        // Blended triangles far to near (by their centroid's depth in view), so each is
+        // blended over what lies behind it.
+        let blended_indices = (!self.blended.is_empty()).then(|| {
+            let view_projection = self.camera.view_projection() * model;
+            let depth = |t: &[u32; 3]| -> f32 {
+                let mut c = [0.0f32; 3];
+                for v in t {
+                    let p = positions.get(*v as usize).copied().unwrap_or([0.0; 3]);
+                    for k in 0..3 {
+                        c[k] += p[k] / 3.0;
+                    }
+                }
+                let clip = view_projection * nalgebra::Vector4::new(c[0], c[1], c[2], 1.0);
+                clip.z / clip.w.max(f32::MIN_POSITIVE)
+            };
+            let mut sorted: Vec<(f32, [u32; 3])> =
+                self.blended.iter().map(|t| (depth(t), *t)).collect();
+            sorted.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let flat: Vec<u32> = sorted.iter().flat_map(|(_, t)| *t).collect();
+            let buffer = self
+                .device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("blended indices"),
+                    contents: bytemuck::cast_slice(&flat),
+                    usage: wgpu::BufferUsages::INDEX,
+                });
+            (buffer, flat.len() as u32)
+        });
         let mut encoder = self.device.create_command_encoder(&Default::default());
         {
             let [r, g, b] = self.background;
@@ -414,8 +486,15 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            if let Some((indices, count)) = &self.indices {
+            if let Some((indices, count)) = self.indices.as_ref().filter(|(_, n)| *n > 0) {
                 pass.set_pipeline(&self.pipeline);
+                pass.set_bind_group(0, &self.bind_group, &[]);
+                pass.set_vertex_buffer(0, vertex_buffer.slice(..));
+                pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..*count, 0, 0..1);
+            }
+            if let Some((indices, count)) = &blended_indices {
+                pass.set_pipeline(&self.blend_pipeline);
                 pass.set_bind_group(0, &self.bind_group, &[]);
                 pass.set_vertex_buffer(0, vertex_buffer.slice(..));
                 pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
@@ -658,6 +737,7 @@ mod tests {
             uvs: vec![[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]],
             texture_of: vec![1; 4],
             textures: vec![std::sync::Arc::new(texture)],
+            alpha_of: vec![],
         };
         let mut renderer = Renderer::new(64).unwrap();
         renderer.set_mesh(&mesh);
@@ -682,6 +762,7 @@ mod tests {
             uvs: vec![],
             texture_of: vec![],
             textures: vec![],
+            alpha_of: vec![],
             ..mesh
         };
         renderer.set_mesh(&plain);
@@ -697,6 +778,82 @@ mod tests {
         assert!(
             centre[0] > 150 && centre[0].abs_diff(centre[2]) < 40,
             "{centre:?}"
+        );
+    }
+
+    /// Two quads, the near one listed first: blended at half opacity they are sorted far to
+    /// near, so the near (green) one lies over the far (blue) one; a cut-out quad (mask) shows
+    /// what is behind it where its texture is transparent.
+    #[test]
+    fn blended_surfaces_are_drawn_far_to_near_and_masks_cut_out() {
+        use crate::mesh::{Alpha, Mesh};
+        let quad = |z: f32, colour: [f32; 4], alpha: Alpha, mesh: &mut Mesh| {
+            let base = mesh.positions.len() as u32;
+            for (x, y) in [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)] {
+                mesh.positions.push([x, y, z]);
+                mesh.colors.push(colour);
+                mesh.uvs.push([x + 0.5, 0.5]);
+                mesh.texture_of.push(1);
+                mesh.alpha_of.push(alpha);
+            }
+            mesh.indices.extend([0, 1, 2, 0, 2, 3].map(|i| i + base));
+        };
+        let opaque_white =
+            std::sync::Arc::new(image::RgbaImage::from_pixel(2, 1, image::Rgba([255; 4])));
+        let render = |mesh: &Mesh| {
+            let mut renderer = Renderer::new(64).unwrap();
+            renderer.set_mesh(mesh);
+            let normals = vec![[0.0, 0.0, 1.0]; mesh.positions.len()];
+            let rgb = renderer
+                .render(
+                    &mesh.positions,
+                    &normals,
+                    &mesh.colors,
+                    &Matrix4::identity(),
+                )
+                .unwrap();
+            move |x: usize, y: usize| {
+                let i = (y * 64 + x) * 3;
+                [rgb[i], rgb[i + 1], rgb[i + 2]]
+            }
+        };
+        let half = Alpha::Blend { opacity: 0.5 };
+        let mut blended = Mesh {
+            textures: vec![opaque_white.clone()],
+            ..Mesh::default()
+        };
+        quad(0.5, [0.0, 1.0, 0.0, 0.0], half, &mut blended); // near, green, first
+        quad(0.0, [0.0, 0.0, 1.0, 0.0], half, &mut blended); // far, blue
+        let centre = render(&blended)(32, 32);
+        assert!(centre[1] > centre[2] + 20, "green over blue: {centre:?}");
+
+        // A mask: the texture's left texel is transparent, so the red quad behind shows there.
+        let cut = std::sync::Arc::new(image::RgbaImage::from_fn(2, 1, |x, _| {
+            image::Rgba(if x == 0 { [255, 255, 255, 0] } else { [255; 4] })
+        }));
+        let mut masked = Mesh {
+            textures: vec![cut],
+            ..Mesh::default()
+        };
+        quad(
+            0.5,
+            [0.0, 0.0, 1.0, 0.0],
+            Alpha::Mask {
+                cutoff: 0.5,
+                opacity: 1.0,
+            },
+            &mut masked,
+        );
+        quad(0.0, [1.0, 0.0, 0.0, 0.0], Alpha::Opaque, &mut masked);
+        let pixel = render(&masked);
+        let (left, right) = (pixel(22, 32), pixel(42, 32));
+        assert!(
+            left[0] > 100 && left[2] < 40,
+            "cut out: the red behind, {left:?}"
+        );
+        assert!(
+            right[2] > 100 && right[0] < 40,
+            "kept: the blue mask, {right:?}"
         );
     }
 }
