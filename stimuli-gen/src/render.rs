@@ -714,6 +714,25 @@ pub fn weld_map(positions: &[[f32; 3]]) -> Vec<u32> {
 mod tests {
     use super::*;
 
+    /// `mesh` rendered at 64 px facing the camera (flat normals), as a pixel reader.
+    fn rendered(mesh: &crate::mesh::Mesh) -> impl Fn(usize, usize) -> [u8; 3] + use<> {
+        let mut renderer = Renderer::new(64).unwrap();
+        renderer.set_mesh(mesh);
+        let normals = vec![[0.0, 0.0, 1.0]; mesh.positions.len()];
+        let rgb = renderer
+            .render(
+                &mesh.positions,
+                &normals,
+                &mesh.colors,
+                &Matrix4::identity(),
+            )
+            .unwrap();
+        move |x, y| {
+            let i = (y * 64 + x) * 3;
+            [rgb[i], rgb[i + 1], rgb[i + 2]]
+        }
+    }
+
     /// A square facing the camera with a red | blue texture renders red on its left half and
     /// blue on its right: base-colour textures are sampled per pixel at their UVs.
     #[test]
@@ -739,18 +758,7 @@ mod tests {
             textures: vec![std::sync::Arc::new(texture)],
             alpha_of: vec![],
         };
-        let mut renderer = Renderer::new(64).unwrap();
-        renderer.set_mesh(&mesh);
-        let normals = vec![[0.0, 0.0, 1.0]; 4];
-        let rgb = renderer
-            .render(
-                &mesh.positions,
-                &normals,
-                &mesh.colors,
-                &Matrix4::identity(),
-            )
-            .unwrap();
-        let pixel = |x: usize, y: usize| &rgb[(y * 64 + x) * 3..(y * 64 + x) * 3 + 3];
+        let pixel = rendered(&mesh);
         let (left, right) = (pixel(22, 32), pixel(42, 32));
         assert!(left[0] > 3 * left[2].max(10) && left[0] > 100, "{left:?}");
         assert!(
@@ -765,16 +773,7 @@ mod tests {
             alpha_of: vec![],
             ..mesh
         };
-        renderer.set_mesh(&plain);
-        let rgb = renderer
-            .render(
-                &plain.positions,
-                &normals,
-                &plain.colors,
-                &Matrix4::identity(),
-            )
-            .unwrap();
-        let centre = &rgb[(32 * 64 + 32) * 3..(32 * 64 + 32) * 3 + 3];
+        let centre = rendered(&plain)(32, 32);
         assert!(
             centre[0] > 150 && centre[0].abs_diff(centre[2]) < 40,
             "{centre:?}"
@@ -800,23 +799,6 @@ mod tests {
         };
         let opaque_white =
             std::sync::Arc::new(image::RgbaImage::from_pixel(2, 1, image::Rgba([255; 4])));
-        let render = |mesh: &Mesh| {
-            let mut renderer = Renderer::new(64).unwrap();
-            renderer.set_mesh(mesh);
-            let normals = vec![[0.0, 0.0, 1.0]; mesh.positions.len()];
-            let rgb = renderer
-                .render(
-                    &mesh.positions,
-                    &normals,
-                    &mesh.colors,
-                    &Matrix4::identity(),
-                )
-                .unwrap();
-            move |x: usize, y: usize| {
-                let i = (y * 64 + x) * 3;
-                [rgb[i], rgb[i + 1], rgb[i + 2]]
-            }
-        };
         let half = Alpha::Blend { opacity: 0.5 };
         let mut blended = Mesh {
             textures: vec![opaque_white.clone()],
@@ -824,7 +806,7 @@ mod tests {
         };
         quad(0.5, [0.0, 1.0, 0.0, 0.0], half, &mut blended); // near, green, first
         quad(0.0, [0.0, 0.0, 1.0, 0.0], half, &mut blended); // far, blue
-        let centre = render(&blended)(32, 32);
+        let centre = rendered(&blended)(32, 32);
         assert!(centre[1] > centre[2] + 20, "green over blue: {centre:?}");
 
         // A mask: the texture's left texel is transparent, so the red quad behind shows there.
@@ -845,7 +827,7 @@ mod tests {
             &mut masked,
         );
         quad(0.0, [1.0, 0.0, 0.0, 0.0], Alpha::Opaque, &mut masked);
-        let pixel = render(&masked);
+        let pixel = rendered(&masked);
         let (left, right) = (pixel(22, 32), pixel(42, 32));
         assert!(
             left[0] > 100 && left[2] < 40,
