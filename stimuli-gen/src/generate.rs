@@ -397,6 +397,34 @@ pub fn render_protocol(
             IMPLEMENTED_METHODS.join(", ")
         );
     }
+    // Every character's rig is loaded before anything is written: a character file or glTF
+    // head that cannot be used stops the render with the folder untouched.
+    let mut rigs: BTreeMap<String, (Rig, Vec<u32>)> = BTreeMap::new();
+    for job in &jobs {
+        let name = match job.trial.kind {
+            StimulusKind::Human => "performer".to_owned(),
+            StimulusKind::Character => job
+                .trial
+                .levels
+                .get("character")
+                .context("a character stimulus without a character level")?
+                .clone(),
+        };
+        if rigs.contains_key(&name) {
+            continue;
+        }
+        let file = character::find(&name, &options.character_dirs)?;
+        let (rig, ignored) = crate::rigs::load(&file)?;
+        if !ignored.is_empty() {
+            progress.note(&format!(
+                "note: {}: morph targets that are not ARKit blendshapes are not driven: {}",
+                file.path.display(),
+                ignored.join(", ")
+            ));
+        }
+        let weld = render::weld_map(&rig.rest.positions);
+        rigs.insert(name, (rig, weld));
+    }
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("creating {}", options.out.display()))?;
     // A manifest vouches for the files beside it. The old one goes before any file is
@@ -424,7 +452,6 @@ pub fn render_protocol(
     } else {
         None
     };
-    let mut rigs: BTreeMap<String, (Rig, Vec<u32>)> = BTreeMap::new();
     let mut performances = BTreeMap::new();
     let mut entries = vec![];
     let mut sheet = vec![];
@@ -459,20 +486,9 @@ pub fn render_protocol(
                     .unwrap_or_else(|| "blendshape".into()),
             ),
         };
-        if !rigs.contains_key(&character_name) {
-            let file = character::find(&character_name, &options.character_dirs)?;
-            let (rig, ignored) = crate::rigs::load(&file)?;
-            if !ignored.is_empty() {
-                progress.note(&format!(
-                    "note: {}: morph targets that are not ARKit blendshapes are not driven: {}",
-                    file.path.display(),
-                    ignored.join(", ")
-                ));
-            }
-            let weld = render::weld_map(&rig.rest.positions);
-            rigs.insert(character_name.clone(), (rig, weld));
-        }
-        let (rig, weld) = &rigs[&character_name];
+        let (rig, weld) = rigs
+            .get(&character_name)
+            .context("a character's rig was not loaded")?;
         renderer.set_mesh(&rig.rest);
         let output = run_method(
             &method,

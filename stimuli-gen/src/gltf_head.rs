@@ -201,6 +201,52 @@ fn mesh_instances(document: &gltf::Document) -> Vec<MeshInstance<'_>> {
         .collect()
 }
 
+/// Extensions a file may require that this import reads: none yet (`KHR_materials_*` are
+/// only ever used, not required, and are ignored).
+const SUPPORTED_REQUIRED: &[&str] = &[];
+
+/// Refuses a file that requires an extension this import does not read, naming it and how to
+/// export the file without it — read from the JSON alone, before the gltf crate's own
+/// validation would refuse it less helpfully.
+fn refuse_required_extensions(path: &Path) -> Result<(), Diagnostic> {
+    let Ok(bytes) = std::fs::read(path) else {
+        return Ok(()); // the import reports the unreadable file
+    };
+    let Ok(file) = gltf::Gltf::from_slice_without_validation(&bytes) else {
+        return Ok(());
+    };
+    let Some(required) = file
+        .document
+        .extensions_required()
+        .find(|e| !SUPPORTED_REQUIRED.contains(e))
+    else {
+        return Ok(());
+    };
+    let fix = match required {
+        "KHR_mesh_quantization" => {
+            "dequantize it: `gltf-transform dequantize in.glb out.glb` (glTF-Transform's CLI, npm @gltf-transform/cli)"
+        }
+        "EXT_meshopt_compression" => {
+            "export it without meshopt compression (gltfpack without -c, or glTF-Transform without `meshopt`)"
+        }
+        "KHR_draco_mesh_compression" => {
+            "export it without Draco compression (Blender's glTF exporter: untick Compression)"
+        }
+        "EXT_texture_webp" => "convert its textures: `gltf-transform png in.glb out.glb`",
+        "KHR_texture_transform" => {
+            "bake the texture transforms into the UVs and export without the extension"
+        }
+        _ => "export the file without it",
+    };
+    Err(error(
+        path,
+        format!(
+            "the glTF file requires the extension {required}, which this version does not read"
+        ),
+        Some(format!("{fix}; nothing was rendered")),
+    ))
+}
+
 /// A decoded glTF image as RGBA8; `None` for formats a base colour does not use (16-bit,
 /// float).
 fn rgba_image(data: &gltf::image::Data) -> Option<image::RgbaImage> {
@@ -245,6 +291,7 @@ pub fn load_head(
     aliases: &std::collections::BTreeMap<String, String>,
     path: &Path,
 ) -> Result<(ImportedHead, Vec<String>), Diagnostic> {
+    refuse_required_extensions(path)?;
     let (document, buffers, images) = gltf::import(path).map_err(|e| {
         error(
             path,
@@ -468,6 +515,21 @@ pub fn load_head(
         }
         landmarks[k] = *v;
     }
+    if targets.iter().all(|t| t.vertices.is_empty()) {
+        let found = if ignored.is_empty() {
+            "it has no morph targets".to_owned()
+        } else {
+            format!(
+                "none of its morph targets is a blendshape ({})",
+                protocols::diagnostic::short_list(&ignored)
+            )
+        };
+        return Err(error(
+            path,
+            format!("the glTF file has no face to animate: {found}"),
+            Some("export the head's shape keys as morph targets named after the ARKit blendshapes (eyeBlinkLeft, jawOpen, …), or name them in the character file's [aliases]".into()),
+        ));
+    }
     Ok((
         ImportedHead {
             rest,
@@ -594,6 +656,58 @@ mod tests {
                 ignored,
             )
         })
+    }
+
+    /// `glb` with its JSON chunk edited by `edit`.
+    fn edited(glb: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+        let parsed = gltf::binary::Glb::from_slice(glb).unwrap();
+        let mut json: serde_json::Value = serde_json::from_slice(&parsed.json).unwrap();
+        edit(&mut json);
+        gltf::binary::Glb {
+            header: parsed.header,
+            json: Cow::Owned(serde_json::to_vec(&json).unwrap()),
+            bin: parsed.bin.clone(),
+        }
+        .to_vec()
+        .unwrap()
+    }
+
+    /// An extension the import does not read, required by the file, is refused by name with
+    /// how to export without it; a file whose morph targets are none of the blendshapes has no
+    /// face to animate and is refused too.
+    #[test]
+    fn unread_required_extensions_and_faceless_files_are_refused() {
+        let spec = character::built_in("juno").unwrap().spec;
+        let rig = Rig::procedural(&spec);
+        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
+        let meshopt = edited(&glb, |json| {
+            json["extensionsUsed"] = serde_json::json!(["EXT_meshopt_compression"]);
+            json["extensionsRequired"] = serde_json::json!(["EXT_meshopt_compression"]);
+        });
+        let (dir, path, gltf) = written("mien-gltf-required", &meshopt, &rig);
+        let error = load_rig(&spec, &gltf, &path).unwrap_err();
+        assert!(
+            error
+                .message
+                .contains("requires the extension EXT_meshopt_compression"),
+            "{error}"
+        );
+        assert!(error.help.unwrap().contains("without meshopt compression"));
+        let visemes = edited(&glb, |json| {
+            let names: Vec<String> = (0..SHAPE_NAMES.len())
+                .map(|k| format!("viseme_{k}"))
+                .collect();
+            json["meshes"][0]["extras"]["targetNames"] = serde_json::json!(names);
+        });
+        std::fs::write(&path, &visemes).unwrap();
+        let error = load_rig(&spec, &gltf, &path).unwrap_err();
+        assert!(
+            error.message.contains(
+                "has no face to animate: none of its morph targets is a blendshape (viseme_0"
+            ),
+            "{error}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// `glb` written into a fresh temporary folder, with a `[gltf]` section naming it.

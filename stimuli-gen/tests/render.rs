@@ -482,3 +482,71 @@ fn characters_check_reports_the_shapes_a_character_has() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A character whose glTF requires an extension the import does not read stops `render`
+/// before anything is written, naming the file, the extension and the fix.
+#[test]
+fn a_character_the_import_cannot_read_stops_the_render_before_writing() {
+    let dir = scratch("unreadable-character");
+    std::fs::create_dir_all(&dir).unwrap();
+    let exported = bin()
+        .args(["export-gltf", "--character", "juno", "--out"])
+        .arg(dir.join("juno.glb"))
+        .output()
+        .unwrap();
+    assert!(exported.status.success());
+    let glb = std::fs::read(dir.join("juno.glb")).unwrap();
+    // The file now requires an extension (the GLB is written again, with its chunk lengths).
+    let parsed = gltf::binary::Glb::from_slice(&glb).unwrap();
+    let mut json: serde_json::Value = serde_json::from_slice(&parsed.json).unwrap();
+    json["extensionsUsed"] = serde_json::json!(["KHR_mesh_quantization"]);
+    json["extensionsRequired"] = serde_json::json!(["KHR_mesh_quantization"]);
+    let glb = gltf::binary::Glb {
+        header: parsed.header,
+        json: std::borrow::Cow::Owned(serde_json::to_vec(&json).unwrap()),
+        bin: parsed.bin.clone(),
+    }
+    .to_vec()
+    .unwrap();
+    std::fs::write(dir.join("juno.glb"), glb).unwrap();
+    let landmarks =
+        stimuli_gen::rig::Rig::procedural(&stimuli_gen::character::built_in("juno").unwrap().spec)
+            .landmarks;
+    std::fs::write(
+        dir.join("juno.toml"),
+        format!(
+            "{}\n[gltf]\nfile = \"juno.glb\"\nlandmark_vertices = {:?}\n",
+            include_str!("../characters/juno.toml"),
+            landmarks.to_vec()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("stimuli");
+    let refused = bin()
+        .args([
+            "render",
+            "--size",
+            "64",
+            "--duration",
+            "0.2",
+            "--only",
+            "character=juno",
+            "--only",
+            "method=blendshape",
+            "--characters",
+        ])
+        .arg(&dir)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("juno.glb") && err.contains("requires the extension KHR_mesh_quantization"),
+        "{err}"
+    );
+    assert!(err.contains("gltf-transform dequantize"), "{err}");
+    assert!(!out.exists(), "nothing written");
+    let _ = std::fs::remove_dir_all(&dir);
+}
