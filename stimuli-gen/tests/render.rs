@@ -429,38 +429,12 @@ fn characters_check_reports_the_shapes_a_character_has() {
     assert!(!text.contains("missing"), "{text}");
 
     let dir = scratch("check");
-    std::fs::create_dir_all(&dir).unwrap();
-    let exported = bin()
-        .args(["export-gltf", "--character", "juno", "--out"])
-        .arg(dir.join("juno.glb"))
-        .output()
-        .unwrap();
-    assert!(
-        exported.status.success(),
-        "{}",
-        String::from_utf8_lossy(&exported.stderr)
-    );
-    let mut glb = std::fs::read(dir.join("juno.glb")).unwrap();
-    // Renamed in place, to a name of the same length (the GLB's chunk sizes stay valid).
-    let at = glb.windows(11).position(|w| w == b"\"tongueOut\"").unwrap();
-    glb[at..at + 11].copy_from_slice(b"\"viseme_aa\"");
-    std::fs::write(dir.join("juno.glb"), &glb).unwrap();
-    let juno = include_str!("../characters/juno.toml").replacen(
-        "name = \"juno\"",
-        "name = \"juno_cc\"",
-        1,
-    );
-    let landmarks =
-        stimuli_gen::rig::Rig::procedural(&stimuli_gen::character::built_in("juno").unwrap().spec)
-            .landmarks;
-    std::fs::write(
-        dir.join("juno_cc.toml"),
-        format!(
-            "{juno}\n[gltf]\nfile = \"juno.glb\"\nlandmark_vertices = {:?}\n",
-            landmarks.to_vec()
-        ),
-    )
-    .unwrap();
+    juno_as_gltf(&dir, "juno_cc", |mut glb| {
+        // Renamed in place, to a name of the same length (the GLB's chunk sizes stay valid).
+        let at = glb.windows(11).position(|w| w == b"\"tongueOut\"").unwrap();
+        glb[at..at + 11].copy_from_slice(b"\"viseme_aa\"");
+        glb
+    });
     let out = bin()
         .args(["characters", "--check", "juno_cc", "--characters"])
         .arg(&dir)
@@ -488,39 +462,20 @@ fn characters_check_reports_the_shapes_a_character_has() {
 #[test]
 fn a_character_the_import_cannot_read_stops_the_render_before_writing() {
     let dir = scratch("unreadable-character");
-    std::fs::create_dir_all(&dir).unwrap();
-    let exported = bin()
-        .args(["export-gltf", "--character", "juno", "--out"])
-        .arg(dir.join("juno.glb"))
-        .output()
-        .unwrap();
-    assert!(exported.status.success());
-    let glb = std::fs::read(dir.join("juno.glb")).unwrap();
-    // The file now requires an extension (the GLB is written again, with its chunk lengths).
-    let parsed = gltf::binary::Glb::from_slice(&glb).unwrap();
-    let mut json: serde_json::Value = serde_json::from_slice(&parsed.json).unwrap();
-    json["extensionsUsed"] = serde_json::json!(["KHR_mesh_quantization"]);
-    json["extensionsRequired"] = serde_json::json!(["KHR_mesh_quantization"]);
-    let glb = gltf::binary::Glb {
-        header: parsed.header,
-        json: std::borrow::Cow::Owned(serde_json::to_vec(&json).unwrap()),
-        bin: parsed.bin.clone(),
-    }
-    .to_vec()
-    .unwrap();
-    std::fs::write(dir.join("juno.glb"), glb).unwrap();
-    let landmarks =
-        stimuli_gen::rig::Rig::procedural(&stimuli_gen::character::built_in("juno").unwrap().spec)
-            .landmarks;
-    std::fs::write(
-        dir.join("juno.toml"),
-        format!(
-            "{}\n[gltf]\nfile = \"juno.glb\"\nlandmark_vertices = {:?}\n",
-            include_str!("../characters/juno.toml"),
-            landmarks.to_vec()
-        ),
-    )
-    .unwrap();
+    juno_as_gltf(&dir, "juno", |glb| {
+        // The file now requires an extension (the GLB is written again, with its chunk lengths).
+        let parsed = gltf::binary::Glb::from_slice(&glb).unwrap();
+        let mut json: serde_json::Value = serde_json::from_slice(&parsed.json).unwrap();
+        json["extensionsUsed"] = serde_json::json!(["KHR_mesh_quantization"]);
+        json["extensionsRequired"] = serde_json::json!(["KHR_mesh_quantization"]);
+        gltf::binary::Glb {
+            header: parsed.header,
+            json: std::borrow::Cow::Owned(serde_json::to_vec(&json).unwrap()),
+            bin: parsed.bin.clone(),
+        }
+        .to_vec()
+        .unwrap()
+    });
     let out = dir.join("stimuli");
     let refused = bin()
         .args([
@@ -549,4 +504,38 @@ fn a_character_the_import_cannot_read_stops_the_render_before_writing() {
     assert!(err.contains("gltf-transform dequantize"), "{err}");
     assert!(!out.exists(), "nothing written");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// juno exported as `dir/juno.glb` (its bytes passed through `edit`) and a character file
+/// `dir/<name>.toml` with juno's sections and a `[gltf]` section naming it.
+fn juno_as_gltf(dir: &Path, name: &str, edit: impl FnOnce(Vec<u8>) -> Vec<u8>) {
+    std::fs::create_dir_all(dir).unwrap();
+    let exported = bin()
+        .args(["export-gltf", "--character", "juno", "--out"])
+        .arg(dir.join("juno.glb"))
+        .output()
+        .unwrap();
+    assert!(
+        exported.status.success(),
+        "{}",
+        String::from_utf8_lossy(&exported.stderr)
+    );
+    let glb = edit(std::fs::read(dir.join("juno.glb")).unwrap());
+    std::fs::write(dir.join("juno.glb"), glb).unwrap();
+    let juno = include_str!("../characters/juno.toml").replacen(
+        "name = \"juno\"",
+        &format!("name = \"{name}\""),
+        1,
+    );
+    let landmarks =
+        stimuli_gen::rig::Rig::procedural(&stimuli_gen::character::built_in("juno").unwrap().spec)
+            .landmarks;
+    std::fs::write(
+        dir.join(format!("{name}.toml")),
+        format!(
+            "{juno}\n[gltf]\nfile = \"juno.glb\"\nlandmark_vertices = {:?}\n",
+            landmarks.to_vec()
+        ),
+    )
+    .unwrap();
 }
