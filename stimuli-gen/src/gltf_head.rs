@@ -201,9 +201,20 @@ fn mesh_instances(document: &gltf::Document) -> Vec<MeshInstance<'_>> {
         .collect()
 }
 
-/// Extensions a file may require that this import reads: none yet (`KHR_materials_*` are
-/// only ever used, not required, and are ignored).
-const SUPPORTED_REQUIRED: &[&str] = &[];
+/// Extensions a file may require that this import reads (`KHR_materials_*` are only ever
+/// used, not required, and are ignored).
+const SUPPORTED_REQUIRED: &[&str] = &["KHR_texture_transform"];
+
+/// A texture coordinate through `KHR_texture_transform`: scaled, then rotated, then offset
+/// (the extension's `T · R · S`, with R = [[cos, sin], [−sin, cos]]).
+fn transformed(uv: [f32; 2], offset: [f32; 2], rotation: f32, scale: [f32; 2]) -> [f32; 2] {
+    let (u, v) = (uv[0] * scale[0], uv[1] * scale[1]);
+    let (sin, cos) = rotation.sin_cos();
+    [
+        cos * u + sin * v + offset[0],
+        -sin * u + cos * v + offset[1],
+    ]
+}
 
 /// Refuses a file that requires an extension this import does not read, naming it and how to
 /// export the file without it — read from the JSON alone, before the gltf crate's own
@@ -233,9 +244,6 @@ fn refuse_required_extensions(path: &Path) -> Result<(), Diagnostic> {
             "export it without Draco compression (Blender's glTF exporter: untick Compression)"
         }
         "EXT_texture_webp" => "convert its textures: `gltf-transform png in.glb out.glb`",
-        "KHR_texture_transform" => {
-            "bake the texture transforms into the UVs and export without the extension"
-        }
         _ => "export the file without it",
     };
     Err(error(
@@ -422,9 +430,21 @@ pub fn load_head(
                             layer
                         }
                     };
+                    let transform = info.texture_transform();
+                    let set = transform
+                        .as_ref()
+                        .and_then(|t| t.tex_coord())
+                        .unwrap_or(info.tex_coord());
                     let uvs: Vec<[f32; 2]> = reader
-                        .read_tex_coords(info.tex_coord())
+                        .read_tex_coords(set)
                         .map(|t| t.into_f32().collect())?;
+                    let uvs = match transform {
+                        Some(t) => uvs
+                            .into_iter()
+                            .map(|uv| transformed(uv, t.offset(), t.rotation(), t.scale()))
+                            .collect(),
+                        None => uvs,
+                    };
                     Some((layer, uvs))
                 });
             let (layer, uvs) = texture.unwrap_or_else(|| (0, vec![[0.0, 0.0]; positions.len()]));
@@ -870,7 +890,10 @@ mod tests {
             "skins": [{"joints": [3], "inverseBindMatrices": 4}],
             "images": [{"bufferView": 6, "mimeType": "image/png"}],
             "textures": [{"source": 0}],
-            "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
+            "extensionsUsed": ["KHR_texture_transform"],
+            "extensionsRequired": ["KHR_texture_transform"],
+            "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0,
+                "extensions": {"KHR_texture_transform": {"offset": [0.5, 0.0], "scale": [0.5, 1.0]}}}}}],
             "meshes": [
                 {"name": "face", "primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 5}, "material": 0, "targets": [{"POSITION": 1}]}],
                  "extras": {"targetNames": ["jawOpen"]}},
@@ -936,9 +959,27 @@ mod tests {
             "{:?}",
             blink.deltas
         );
-        // The textured mesh samples layer 1, the other none; its UVs as written.
+        // The textured mesh samples layer 1, the other none; its UVs through the
+        // KHR_texture_transform (×(0.5, 1), then +(0.5, 0)).
         assert_eq!(head.rest.texture_of, [1, 1, 1, 0, 0, 0]);
-        assert_eq!(&head.rest.uvs[..3], &uvs);
+        let moved: Vec<[f32; 2]> = uvs.iter().map(|[u, v]| [u * 0.5 + 0.5, *v]).collect();
+        for (got, want) in head.rest.uvs[..3].iter().zip(&moved) {
+            assert!(
+                (got[0] - want[0]).abs() < 1e-6 && (got[1] - want[1]).abs() < 1e-6,
+                "{got:?}"
+            );
+        }
+        // A quarter turn: (1, 0) → (0, −1).
+        let turned = transformed(
+            [1.0, 0.0],
+            [0.0, 0.0],
+            std::f32::consts::FRAC_PI_2,
+            [1.0, 1.0],
+        );
+        assert!(
+            turned[0].abs() < 1e-6 && (turned[1] + 1.0).abs() < 1e-6,
+            "{turned:?}"
+        );
         assert_eq!(head.rest.textures.len(), 1);
         assert_eq!(head.rest.textures[0].dimensions(), (2, 1));
         assert_eq!(head.rest.textures[0].get_pixel(1, 0).0, [0, 0, 255, 255]);
