@@ -1025,14 +1025,11 @@ impl Validator<'_> {
         let mut sequences = false;
         for (key, value) in s.files.get_ref() {
             let text = value.get_ref();
-            // (a selecting set's patterns refuse `#` themselves; a clip may have one in its name)
-            let image = [".png", ".jpg", ".jpeg", ".webp"]
-                .iter()
-                .any(|ext| text.to_ascii_lowercase().ends_with(ext));
+            // (a selecting set's patterns refuse `#` themselves; a clip or a folder may have
+            // one in its name)
             if s.select.is_some()
-                || !image
                 || !files.contains_key(key.get_ref())
-                || !text.contains('#')
+                || !crate::model::is_image_sequence(text)
             {
                 continue;
             }
@@ -1041,7 +1038,7 @@ impl Validator<'_> {
                 .split(|c| c != '#')
                 .filter(|run| !run.is_empty())
                 .count();
-            if !name.contains('#') || runs > 1 {
+            if runs > 1 {
                 self.error(
                     value.span(),
                     format!("`{text}` in {context}: `#` numbers the frames of an image sequence, as one run in the file name"),

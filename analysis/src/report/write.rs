@@ -404,8 +404,10 @@ suppressPackageStartupMessages(library(afex))
 largest <- c(F = 0, p = 0, gg_p = 0)
 key <- function(x) vapply(strsplit(x, ":"), function(p) paste(sort(p), collapse = ":"), "")
 number <- function(x) suppressWarnings(as.numeric(x))
+# Every cell as text, as the report wrote it (no type guessing).
+read_text <- function(folder, file) read.csv(file.path(folder, file), colClasses = "character")
 check <- function(stem, within, between = NULL) {
-  d <- read.csv(file.path("data", paste0(stem, ".csv")), colClasses = "character")
+  d <- read_text("data", paste0(stem, ".csv"))
   d$value <- as.numeric(d$value)
   fit <- aov_ez(id = "participant", dv = "value", data = d, within = within,
                 between = between, type = 3)
@@ -413,7 +415,7 @@ check <- function(stem, within, between = NULL) {
   # car leaves out the epsilons of effects whose covariance is singular (df above n - groups);
   # Mien reports them from the singular matrix (see results.json conventions): not compared.
   adj <- suppressWarnings(summary(fit)$pval.adjustments)
-  mien <- read.csv(file.path("tables", paste0("anova_", stem, ".csv")), colClasses = "character")
+  mien <- read_text("tables", paste0("anova_", stem, ".csv"))
   rownames(mien) <- key(mien$effect)
   for (effect in rownames(none)) {
     m <- mien[key(effect), ]
@@ -464,7 +466,7 @@ check <- function(stem, within, between = NULL) {
 suppressPackageStartupMessages(library(lme4))
 options(contrasts = c("contr.sum", "contr.poly"))
 check_mixed <- function(stem, formula, binomial, numeric, loglik) {
-  d <- read.csv(file.path("data", paste0(stem, ".csv")), colClasses = "character")
+  d <- read_text("data", paste0(stem, ".csv"))
   for (v in names(d)) d[[v]] <- if (v %in% numeric) as.numeric(d[[v]]) else factor(d[[v]])
   m <- if (binomial) glmer(as.formula(formula), d, family = binomial,
                            control = glmerControl(tolPwrss = 1e-10))
