@@ -144,8 +144,11 @@ pub struct Expressiveness {
 pub struct GltfMesh {
     /// Relative to the character file.
     pub file: PathBuf,
-    /// The 68 iBUG landmark vertices (0-based indices into the glTF mesh's vertex order).
-    pub landmark_vertices: Vec<u32>,
+    /// The 68 iBUG landmark vertices (0-based indices into the vertex order of the scene's
+    /// meshes, in the order the import reads them). Absent: the character can be posed and
+    /// rendered with the blendshape method, but not tracked or used by the learned methods.
+    #[serde(default)]
+    pub landmark_vertices: Option<Vec<u32>>,
     /// Multiplies the file's coordinates into head units (a head is about 1.2 tall; a head
     /// modelled in metres wants about 5). Absent: the head is framed automatically, its face
     /// (the vertices its blendshapes move) scaled and moved onto the built-in performer's, so
@@ -184,11 +187,39 @@ pub struct CharacterSpec {
     pub expressiveness: Expressiveness,
     #[serde(default)]
     pub gltf: Option<GltfMesh>,
+    /// Empty for a glTF head whose file declares none: the rig then has one controller per
+    /// blendshape the head has (`rigs::load`).
     pub controllers: Vec<Controller>,
     /// A glTF head's morph target name → the rig shape it is (`[aliases]`), for names no
     /// exporter convention explains (`arkit::resolve` tries this map first).
     #[serde(default)]
     pub aliases: BTreeMap<String, String>,
+}
+
+/// A character file as written: the procedural sections and the controllers may be left out
+/// of a file with a `[gltf]` head, which then has the performer's (they shape no glTF head)
+/// and one controller per blendshape the head has.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WrittenSpec {
+    format_version: u32,
+    name: String,
+    label: String,
+    #[serde(default)]
+    description: String,
+    sex: Option<Sex>,
+    head: Option<Head>,
+    eyes: Option<Eyes>,
+    brows: Option<Brows>,
+    nose: Option<Nose>,
+    mouth: Option<Mouth>,
+    hair: Option<Hair>,
+    expressiveness: Option<Expressiveness>,
+    #[serde(default)]
+    gltf: Option<GltfMesh>,
+    controllers: Option<Vec<Controller>>,
+    #[serde(default)]
+    aliases: BTreeMap<String, String>,
 }
 
 /// A loaded character: its spec and where it came from (for resolving a glTF path).
@@ -201,12 +232,19 @@ pub struct CharacterFile {
 /// Parses a character file; every error carries file:line:column.
 pub fn parse(path: &Path, text: &str) -> Result<CharacterFile, Diagnostic> {
     let map = SourceMap::new(path, text);
-    let spec: CharacterSpec = toml::from_str(text).map_err(|e| {
+    let written: WrittenSpec = toml::from_str(text).map_err(|e| {
         let span = e.span().unwrap_or(0..0);
         map.diagnostic(
             span,
             e.message().trim().to_string(),
             Some("see stimuli-gen/characters/mira.toml for a complete character file".into()),
+        )
+    })?;
+    let spec = complete(written).map_err(|missing| {
+        map.diagnostic(
+            0..0,
+            format!("a character without a [gltf] head needs {missing}"),
+            Some("give the procedural head's sections (see stimuli-gen/characters/mira.toml), or a [gltf] section with `file = \"head.glb\"`".into()),
         )
     })?;
     let locate = |needle: &str| -> (usize, usize) {
@@ -339,14 +377,17 @@ pub fn parse(path: &Path, text: &str) -> Result<CharacterFile, Diagnostic> {
             ));
         }
     }
-    if let Some(gltf) = &spec.gltf
-        && gltf.landmark_vertices.len() != 68
+    if let Some(marks) = spec
+        .gltf
+        .as_ref()
+        .and_then(|g| g.landmark_vertices.as_ref())
+        && marks.len() != 68
     {
         return Err(fail(
             "landmark_vertices",
             format!(
                 "gltf.landmark_vertices has {} entries; the iBUG layout needs 68",
-                gltf.landmark_vertices.len()
+                marks.len()
             ),
             None,
         ));
@@ -354,6 +395,74 @@ pub fn parse(path: &Path, text: &str) -> Result<CharacterFile, Diagnostic> {
     Ok(CharacterFile {
         spec,
         path: path.to_path_buf(),
+    })
+}
+
+/// The spec a written file means: with a `[gltf]` head, a missing procedural section is the
+/// performer's; without one, every section and the controllers are required (`Err` names
+/// what is missing).
+fn complete(w: WrittenSpec) -> Result<CharacterSpec, String> {
+    if w.gltf.is_none() {
+        let missing: Vec<&str> = [
+            (w.sex.is_none(), "`sex`"),
+            (w.head.is_none(), "[head]"),
+            (w.eyes.is_none(), "[eyes]"),
+            (w.brows.is_none(), "[brows]"),
+            (w.nose.is_none(), "[nose]"),
+            (w.mouth.is_none(), "[mouth]"),
+            (w.hair.is_none(), "[hair]"),
+            (w.expressiveness.is_none(), "[expressiveness]"),
+            (w.controllers.is_none(), "[[controllers]]"),
+        ]
+        .into_iter()
+        .filter_map(|(absent, name)| absent.then_some(name))
+        .collect();
+        if !missing.is_empty() {
+            return Err(missing.join(", "));
+        }
+    }
+    // The performer's file has no [gltf] section, so reading it does not come back here.
+    let defaults = match w.gltf {
+        Some(_) => built_in("performer").map(|f| f.spec),
+        None => None,
+    };
+    macro_rules! section {
+        ($field:ident, $name:literal) => {
+            match w.$field {
+                Some(value) => value,
+                None => defaults
+                    .as_ref()
+                    .map(|d| d.$field.clone())
+                    .ok_or($name.to_owned())?,
+            }
+        };
+    }
+    Ok(CharacterSpec {
+        format_version: w.format_version,
+        sex: match w.sex {
+            Some(sex) => sex,
+            None => defaults
+                .as_ref()
+                .map(|_| Sex::Unspecified)
+                .ok_or("`sex`".to_owned())?,
+        },
+        head: section!(head, "[head]"),
+        eyes: section!(eyes, "[eyes]"),
+        brows: section!(brows, "[brows]"),
+        nose: section!(nose, "[nose]"),
+        mouth: section!(mouth, "[mouth]"),
+        hair: section!(hair, "[hair]"),
+        expressiveness: section!(expressiveness, "[expressiveness]"),
+        controllers: match w.controllers {
+            Some(c) => c,
+            None if defaults.is_some() => vec![],
+            None => return Err("[[controllers]]".to_owned()),
+        },
+        name: w.name,
+        label: w.label,
+        description: w.description,
+        gltf: w.gltf,
+        aliases: w.aliases,
     })
 }
 
@@ -460,6 +569,30 @@ mod tests {
             let file = parse(Path::new(name), text).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(file.spec.name, name);
         }
+    }
+
+    /// A file with a glTF head may be five lines: the procedural sections are the
+    /// performer's and the controllers and landmarks are left to the head. Without a head,
+    /// everything missing is named.
+    #[test]
+    fn a_gltf_character_may_be_five_lines_and_a_procedural_one_may_not() {
+        let short =
+            "format_version = 1\nname = \"ada\"\nlabel = \"Ada\"\n[gltf]\nfile = \"ada.glb\"\n";
+        let file = parse(Path::new("ada.toml"), short).unwrap();
+        let performer = built_in("performer").unwrap().spec;
+        assert_eq!(file.spec.head, performer.head);
+        assert_eq!(file.spec.sex, Sex::Unspecified);
+        assert!(file.spec.controllers.is_empty());
+        assert_eq!(file.spec.gltf.unwrap().landmark_vertices, None);
+        let bare = "format_version = 1\nname = \"ada\"\nlabel = \"Ada\"\n";
+        let err = parse(Path::new("ada.toml"), bare).unwrap_err();
+        assert!(
+            err.message.contains(
+                "a character without a [gltf] head needs `sex`, [head], [eyes], [brows], [nose], [mouth], [hair], [expressiveness], [[controllers]]"
+            ),
+            "{err}"
+        );
+        assert!(err.help.unwrap().contains("[gltf] section"));
     }
 
     #[test]

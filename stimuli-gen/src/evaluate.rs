@@ -73,7 +73,7 @@ pub fn evaluate(
     for character_name in factor.level_names() {
         let file = character::find(character_name, &options.character_dirs)?;
         let rig: Rig = crate::rigs::load(&file)?.0;
-        let landmarks = LandmarkRig::new(&rig);
+        let landmarks = LandmarkRig::new(&rig)?;
         for method in EVALUATED {
             let (mut hits, mut distance, mut frames) = (0usize, 0.0f64, 0usize);
             let (mut flick, mut hf) = (0.0, 0.0);

@@ -359,7 +359,8 @@ pub fn train_models(
         options.model_scale,
     )?;
     models.save(&options.out.join("models"))?;
-    Ok((models, LandmarkRig::new(&performer)))
+    let performer_landmarks = LandmarkRig::new(&performer)?;
+    Ok((models, performer_landmarks))
 }
 
 /// Renders every stimulus of `protocol` that passes the filters into `options.out`.
@@ -415,6 +416,18 @@ pub fn render_protocol(
         }
         let file = character::find(&name, &options.character_dirs)?;
         let (rig, ignored) = crate::rigs::load(&file)?;
+        // Every stimulus has landmark tracks; a head without landmarks stops the render here,
+        // before anything is written.
+        if let Err(why) = rig.landmark_vertices() {
+            return Err(protocols::Diagnostic {
+                path: file.path.clone(),
+                line: 1,
+                column: 1,
+                message: why,
+                help: None,
+            }
+            .into());
+        }
         if !ignored.is_empty() {
             progress.note(&format!(
                 "note: {}: morph targets that are not ARKit blendshapes are not driven: {}",
@@ -490,6 +503,7 @@ pub fn render_protocol(
             .get(&character_name)
             .context("a character's rig was not loaded")?;
         renderer.set_mesh(&rig.rest);
+        let landmark_vertices = rig.landmark_vertices().map_err(anyhow::Error::msg)?;
         let output = run_method(
             &method,
             &character_name,
@@ -525,14 +539,16 @@ pub fn render_protocol(
             let model =
                 crate::camera::head_pose_matrix(frame.head[0], frame.head[1], frame.head[2]);
             let positions = rig.evaluate(&weights[f]);
-            let normals = render::vertex_normals(&positions, &rig.rest.indices, weld);
+            let normals = rig
+                .morphed_normals(&weights[f])
+                .unwrap_or_else(|| render::vertex_normals(&positions, &rig.rest.indices, weld));
             let begun = Instant::now();
             let rgb = renderer.render(&positions, &normals, &rig.rest.colors, &model)?;
             render_seconds += begun.elapsed().as_secs_f64();
             frames_rendered += 1;
             progress.advance(1);
             let marks =
-                landmarks::project(&positions, &rig.landmarks, &model, &camera, options.size);
+                landmarks::project(&positions, landmark_vertices, &model, &camera, options.size);
             let time = f as f64 / options.fps;
             let mut row = vec![f.to_string(), format!("{time:.6}")];
             for p in &marks {

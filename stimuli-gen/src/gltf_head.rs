@@ -1,8 +1,11 @@
-//! glTF 2.0 heads: how a lab brings a real character. The first mesh of the file is the head;
-//! its morph targets, named in `mesh.extras.targetNames` (the Blender / three.js convention)
-//! after ARKit blendshapes (any capitalisation), become the rig's blendshapes. Vertex colours
-//! come from `COLOR_0`, else the material's base colour. The character file supplies the 68
-//! landmark vertices, a scale to head units and the controllers.
+//! glTF 2.0 heads: how a lab brings a real character. Every mesh node of the file's scene is
+//! placed by its world transform (skinned meshes at the rest pose); morph targets, named in
+//! `mesh.extras.targetNames` (the Blender / three.js convention) after ARKit blendshapes or an
+//! exporter's convention (`arkit::resolve`), become the rig's blendshapes, one weight driving
+//! every mesh that has the target. Colours come from the base-colour texture (through
+//! `KHR_texture_transform`) times `COLOR_0` or the material's base colour. Buffers, quantized
+//! and sparse accessors, meshopt compression and WebP textures are read by `gltf_read`. The
+//! character file may add the 68 landmark vertices and a scale to head units.
 //!
 //! [`export_glb`] writes a head the same way, so a built-in character can be opened in a
 //! modelling tool, edited and brought back.
@@ -16,16 +19,18 @@ use nalgebra::{Matrix4, Vector3};
 
 use crate::arkit::SHAPE_NAMES;
 use crate::character::GltfMesh;
+use crate::gltf_read::GltfFile;
 use crate::mesh::{Alpha, Mesh, MorphTarget};
 
 /// A glTF head as read: the rest mesh in head units, one morph target per rig blendshape
 /// (indexed like [`SHAPE_NAMES`]; empty where the file has no such target) and the 68
-/// landmark vertices. `rig::Rig::from_parts` makes it a rig.
+/// landmark vertices where the character file gives them. `rig::Rig::from_parts` makes it
+/// a rig.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImportedHead {
     pub rest: Mesh,
     pub targets: Vec<MorphTarget>,
-    pub landmarks: [u32; 68],
+    pub landmarks: Option<[u32; 68]>,
 }
 
 fn error(path: &Path, message: String, help: Option<String>) -> Diagnostic {
@@ -201,10 +206,6 @@ fn mesh_instances(document: &gltf::Document) -> Vec<MeshInstance<'_>> {
         .collect()
 }
 
-/// Extensions a file may require that this import reads (`KHR_materials_*` are only ever
-/// used, not required, and are ignored).
-const SUPPORTED_REQUIRED: &[&str] = &["KHR_texture_transform"];
-
 /// A texture coordinate through `KHR_texture_transform`: scaled, then rotated, then offset
 /// (the extension's `T · R · S`, with R = [[cos, sin], [−sin, cos]]).
 fn transformed(uv: [f32; 2], offset: [f32; 2], rotation: f32, scale: [f32; 2]) -> [f32; 2] {
@@ -229,21 +230,17 @@ fn refuse_required_extensions(path: &Path) -> Result<(), Diagnostic> {
     let Some(required) = file
         .document
         .extensions_required()
-        .find(|e| !SUPPORTED_REQUIRED.contains(e))
+        .find(|e| !crate::gltf_read::is_supported(e))
     else {
         return Ok(());
     };
     let fix = match required {
-        "KHR_mesh_quantization" => {
-            "dequantize it: `gltf-transform dequantize in.glb out.glb` (glTF-Transform's CLI, npm @gltf-transform/cli)"
-        }
-        "EXT_meshopt_compression" => {
-            "export it without meshopt compression (gltfpack without -c, or glTF-Transform without `meshopt`)"
-        }
         "KHR_draco_mesh_compression" => {
-            "export it without Draco compression (Blender's glTF exporter: untick Compression)"
+            "export it without Draco compression (Blender's glTF exporter: untick Compression), or recompress it with meshopt: `gltf-transform meshopt in.glb out.glb` (glTF-Transform's CLI, npm @gltf-transform/cli)"
         }
-        "EXT_texture_webp" => "convert its textures: `gltf-transform png in.glb out.glb`",
+        "KHR_texture_basisu" => {
+            "convert its KTX2 textures to PNG or WebP: `gltf-transform png in.glb out.glb`"
+        }
         _ => "export the file without it",
     };
     Err(error(
@@ -253,28 +250,6 @@ fn refuse_required_extensions(path: &Path) -> Result<(), Diagnostic> {
         ),
         Some(format!("{fix}; nothing was rendered")),
     ))
-}
-
-/// A decoded glTF image as RGBA8; `None` for formats a base colour does not use (16-bit,
-/// float).
-fn rgba_image(data: &gltf::image::Data) -> Option<image::RgbaImage> {
-    use gltf::image::Format;
-    let pixels: Vec<u8> = match data.format {
-        Format::R8G8B8A8 => data.pixels.clone(),
-        Format::R8G8B8 => data
-            .pixels
-            .chunks_exact(3)
-            .flat_map(|p| [p[0], p[1], p[2], 255])
-            .collect(),
-        Format::R8 => data.pixels.iter().flat_map(|v| [*v, *v, *v, 255]).collect(),
-        Format::R8G8 => data
-            .pixels
-            .chunks_exact(2)
-            .flat_map(|p| [p[0], p[0], p[0], p[1]])
-            .collect(),
-        _ => return None,
-    };
-    image::RgbaImage::from_raw(data.width, data.height, pixels)
 }
 
 /// A mesh's morph target names (`extras.targetNames`, the Blender / three.js convention).
@@ -300,14 +275,15 @@ pub fn load_head(
     path: &Path,
 ) -> Result<(ImportedHead, Vec<String>), Diagnostic> {
     refuse_required_extensions(path)?;
-    let (document, buffers, images) = gltf::import(path).map_err(|e| {
+    let file = GltfFile::open(path).map_err(|e| {
         error(
             path,
             format!("cannot read the glTF head: {e}"),
             Some("export a glTF 2.0 (.glb or .gltf) with morph targets".into()),
         )
     })?;
-    let instances = mesh_instances(&document);
+    let document = &file.document;
+    let instances = mesh_instances(document);
     if instances.is_empty() {
         return Err(error(
             path,
@@ -320,56 +296,91 @@ pub fn load_head(
         claimed = check_counts(&instance.mesh, gltf, claimed, path)?;
     }
     let mut rest = Mesh::default();
-    let mut targets: Vec<MorphTarget> = SHAPE_NAMES
-        .iter()
-        .map(|_| MorphTarget {
-            vertices: vec![],
-            deltas: vec![],
-        })
-        .collect();
+    let mut targets: Vec<MorphTarget> =
+        SHAPE_NAMES.iter().map(|_| MorphTarget::default()).collect();
+    // The file's normals are used only if every primitive has them.
+    let mut every_primitive_has_normals = true;
     let mut ignored = vec![];
     let scale = gltf.scale.unwrap_or(1.0);
     // glTF image index → texture layer (1-based; 0 is untextured).
     let mut texture_layers: std::collections::BTreeMap<usize, u32> = Default::default();
-    let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(|d| &d[..]);
+    let fail = |e: String| {
+        error(
+            path,
+            e,
+            Some("export the file again; if it still fails, report it with the file".into()),
+        )
+    };
+    // `n`-component values of an accessor, read through quantization, sparse and meshopt.
+    let vectors = |accessor: &gltf::Accessor<'_>, n: usize| -> Result<Vec<Vec<f32>>, Diagnostic> {
+        let values = file.floats(accessor).map_err(fail)?;
+        let m = accessor.dimensions().multiplicity();
+        if m < n {
+            return Err(fail(format!(
+                "accessor {} has {m} components where {n} are needed",
+                accessor.index()
+            )));
+        }
+        Ok(values.chunks_exact(m).map(|c| c[..n].to_vec()).collect())
+    };
+    let vec3 = |a: &gltf::Accessor<'_>| -> Result<Vec<[f32; 3]>, Diagnostic> {
+        Ok(vectors(a, 3)?
+            .into_iter()
+            .map(|v| [v[0], v[1], v[2]])
+            .collect())
+    };
     for instance in &instances {
         let names = target_names(&instance.mesh);
         // Per skinned vertex its joints' blended matrix; else the node's world matrix.
-        let joint_matrices: Option<Vec<Matrix4<f32>>> = instance.skin.as_ref().map(|skin| {
-            let inverse: Vec<Matrix4<f32>> = skin
-                .reader(get)
-                .read_inverse_bind_matrices()
-                .map(|m| m.map(Matrix4::from).collect())
-                .unwrap_or_default();
-            skin.joints()
-                .enumerate()
-                .map(|(k, joint)| {
-                    let world = instance
-                        .worlds
-                        .get(joint.index())
-                        .copied()
-                        .unwrap_or_else(Matrix4::identity);
-                    world * inverse.get(k).copied().unwrap_or_else(Matrix4::identity)
-                })
-                .collect()
-        });
+        let joint_matrices: Option<Vec<Matrix4<f32>>> = match instance.skin.as_ref() {
+            None => None,
+            Some(skin) => {
+                let inverse: Vec<Matrix4<f32>> = match skin.inverse_bind_matrices() {
+                    Some(a) => vectors(&a, 16)?
+                        .iter()
+                        .map(|m| Matrix4::from_column_slice(m))
+                        .collect(),
+                    None => vec![],
+                };
+                Some(
+                    skin.joints()
+                        .enumerate()
+                        .map(|(k, joint)| {
+                            let world = instance
+                                .worlds
+                                .get(joint.index())
+                                .copied()
+                                .unwrap_or_else(Matrix4::identity);
+                            world * inverse.get(k).copied().unwrap_or_else(Matrix4::identity)
+                        })
+                        .collect(),
+                )
+            }
+        };
         for primitive in instance.mesh.primitives() {
-            let reader = primitive.reader(get);
             let base = rest.positions.len() as u32;
-            let local: Vec<[f32; 3]> = reader
-                .read_positions()
-                .ok_or_else(|| error(path, "a primitive has no POSITION attribute".into(), None))?
-                .collect();
+            let local: Vec<[f32; 3]> =
+                vec3(&primitive.get(&gltf::Semantic::Positions).ok_or_else(|| {
+                    error(path, "a primitive has no POSITION attribute".into(), None)
+                })?)?;
             // The matrix that places each vertex: skinned at the rest pose (Σ wᵢ · joint
             // matrix ᵢ, glTF 2.0 §3.7.3.3), or the node's world transform.
-            let placement: Vec<Matrix4<f32>> = match (
+            let skinning = match (
                 &joint_matrices,
-                reader.read_joints(0),
-                reader.read_weights(0),
+                primitive.get(&gltf::Semantic::Joints(0)),
+                primitive.get(&gltf::Semantic::Weights(0)),
             ) {
-                (Some(joints), Some(indices), Some(weights)) => indices
-                    .into_u16()
-                    .zip(weights.into_f32())
+                (Some(joints), Some(indices), Some(weights)) => Some((
+                    joints,
+                    file.integers(&indices).map_err(fail)?,
+                    vectors(&weights, 4)?,
+                )),
+                _ => None,
+            };
+            let placement: Vec<Matrix4<f32>> = match skinning {
+                Some((joints, indices, weights)) => indices
+                    .chunks_exact(4)
+                    .zip(weights)
                     .map(|(j, w)| {
                         let mut m = Matrix4::zeros();
                         for k in 0..4 {
@@ -380,7 +391,7 @@ pub fn load_head(
                         m
                     })
                     .collect(),
-                _ => vec![instance.world; local.len()],
+                None => vec![instance.world; local.len()],
             };
             if placement.len() != local.len() {
                 return Err(error(
@@ -405,63 +416,95 @@ pub fn load_head(
                     [v.x * scale, v.y * scale, v.z * scale]
                 })
                 .collect();
+            // Normals are placed by the inverse transpose of each vertex's matrix.
+            let normal_matrices: Vec<nalgebra::Matrix3<f32>> = placement
+                .iter()
+                .map(|m| {
+                    let linear = m.fixed_view::<3, 3>(0, 0).into_owned();
+                    linear
+                        .try_inverse()
+                        .map_or(linear, |inverse| inverse.transpose())
+                })
+                .collect();
+            let normals: Option<Vec<[f32; 3]>> = match primitive.get(&gltf::Semantic::Normals) {
+                Some(accessor) => Some(
+                    vec3(&accessor)?
+                        .iter()
+                        .zip(&normal_matrices)
+                        .map(|(n, m)| (m * Vector3::from(*n)).into())
+                        .collect(),
+                ),
+                None => None,
+            };
+            every_primitive_has_normals &= normals.is_some();
             let colour = primitive
                 .material()
                 .pbr_metallic_roughness()
                 .base_color_factor();
-            let colours: Vec<[f32; 4]> = match reader.read_colors(0) {
-                Some(c) => c.into_rgb_f32().map(|c| [c[0], c[1], c[2], 0.15]).collect(),
+            let colours: Vec<[f32; 4]> = match primitive.get(&gltf::Semantic::Colors(0)) {
+                Some(c) => vectors(&c, 3)?
+                    .into_iter()
+                    .map(|c| [c[0], c[1], c[2], 0.15])
+                    .collect(),
                 None => vec![[colour[0], colour[1], colour[2], 0.15]; positions.len()],
             };
             // The base-colour texture, if the material has one and the primitive its UVs.
-            let texture = primitive
+            let texture = match primitive
                 .material()
                 .pbr_metallic_roughness()
                 .base_color_texture()
-                .and_then(|info| {
-                    let image = info.texture().source().index();
-                    let layer = match texture_layers.get(&image) {
-                        Some(layer) => *layer,
-                        None => {
-                            let rgba = rgba_image(images.get(image)?)?;
-                            rest.textures.push(std::sync::Arc::new(rgba));
-                            let layer = rest.textures.len() as u32;
-                            texture_layers.insert(image, layer);
-                            layer
-                        }
-                    };
+            {
+                None => None,
+                Some(info) => {
                     let transform = info.texture_transform();
                     let set = transform
                         .as_ref()
                         .and_then(|t| t.tex_coord())
                         .unwrap_or(info.tex_coord());
-                    let uvs: Vec<[f32; 2]> = reader
-                        .read_tex_coords(set)
-                        .map(|t| t.into_f32().collect())?;
-                    let uvs = match transform {
-                        Some(t) => uvs
-                            .into_iter()
-                            .map(|uv| transformed(uv, t.offset(), t.rotation(), t.scale()))
-                            .collect(),
-                        None => uvs,
-                    };
-                    Some((layer, uvs))
-                });
+                    match primitive.get(&gltf::Semantic::TexCoords(set)) {
+                        None => None,
+                        Some(accessor) => {
+                            let image = file.image_of(&info.texture()).map_err(fail)?;
+                            let layer = match texture_layers.get(&image) {
+                                Some(layer) => *layer,
+                                None => {
+                                    let rgba = file.decode_image(image).map_err(|e| {
+                                        error(path, e, Some("re-export the texture as PNG, JPEG or WebP of at most 16384 pixels a side".into()))
+                                    })?;
+                                    rest.textures.push(std::sync::Arc::new(rgba));
+                                    let layer = rest.textures.len() as u32;
+                                    texture_layers.insert(image, layer);
+                                    layer
+                                }
+                            };
+                            let uvs = vectors(&accessor, 2)?.into_iter().map(|uv| [uv[0], uv[1]]);
+                            let uvs: Vec<[f32; 2]> = match transform {
+                                Some(t) => uvs
+                                    .map(|uv| transformed(uv, t.offset(), t.rotation(), t.scale()))
+                                    .collect(),
+                                None => uvs.collect(),
+                            };
+                            Some((layer, uvs))
+                        }
+                    }
+                }
+            };
             let (layer, uvs) = texture.unwrap_or_else(|| (0, vec![[0.0, 0.0]; positions.len()]));
-            if uvs.len() != positions.len() {
+            if uvs.len() != positions.len() || colours.len() != positions.len() {
                 return Err(error(
                     path,
                     format!(
-                        "mesh `{}`: {} texture coordinates for {} vertices",
+                        "mesh `{}`: {} texture coordinates and {} colours for {} vertices",
                         instance.mesh.name().unwrap_or("?"),
                         uvs.len(),
+                        colours.len(),
                         positions.len()
                     ),
                     None,
                 ));
             }
-            let indices: Vec<u32> = match reader.read_indices() {
-                Some(i) => i.into_u32().collect(),
+            let indices: Vec<u32> = match primitive.indices() {
+                Some(i) => file.integers(&i).map_err(fail)?,
                 None => (0..positions.len() as u32).collect(),
             };
             if let Some(bad) = indices.iter().find(|i| **i as usize >= positions.len()) {
@@ -474,7 +517,7 @@ pub fn load_head(
                     None,
                 ));
             }
-            for (k, (deltas, _, _)) in reader.read_morph_targets().enumerate() {
+            for (k, target) in primitive.morph_targets().enumerate() {
                 let name = names
                     .get(k)
                     .cloned()
@@ -485,14 +528,27 @@ pub fn load_head(
                     }
                     continue;
                 };
+                let moves = match target.positions() {
+                    Some(a) => vec3(&a)?,
+                    None => vec![],
+                };
+                let turns = match (target.normals(), &normals) {
+                    (Some(a), Some(_)) => vec3(&a)?,
+                    _ => vec![],
+                };
                 // One weight drives every mesh that has the target: its deltas join the one
                 // shape, placed as their vertices are.
-                for (v, d) in deltas.into_iter().flatten().enumerate() {
-                    let m = placement.get(v).copied().unwrap_or_else(Matrix4::identity);
-                    let moved = m.transform_vector(&Vector3::from(d)) * scale;
-                    if moved.iter().any(|x| x.abs() > 1e-7) {
+                for v in 0..positions.len() {
+                    let moved = moves.get(v).map_or_else(Vector3::zeros, |d| {
+                        placement[v].transform_vector(&Vector3::from(*d)) * scale
+                    });
+                    let turned = turns
+                        .get(v)
+                        .map_or_else(Vector3::zeros, |d| normal_matrices[v] * Vector3::from(*d));
+                    if moved.iter().chain(turned.iter()).any(|x| x.abs() > 1e-7) {
                         targets[shape].vertices.push(base + v as u32);
-                        targets[shape].deltas.push([moved.x, moved.y, moved.z]);
+                        targets[shape].deltas.push(moved.into());
+                        targets[shape].normal_deltas.push(turned.into());
                     }
                 }
             }
@@ -514,12 +570,21 @@ pub fn load_head(
             rest.texture_of
                 .extend(std::iter::repeat_n(layer, positions.len()));
             rest.uvs.extend(uvs);
+            rest.normals
+                .extend(normals.unwrap_or_else(|| vec![[0.0; 3]; positions.len()]));
             rest.positions.extend(positions);
             rest.colors.extend(colours);
         }
     }
+    if !every_primitive_has_normals {
+        rest.normals.clear();
+        for target in &mut targets {
+            target.normal_deltas.clear();
+        }
+    }
     let mut landmarks = [0u32; 68];
-    for (k, v) in gltf.landmark_vertices.iter().enumerate().take(68) {
+    let given = gltf.landmark_vertices.as_deref().unwrap_or_default();
+    for (k, v) in given.iter().enumerate().take(68) {
         if *v as usize >= rest.positions.len() {
             return Err(error(
                 path,
@@ -554,7 +619,7 @@ pub fn load_head(
         ImportedHead {
             rest,
             targets,
-            landmarks,
+            landmarks: gltf.landmark_vertices.is_some().then_some(landmarks),
         },
         ignored,
     ))
@@ -700,19 +765,19 @@ mod tests {
         let spec = character::built_in("juno").unwrap().spec;
         let rig = Rig::procedural(&spec);
         let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
-        let meshopt = edited(&glb, |json| {
-            json["extensionsUsed"] = serde_json::json!(["EXT_meshopt_compression"]);
-            json["extensionsRequired"] = serde_json::json!(["EXT_meshopt_compression"]);
+        let draco = edited(&glb, |json| {
+            json["extensionsUsed"] = serde_json::json!(["KHR_draco_mesh_compression"]);
+            json["extensionsRequired"] = serde_json::json!(["KHR_draco_mesh_compression"]);
         });
-        let (dir, path, gltf) = written("mien-gltf-required", &meshopt, &rig);
+        let (dir, path, gltf) = written("mien-gltf-required", &draco, &rig);
         let error = load_rig(&spec, &gltf, &path).unwrap_err();
         assert!(
             error
                 .message
-                .contains("requires the extension EXT_meshopt_compression"),
+                .contains("requires the extension KHR_draco_mesh_compression"),
             "{error}"
         );
-        assert!(error.help.unwrap().contains("without meshopt compression"));
+        assert!(error.help.unwrap().contains("without Draco compression"));
         let visemes = edited(&glb, |json| {
             let names: Vec<String> = (0..SHAPE_NAMES.len())
                 .map(|k| format!("viseme_{k}"))
@@ -742,7 +807,7 @@ mod tests {
         std::fs::write(&path, glb).unwrap();
         let gltf = GltfMesh {
             file: path.clone(),
-            landmark_vertices: rig.landmarks.to_vec(),
+            landmark_vertices: rig.landmarks.map(|l| l.to_vec()),
             scale: Some(1.0),
             max_vertices: None,
         };
@@ -767,7 +832,7 @@ mod tests {
             }
         }
         let bad = GltfMesh {
-            landmark_vertices: vec![u32::MAX; 68],
+            landmark_vertices: Some(vec![u32::MAX; 68]),
             ..gltf
         };
         let err = load_rig(&spec, &bad, &path).unwrap_err();
@@ -863,6 +928,13 @@ mod tests {
         push(bytemuck::cast_slice(&identity));
         let uvs: [[f32; 2]; 3] = [[0.25, 0.5], [0.75, 0.5], [0.25, 0.0]];
         push(bytemuck::cast_slice(&uvs));
+        // Views 6 and 7: normals along x, and a target turning the third towards y.
+        push(bytemuck::cast_slice(&[[1.0f32, 0.0, 0.0]; 3]));
+        push(bytemuck::cast_slice(&[
+            [0.0f32; 3],
+            [0.0; 3],
+            [-1.0, 1.0, 0.0],
+        ]));
         // A 2 × 1 base-colour texture, red then blue, as a PNG inside the GLB (last: a PNG's
         // length need not keep the accessors' 4-byte alignment).
         let mut png = Vec::new();
@@ -888,16 +960,16 @@ mod tests {
                 {"name": "joint", "translation": [0.0, 0.0, 5.0], "rotation": [0.0, 0.0, half, half]}
             ],
             "skins": [{"joints": [3], "inverseBindMatrices": 4}],
-            "images": [{"bufferView": 6, "mimeType": "image/png"}],
+            "images": [{"bufferView": 8, "mimeType": "image/png"}],
             "textures": [{"source": 0}],
             "extensionsUsed": ["KHR_texture_transform"],
             "extensionsRequired": ["KHR_texture_transform"],
             "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0,
                 "extensions": {"KHR_texture_transform": {"offset": [0.5, 0.0], "scale": [0.5, 1.0]}}}}}],
             "meshes": [
-                {"name": "face", "primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 5}, "material": 0, "targets": [{"POSITION": 1}]}],
+                {"name": "face", "primitives": [{"attributes": {"POSITION": 0, "NORMAL": 6, "TEXCOORD_0": 5}, "material": 0, "targets": [{"POSITION": 1, "NORMAL": 7}]}],
                  "extras": {"targetNames": ["jawOpen"]}},
-                {"name": "eyes", "primitives": [{"attributes": {"POSITION": 0, "JOINTS_0": 2, "WEIGHTS_0": 3}, "targets": [{"POSITION": 1}]}],
+                {"name": "eyes", "primitives": [{"attributes": {"POSITION": 0, "NORMAL": 6, "JOINTS_0": 2, "WEIGHTS_0": 3}, "targets": [{"POSITION": 1}]}],
                  "extras": {"targetNames": ["Eye_Blink_L"]}}
             ],
             "buffers": [{"byteLength": bin.len()}],
@@ -908,7 +980,9 @@ mod tests {
                 {"bufferView": 2, "componentType": 5123, "count": 3, "type": "VEC4"},
                 {"bufferView": 3, "componentType": 5126, "count": 3, "type": "VEC4"},
                 {"bufferView": 4, "componentType": 5126, "count": 1, "type": "MAT4"},
-                {"bufferView": 5, "componentType": 5126, "count": 3, "type": "VEC2"}
+                {"bufferView": 5, "componentType": 5126, "count": 3, "type": "VEC2"},
+                {"bufferView": 6, "componentType": 5126, "count": 3, "type": "VEC3"},
+                {"bufferView": 7, "componentType": 5126, "count": 3, "type": "VEC3"}
             ]
         });
         let glb = gltf::binary::Glb {
@@ -928,7 +1002,7 @@ mod tests {
         std::fs::write(&path, &glb).unwrap();
         let gltf = GltfMesh {
             file: path.clone(),
-            landmark_vertices: vec![0; 68],
+            landmark_vertices: None,
             scale: Some(1.0),
             max_vertices: None,
         };
@@ -980,6 +1054,27 @@ mod tests {
             turned[0].abs() < 1e-6 && (turned[1] + 1.0).abs() < 1e-6,
             "{turned:?}"
         );
+        // Normals placed by the inverse transpose: the static mesh's scaled ×2 → ×½ (length
+        // only), the skinned mesh's turned 90° about z; the target turns vertex 2 to y.
+        for (k, want) in [[0.5, 0.0, 0.0], [0.0, 1.0, 0.0]].iter().enumerate() {
+            for v in 0..3 {
+                assert!(
+                    close(head.rest.normals[3 * k + v], *want),
+                    "{:?}",
+                    head.rest.normals
+                );
+            }
+        }
+        assert_eq!(jaw.normal_deltas.len(), 1);
+        let spec = character::built_in("juno").unwrap().spec;
+        let rig = Rig::from_parts(&spec, head.rest.clone(), head.targets.clone(), None);
+        let mut weights = vec![0.0; SHAPE_NAMES.len()];
+        weights[crate::arkit::shape_index("jawOpen").unwrap()] = 1.0;
+        let normals = rig.morphed_normals(&weights).unwrap();
+        assert!(
+            close(normals[0], [1.0, 0.0, 0.0]) && close(normals[2], [0.0, 1.0, 0.0]),
+            "{normals:?}"
+        );
         assert_eq!(head.rest.textures.len(), 1);
         assert_eq!(head.rest.textures[0].dimensions(), (2, 1));
         assert_eq!(head.rest.textures[0].get_pixel(1, 0).0, [0, 0, 255, 255]);
@@ -995,7 +1090,7 @@ mod tests {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/vertex-bomb.gltf");
         let gltf = GltfMesh {
             file: path.clone(),
-            landmark_vertices: vec![0; 68],
+            landmark_vertices: None,
             scale: Some(1.0),
             max_vertices: None,
         };
@@ -1017,5 +1112,165 @@ mod tests {
             error.message.contains("above the most a rig can index"),
             "{error}"
         );
+    }
+
+    /// The JSON chunk of a GLB file.
+    fn glb_json(path: &Path) -> serde_json::Value {
+        let bytes = std::fs::read(path).unwrap();
+        let glb = gltf::binary::Glb::from_slice(&bytes).unwrap();
+        serde_json::from_slice(&glb.json).unwrap()
+    }
+
+    /// Reads a committed fixture of `tests/data/web-avatar` at scale 1.
+    fn web_avatar(name: &str) -> (ImportedHead, Vec<String>, serde_json::Value) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/web-avatar")
+            .join(name);
+        let gltf = GltfMesh {
+            file: path.clone(),
+            landmark_vertices: None,
+            scale: Some(1.0),
+            max_vertices: None,
+        };
+        let (head, ignored) =
+            load_head(&gltf, &Default::default(), &path).unwrap_or_else(|e| panic!("{e}"));
+        (head, ignored, glb_json(&path))
+    }
+
+    /// The web-avatar fixtures (`tests/data/web-avatar/make.sh`: juno exported, textured
+    /// and renamed by a glTF-Transform script, its morph targets made sparse accessors, then
+    /// given a lossless WebP texture and meshopt-compressed — which quantizes — by
+    /// glTF-Transform's CLI): the compressed one reads as its source does, every vertex where
+    /// it was (the compressor reorders them), with its texture coordinate, colour and every
+    /// shape's delta, to the quantization's precision, and the same texture pixels.
+    #[test]
+    fn quantized_sparse_meshopt_and_webp_files_read_as_their_source() {
+        let (source, ignored, json) = web_avatar("source.glb");
+        assert!(ignored.is_empty(), "{ignored:?}");
+        let sparse = json["accessors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|a| a.get("sparse").is_some())
+            .count();
+        assert!(
+            sparse >= 52,
+            "the source's 52 morph targets are sparse accessors: {sparse}"
+        );
+        // Other exporters' names were matched; the two removed shapes are missing.
+        for present in ["eyeBlinkLeft", "jawOpen", "mouthSmileRight", "browDownLeft"] {
+            let i = crate::arkit::shape_index(present).unwrap();
+            assert!(!source.targets[i].vertices.is_empty(), "{present}");
+        }
+        for missing in ["tongueOut", "cheekPuff"] {
+            let i = crate::arkit::shape_index(missing).unwrap();
+            assert!(source.targets[i].vertices.is_empty(), "{missing}");
+        }
+        let dense = |head: &ImportedHead| -> Vec<Vec<[f32; 3]>> {
+            head.targets
+                .iter()
+                .map(|t| {
+                    let mut d = vec![[0.0; 3]; head.rest.positions.len()];
+                    for (v, delta) in t.vertices.iter().zip(&t.deltas) {
+                        d[*v as usize] = *delta;
+                    }
+                    d
+                })
+                .collect()
+        };
+        let source_deltas = dense(&source);
+        for (name, extensions) in [(
+            "juno_web.glb",
+            &[
+                "EXT_meshopt_compression",
+                "EXT_texture_webp",
+                "KHR_mesh_quantization",
+            ][..],
+        )] {
+            let (head, ignored, json) = web_avatar(name);
+            assert!(ignored.is_empty(), "{name}: {ignored:?}");
+            // The fixture really is written with what it tests.
+            let required: Vec<&str> = json["extensionsRequired"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(|e| e.as_str())
+                .collect();
+            for e in extensions {
+                assert!(required.contains(e), "{name} requires {required:?}");
+            }
+            let accessors = json["accessors"].as_array().unwrap();
+            assert!(
+                accessors
+                    .iter()
+                    .any(|a| a["componentType"] != 5126 && a["type"] == "VEC3"),
+                "{name} has integer vectors"
+            );
+            let n = source.rest.positions.len();
+            assert_eq!(head.rest.positions.len(), n, "{name}");
+            assert_eq!(head.rest.indices.len(), source.rest.indices.len(), "{name}");
+            // Each vertex matched to the source vertex nearest in position, texture
+            // coordinate and colour, through a grid of 0.01-unit cells.
+            let key = |p: [f32; 3]| p.map(|x| (x / 0.01).floor() as i64);
+            let mut grid: std::collections::HashMap<[i64; 3], Vec<usize>> = Default::default();
+            for (i, p) in source.rest.positions.iter().enumerate() {
+                grid.entry(key(*p)).or_default().push(i);
+            }
+            let deltas = dense(&head);
+            // Vertices can coincide at rest (the lips' inner contours), so every shape's
+            // delta counts too.
+            let distance = |a: usize, b: usize| {
+                let (p, q) = (head.rest.positions[a], source.rest.positions[b]);
+                let (u, w) = (head.rest.uvs[a], source.rest.uvs[b]);
+                let (c, e) = (head.rest.colors[a], source.rest.colors[b]);
+                (0..3)
+                    .map(|k| (p[k] - q[k]).powi(2) + (c[k] - e[k]).powi(2))
+                    .sum::<f32>()
+                    + (0..2).map(|k| (u[k] - w[k]).powi(2)).sum::<f32>()
+                    + deltas
+                        .iter()
+                        .zip(&source_deltas)
+                        .map(|(t, s)| (0..3).map(|k| (t[a][k] - s[b][k]).powi(2)).sum::<f32>())
+                        .sum::<f32>()
+            };
+            let mut worst = [0.0f32; 4];
+            for a in 0..n {
+                let [x, y, z] = key(head.rest.positions[a]);
+                let b = (-1..=1)
+                    .flat_map(|i| {
+                        (-1..=1).flat_map(move |j| (-1..=1).map(move |k| [x + i, y + j, z + k]))
+                    })
+                    .filter_map(|cell| grid.get(&cell))
+                    .flatten()
+                    .copied()
+                    .min_by(|&b, &c| distance(a, b).total_cmp(&distance(a, c)))
+                    .unwrap_or_else(|| {
+                        panic!("{name}: vertex {a} is far from every source vertex")
+                    });
+                let gap = |p: &[f32], q: &[f32]| {
+                    p.iter()
+                        .zip(q)
+                        .map(|(x, y)| (x - y).abs())
+                        .fold(0.0f32, f32::max)
+                };
+                worst[0] = worst[0].max(gap(&head.rest.positions[a], &source.rest.positions[b]));
+                worst[1] = worst[1].max(gap(&head.rest.uvs[a], &source.rest.uvs[b]));
+                worst[2] =
+                    worst[2].max(gap(&head.rest.colors[a][..3], &source.rest.colors[b][..3]));
+                for (t, s) in deltas.iter().zip(&source_deltas) {
+                    worst[3] = worst[3].max(gap(&t[a], &s[b]));
+                }
+                assert_eq!(head.rest.texture_of[a], source.rest.texture_of[b], "{name}");
+            }
+            // 14-bit positions over a head ~2.5 units across, 12-bit UVs, 8-bit colours.
+            assert!(worst[0] < 1e-3 && worst[3] < 1e-3, "{name}: {worst:?}");
+            assert!(worst[1] < 1e-3, "{name}: {worst:?}");
+            assert!(worst[2] < 0.01, "{name}: {worst:?}");
+            assert_eq!(head.rest.textures.len(), 1, "{name}");
+            assert_eq!(
+                head.rest.textures[0], source.rest.textures[0],
+                "{name}: lossless"
+            );
+        }
     }
 }

@@ -107,7 +107,7 @@ mod tests {
         let positions = rig.evaluate(&weights);
         let marks = project(
             &positions,
-            &rig.landmarks,
+            rig.landmark_vertices().unwrap(),
             &head_pose_matrix(0.0, 0.0, 0.0),
             &Camera::default(),
             512,

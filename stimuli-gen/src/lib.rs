@@ -13,6 +13,7 @@ pub mod evaluate;
 pub mod face;
 pub mod generate;
 pub mod gltf_head;
+pub mod gltf_read;
 pub mod landmarks;
 pub mod learned;
 pub mod mesh;

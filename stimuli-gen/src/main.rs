@@ -349,7 +349,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 out.display(),
                 rig.rest.positions.len(),
                 rig.targets.len(),
-                rig.landmarks
+                rig.landmarks.map(|l| l.to_vec()).unwrap_or_default()
             );
             Ok(())
         }
@@ -428,7 +428,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             renderer.set_mesh(&rig.rest);
             let positions = rig.evaluate(&weights);
             let weld = render::weld_map(&rig.rest.positions);
-            let normals = render::vertex_normals(&positions, &rig.rest.indices, &weld);
+            let normals = rig
+                .morphed_normals(&weights)
+                .unwrap_or_else(|| render::vertex_normals(&positions, &rig.rest.indices, &weld));
             let rgb = renderer.render(
                 &positions,
                 &normals,

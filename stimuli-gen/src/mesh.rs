@@ -6,6 +6,9 @@
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Mesh {
     pub positions: Vec<[f32; 3]>,
+    /// The file's vertex normals (a glTF head's NORMAL, placed with the mesh, not yet
+    /// normalized); empty: the renderer computes them from the posed mesh each frame.
+    pub normals: Vec<[f32; 3]>,
     pub colors: Vec<[f32; 4]>,
     pub indices: Vec<u32>,
     /// Texture coordinates per vertex (glTF's TEXCOORD_0); empty for an untextured mesh.
@@ -31,8 +34,11 @@ pub enum Alpha {
 }
 
 /// One morph target, stored sparsely: the vertices it moves and by how much.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct MorphTarget {
     pub vertices: Vec<u32>,
     pub deltas: Vec<[f32; 3]>,
+    /// How it turns the normals of `vertices` (a glTF target's NORMAL), one per vertex; empty
+    /// where the head's normals are computed from the posed mesh.
+    pub normal_deltas: Vec<[f32; 3]>,
 }

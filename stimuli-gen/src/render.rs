@@ -208,6 +208,8 @@ impl Renderer {
             address_mode_v: wgpu::AddressMode::Repeat,
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
+            // Trilinear: a 1024² avatar texture seen at 512 px would alias without mipmaps.
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
         let bind_group = textures_bind_group(&device, &queue, &layout, &uniforms, &sampler, &[]);
@@ -576,7 +578,10 @@ fn textures_bind_group(
         side(image::RgbaImage::width),
         side(image::RgbaImage::height),
     );
-    let layers = textures.len() as u32 + 1;
+    // At least two layers: wgpu's GL backend makes a one-layer texture a plain 2D texture,
+    // which a 2D-array view then samples as black (an untextured mesh rendered black there).
+    let layers = (textures.len() as u32 + 1).max(2);
+    let mip_levels = 32 - width.max(height).leading_zeros();
     let texture = device.create_texture(&wgpu::TextureDescriptor {
         label: Some("base colour"),
         size: wgpu::Extent3d {
@@ -584,7 +589,7 @@ fn textures_bind_group(
             height,
             depth_or_array_layers: layers,
         },
-        mip_level_count: 1,
+        mip_level_count: mip_levels,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
         format: wgpu::TextureFormat::Rgba8UnormSrgb,
@@ -595,43 +600,45 @@ fn textures_bind_group(
     for layer in 0..layers {
         let source: &image::RgbaImage = match layer {
             0 => &white,
-            k => &textures[k as usize - 1],
+            k => textures.get(k as usize - 1).map_or(&white, |t| t.as_ref()),
         };
-        let resized;
-        let pixels = if source.dimensions() == (width, height) {
-            source
+        let mut level = if source.dimensions() == (width, height) {
+            source.clone()
         } else {
-            resized = image::imageops::resize(
-                source,
-                width,
-                height,
-                image::imageops::FilterType::Triangle,
-            );
-            &resized
+            image::imageops::resize(source, width, height, image::imageops::FilterType::Triangle)
         };
-        queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d {
-                    x: 0,
-                    y: 0,
-                    z: layer,
+        // Each mip level halves the one above (a triangle filter on the sRGB values: a
+        // slight darkening at sharp edges, which the tests and the eye do not see at 512 px).
+        for mip in 0..mip_levels {
+            if mip > 0 {
+                let (w, h) = ((width >> mip).max(1), (height >> mip).max(1));
+                level =
+                    image::imageops::resize(&level, w, h, image::imageops::FilterType::Triangle);
+            }
+            queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &texture,
+                    mip_level: mip,
+                    origin: wgpu::Origin3d {
+                        x: 0,
+                        y: 0,
+                        z: layer,
+                    },
+                    aspect: wgpu::TextureAspect::All,
                 },
-                aspect: wgpu::TextureAspect::All,
-            },
-            pixels.as_raw(),
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(4 * width),
-                rows_per_image: Some(height),
-            },
-            wgpu::Extent3d {
-                width,
-                height,
-                depth_or_array_layers: 1,
-            },
-        );
+                level.as_raw(),
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(4 * level.width()),
+                    rows_per_image: Some(level.height()),
+                },
+                wgpu::Extent3d {
+                    width: level.width(),
+                    height: level.height(),
+                    depth_or_array_layers: 1,
+                },
+            );
+        }
     }
     let view = texture.create_view(&wgpu::TextureViewDescriptor {
         dimension: Some(wgpu::TextureViewDimension::D2Array),
@@ -745,6 +752,7 @@ mod tests {
             })
         });
         let mesh = crate::mesh::Mesh {
+            normals: vec![],
             positions: vec![
                 [-0.5, -0.5, 0.0],
                 [0.5, -0.5, 0.0],

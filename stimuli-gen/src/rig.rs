@@ -133,11 +133,25 @@ pub struct Rig {
     pub rest: Mesh,
     /// Indexed like [`SHAPE_NAMES`].
     pub targets: Vec<MorphTarget>,
-    pub landmarks: [u32; 68],
+    /// The 68 iBUG landmark vertices; `None` for an imported head whose file does not give
+    /// them (it can be posed, not tracked: `generate` refuses it before writing).
+    pub landmarks: Option<[u32; 68]>,
     pub controllers: Vec<RigController>,
     /// The SVD of the controllers' gain matrix, made on first use by
     /// [`Rig::controllers_from_weights`] (which runs once per rendered frame).
     pub gain_svd: OnceLock<SVD<f64, Dyn, Dyn>>,
+}
+
+/// `jawOpen` → `jaw_open`: an ARKit name as a controller name (lowercase identifier).
+fn snake_case(name: &str) -> String {
+    let mut out = String::new();
+    for c in name.chars() {
+        if c.is_ascii_uppercase() {
+            out.push('_');
+        }
+        out.push(c.to_ascii_lowercase());
+    }
+    out
 }
 
 impl Rig {
@@ -149,10 +163,7 @@ impl Rig {
             .map(|name| {
                 let posed = face::build(spec, &shape_pose(name));
                 debug_assert_eq!(posed.mesh.positions.len(), rest.mesh.positions.len());
-                let mut target = MorphTarget {
-                    vertices: vec![],
-                    deltas: vec![],
-                };
+                let mut target = MorphTarget::default();
                 for (i, (a, b)) in rest
                     .mesh
                     .positions
@@ -169,25 +180,54 @@ impl Rig {
                 target
             })
             .collect();
-        Self::from_parts(spec, rest.mesh, targets, rest.landmarks)
+        Self::from_parts(spec, rest.mesh, targets, Some(rest.landmarks))
     }
 
     /// A rig from a head's parts (an imported glTF head, say) and the character file's
-    /// controllers.
+    /// controllers; a file that declares none gets one per blendshape the head has, named
+    /// in snake case (`jawOpen` → `jaw_open`) and driving it with gain 1.
     pub fn from_parts(
         spec: &CharacterSpec,
         rest: Mesh,
         targets: Vec<MorphTarget>,
-        landmarks: [u32; 68],
+        landmarks: Option<[u32; 68]>,
     ) -> Self {
+        let controllers = if spec.controllers.is_empty() {
+            Self::shape_controllers(&targets)
+        } else {
+            Self::procedural_controllers(spec)
+        };
         Self {
             name: spec.name.clone(),
             rest,
             targets,
             landmarks,
-            controllers: Self::procedural_controllers(spec),
+            controllers,
             gain_svd: OnceLock::new(),
         }
+    }
+
+    /// The 68 landmark vertices, or why this rig cannot be tracked without them.
+    pub fn landmark_vertices(&self) -> Result<&[u32; 68], String> {
+        self.landmarks.as_ref().ok_or_else(|| {
+            format!(
+                "character `{}` has no landmark vertices: its landmark tracks and the learned methods (nrt, rt) need its 68 iBUG points; give them as `landmark_vertices` in its [gltf] section (`stimuli-gen pose` renders it without)",
+                self.name
+            )
+        })
+    }
+
+    /// One controller per blendshape that moves a vertex, driving it alone.
+    fn shape_controllers(targets: &[MorphTarget]) -> Vec<RigController> {
+        targets
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| !t.vertices.is_empty())
+            .map(|(i, _)| RigController {
+                name: snake_case(SHAPE_NAMES[i]),
+                drives: vec![(i, 1.0)],
+            })
+            .collect()
     }
 
     /// The controllers a character file declares, resolved to blendshape indices.
@@ -206,6 +246,34 @@ impl Rig {
     }
 
     /// Vertex positions for blendshape weights indexed like [`SHAPE_NAMES`].
+    /// The posed mesh's normals from the file's normals and its targets' normal deltas,
+    /// `normalize(n + Σ weight_i · Δn_i)` (glTF 2.0 §3.7.2.2, as for positions); `None` where
+    /// the head has no normals of its own (then they come from the posed positions).
+    pub fn morphed_normals(&self, weights: &[f32]) -> Option<Vec<[f32; 3]>> {
+        if self.rest.normals.len() != self.rest.positions.len() {
+            return None;
+        }
+        let mut normals = self.rest.normals.clone();
+        for (target, &w) in self.targets.iter().zip(weights) {
+            if w == 0.0 || target.normal_deltas.len() != target.vertices.len() {
+                continue;
+            }
+            for (&v, d) in target.vertices.iter().zip(&target.normal_deltas) {
+                let n = &mut normals[v as usize];
+                for k in 0..3 {
+                    n[k] += w * d[k];
+                }
+            }
+        }
+        for n in &mut normals {
+            let length = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            if length > f32::EPSILON {
+                *n = n.map(|x| x / length);
+            }
+        }
+        Some(normals)
+    }
+
     pub fn evaluate(&self, weights: &[f32]) -> Vec<[f32; 3]> {
         let mut positions = self.rest.positions.clone();
         for (target, &w) in self.targets.iter().zip(weights) {
@@ -287,6 +355,34 @@ pub fn from_arkit(weights: &arkit::Weights) -> Vec<f32> {
 mod tests {
     use super::*;
     use crate::character;
+
+    /// A head whose character file declares no controllers gets one per blendshape it has,
+    /// named in snake case and driving that shape alone.
+    #[test]
+    fn a_rig_without_declared_controllers_has_one_per_shape_present() {
+        let mut spec = character::built_in("juno").unwrap().spec;
+        let juno = Rig::procedural(&spec);
+        spec.controllers.clear();
+        let mut targets = juno.targets.clone();
+        let tongue = shape_index("tongueOut").unwrap();
+        targets[tongue].vertices.clear();
+        targets[tongue].deltas.clear();
+        let rig = Rig::from_parts(&spec, juno.rest.clone(), targets, None);
+        assert_eq!(rig.controllers.len(), SHAPE_NAMES.len() - 1);
+        let jaw = rig
+            .controllers
+            .iter()
+            .find(|c| c.name == "jaw_open")
+            .unwrap();
+        assert_eq!(jaw.drives, [(shape_index("jawOpen").unwrap(), 1.0)]);
+        assert!(rig.controllers.iter().all(|c| c.name != "tongue_out"));
+        assert!(rig.controllers.iter().any(|c| c.name == "eye_blink_left"));
+        assert!(
+            rig.landmark_vertices()
+                .unwrap_err()
+                .contains("no landmark vertices")
+        );
+    }
 
     #[test]
     fn every_blendshape_moves_the_mesh() {

@@ -27,15 +27,25 @@ pub fn load(file: &CharacterFile) -> Result<(Rig, Vec<String>), Diagnostic> {
     }
 }
 
-/// The face box of a rig: the bounds (min, max) of every vertex a blendshape moves.
+/// The face box of a rig: the bounds (min, max) of every vertex a blendshape moves by at
+/// least a tenth of that blendshape's largest movement. The tenth leaves out the skin a shape
+/// only drags along (the scalp under `browInnerUp`, the neck under `jawOpen`), which would
+/// frame an avatar's face smaller than a built-in's.
 fn face_box(rest: &Mesh, targets: &[MorphTarget]) -> Option<([f32; 3], [f32; 3])> {
     let mut bounds: Option<([f32; 3], [f32; 3])> = None;
-    for v in targets.iter().flat_map(|t| &t.vertices) {
-        let p = rest.positions.get(*v as usize)?;
-        let (lo, hi) = bounds.get_or_insert((*p, *p));
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
+    let length = |d: &[f32; 3]| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    for target in targets {
+        let largest = target.deltas.iter().map(length).fold(0.0f32, f32::max);
+        for (v, d) in target.vertices.iter().zip(&target.deltas) {
+            if length(d) < 0.1 * largest {
+                continue;
+            }
+            let p = rest.positions.get(*v as usize)?;
+            let (lo, hi) = bounds.get_or_insert((*p, *p));
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
         }
     }
     bounds

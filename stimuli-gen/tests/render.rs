@@ -466,8 +466,8 @@ fn a_character_the_import_cannot_read_stops_the_render_before_writing() {
         // The file now requires an extension (the GLB is written again, with its chunk lengths).
         let parsed = gltf::binary::Glb::from_slice(&glb).unwrap();
         let mut json: serde_json::Value = serde_json::from_slice(&parsed.json).unwrap();
-        json["extensionsUsed"] = serde_json::json!(["KHR_mesh_quantization"]);
-        json["extensionsRequired"] = serde_json::json!(["KHR_mesh_quantization"]);
+        json["extensionsUsed"] = serde_json::json!(["KHR_draco_mesh_compression"]);
+        json["extensionsRequired"] = serde_json::json!(["KHR_draco_mesh_compression"]);
         gltf::binary::Glb {
             header: parsed.header,
             json: std::borrow::Cow::Owned(serde_json::to_vec(&json).unwrap()),
@@ -477,32 +477,43 @@ fn a_character_the_import_cannot_read_stops_the_render_before_writing() {
         .unwrap()
     });
     let out = dir.join("stimuli");
-    let refused = bin()
-        .args([
-            "render",
-            "--size",
-            "64",
-            "--duration",
-            "0.2",
-            "--only",
-            "character=juno",
-            "--only",
-            "method=blendshape",
-            "--characters",
-        ])
-        .arg(&dir)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&refused.stderr);
-    assert_eq!(refused.status.code(), Some(1), "{err}");
+    // juno's blendshape stimuli rendered with the characters of `dir`: refused (exit 1), with
+    // what stderr says, and nothing written.
+    let refused = || {
+        let done = bin()
+            .args(["render", "--size", "64", "--duration", "0.2"])
+            .args(["--only", "character=juno", "--only", "method=blendshape"])
+            .arg("--characters")
+            .arg(&dir)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&done.stderr).into_owned();
+        assert_eq!(done.status.code(), Some(1), "{err}");
+        assert!(!out.exists(), "nothing written");
+        err
+    };
+    let err = refused();
     assert!(
-        err.contains("juno.glb") && err.contains("requires the extension KHR_mesh_quantization"),
+        err.contains("juno.glb")
+            && err.contains("requires the extension KHR_draco_mesh_compression"),
         "{err}"
     );
-    assert!(err.contains("gltf-transform dequantize"), "{err}");
-    assert!(!out.exists(), "nothing written");
+    assert!(err.contains("without Draco compression"), "{err}");
+    // A character file of five lines (the committed web avatar, no landmarks) poses, but a
+    // render needs its landmarks for the tracks: refused before writing, saying so.
+    let web = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/web-avatar/juno_web.glb");
+    std::fs::write(
+        dir.join("juno.toml"),
+        format!("format_version = 1\nname = \"juno\"\nlabel = \"Juno\"\n[gltf]\nfile = {web:?}\n"),
+    )
+    .unwrap();
+    let err = refused();
+    assert!(
+        err.contains("juno.toml") && err.contains("character `juno` has no landmark vertices"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -534,8 +545,99 @@ fn juno_as_gltf(dir: &Path, name: &str, edit: impl FnOnce(Vec<u8>) -> Vec<u8>) {
         dir.join(format!("{name}.toml")),
         format!(
             "{juno}\n[gltf]\nfile = \"juno.glb\"\nlandmark_vertices = {:?}\n",
-            landmarks.to_vec()
+            landmarks.unwrap().to_vec()
         ),
     )
     .unwrap();
+}
+
+/// The shared Ready Player Me avatar (10 meshes, a skin of 67 joints, 17 JPEG textures, 52
+/// ARKit and 15 viseme targets on head, eyes and teeth), from a character file of five lines:
+/// every ARKit shape found, and posed at rest and with an expression as a textured face that
+/// fills the frame. Ignored, with why, where `../shared` is not beside the checkout.
+#[test]
+#[cfg_attr(
+    not(shared_avatar),
+    ignore = "needs ../shared/characters/brunette-t.glb beside the checkout (test data, never copied in)"
+)]
+fn the_shared_avatar_poses_from_a_five_line_character_file() {
+    let avatar =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/characters/brunette-t.glb");
+    let dir = scratch("shared-avatar");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("brunette.toml"),
+        format!(
+            "format_version = 1\nname = \"brunette\"\nlabel = \"Ready Player Me avatar\"\n[gltf]\nfile = {:?}\n",
+            avatar.canonicalize().unwrap()
+        ),
+    )
+    .unwrap();
+    let check = bin()
+        .args(["characters", "--check", "brunette", "--characters"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&check.stdout);
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    assert!(report.contains("52 of the 52 ARKit"), "{report}");
+    let pose = |name: &str, set: &[&str]| -> image::RgbImage {
+        let out = dir.join(name);
+        let mut command = bin();
+        command
+            .args([
+                "pose",
+                "--character",
+                "brunette",
+                "--size",
+                "128",
+                "--characters",
+            ])
+            .arg(&dir)
+            .arg("--out")
+            .arg(&out);
+        for s in set {
+            command.args(["--set", s]);
+        }
+        let done = command.output().unwrap();
+        assert!(
+            done.status.success(),
+            "{}",
+            String::from_utf8_lossy(&done.stderr)
+        );
+        image::open(&out).unwrap().to_rgb8()
+    };
+    let rest = pose("rest.png", &[]);
+    let smile = pose(
+        "smile.png",
+        &[
+            "jawOpen=0.5",
+            "mouthSmileLeft=1",
+            "mouthSmileRight=1",
+            "eyeBlinkLeft=1",
+            "eyeBlinkRight=1",
+        ],
+    );
+    let background = *rest.get_pixel(0, 0);
+    let face = rest.pixels().filter(|p| **p != background).count();
+    assert!(
+        face as f64 > 0.35 * (128.0 * 128.0),
+        "the face fills the frame: {face} of 16384 pixels"
+    );
+    let colours: std::collections::BTreeSet<[u8; 3]> = rest.pixels().map(|p| p.0).collect();
+    assert!(colours.len() > 2000, "textured: {} colours", colours.len());
+    let changed = rest
+        .pixels()
+        .zip(smile.pixels())
+        .filter(|(a, b)| a.0.iter().zip(b.0).any(|(x, y)| x.abs_diff(y) > 24))
+        .count();
+    assert!(
+        changed > 200,
+        "the expression moves the face: {changed} pixels"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -59,19 +59,20 @@ pub struct LandmarkRig {
 }
 
 impl LandmarkRig {
-    pub fn new(rig: &Rig) -> Self {
-        let rest = rig.landmarks.map(|v| rig.rest.positions[v as usize]);
+    pub fn new(rig: &Rig) -> anyhow::Result<Self> {
+        let landmarks = *rig.landmark_vertices().map_err(anyhow::Error::msg)?;
+        let rest = landmarks.map(|v| rig.rest.positions[v as usize]);
         let deltas = rig
             .targets
             .iter()
             .map(|t| {
-                rig.landmarks.map(|v| match t.vertices.binary_search(&v) {
+                landmarks.map(|v| match t.vertices.binary_search(&v) {
                     Ok(i) => t.deltas[i],
                     Err(_) => [0.0; 3],
                 })
             })
             .collect();
-        Self { rest, deltas }
+        Ok(Self { rest, deltas })
     }
 
     pub fn positions(&self, weights: &[f32]) -> [[f32; 3]; 68] {
@@ -330,7 +331,7 @@ pub fn train(
     scale: Scale,
 ) -> anyhow::Result<Models> {
     let started = std::time::Instant::now();
-    let performer_lm = LandmarkRig::new(performer);
+    let performer_lm = LandmarkRig::new(performer)?;
     let human = human_database(&performer_lm, seed, scale.human_per_cell);
     let standardise =
         Standardise::fit(&human.iter().map(|e| e.features.clone()).collect::<Vec<_>>());
@@ -368,7 +369,7 @@ pub fn train(
         .insert("emotion".into(), (curve[0], curve[curve.len() - 1]));
     let mut characters: Vec<(&str, &Rig, Vec<Entry>)> = vec![];
     for (k, (name, rig)) in std::iter::once(&primary).chain(secondaries).enumerate() {
-        let lm = LandmarkRig::new(rig);
+        let lm = LandmarkRig::new(rig)?;
         let db = character_database(rig, &lm, seed + 100 + k as u64, scale.character_per_emotion);
         metrics.character_entries.insert(name.to_string(), db.len());
         metrics
@@ -705,13 +706,13 @@ mod tests {
     #[test]
     fn the_landmark_rig_matches_the_full_rig() {
         let rig = Rig::procedural(&character::built_in("mira").unwrap().spec);
-        let lm = LandmarkRig::new(&rig);
+        let lm = LandmarkRig::new(&rig).unwrap();
         let w = from_arkit(&prototype("surprise").unwrap());
         let full = rig.evaluate(&w);
         let fast = lm.positions(&w);
         for k in 0..68 {
             for c in 0..3 {
-                assert!((full[rig.landmarks[k] as usize][c] - fast[k][c]).abs() < 1e-6);
+                assert!((full[rig.landmarks.unwrap()[k] as usize][c] - fast[k][c]).abs() < 1e-6);
             }
         }
     }
