@@ -965,11 +965,13 @@ mod tests {
             "extensionsUsed": ["KHR_texture_transform"],
             "extensionsRequired": ["KHR_texture_transform"],
             "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0,
-                "extensions": {"KHR_texture_transform": {"offset": [0.5, 0.0], "scale": [0.5, 1.0]}}}}}],
+                "extensions": {"KHR_texture_transform": {"offset": [0.5, 0.0], "scale": [0.5, 1.0]}}}},
+                "alphaMode": "BLEND"},
+                {"pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 0.8]}, "alphaMode": "MASK", "alphaCutoff": 0.3}],
             "meshes": [
                 {"name": "face", "primitives": [{"attributes": {"POSITION": 0, "NORMAL": 6, "TEXCOORD_0": 5}, "material": 0, "targets": [{"POSITION": 1, "NORMAL": 7}]}],
                  "extras": {"targetNames": ["jawOpen"]}},
-                {"name": "eyes", "primitives": [{"attributes": {"POSITION": 0, "NORMAL": 6, "JOINTS_0": 2, "WEIGHTS_0": 3}, "targets": [{"POSITION": 1}]}],
+                {"name": "eyes", "primitives": [{"attributes": {"POSITION": 0, "NORMAL": 6, "JOINTS_0": 2, "WEIGHTS_0": 3}, "material": 1, "targets": [{"POSITION": 1}]}],
                  "extras": {"targetNames": ["Eye_Blink_L"]}}
             ],
             "buffers": [{"byteLength": bin.len()}],
@@ -1074,6 +1076,15 @@ mod tests {
         assert!(
             close(normals[0], [1.0, 0.0, 0.0]) && close(normals[2], [0.0, 1.0, 0.0]),
             "{normals:?}"
+        );
+        // Each material's alpha mode, per vertex: the face blended, the eyes cut out.
+        assert_eq!(head.rest.alpha_of[..3], [Alpha::Blend { opacity: 1.0 }; 3]);
+        assert_eq!(
+            head.rest.alpha_of[3..],
+            [Alpha::Mask {
+                cutoff: 0.3,
+                opacity: 0.8
+            }; 3]
         );
         assert_eq!(head.rest.textures.len(), 1);
         assert_eq!(head.rest.textures[0].dimensions(), (2, 1));
