@@ -159,6 +159,10 @@ pub struct GltfMesh {
     /// such as a photogrammetry scan.
     #[serde(default)]
     pub max_vertices: Option<u64>,
+    /// The skeleton joint a performance's head rotation turns (default: the joint named
+    /// `Head`, in any case and after any namespace, e.g. `mixamorig:Head`, `CC_Base_Head`).
+    #[serde(default)]
+    pub head_joint: Option<String>,
 }
 
 /// One rig controller: a named slider in `[0, 1]` that drives blendshapes with gains.

@@ -88,8 +88,57 @@ pub fn compose(tiles: &[Tile], columns: &[String], size: u32) -> anyhow::Result<
     Ok(bytes)
 }
 
+/// The 68 landmarks drawn on a render as yellow dots, each numbered (the review image of
+/// `stimuli-gen landmarks`).
+pub fn numbered_landmarks(
+    image: &mut image::RgbImage,
+    points: &[[f32; 2]; 68],
+) -> anyhow::Result<()> {
+    let font = FontRef::try_from_slice(epaint_default_fonts::UBUNTU_LIGHT)?;
+    let px = (image.width() as f32 / 64.0).max(9.0);
+    for (k, p) in points.iter().enumerate() {
+        let (x, y) = (p[0].round() as i64, p[1].round() as i64);
+        for dy in -2i64..=2 {
+            for dx in -2i64..=2 {
+                let (u, v) = (x + dx, y + dy);
+                if dx * dx + dy * dy <= 5
+                    && u >= 0
+                    && v >= 0
+                    && (u as u32) < image.width()
+                    && (v as u32) < image.height()
+                {
+                    image.put_pixel(u as u32, v as u32, image::Rgb([255, 220, 0]));
+                }
+            }
+        }
+        draw_text(
+            image,
+            &font,
+            &k.to_string(),
+            (x + 3).max(0) as u32,
+            (y - px as i64).max(0) as u32,
+            px,
+            [255, 220, 0],
+        );
+    }
+    Ok(())
+}
+
 /// Draws `s` with its top-left at (x, y), light grey on the dark background.
 fn text(img: &mut image::RgbImage, font: &FontRef, s: &str, x: u32, y: u32, px: f32) {
+    draw_text(img, font, s, x, y, px, [225, 225, 225]);
+}
+
+/// Draws `s` with its top-left at (x, y) in `colour`.
+fn draw_text(
+    img: &mut image::RgbImage,
+    font: &FontRef,
+    s: &str,
+    x: u32,
+    y: u32,
+    px: f32,
+    colour: [u8; 3],
+) {
     let scaled = font.as_scaled(PxScale::from(px));
     let mut caret = x as f32;
     let baseline = y as f32 + scaled.ascent();
@@ -110,9 +159,9 @@ fn text(img: &mut image::RgbImage, font: &FontRef, s: &str, x: u32, y: u32, px: 
                     && (px_y as u32) < img.height()
                 {
                     let p = img.get_pixel_mut(px_x as u32, px_y as u32);
-                    for k in 0..3 {
-                        let v = p.0[k] as f32 + (225.0 - p.0[k] as f32) * coverage;
-                        p.0[k] = v as u8;
+                    for (channel, target) in p.0.iter_mut().zip(colour) {
+                        let v = *channel as f32 + (target as f32 - *channel as f32) * coverage;
+                        *channel = v as u8;
                     }
                 }
             });

@@ -536,11 +536,12 @@ pub fn render_protocol(
         let mut apex_rgb = None;
         for &f in &frame_range {
             let frame = &performance.frames[f];
-            let model =
-                crate::camera::head_pose_matrix(frame.head[0], frame.head[1], frame.head[2]);
-            let positions = rig.evaluate(&weights[f]);
-            let normals = rig
-                .morphed_normals(&weights[f])
+            let crate::rig::Posed {
+                positions,
+                normals,
+                model,
+            } = rig.posed(&weights[f], frame.head);
+            let normals = normals
                 .unwrap_or_else(|| render::vertex_normals(&positions, &rig.rest.indices, weld));
             let begun = Instant::now();
             let rgb = renderer.render(&positions, &normals, &rig.rest.colors, &model)?;

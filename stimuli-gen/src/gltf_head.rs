@@ -20,7 +20,7 @@ use nalgebra::{Matrix4, Vector3};
 use crate::arkit::SHAPE_NAMES;
 use crate::character::GltfMesh;
 use crate::gltf_read::GltfFile;
-use crate::mesh::{Alpha, Mesh, MorphTarget};
+use crate::mesh::{Alpha, HeadBone, Mesh, MorphTarget};
 
 /// A glTF head as read: the rest mesh in head units, one morph target per rig blendshape
 /// (indexed like [`SHAPE_NAMES`]; empty where the file has no such target) and the 68
@@ -31,6 +31,8 @@ pub struct ImportedHead {
     pub rest: Mesh,
     pub targets: Vec<MorphTarget>,
     pub landmarks: Option<[u32; 68]>,
+    /// The skeleton's head joint, where the file has one (a performance turns it).
+    pub head: Option<HeadBone>,
 }
 
 fn error(path: &Path, message: String, help: Option<String>) -> Diagnostic {
@@ -146,10 +148,69 @@ fn check_counts(
 /// A mesh as the scene places it: the node's world matrix, its skin, and every node's world
 /// matrix (for the skin's joints).
 struct MeshInstance<'a> {
+    node: usize,
     mesh: gltf::Mesh<'a>,
     world: Matrix4<f32>,
     skin: Option<gltf::Skin<'a>>,
     worlds: std::rc::Rc<Vec<Matrix4<f32>>>,
+}
+
+/// The name a head joint goes by once a namespace or rig prefix is taken off
+/// (`mixamorig:Head`, `Armature|Head`, `CC_Base_Head`, `J_Bip_C_Head` → `head`).
+fn bare_joint_name(name: &str) -> String {
+    let name = name.rsplit([':', '|']).next().unwrap_or(name);
+    let name = name.rsplit('_').next().unwrap_or(name);
+    name.to_ascii_lowercase()
+}
+
+/// The head joint: the node the character file names (`[gltf] head_joint`), else the first
+/// skin joint whose bare name is `head`; with every node below it.
+fn head_joint(
+    document: &gltf::Document,
+    declared: Option<&str>,
+    path: &Path,
+) -> Result<Option<(usize, String, std::collections::BTreeSet<usize>)>, Diagnostic> {
+    let joints: Vec<gltf::Node<'_>> = document.skins().flat_map(|s| s.joints()).collect();
+    let found = match declared {
+        Some(name) => Some(
+            document
+                .nodes()
+                .find(|n| n.name() == Some(name))
+                .ok_or_else(|| {
+                    let names: Vec<String> = joints
+                        .iter()
+                        .filter_map(|j| j.name().map(String::from))
+                        .collect();
+                    error(
+                        path,
+                        format!("[gltf] head_joint = \"{name}\" is no node of the file"),
+                        Some(format!(
+                            "its skin's joints are {}",
+                            protocols::diagnostic::short_list(&names)
+                        )),
+                    )
+                })?,
+        ),
+        None => joints
+            .iter()
+            .find(|j| j.name().is_some_and(|n| bare_joint_name(n) == "head"))
+            .cloned(),
+    };
+    let Some(head) = found else {
+        return Ok(None);
+    };
+    let mut below = std::collections::BTreeSet::new();
+    let mut stack = vec![head.clone()];
+    while let Some(node) = stack.pop() {
+        if below.insert(node.index()) {
+            stack.extend(node.children());
+        }
+    }
+    Ok(Some((
+        head.index(),
+        head.name().unwrap_or("head").to_owned(),
+        below,
+    )))
 }
 
 /// Every mesh node of the file's scene (its default scene, else the first, else every root),
@@ -197,6 +258,7 @@ fn mesh_instances(document: &gltf::Document) -> Vec<MeshInstance<'_>> {
         .into_iter()
         .filter_map(|node| {
             Some(MeshInstance {
+                node: node.index(),
                 mesh: node.mesh()?,
                 world: worlds[node.index()],
                 skin: node.skin(),
@@ -295,6 +357,8 @@ pub fn load_head(
     for instance in &instances {
         claimed = check_counts(&instance.mesh, gltf, claimed, path)?;
     }
+    let head = head_joint(document, gltf.head_joint.as_deref(), path)?;
+    let mut head_weights: Vec<f32> = vec![];
     let mut rest = Mesh::default();
     let mut targets: Vec<MorphTarget> =
         SHAPE_NAMES.iter().map(|_| MorphTarget::default()).collect();
@@ -376,6 +440,32 @@ pub fn load_head(
                     vectors(&weights, 4)?,
                 )),
                 _ => None,
+            };
+            // How much of each vertex turns with the head: its weights on the head joint and
+            // those below it, or all of it for a mesh hung under the head.
+            let turning: Vec<f32> = match (&head, &skinning, instance.skin.as_ref()) {
+                (Some((_, _, below)), Some((_, indices, weights)), Some(skin)) => {
+                    let joint_nodes: Vec<usize> = skin.joints().map(|j| j.index()).collect();
+                    indices
+                        .chunks_exact(4)
+                        .zip(weights)
+                        .map(|(j, w)| {
+                            (0..4)
+                                .filter(|k| {
+                                    joint_nodes
+                                        .get(j[*k] as usize)
+                                        .is_some_and(|n| below.contains(n))
+                                })
+                                .map(|k| w[k])
+                                .sum::<f32>()
+                                .clamp(0.0, 1.0)
+                        })
+                        .collect()
+                }
+                (Some((_, _, below)), _, _) if below.contains(&instance.node) => {
+                    vec![1.0; local.len()]
+                }
+                _ => vec![0.0; local.len()],
             };
             let placement: Vec<Matrix4<f32>> = match skinning {
                 Some((joints, indices, weights)) => indices
@@ -569,6 +659,7 @@ pub fn load_head(
                 .extend(std::iter::repeat_n(alpha, positions.len()));
             rest.texture_of
                 .extend(std::iter::repeat_n(layer, positions.len()));
+            head_weights.extend(turning);
             rest.uvs.extend(uvs);
             rest.normals
                 .extend(normals.unwrap_or_else(|| vec![[0.0; 3]; positions.len()]));
@@ -617,6 +708,19 @@ pub fn load_head(
     }
     Ok((
         ImportedHead {
+            head: head.map(|(node, joint, _)| {
+                let p = instances[0]
+                    .worlds
+                    .get(node)
+                    .map_or_else(nalgebra::Point3::origin, |m| {
+                        m.transform_point(&nalgebra::Point3::origin())
+                    });
+                HeadBone {
+                    joint,
+                    pivot: [p.x * scale, p.y * scale, p.z * scale],
+                    weights: head_weights,
+                }
+            }),
             rest,
             targets,
             landmarks: gltf.landmark_vertices.is_some().then_some(landmarks),
@@ -807,9 +911,10 @@ mod tests {
         std::fs::write(&path, glb).unwrap();
         let gltf = GltfMesh {
             file: path.clone(),
-            landmark_vertices: rig.landmarks.map(|l| l.to_vec()),
+            landmark_vertices: rig.landmarks.as_ref().ok().map(|l| l.to_vec()),
             scale: Some(1.0),
             max_vertices: None,
+            head_joint: None,
         };
         (dir, path, gltf)
     }
@@ -957,7 +1062,7 @@ mod tests {
                 {"name": "root", "translation": [0.0, 0.0, -1.0], "children": [1, 2, 3]},
                 {"name": "static", "mesh": 0, "translation": [2.0, 0.0, 0.0], "scale": [2.0, 2.0, 2.0]},
                 {"name": "skinned", "mesh": 1, "skin": 0, "translation": [100.0, 100.0, 100.0]},
-                {"name": "joint", "translation": [0.0, 0.0, 5.0], "rotation": [0.0, 0.0, half, half]}
+                {"name": "mixamorig:Head", "translation": [0.0, 0.0, 5.0], "rotation": [0.0, 0.0, half, half]}
             ],
             "skins": [{"joints": [3], "inverseBindMatrices": 4}],
             "images": [{"bufferView": 8, "mimeType": "image/png"}],
@@ -1007,6 +1112,7 @@ mod tests {
             landmark_vertices: None,
             scale: Some(1.0),
             max_vertices: None,
+            head_joint: None,
         };
         let (head, ignored) = load_head(&gltf, &Default::default(), &path).unwrap();
         assert!(ignored.is_empty());
@@ -1077,6 +1183,33 @@ mod tests {
             close(normals[0], [1.0, 0.0, 0.0]) && close(normals[2], [0.0, 1.0, 0.0]),
             "{normals:?}"
         );
+        // The skin's joint is the head (its bare name): the skinned mesh turns with it about
+        // the joint, (0, 0, 4); the static mesh, not under it, stays.
+        let bone = head.head.as_ref().unwrap();
+        assert_eq!(bone.joint, "mixamorig:Head");
+        assert!(close(bone.pivot, [0.0, 0.0, 4.0]), "{:?}", bone.pivot);
+        assert_eq!(bone.weights, [0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+        let mut turning = rig.clone();
+        turning.head_bone = head.head.clone();
+        let crate::rig::Posed {
+            positions: posed,
+            model,
+            ..
+        } = turning.posed(
+            &vec![0.0; SHAPE_NAMES.len()],
+            [std::f32::consts::FRAC_PI_2, 0.0, 0.0],
+        );
+        assert_eq!(model, Matrix4::identity());
+        for (got, want) in posed.iter().zip([
+            [2.0, 0.0, -1.0],
+            [4.0, 0.0, -1.0],
+            [2.0, 2.0, -1.0],
+            [0.0, 0.0, 4.0],
+            [0.0, 1.0, 4.0],
+            [0.0, 0.0, 5.0],
+        ]) {
+            assert!(close(*got, want), "{posed:?}");
+        }
         // Each material's alpha mode, per vertex: the face blended, the eyes cut out.
         assert_eq!(head.rest.alpha_of[..3], [Alpha::Blend { opacity: 1.0 }; 3]);
         assert_eq!(
@@ -1104,6 +1237,7 @@ mod tests {
             landmark_vertices: None,
             scale: Some(1.0),
             max_vertices: None,
+            head_joint: None,
         };
         let error = load_rig(&spec, &gltf, &path).unwrap_err();
         assert!(
@@ -1142,6 +1276,7 @@ mod tests {
             landmark_vertices: None,
             scale: Some(1.0),
             max_vertices: None,
+            head_joint: None,
         };
         let (head, ignored) =
             load_head(&gltf, &Default::default(), &path).unwrap_or_else(|e| panic!("{e}"));

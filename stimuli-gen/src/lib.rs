@@ -6,6 +6,7 @@
 //! data; [`render`], [`video`] and [`generate`] are the GPU and disk shells.
 
 pub mod arkit;
+pub mod auto_landmarks;
 pub mod camera;
 pub mod character;
 pub mod contact_sheet;

@@ -118,6 +118,26 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Finds a character's 68 landmark vertices from its blendshapes and writes them for
+    /// review: `<name>.landmarks.toml` (the line to copy into its [gltf] section) and
+    /// `<name>.landmarks.png` (the points drawn and numbered on its face). The character file
+    /// is never rewritten.
+    ///
+    /// Example: stimuli-gen landmarks --character my_avatar --characters my-characters
+    Landmarks {
+        #[arg(long)]
+        character: String,
+        /// Folders with character files, searched before the built-ins.
+        #[arg(long)]
+        characters: Vec<PathBuf>,
+        /// Where the two files go (default: the character file's folder; for a built-in,
+        /// the current folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Side of the review image in pixels.
+        #[arg(long, default_value_t = 768)]
+        size: u32,
+    },
     /// Renders one character in one pose, e.g. `stimuli-gen pose --character mira --set jawOpen=0.6 --out pose.png`.
     Pose {
         #[arg(long, default_value = "mira")]
@@ -128,11 +148,47 @@ enum Command {
         /// ARKit blendshape weights, NAME=VALUE.
         #[arg(long = "set")]
         set: Vec<String>,
+        /// Head rotation in degrees: yaw (to the subject's left), pitch (up), roll, as a
+        /// performance turns it (an imported avatar's head joint, else the whole head).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "0,0,0",
+            allow_negative_numbers = true
+        )]
+        head: Vec<f32>,
         #[arg(long, default_value_t = 512)]
         size: u32,
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// `rig` posed by blendshape weights and a head rotation (radians), rendered at `size`:
+/// the RGB8 frame, the posed mesh and the camera it was seen with.
+fn render_pose(
+    rig: &stimuli_gen::rig::Rig,
+    weights: &[f32],
+    head: [f32; 3],
+    size: u32,
+) -> anyhow::Result<(
+    Vec<u8>,
+    stimuli_gen::rig::Posed,
+    stimuli_gen::camera::Camera,
+)> {
+    let mut renderer = render::Renderer::new(size)?;
+    renderer.set_mesh(&rig.rest);
+    let posed = rig.posed(weights, head);
+    let normals = match &posed.normals {
+        Some(normals) => normals.clone(),
+        None => {
+            let weld = render::weld_map(&rig.rest.positions);
+            render::vertex_normals(&posed.positions, &rig.rest.indices, &weld)
+        }
+    };
+    let rgb = renderer.render(&posed.positions, &normals, &rig.rest.colors, &posed.model)?;
+    eprintln!("rendered with {}", renderer.adapter());
+    Ok((rgb, posed, renderer.camera))
 }
 
 /// The render's progress as a terminal bar.
@@ -334,6 +390,54 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        Command::Landmarks {
+            character,
+            characters,
+            out,
+            size,
+        } => {
+            let file = character::find(&character, &characters)?;
+            let (rig, _) = stimuli_gen::rigs::load(&file)?;
+            // Always the automatic method, even where the file gives ids: this is its review.
+            let marks = stimuli_gen::auto_landmarks::find(&rig.rest, &rig.targets)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", file.path.display()))?;
+            let dir = match out {
+                Some(dir) => dir,
+                None if file.path.is_file() => file
+                    .path
+                    .parent()
+                    .map(std::path::Path::to_path_buf)
+                    .unwrap_or_default(),
+                None => PathBuf::from("."),
+            };
+            std::fs::create_dir_all(&dir)?;
+            let ids = dir.join(format!("{}.landmarks.toml", rig.name));
+            std::fs::write(
+                &ids,
+                format!(
+                    "# The automatic landmarks of `{name}` (stimuli-gen landmarks), found from its blendshapes.\n# Review {name}.landmarks.png; to change them, copy this line into the [gltf] section of\n# {file} and edit the ids that are off (given ids replace the automatic ones).\nlandmark_vertices = {marks:?}\n",
+                    name = rig.name,
+                    file = file.path.display(),
+                    marks = marks.to_vec()
+                ),
+            )?;
+            let rest = vec![0.0f32; arkit::SHAPE_NAMES.len()];
+            let (rgb, posed, camera) = render_pose(&rig, &rest, [0.0; 3], size)?;
+            let points = stimuli_gen::landmarks::project(
+                &posed.positions,
+                &marks,
+                &posed.model,
+                &camera,
+                size,
+            );
+            let mut image = image::RgbImage::from_raw(size, size, rgb)
+                .ok_or_else(|| anyhow::anyhow!("the render is not {size} × {size}"))?;
+            stimuli_gen::contact_sheet::numbered_landmarks(&mut image, &points)?;
+            let picture = dir.join(format!("{}.landmarks.png", rig.name));
+            image.save(&picture)?;
+            eprintln!("wrote {} and {}", ids.display(), picture.display());
+            Ok(())
+        }
         Command::ExportGltf {
             character,
             characters,
@@ -349,7 +453,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 out.display(),
                 rig.rest.positions.len(),
                 rig.targets.len(),
-                rig.landmarks.map(|l| l.to_vec()).unwrap_or_default()
+                rig.landmarks
+                    .as_ref()
+                    .map(|l| l.to_vec())
+                    .unwrap_or_default()
             );
             Ok(())
         }
@@ -404,6 +511,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             character,
             characters,
             set,
+            head,
             size,
             out,
         } => {
@@ -424,21 +532,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 })?;
                 weights[index] = value.parse()?;
             }
-            let mut renderer = render::Renderer::new(size)?;
-            renderer.set_mesh(&rig.rest);
-            let positions = rig.evaluate(&weights);
-            let weld = render::weld_map(&rig.rest.positions);
-            let normals = rig
-                .morphed_normals(&weights)
-                .unwrap_or_else(|| render::vertex_normals(&positions, &rig.rest.indices, &weld));
-            let rgb = renderer.render(
-                &positions,
-                &normals,
-                &rig.rest.colors,
-                &stimuli_gen::camera::head_pose_matrix(0.0, 0.0, 0.0),
-            )?;
+            let [yaw, pitch, roll] = head[..] else {
+                anyhow::bail!("--head takes three angles in degrees, YAW,PITCH,ROLL (e.g. 20,0,0)");
+            };
+            let radians = [yaw, pitch, roll].map(f32::to_radians);
+            let (rgb, _, _) = render_pose(&rig, &weights, radians, size)?;
             image::save_buffer(&out, &rgb, size, size, image::ExtendedColorType::Rgb8)?;
-            eprintln!("wrote {} ({})", out.display(), renderer.adapter());
+            eprintln!("wrote {}", out.display());
             Ok(())
         }
     }

@@ -33,6 +33,16 @@ pub enum Alpha {
     Blend { opacity: f32 },
 }
 
+/// The head joint of an imported avatar's skeleton, at the rest pose: the point its head
+/// turns about and, per vertex, how much of the vertex turns with it (the vertex's skin
+/// weights on the joint and the joints below it; 1 for a mesh hung under the joint).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeadBone {
+    pub joint: String,
+    pub pivot: [f32; 3],
+    pub weights: Vec<f32>,
+}
+
 /// One morph target, stored sparsely: the vertices it moves and by how much.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct MorphTarget {

@@ -133,13 +133,28 @@ pub struct Rig {
     pub rest: Mesh,
     /// Indexed like [`SHAPE_NAMES`].
     pub targets: Vec<MorphTarget>,
-    /// The 68 iBUG landmark vertices; `None` for an imported head whose file does not give
-    /// them (it can be posed, not tracked: `generate` refuses it before writing).
-    pub landmarks: Option<[u32; 68]>,
+    /// The 68 iBUG landmark vertices: the sculpt's, the character file's, or found from the
+    /// blendshapes (`auto_landmarks`); `Err(why)` where none could be found (the rig can be
+    /// posed, not tracked: `generate` refuses it before writing).
+    pub landmarks: Result<[u32; 68], String>,
     pub controllers: Vec<RigController>,
+    /// An imported avatar's head joint: a performance's head rotation turns what hangs on
+    /// it, and the rest (neck, shoulders) stays; `None`: the whole head turns about the
+    /// built-ins' neck pivot (`camera::head_pose_matrix`).
+    pub head_bone: Option<crate::mesh::HeadBone>,
     /// The SVD of the controllers' gain matrix, made on first use by
     /// [`Rig::controllers_from_weights`] (which runs once per rendered frame).
     pub gain_svd: OnceLock<SVD<f64, Dyn, Dyn>>,
+}
+
+/// A posed mesh, ready to render ([`Rig::posed`]).
+#[derive(Debug, Clone)]
+pub struct Posed {
+    pub positions: Vec<[f32; 3]>,
+    /// The file's normals, morphed and turned; `None`: compute them from `positions`.
+    pub normals: Option<Vec<[f32; 3]>>,
+    /// The model matrix: the head rotation where no head bone applied it to `positions`.
+    pub model: nalgebra::Matrix4<f32>,
 }
 
 /// `jawOpen` → `jaw_open`: an ARKit name as a controller name (lowercase identifier).
@@ -185,13 +200,18 @@ impl Rig {
 
     /// A rig from a head's parts (an imported glTF head, say) and the character file's
     /// controllers; a file that declares none gets one per blendshape the head has, named
-    /// in snake case (`jawOpen` → `jaw_open`) and driving it with gain 1.
+    /// in snake case (`jawOpen` → `jaw_open`) and driving it with gain 1. Landmarks not given
+    /// are found from the blendshapes (`auto_landmarks::find`).
     pub fn from_parts(
         spec: &CharacterSpec,
         rest: Mesh,
         targets: Vec<MorphTarget>,
         landmarks: Option<[u32; 68]>,
     ) -> Self {
+        let landmarks = match landmarks {
+            Some(given) => Ok(given),
+            None => crate::auto_landmarks::find(&rest, &targets),
+        };
         let controllers = if spec.controllers.is_empty() {
             Self::shape_controllers(&targets)
         } else {
@@ -203,15 +223,16 @@ impl Rig {
             targets,
             landmarks,
             controllers,
+            head_bone: None,
             gain_svd: OnceLock::new(),
         }
     }
 
     /// The 68 landmark vertices, or why this rig cannot be tracked without them.
     pub fn landmark_vertices(&self) -> Result<&[u32; 68], String> {
-        self.landmarks.as_ref().ok_or_else(|| {
+        self.landmarks.as_ref().map_err(|why| {
             format!(
-                "character `{}` has no landmark vertices: its landmark tracks and the learned methods (nrt, rt) need its 68 iBUG points; give them as `landmark_vertices` in its [gltf] section (`stimuli-gen pose` renders it without)",
+                "character `{}` has no landmark vertices: {why}; its landmark tracks and the learned methods (nrt, rt) need its 68 iBUG points: give them as `landmark_vertices` in its [gltf] section (`stimuli-gen pose` renders it without them)",
                 self.name
             )
         })
@@ -272,6 +293,47 @@ impl Rig {
             }
         }
         Some(normals)
+    }
+
+    /// The mesh posed by blendshape weights and a head rotation (yaw, pitch, roll in
+    /// radians): positions, the file's normals where it has them, and the model matrix to
+    /// render them with. With a head bone each vertex turns by its weight on it,
+    /// `p' = (1 − h)·p + h·M·p` with `M` the rotation about the joint (linear blend skinning
+    /// with the head and a still body); without one the model matrix turns the whole head.
+    pub fn posed(&self, weights: &[f32], head: [f32; 3]) -> Posed {
+        let mut positions = self.evaluate(weights);
+        let mut normals = self.morphed_normals(weights);
+        let turn = crate::camera::head_pose_matrix(head[0], head[1], head[2]);
+        let Some(bone) = self
+            .head_bone
+            .as_ref()
+            .filter(|b| b.weights.len() == positions.len())
+        else {
+            return Posed {
+                positions,
+                normals,
+                model: turn,
+            };
+        };
+        // head_pose_matrix turns about the built-ins' neck; the same rotation about the joint.
+        let rotation = turn.fixed_view::<3, 3>(0, 0).into_owned();
+        let pivot = nalgebra::Vector3::from(bone.pivot);
+        for (p, h) in positions.iter_mut().zip(&bone.weights) {
+            let v = nalgebra::Vector3::from(*p);
+            let turned = pivot + rotation * (v - pivot);
+            *p = (v + (turned - v) * *h).into();
+        }
+        if let Some(normals) = normals.as_mut() {
+            for (n, h) in normals.iter_mut().zip(&bone.weights) {
+                let v = nalgebra::Vector3::from(*n);
+                *n = (v + (rotation * v - v) * *h).normalize().into();
+            }
+        }
+        Posed {
+            positions,
+            normals,
+            model: nalgebra::Matrix4::identity(),
+        }
     }
 
     pub fn evaluate(&self, weights: &[f32]) -> Vec<[f32; 3]> {
@@ -377,11 +439,8 @@ mod tests {
         assert_eq!(jaw.drives, [(shape_index("jawOpen").unwrap(), 1.0)]);
         assert!(rig.controllers.iter().all(|c| c.name != "tongue_out"));
         assert!(rig.controllers.iter().any(|c| c.name == "eye_blink_left"));
-        assert!(
-            rig.landmark_vertices()
-                .unwrap_err()
-                .contains("no landmark vertices")
-        );
+        // Not given, the landmarks are found from the blendshapes.
+        assert!(rig.landmarks.is_ok());
     }
 
     #[test]

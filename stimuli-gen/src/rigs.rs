@@ -18,9 +18,11 @@ pub fn load(file: &CharacterFile) -> Result<(Rig, Vec<String>), Diagnostic> {
             let (mut head, ignored) =
                 crate::gltf_head::load_head(gltf, &file.spec.aliases, &base.join(&gltf.file))?;
             if gltf.scale.is_none() {
-                frame_like_the_performer(&mut head.rest, &mut head.targets);
+                let pivot = head.head.as_mut().map(|h| &mut h.pivot);
+                frame_like_the_performer(&mut head.rest, &mut head.targets, pivot);
             }
-            let rig = Rig::from_parts(&file.spec, head.rest, head.targets, head.landmarks);
+            let mut rig = Rig::from_parts(&file.spec, head.rest, head.targets, head.landmarks);
+            rig.head_bone = head.head;
             Ok((rig, ignored))
         }
         None => Ok((Rig::procedural(&file.spec), vec![])),
@@ -64,7 +66,11 @@ fn performer_face_box() -> Option<([f32; 3], [f32; 3])> {
 /// Scales and moves a head so its face box has the performer's height and centre: one
 /// framing rule for every imported character, whatever units and placement its file uses
 /// (a full-body avatar in metres stands with its face at 1.6 m).
-pub fn frame_like_the_performer(rest: &mut Mesh, targets: &mut [MorphTarget]) {
+pub fn frame_like_the_performer(
+    rest: &mut Mesh,
+    targets: &mut [MorphTarget],
+    pivot: Option<&mut [f32; 3]>,
+) {
     let (Some((lo, hi)), Some((ref_lo, ref_hi))) = (face_box(rest, targets), performer_face_box())
     else {
         return;
@@ -82,7 +88,7 @@ pub fn frame_like_the_performer(rest: &mut Mesh, targets: &mut [MorphTarget]) {
         ]
     };
     let (c, ref_c) = (centre(lo, hi), centre(ref_lo, ref_hi));
-    for p in &mut rest.positions {
+    for p in rest.positions.iter_mut().chain(pivot) {
         for i in 0..3 {
             p[i] = ref_c[i] + k * (p[i] - c[i]);
         }
@@ -111,7 +117,7 @@ mod tests {
         for d in targets.iter_mut().flat_map(|t| t.deltas.iter_mut()) {
             *d = d.map(|x| x * 0.01);
         }
-        frame_like_the_performer(&mut rest, &mut targets);
+        frame_like_the_performer(&mut rest, &mut targets, None);
         let (lo, hi) = face_box(&rest, &targets).unwrap();
         let (want_lo, want_hi) = performer_face_box().unwrap();
         assert!(

@@ -42,6 +42,14 @@ fn render(out: &Path, extra: &[&str]) -> std::process::Output {
     output
 }
 
+/// Every stimulus of the character milo, with the character files of `characters` and the
+/// learned methods trained on small databases.
+fn render_milo(out: &Path, characters: &Path) {
+    let characters = characters.to_str().unwrap();
+    let only = ["--only", "character=milo", "--quick-models", "--characters"];
+    render(out, &[&only[..], &[characters]].concat());
+}
+
 fn manifest(out: &Path) -> Manifest {
     let path = out.join("manifest.json");
     Manifest::parse(&path, &std::fs::read_to_string(&path).unwrap()).unwrap()
@@ -251,16 +259,7 @@ fn a_custom_character_file_runs_through_every_method() {
         );
     std::fs::write(dir.join("characters/milo.toml"), text).unwrap();
     let out = dir.join("out");
-    render(
-        &out,
-        &[
-            "--only",
-            "character=milo",
-            "--quick-models",
-            "--characters",
-            dir.join("characters").to_str().unwrap(),
-        ],
-    );
+    render_milo(&out, &dir.join("characters"));
     let m = manifest(&out);
     assert_eq!(m.stimuli.len(), 2 * 21);
     let controllers =
@@ -463,18 +462,11 @@ fn characters_check_reports_the_shapes_a_character_has() {
 fn a_character_the_import_cannot_read_stops_the_render_before_writing() {
     let dir = scratch("unreadable-character");
     juno_as_gltf(&dir, "juno", |glb| {
-        // The file now requires an extension (the GLB is written again, with its chunk lengths).
-        let parsed = gltf::binary::Glb::from_slice(&glb).unwrap();
-        let mut json: serde_json::Value = serde_json::from_slice(&parsed.json).unwrap();
-        json["extensionsUsed"] = serde_json::json!(["KHR_draco_mesh_compression"]);
-        json["extensionsRequired"] = serde_json::json!(["KHR_draco_mesh_compression"]);
-        gltf::binary::Glb {
-            header: parsed.header,
-            json: std::borrow::Cow::Owned(serde_json::to_vec(&json).unwrap()),
-            bin: parsed.bin.clone(),
-        }
-        .to_vec()
-        .unwrap()
+        // The file now requires an extension.
+        edit_json(glb, |json| {
+            json["extensionsUsed"] = serde_json::json!(["KHR_draco_mesh_compression"]);
+            json["extensionsRequired"] = serde_json::json!(["KHR_draco_mesh_compression"]);
+        })
     });
     let out = dir.join("stimuli");
     // juno's blendshape stimuli rendered with the characters of `dir`: refused (exit 1), with
@@ -501,18 +493,112 @@ fn a_character_the_import_cannot_read_stops_the_render_before_writing() {
         "{err}"
     );
     assert!(err.contains("without Draco compression"), "{err}");
-    // A character file of five lines (the committed web avatar, no landmarks) poses, but a
-    // render needs its landmarks for the tracks: refused before writing, saying so.
-    let web = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/web-avatar/juno_web.glb");
+    // A head from a character file of five lines (no landmark ids) that lacks a blendshape
+    // the automatic landmarks read: refused before writing, saying which.
+    juno_as_gltf(&dir, "juno", |glb| {
+        edit_json(glb, |json| {
+            let names = &mut json["meshes"][0]["extras"]["targetNames"];
+            for name in names.as_array_mut().unwrap() {
+                if name == "noseSneerLeft" {
+                    *name = "viseme_nn".into();
+                }
+            }
+        })
+    });
     std::fs::write(
         dir.join("juno.toml"),
-        format!("format_version = 1\nname = \"juno\"\nlabel = \"Juno\"\n[gltf]\nfile = {web:?}\n"),
+        "format_version = 1\nname = \"juno\"\nlabel = \"Juno\"\n[gltf]\nfile = \"juno.glb\"\n",
     )
     .unwrap();
     let err = refused();
     assert!(
-        err.contains("juno.toml") && err.contains("character `juno` has no landmark vertices"),
+        err.contains("juno.toml")
+            && err.contains(
+                "character `juno` has no landmark vertices: the automatic landmarks need the blendshapes noseSneerLeft"
+            ),
         "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `glb` with its JSON chunk edited (written again, with its chunk lengths).
+fn edit_json(glb: Vec<u8>, edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+    let parsed = gltf::binary::Glb::from_slice(&glb).unwrap();
+    let mut json: serde_json::Value = serde_json::from_slice(&parsed.json).unwrap();
+    edit(&mut json);
+    gltf::binary::Glb {
+        header: parsed.header,
+        json: std::borrow::Cow::Owned(serde_json::to_vec(&json).unwrap()),
+        bin: parsed.bin.clone(),
+    }
+    .to_vec()
+    .unwrap()
+}
+
+/// The committed web avatar (`tests/data/web-avatar`, five lines of character file, no
+/// landmark ids: they are found from its blendshapes) as the secondary character milo: every
+/// capture method renders it, NRT and RT give controller tracks that differ from the
+/// baseline's and from each other, and `evaluate` reports it.
+#[test]
+fn an_imported_avatar_runs_through_every_method_and_is_evaluated() {
+    let dir = scratch("imported-every-method");
+    let characters = dir.join("characters");
+    std::fs::create_dir_all(&characters).unwrap();
+    let web = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/web-avatar/juno_web.glb");
+    std::fs::write(
+        characters.join("milo.toml"),
+        format!("format_version = 1\nname = \"milo\"\nlabel = \"Milo, imported\"\n[gltf]\nfile = {web:?}\n"),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    render_milo(&out, &characters);
+    let folder = characters.to_str().unwrap();
+    assert_eq!(manifest(&out).stimuli.len(), 2 * 21);
+    let track = |method: &str| {
+        let path = out.join(format!("tracks/milo_happiness_{method}_controllers.csv"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let rows: Vec<Vec<f64>> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').skip(2).map(|v| v.parse().unwrap()).collect())
+            .collect();
+        (text.lines().next().unwrap().to_owned(), rows)
+    };
+    let (header, baseline) = track("blendshape");
+    // The controllers are the head's shapes (none declared): jawOpen → jaw_open.
+    assert!(
+        header.contains("jaw_open") && header.contains("eye_blink_left"),
+        "{header}"
+    );
+    let (_, nrt) = track("nrt");
+    let (_, rt) = track("rt");
+    let gap = |a: &[Vec<f64>], b: &[Vec<f64>]| {
+        a.iter()
+            .zip(b)
+            .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+            .fold(0.0f64, f64::max)
+    };
+    assert!(gap(&baseline, &nrt) > 0.05, "nrt differs from the baseline");
+    assert!(gap(&baseline, &rt) > 0.05, "rt differs from the baseline");
+    assert!(gap(&nrt, &rt) > 0.05, "nrt and rt differ");
+    assert!(out.join("models/adapt_milo.safetensors").exists());
+    let evaluated = bin()
+        .args(["evaluate", "--quick-models", "--actors", "1", "--out"])
+        .arg(&out)
+        .args(["--characters", folder])
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&evaluated.stdout);
+    assert!(
+        evaluated.status.success(),
+        "{}",
+        String::from_utf8_lossy(&evaluated.stderr)
+    );
+    assert!(
+        report
+            .lines()
+            .any(|l| l.contains("milo") && l.contains("rt")),
+        "{report}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -638,6 +724,77 @@ fn the_shared_avatar_poses_from_a_five_line_character_file() {
     assert!(
         changed > 200,
         "the expression moves the face: {changed} pixels"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The committed web avatar is skinned to a skeleton (make.mjs: Neck, and Head above it): a
+/// performance's head rotation turns the head joint, so its face turns about the joint and
+/// the neck's base stays; `pose --head` shows it.
+#[test]
+fn an_imported_avatar_turns_its_head_joint_and_its_neck_base_stays() {
+    let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/web-avatar");
+    let file = stimuli_gen::character::find("juno_web", std::slice::from_ref(&folder)).unwrap();
+    let (rig, _) = stimuli_gen::rigs::load(&file).unwrap();
+    let bone = rig.head_bone.as_ref().expect("the avatar's head joint");
+    assert_eq!(bone.joint, "Head");
+    let rest = vec![0.0; stimuli_gen::arkit::SHAPE_NAMES.len()];
+    let still = rig.evaluate(&rest);
+    let stimuli_gen::rig::Posed {
+        positions: turned,
+        model,
+        ..
+    } = rig.posed(&rest, [0.4, 0.0, 0.0]);
+    assert_eq!(model, nalgebra::Matrix4::identity());
+    let moved = |v: usize| {
+        (0..3)
+            .map(|k| (turned[v][k] - still[v][k]).powi(2))
+            .sum::<f32>()
+            .sqrt()
+    };
+    let (base, top) = (0..still.len()).fold((0usize, 0usize), |(lo, hi), v| {
+        let y = |i: usize| still[i][1];
+        (
+            if y(v) < y(lo) { v } else { lo },
+            if y(v) > y(hi) { v } else { hi },
+        )
+    });
+    assert!(
+        bone.weights[base] < 1e-3 && moved(base) < 1e-4,
+        "the neck's base stays"
+    );
+    assert!(
+        bone.weights[top] > 0.999 && moved(top) > 0.05,
+        "the crown turns"
+    );
+    let dir = scratch("head-joint");
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, head) in [("rest.png", "0,0,0"), ("turned.png", "25,0,0")] {
+        let done = bin()
+            .args([
+                "pose",
+                "--character",
+                "juno_web",
+                "--size",
+                "64",
+                "--head",
+                head,
+            ])
+            .arg("--characters")
+            .arg(&folder)
+            .arg("--out")
+            .arg(dir.join(name))
+            .output()
+            .unwrap();
+        assert!(
+            done.status.success(),
+            "{}",
+            String::from_utf8_lossy(&done.stderr)
+        );
+    }
+    assert_ne!(
+        std::fs::read(dir.join("rest.png")).unwrap(),
+        std::fs::read(dir.join("turned.png")).unwrap()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

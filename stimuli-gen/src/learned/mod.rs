@@ -712,7 +712,10 @@ mod tests {
         let fast = lm.positions(&w);
         for k in 0..68 {
             for c in 0..3 {
-                assert!((full[rig.landmarks.unwrap()[k] as usize][c] - fast[k][c]).abs() < 1e-6);
+                assert!(
+                    (full[rig.landmarks.as_ref().unwrap()[k] as usize][c] - fast[k][c]).abs()
+                        < 1e-6
+                );
             }
         }
     }

@@ -1,6 +1,7 @@
 // Turns juno's exported head (stimuli-gen export-gltf) into a textured avatar as modelling
 // tools hand them over: a base-colour texture on planar UVs through KHR_texture_transform,
-// three morph targets renamed to other exporters' conventions and two removed.
+// a skeleton (Neck, and Head above it) the mesh is skinned to, three morph targets renamed
+// to other exporters' conventions and two removed.
 // Usage (from make.sh): node make.mjs juno.glb source.glb
 import { NodeIO } from '@gltf-transform/core';
 import { ALL_EXTENSIONS, KHRTextureTransform } from '@gltf-transform/extensions';
@@ -51,6 +52,36 @@ material.getBaseColorTextureInfo().setExtension(
   transformExt.createTransform().setScale([0.5, 1]).setOffset([0.25, 0]),
 );
 prim.setMaterial(material);
+
+// A skeleton as avatars have: Neck low on the neck and Head where the neck meets the
+// skull; a vertex turns with the head by a smoothstep over the neck, so the neck bends and
+// its base stays. Inverse bind matrices are the joints' translations undone.
+const height = max[1] - min[1];
+const neckY = min[1] + 0.3 * height;
+const headY = min[1] + 0.55 * height;
+const neck = doc.createNode('Neck').setTranslation([0, neckY, 0]);
+const head = doc.createNode('Head').setTranslation([0, headY - neckY, 0]);
+neck.addChild(head);
+const joints = new Uint8Array(pos.getCount() * 4);
+const weightsOf = new Float32Array(pos.getCount() * 4);
+for (let i = 0; i < pos.getCount(); i++) {
+  pos.getElement(i, p);
+  const t = Math.min(1, Math.max(0, (p[1] - neckY) / (headY - neckY)));
+  const h = t * t * (3 - 2 * t);
+  joints.set([0, 1, 0, 0], 4 * i);
+  weightsOf.set([1 - h, h, 0, 0], 4 * i);
+}
+prim.setAttribute('JOINTS_0', doc.createAccessor().setType('VEC4').setArray(joints).setBuffer(buffer));
+prim.setAttribute('WEIGHTS_0', doc.createAccessor().setType('VEC4').setArray(weightsOf).setBuffer(buffer));
+const inverseBind = new Float32Array(32);
+[neckY, headY].forEach((y, k) => {
+  inverseBind.set([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, -y, 0, 1], 16 * k);
+});
+const skin = doc.createSkin('skeleton').addJoint(neck).addJoint(head).setSkeleton(neck)
+  .setInverseBindMatrices(doc.createAccessor().setType('MAT4').setArray(inverseBind).setBuffer(buffer));
+const meshNode = root.listNodes().find((n) => n.getMesh() === mesh);
+meshNode.setSkin(skin);
+root.listScenes()[0].addChild(neck);
 
 // Other exporters' names for three shapes; two shapes the avatar does not have.
 const renamed = { eyeBlinkLeft: 'Eye_Blink_L', jawOpen: 'JawOpen', mouthSmileRight: 'mouthSmile_R' };
