@@ -59,7 +59,8 @@ pub fn find(rest: &Mesh, targets: &[MorphTarget]) -> Result<[u32; 68], String> {
     marks[48..68].copy_from_slice(&mouth);
     let mouth_top = face.p(mouth[51 - 48])[1];
     marks[27..36].copy_from_slice(&face.nose(eye_y, mouth_top, iod));
-    marks[0..17].copy_from_slice(&face.jaw(eye_y, iod));
+    let corner_z = (outer[0][2] + outer[1][2]) / 2.0;
+    marks[0..17].copy_from_slice(&face.jaw(eye_y, iod, corner_z));
     Ok(marks)
 }
 
@@ -445,7 +446,7 @@ impl<'a> Face<'a> {
     }
 
     /// 0–16: the jaw arc from beside the subject's right eye, under the chin, to the left.
-    fn jaw(&self, eye_y: f32, iod: f32) -> [u32; 17] {
+    fn jaw(&self, eye_y: f32, iod: f32, corner_z: f32) -> [u32; 17] {
         // The chin: the front-most of the lowest midline vertices the jaw moves.
         let midline: Vec<u32> = self
             .region("jawOpen", 0.5)
@@ -466,10 +467,18 @@ impl<'a> Face<'a> {
         let y_top = eye_y - 0.02 * iod;
         let y_chin = self.p(chin)[1];
         let band = 0.03 * iod;
-        // The face's half-width at height y: its widest moved vertices there.
+        // The face: what the blendshapes move, less what lies far behind the eyes' outer
+        // corners (an avatar's ears, which its jaw drags along, sit about 0.8 of the
+        // inter-ocular distance behind them; the face's edge at most about half of it).
+        let face: Vec<u32> = self
+            .moved
+            .iter()
+            .copied()
+            .filter(|v| self.p(*v)[2] > corner_z - 0.55 * iod)
+            .collect();
+        // The face's half-width at height y: its widest vertices there.
         let half_width = |y: f32| {
-            self.moved
-                .iter()
+            face.iter()
                 .map(|v| self.p(*v))
                 .filter(|p| (p[1] - y).abs() < band)
                 .map(|p| p[0].abs())
@@ -482,8 +491,7 @@ impl<'a> Face<'a> {
             let angle = std::f32::consts::PI * k as f32 / 16.0;
             let y = y_top + (y_chin - y_top) * angle.sin();
             let x = -angle.cos() * half_width(y) * 0.97;
-            let front = self
-                .moved
+            let front = face
                 .iter()
                 .copied()
                 .filter(|v| {
@@ -493,7 +501,7 @@ impl<'a> Face<'a> {
                 .map(|v| self.p(v)[2])
                 .fold(f32::NEG_INFINITY, f32::max);
             let z = if front.is_finite() { front } else { 0.0 };
-            self.nearest(&self.moved, [x, y, z])
+            self.nearest(&face, [x, y, z])
         })
     }
 }
