@@ -27,6 +27,9 @@ pub const SUPPORTED_REQUIRED: &[&str] = &[
 /// The largest texture side the import decodes, and the most bytes a decoded texture may take.
 pub const MAX_TEXTURE_SIDE: u32 = 16_384;
 const MAX_TEXTURE_BYTES: u64 = 1 << 30;
+/// The most components a sparse accessor without a bufferView may claim (its zeros are allocated
+/// before its few values are substituted).
+const MAX_UNBACKED_VALUES: u64 = 1 << 26;
 /// The most bytes a buffer that meshopt views decode into may claim.
 const MAX_DECODED_BUFFER: u64 = 2 << 30;
 
@@ -179,28 +182,40 @@ impl GltfFile {
         }
         let count = accessor.count();
         let element = size * components;
+        // Checked against the data before anything is allocated: a few bytes of JSON can
+        // claim a billion values.
+        let view = match accessor.view() {
+            Some(view) => {
+                let stride = view.stride().unwrap_or(element);
+                let bytes = self.view_bytes(&view)?;
+                let start = accessor.offset();
+                let fits = count == 0
+                    || (count - 1)
+                        .checked_mul(stride)
+                        .and_then(|e| e.checked_add(start))
+                        .and_then(|e| e.checked_add(element))
+                        .is_some_and(|e| e <= bytes.len());
+                if !fits {
+                    return Err(format!(
+                        "{place}'s {count} values run past the end of bufferView {}",
+                        view.index()
+                    ));
+                }
+                Some((bytes, start, stride))
+            }
+            None if count.saturating_mul(components) as u64 > MAX_UNBACKED_VALUES => {
+                return Err(format!(
+                    "{place} claims {count} values with no bufferView behind them (at most {MAX_UNBACKED_VALUES} components)"
+                ));
+            }
+            None => None,
+        };
         let mut values = vec![T::default(); count * components];
-        if let Some(view) = accessor.view() {
-            let stride = view.stride().unwrap_or(element);
-            let bytes = self.view_bytes(&view)?;
-            let start = accessor.offset();
-            if count > 0 {
-                let end = (count - 1)
-                    .checked_mul(stride)
-                    .and_then(|e| e.checked_add(start + element))
-                    .filter(|e| *e <= bytes.len())
-                    .ok_or_else(|| {
-                        format!(
-                            "{place}'s {count} values run past the end of bufferView {}",
-                            view.index()
-                        )
-                    })?;
-                let _ = end;
-                for (i, value) in values.chunks_exact_mut(components).enumerate() {
-                    let at = start + i * stride;
-                    for (c, v) in value.iter_mut().enumerate() {
-                        *v = convert(data_type, &bytes[at + c * size..at + (c + 1) * size]);
-                    }
+        if let Some((bytes, start, stride)) = view {
+            for (i, value) in values.chunks_exact_mut(components).enumerate() {
+                let at = start + i * stride;
+                for (c, v) in value.iter_mut().enumerate() {
+                    *v = convert(data_type, &bytes[at + c * size..at + (c + 1) * size]);
                 }
             }
         } else if accessor.sparse().is_none() {

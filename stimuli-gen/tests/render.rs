@@ -554,33 +554,29 @@ fn an_imported_avatar_runs_through_every_method_and_is_evaluated() {
     render_milo(&out, &characters);
     let folder = characters.to_str().unwrap();
     assert_eq!(manifest(&out).stimuli.len(), 2 * 21);
-    let track = |method: &str| {
-        let path = out.join(format!("tracks/milo_happiness_{method}_controllers.csv"));
-        let text = std::fs::read_to_string(&path).unwrap();
-        let rows: Vec<Vec<f64>> = text
+    let header =
+        std::fs::read_to_string(out.join("tracks/milo_happiness_blendshape_controllers.csv"))
+            .unwrap()
             .lines()
-            .skip(1)
-            .map(|l| l.split(',').skip(2).map(|v| v.parse().unwrap()).collect())
-            .collect();
-        (text.lines().next().unwrap().to_owned(), rows)
-    };
-    let (header, baseline) = track("blendshape");
+            .next()
+            .unwrap()
+            .to_owned();
     // The controllers are the head's shapes (none declared): jawOpen → jaw_open.
     assert!(
         header.contains("jaw_open") && header.contains("eye_blink_left"),
         "{header}"
     );
-    let (_, nrt) = track("nrt");
-    let (_, rt) = track("rt");
-    let gap = |a: &[Vec<f64>], b: &[Vec<f64>]| {
-        a.iter()
-            .zip(b)
-            .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
-            .fold(0.0f64, f64::max)
-    };
-    assert!(gap(&baseline, &nrt) > 0.05, "nrt differs from the baseline");
-    assert!(gap(&baseline, &rt) > 0.05, "rt differs from the baseline");
-    assert!(gap(&nrt, &rt) > 0.05, "nrt and rt differ");
+    let track = |method: &str| controller_track(&out, "milo_happiness", method);
+    let (baseline, nrt, rt) = (track("blendshape"), track("nrt"), track("rt"));
+    assert!(
+        largest_gap(&baseline, &nrt) > 0.05,
+        "nrt differs from the baseline"
+    );
+    assert!(
+        largest_gap(&baseline, &rt) > 0.05,
+        "rt differs from the baseline"
+    );
+    assert!(largest_gap(&nrt, &rt) > 0.05, "nrt and rt differ");
     assert!(out.join("models/adapt_milo.safetensors").exists());
     let evaluated = bin()
         .args(["evaluate", "--quick-models", "--actors", "1", "--out"])
@@ -639,8 +635,9 @@ fn juno_as_gltf(dir: &Path, name: &str, edit: impl FnOnce(Vec<u8>) -> Vec<u8>) {
 
 /// The shared Ready Player Me avatar (10 meshes, a skin of 67 joints, 17 JPEG textures, 52
 /// ARKit and 15 viseme targets on head, eyes and teeth), from a character file of five lines:
-/// every ARKit shape found, and posed at rest and with an expression as a textured face that
-/// fills the frame. Ignored, with why, where `../shared` is not beside the checkout.
+/// every ARKit shape found, posed at rest and with an expression as a textured face that fills
+/// the frame, and rendered as the secondary character milo through every capture method.
+/// Ignored, with why, where `../shared` is not beside the checkout.
 #[test]
 #[cfg_attr(
     not(shared_avatar),
@@ -725,7 +722,44 @@ fn the_shared_avatar_poses_from_a_five_line_character_file() {
         changed > 200,
         "the expression moves the face: {changed} pixels"
     );
+    // As the secondary character milo (landmarks found from its blendshapes): every method
+    // renders it, and NRT and RT differ from the baseline and from each other.
+    let as_milo = dir.join("as-milo");
+    std::fs::create_dir_all(&as_milo).unwrap();
+    std::fs::write(
+        as_milo.join("milo.toml"),
+        std::fs::read_to_string(dir.join("brunette.toml"))
+            .unwrap()
+            .replace("name = \"brunette\"", "name = \"milo\""),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    render_milo(&out, &as_milo);
+    assert_eq!(manifest(&out).stimuli.len(), 2 * 21);
+    let track = |method: &str| controller_track(&out, "milo_happiness", method);
+    let (baseline, nrt, rt) = (track("blendshape"), track("nrt"), track("rt"));
+    assert!(largest_gap(&baseline, &nrt) > 0.05 && largest_gap(&baseline, &rt) > 0.05);
+    assert!(largest_gap(&nrt, &rt) > 0.01, "nrt and rt differ");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The controller values of `tracks/<stimulus>_<method>_controllers.csv`, per frame.
+fn controller_track(out: &Path, stimulus: &str, method: &str) -> Vec<Vec<f64>> {
+    let path = out.join(format!("tracks/{stimulus}_{method}_controllers.csv"));
+    std::fs::read_to_string(&path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').skip(2).map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+/// The largest difference between two tracks' values.
+fn largest_gap(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+        .fold(0.0, f64::max)
 }
 
 /// The committed web avatar is skinned to a skeleton (make.mjs: Neck, and Head above it): a
