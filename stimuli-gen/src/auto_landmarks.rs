@@ -111,9 +111,10 @@ impl<'a> Face<'a> {
             .iter()
             .copied()
             .filter(|name| {
+                // A shape that moves no vertex (one that only turns normals) is missing too.
                 shape_index(name)
                     .and_then(|i| targets.get(i))
-                    .is_none_or(|t| t.vertices.is_empty())
+                    .is_none_or(|t| t.deltas.iter().all(|d| d.iter().all(|x| *x == 0.0)))
             })
             .collect();
         if !missing.is_empty() {

@@ -96,7 +96,12 @@ pub fn numbered_landmarks(
 ) -> anyhow::Result<()> {
     let font = FontRef::try_from_slice(epaint_default_fonts::UBUNTU_LIGHT)?;
     let px = (image.width() as f32 / 64.0).max(9.0);
+    let side = image.width().max(image.height()) as f32;
     for (k, p) in points.iter().enumerate() {
+        // A point far off the picture (or not finite) is not drawn.
+        if !p.iter().all(|c| c.is_finite() && c.abs() < 4.0 * side) {
+            continue;
+        }
         let (x, y) = (p[0].round() as i64, p[1].round() as i64);
         for dy in -2i64..=2 {
             for dx in -2i64..=2 {

@@ -559,7 +559,12 @@ pub fn load_head(
                                 Some(layer) => *layer,
                                 None => {
                                     let rgba = file.decode_image(image).map_err(|e| {
-                                        error(path, e, Some("re-export the texture as PNG, JPEG or WebP of at most 16384 pixels a side".into()))
+                                        let help = if e.contains("cannot read") {
+                                            "put the texture file where the glTF's URI says, or export a .glb with the textures inside"
+                                        } else {
+                                            "re-export the texture as PNG, JPEG or WebP of at most 16384 pixels a side"
+                                        };
+                                        error(path, e, Some(help.into()))
                                     })?;
                                     rest.textures.push(std::sync::Arc::new(rgba));
                                     let layer = rest.textures.len() as u32;
@@ -667,6 +672,42 @@ pub fn load_head(
             rest.colors.extend(colours);
         }
     }
+    // Two of a primitive's targets may resolve to one shape (`Fcl_EYE_Close_L` and
+    // `eyeBlinkLeft`): each shape's vertices are sorted (the rig binary-searches them) and a
+    // vertex listed twice gets the sum of its deltas.
+    for target in &mut targets {
+        let has_normals = target.normal_deltas.len() == target.vertices.len();
+        let mut entries: Vec<(u32, [f32; 3], [f32; 3])> = (0..target.vertices.len())
+            .map(|k| {
+                let normal = if has_normals {
+                    target.normal_deltas[k]
+                } else {
+                    [0.0; 3]
+                };
+                (target.vertices[k], target.deltas[k], normal)
+            })
+            .collect();
+        entries.sort_by_key(|e| e.0);
+        let mut merged: Vec<(u32, [f32; 3], [f32; 3])> = Vec::with_capacity(entries.len());
+        for (v, d, n) in entries {
+            match merged.last_mut() {
+                Some(last) if last.0 == v => {
+                    for k in 0..3 {
+                        last.1[k] += d[k];
+                        last.2[k] += n[k];
+                    }
+                }
+                _ => merged.push((v, d, n)),
+            }
+        }
+        target.vertices = merged.iter().map(|e| e.0).collect();
+        target.deltas = merged.iter().map(|e| e.1).collect();
+        target.normal_deltas = if has_normals {
+            merged.iter().map(|e| e.2).collect()
+        } else {
+            vec![]
+        };
+    }
     if !every_primitive_has_normals {
         rest.normals.clear();
         for target in &mut targets {
@@ -708,19 +749,22 @@ pub fn load_head(
     }
     Ok((
         ImportedHead {
-            head: head.map(|(node, joint, _)| {
-                let p = instances[0]
-                    .worlds
-                    .get(node)
-                    .map_or_else(nalgebra::Point3::origin, |m| {
-                        m.transform_point(&nalgebra::Point3::origin())
-                    });
-                HeadBone {
-                    joint,
-                    pivot: [p.x * scale, p.y * scale, p.z * scale],
-                    weights: head_weights,
-                }
-            }),
+            // A head joint nothing is weighted to would stop the head turning at all.
+            head: head
+                .filter(|_| head_weights.iter().any(|w| *w > 0.0))
+                .map(|(node, joint, _)| {
+                    let p = instances[0]
+                        .worlds
+                        .get(node)
+                        .map_or_else(nalgebra::Point3::origin, |m| {
+                            m.transform_point(&nalgebra::Point3::origin())
+                        });
+                    HeadBone {
+                        joint,
+                        pivot: [p.x * scale, p.y * scale, p.z * scale],
+                        weights: head_weights,
+                    }
+                }),
             rest,
             targets,
             landmarks: gltf.landmark_vertices.is_some().then_some(landmarks),
@@ -1006,6 +1050,54 @@ mod tests {
         // Without the alias, `Smile_Big_R` is not a blendshape.
         let (_, ignored) = load_rig(&spec, &gltf, &path).unwrap();
         assert_eq!(ignored, ["Smile_Big_R", "viseme_aa"]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Two targets of one mesh that resolve to the same shape (a VRoid file's
+    /// `Fcl_EYE_Close_L` beside its `eyeBlinkLeft`) make one shape: its vertices sorted and
+    /// listed once, each with the sum of both deltas.
+    #[test]
+    fn two_targets_of_one_shape_are_merged_in_vertex_order() {
+        let spec = character::built_in("juno").unwrap().spec;
+        let rig = Rig::procedural(&spec);
+        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
+        let twice = edited(&glb, |json| {
+            let names = json["meshes"][0]["extras"]["targetNames"]
+                .as_array_mut()
+                .unwrap();
+            for name in names.iter_mut() {
+                if name == "eyeLookDownLeft" {
+                    *name = "Fcl_EYE_Close_L".into();
+                }
+            }
+        });
+        let (dir, path, gltf) = written("mien-gltf-twice", &twice, &rig);
+        let (back, _) = load_rig(&spec, &gltf, &path).unwrap();
+        let blink = &back.targets[crate::arkit::shape_index("eyeBlinkLeft").unwrap()];
+        assert!(
+            blink.vertices.windows(2).all(|w| w[0] < w[1]),
+            "sorted, once each"
+        );
+        let dense = |t: &MorphTarget| -> std::collections::BTreeMap<u32, [f32; 3]> {
+            t.vertices
+                .iter()
+                .copied()
+                .zip(t.deltas.iter().copied())
+                .collect()
+        };
+        let (a, b) = (
+            dense(&rig.targets[crate::arkit::shape_index("eyeBlinkLeft").unwrap()]),
+            dense(&rig.targets[crate::arkit::shape_index("eyeLookDownLeft").unwrap()]),
+        );
+        for (v, d) in blink.vertices.iter().zip(&blink.deltas) {
+            let want: Vec<f32> = (0..3)
+                .map(|k| a.get(v).map_or(0.0, |x| x[k]) + b.get(v).map_or(0.0, |x| x[k]))
+                .collect();
+            assert!(
+                (0..3).all(|k| (d[k] - want[k]).abs() < 1e-5),
+                "{v}: {d:?} for {want:?}"
+            );
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -76,15 +76,15 @@ impl GltfFile {
     /// Decodes every buffer view with `EXT_meshopt_compression` into its own (fallback)
     /// buffer, where accessors then read it.
     fn decode_meshopt_views(&mut self) -> Result<(), String> {
-        let views: Vec<(usize, usize, usize, serde_json::Value)> = self
+        let views: Vec<(usize, usize, usize, usize, serde_json::Value)> = self
             .document
             .views()
             .filter_map(|v| {
                 let ext = v.extension_value("EXT_meshopt_compression")?.clone();
-                Some((v.index(), v.buffer().index(), v.offset(), ext))
+                Some((v.index(), v.buffer().index(), v.offset(), v.length(), ext))
             })
             .collect();
-        for (index, target, offset, ext) in views {
+        for (index, target, offset, view_length, ext) in views {
             let field = |name: &str| ext.get(name).and_then(|v| v.as_u64());
             let place = format!("bufferView {index}'s EXT_meshopt_compression");
             let (Some(source), Some(count), Some(stride), Some(length)) = (
@@ -111,6 +111,11 @@ impl GltfFile {
                 .filter(|s| *s <= MAX_DECODED_BUFFER)
                 .ok_or_else(|| format!("{place} claims {count} × {stride} bytes"))?
                 as usize;
+            if size > view_length {
+                return Err(format!(
+                    "{place} decodes {count} × {stride} = {size} bytes into a bufferView of {view_length}"
+                ));
+            }
             let decoded =
                 decode_meshopt(&compressed, mode, filter, count as usize, stride as usize)
                     .map_err(|e| format!("{place}: {e}"))?;
@@ -359,13 +364,9 @@ fn load_buffers(
             .unwrap_or(false);
         let length = buffer.length();
         let data = match buffer.source() {
-            gltf::buffer::Source::Bin if fallback || blob.is_none() => {
-                if !fallback {
-                    return Err(format!(
-                        "buffer {} has no URI and the file has no binary chunk",
-                        buffer.index()
-                    ));
-                }
+            // A meshopt fallback is zeros the decoded views fill, whether or not its URI (an
+            // uncompressed copy, seldom shipped) is there.
+            _ if fallback => {
                 if length as u64 > MAX_DECODED_BUFFER {
                     return Err(format!(
                         "buffer {} claims {length} bytes once decoded; a head needs at most {MAX_DECODED_BUFFER}",
@@ -373,6 +374,12 @@ fn load_buffers(
                     ));
                 }
                 vec![0; length]
+            }
+            gltf::buffer::Source::Bin if blob.is_none() => {
+                return Err(format!(
+                    "buffer {} has no URI and the file has no binary chunk",
+                    buffer.index()
+                ));
             }
             source => {
                 gltf::buffer::Data::from_source_and_blob(source, Some(base), &mut blob)

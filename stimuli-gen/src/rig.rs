@@ -326,7 +326,8 @@ impl Rig {
         if let Some(normals) = normals.as_mut() {
             for (n, h) in normals.iter_mut().zip(&bone.weights) {
                 let v = nalgebra::Vector3::from(*n);
-                *n = (v + (rotation * v - v) * *h).normalize().into();
+                let turned = v + (rotation * v - v) * *h;
+                *n = turned.try_normalize(1e-12).unwrap_or(turned).into();
             }
         }
         Posed {
