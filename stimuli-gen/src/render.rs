@@ -120,6 +120,9 @@ pub struct Renderer {
     layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
     bind_group: wgpu::BindGroup,
+    /// The textures `bind_group` holds: `set_mesh` runs once per stimulus, and the same
+    /// character's textures (shared `Arc`s) are not resized and mipmapped again.
+    textures: Vec<std::sync::Arc<image::RgbaImage>>,
     /// Per vertex of the current mesh: texture coordinates, array layer, opacity, cutoff.
     surface: Vec<([f32; 2], f32, f32, f32)>,
     msaa: wgpu::TextureView,
@@ -320,6 +323,7 @@ impl Renderer {
             layout,
             sampler,
             bind_group,
+            textures: vec![],
             surface: Vec::new(),
             msaa,
             depth,
@@ -375,14 +379,23 @@ impl Renderer {
                 (uv, layer, opacity, cutoff)
             })
             .collect();
-        self.bind_group = textures_bind_group(
-            &self.device,
-            &self.queue,
-            &self.layout,
-            &self.uniforms,
-            &self.sampler,
-            &mesh.textures,
-        );
+        let same = self.textures.len() == mesh.textures.len()
+            && self
+                .textures
+                .iter()
+                .zip(&mesh.textures)
+                .all(|(a, b)| std::sync::Arc::ptr_eq(a, b));
+        if !same {
+            self.bind_group = textures_bind_group(
+                &self.device,
+                &self.queue,
+                &self.layout,
+                &self.uniforms,
+                &self.sampler,
+                &mesh.textures,
+            );
+            self.textures = mesh.textures.clone();
+        }
     }
 
     /// Renders one frame and returns it as tightly packed RGB8, top row first.
