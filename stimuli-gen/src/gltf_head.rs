@@ -891,6 +891,14 @@ mod tests {
         })
     }
 
+    /// juno's spec, its procedural rig and that rig exported as GLB.
+    fn juno_glb() -> (crate::character::CharacterSpec, Rig, Vec<u8>) {
+        let spec = character::built_in("juno").unwrap().spec;
+        let rig = Rig::procedural(&spec);
+        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
+        (spec, rig, glb)
+    }
+
     /// `glb` with its JSON chunk edited by `edit`.
     fn edited(glb: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
         let parsed = gltf::binary::Glb::from_slice(glb).unwrap();
@@ -910,9 +918,7 @@ mod tests {
     /// face to animate and is refused too.
     #[test]
     fn unread_required_extensions_and_faceless_files_are_refused() {
-        let spec = character::built_in("juno").unwrap().spec;
-        let rig = Rig::procedural(&spec);
-        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
+        let (spec, rig, glb) = juno_glb();
         let draco = edited(&glb, |json| {
             json["extensionsUsed"] = serde_json::json!(["KHR_draco_mesh_compression"]);
             json["extensionsRequired"] = serde_json::json!(["KHR_draco_mesh_compression"]);
@@ -965,9 +971,7 @@ mod tests {
 
     #[test]
     fn a_rig_round_trips_through_glb() {
-        let spec = character::built_in("juno").unwrap().spec;
-        let rig = Rig::procedural(&spec);
-        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
+        let (spec, rig, glb) = juno_glb();
         let (dir, path, gltf) = written("mien-gltf", &glb, &rig);
         let (back, ignored) = load_rig(&spec, &gltf, &path).unwrap();
         assert!(ignored.is_empty());
@@ -1001,9 +1005,7 @@ mod tests {
     /// listed as not a blendshape; a name only the character's `[aliases]` explain is used too.
     #[test]
     fn exporters_names_and_the_characters_aliases_are_matched() {
-        let spec = character::built_in("juno").unwrap().spec;
-        let rig = Rig::procedural(&spec);
-        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
+        let (spec, rig, glb) = juno_glb();
         let parsed = gltf::binary::Glb::from_slice(&glb).unwrap();
         let mut json: serde_json::Value = serde_json::from_slice(&parsed.json).unwrap();
         let renamed: Vec<String> = SHAPE_NAMES
@@ -1058,9 +1060,7 @@ mod tests {
     /// listed once, each with the sum of both deltas.
     #[test]
     fn two_targets_of_one_shape_are_merged_in_vertex_order() {
-        let spec = character::built_in("juno").unwrap().spec;
-        let rig = Rig::procedural(&spec);
-        let glb = export_glb(&rig.name, &rig.rest, &rig.targets).unwrap();
+        let (spec, rig, glb) = juno_glb();
         let twice = edited(&glb, |json| {
             let names = json["meshes"][0]["extras"]["targetNames"]
                 .as_array_mut()
