@@ -2,218 +2,23 @@
 //! with `mp4` and decoded with openh264.
 //!
 //! A clip is never held whole in memory. [`probe`] reads the container's header and decodes
-//! the first picture (the session start runs it on every clip); [`ClipStream`] decodes on a
-//! worker thread, from the file, into a [`FrameQueue`] that holds at most a quarter of a
-//! second of frames, and the window takes each frame as it falls due. Memory is therefore
-//! bounded by the queue, whatever the clip's length (a 1280 × 720 clip of 60 s is 6.6 GB of
-//! RGBA frames).
+//! the first picture (the session start runs it on every clip); [`decode_into`], the worker
+//! of a [`crate::frames::ClipStream`], decodes from the file into a [`FrameQueue`] that holds
+//! at most a quarter of a second of frames, and the runner takes each frame as it falls due.
+//! Memory is therefore bounded by the queue, whatever the clip's length (a 1280 × 720 clip of
+//! 60 s is 6.6 GB of RGBA frames).
 //!
 //! Decoding runs without a flush after each packet (`Flush::NoFlush`), so Main/High-profile
 //! streams with B-frames decode in order (shared/notes/rendering-and-video.md §4).
 
-use std::collections::VecDeque;
+use crate::frames::{ClipInfo, Frame, FrameQueue, MAX_CLIP_SIDE};
 use std::fs::File;
 use std::io::BufReader;
-use std::path::{Path, PathBuf};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::path::Path;
 
 use openh264::OpenH264API;
 use openh264::decoder::{DecodedYUV, Decoder, DecoderConfig, Flush};
 use openh264::formats::YUVSource;
-
-/// The largest clip side: 4K UHD (3840 × 2160) fits; a decoded frame beyond it would no longer
-/// be a stimulus on a lab screen but a memory problem.
-pub const MAX_CLIP_SIDE: u32 = 4096;
-
-/// How far ahead of the screen the decoder may run.
-pub const QUEUE_SECONDS: f64 = 0.25;
-/// The most bytes of decoded frames the queue holds, whatever the frame rate (but never fewer
-/// than 2 frames: a 4,096 × 4,096 clip queues 2 frames of 64 MiB).
-pub const QUEUE_MAX_BYTES: usize = 64 << 20;
-
-/// What a clip is, read from its container (and its first picture) without decoding it whole.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ClipInfo {
-    /// `H.264 High 4:2:0 8-bit`, from the sequence parameter set.
-    pub codec: String,
-    pub width: u32,
-    pub height: u32,
-    pub fps: f64,
-    /// Video samples in the track (one picture each).
-    pub frames: u32,
-    pub duration_s: f64,
-    /// The file also has an audio track (ignored: studies are silent).
-    pub has_audio: bool,
-}
-
-impl ClipInfo {
-    /// Frames the queue may hold for this clip: [`QUEUE_SECONDS`] of it, no more than
-    /// [`QUEUE_MAX_BYTES`] of RGBA, and at least 2.
-    pub fn queue_frames(&self) -> usize {
-        let frame_bytes = (self.width as usize * self.height as usize * 4).max(1);
-        // (less a hair: 24.000001 fps from a container's rounded duration is still 6 frames)
-        let by_time = (self.fps * QUEUE_SECONDS - 1e-6).ceil() as usize;
-        by_time.min(QUEUE_MAX_BYTES / frame_bytes).max(2)
-    }
-}
-
-/// One decoded picture. `index` counts presented frames from the clip's start; a looping clip
-/// goes on counting, so frame `k` of a looping clip shows picture `k mod frames`.
-#[derive(Debug, Clone)]
-pub struct Frame {
-    pub index: u64,
-    pub width: u32,
-    pub height: u32,
-    pub rgba: Vec<u8>,
-}
-
-/// A bounded single-producer queue of decoded frames. `push` blocks while it is full, so the
-/// decoder never runs more than `capacity` frames ahead; it records the most frames it ever
-/// held. Hand-written rather than `std::sync::mpsc::sync_channel` because the consumer must
-/// look at the next frame's index without taking it, and a test must see the high-water mark.
-#[derive(Debug)]
-pub struct FrameQueue {
-    capacity: usize,
-    state: Mutex<QueueState>,
-    space: Condvar,
-}
-
-#[derive(Debug, Default)]
-struct QueueState {
-    frames: VecDeque<Frame>,
-    high_water: usize,
-    /// The consumer is gone: the producer stops at its next push.
-    closed: bool,
-    /// The producer is done: `Ok` at the clip's end, `Err` with why decoding stopped.
-    finished: Option<Result<(), String>>,
-}
-
-impl FrameQueue {
-    pub fn new(capacity: usize) -> Self {
-        FrameQueue {
-            capacity: capacity.max(1),
-            state: Mutex::new(QueueState::default()),
-            space: Condvar::new(),
-        }
-    }
-
-    fn lock(&self) -> MutexGuard<'_, QueueState> {
-        // A panicking holder cannot leave the deque half-updated (push_back/pop_front are
-        // atomic with respect to it), so a poisoned lock is still usable.
-        self.state.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    /// Adds a frame, waiting while the queue is full. `false`: the consumer closed the queue.
-    pub fn push(&self, frame: Frame) -> bool {
-        let mut state = self.lock();
-        while state.frames.len() >= self.capacity && !state.closed {
-            state = self.space.wait(state).unwrap_or_else(|e| e.into_inner());
-        }
-        if state.closed {
-            return false;
-        }
-        state.frames.push_back(frame);
-        state.high_water = state.high_water.max(state.frames.len());
-        true
-    }
-
-    /// The index of the next frame, if one is decoded.
-    pub fn next_index(&self) -> Option<u64> {
-        self.lock().frames.front().map(|f| f.index)
-    }
-
-    /// Takes the next frame, if one is decoded (never waits).
-    pub fn pop(&self) -> Option<Frame> {
-        let frame = self.lock().frames.pop_front();
-        if frame.is_some() {
-            self.space.notify_one();
-        }
-        frame
-    }
-
-    pub fn len(&self) -> usize {
-        self.lock().frames.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    pub fn capacity(&self) -> usize {
-        self.capacity
-    }
-
-    /// The most frames the queue has held at once.
-    pub fn high_water(&self) -> usize {
-        self.lock().high_water
-    }
-
-    /// The consumer is done: a waiting or later push returns `false`.
-    pub fn close(&self) {
-        self.lock().closed = true;
-        self.space.notify_all();
-    }
-
-    /// The producer is done (at the clip's end, or with the reason it stopped).
-    pub fn finish(&self, outcome: Result<(), String>) {
-        self.lock().finished = Some(outcome);
-    }
-
-    /// `Some(Ok)` once the whole clip is decoded, `Some(Err)` if decoding failed.
-    pub fn finished(&self) -> Option<Result<(), String>> {
-        self.lock().finished.clone()
-    }
-}
-
-/// A clip being decoded on a worker thread into a bounded queue. Dropping it closes the queue,
-/// which ends the thread at its next frame.
-#[derive(Debug)]
-pub struct ClipStream {
-    pub info: ClipInfo,
-    queue: Arc<FrameQueue>,
-}
-
-impl ClipStream {
-    /// Starts decoding `path` (already probed as `info`); `looping` decodes it again and again,
-    /// without a gap between passes.
-    pub fn start(path: &Path, info: ClipInfo, looping: bool) -> Result<ClipStream, String> {
-        let queue = Arc::new(FrameQueue::new(info.queue_frames()));
-        let producer = Arc::clone(&queue);
-        let path: PathBuf = path.to_path_buf();
-        std::thread::Builder::new()
-            .name("clip decoder".into())
-            .spawn(move || {
-                let outcome = if protocols::model::is_image_sequence(&path.to_string_lossy()) {
-                    crate::sequence::decode_into(&path, looping, &producer)
-                } else {
-                    decode_into(&path, looping, &producer)
-                };
-                producer.finish(outcome);
-            })
-            .map_err(|e| format!("cannot start the clip decoder: {e}"))?;
-        Ok(ClipStream { info, queue })
-    }
-
-    pub fn queue(&self) -> &FrameQueue {
-        &self.queue
-    }
-
-    /// The newest decoded frame whose index is at most `due`, dropping older ones (they were
-    /// due earlier and are no longer shown). `None` when no such frame is decoded yet.
-    pub fn take_due(&self, due: u64) -> Option<Frame> {
-        let mut latest = None;
-        while self.queue.next_index().is_some_and(|k| k <= due) {
-            latest = self.queue.pop();
-        }
-        latest
-    }
-}
-
-impl Drop for ClipStream {
-    fn drop(&mut self) {
-        self.queue.close();
-    }
-}
 
 /// The MP4's first H.264 track, ready to read samples from.
 struct Demuxer {
@@ -359,21 +164,6 @@ fn to_rgba(yuv: &DecodedYUV<'_>) -> Result<(u32, u32, Vec<u8>), String> {
     Ok((w as u32, h as u32, out))
 }
 
-/// [`probe`] for any clip stimulus: an image sequence (at `frame_rate`, its set's) or a file.
-pub fn probe_stimulus(path: &Path, frame_rate: Option<f64>) -> Result<ClipInfo, String> {
-    if protocols::model::is_image_sequence(&path.to_string_lossy()) {
-        let fps = frame_rate.ok_or_else(|| {
-            format!(
-                "{}: an image sequence, but its stimulus set has no frame_rate",
-                path.display()
-            )
-        })?;
-        crate::sequence::probe(path, fps)
-    } else {
-        probe(path)
-    }
-}
-
 /// Checks that a clip will play and says what it is: the container, the H.264 track's format
 /// (4:2:0, 8-bit), its size against [`MAX_CLIP_SIDE`], and its first picture decoding — without
 /// decoding the rest. Run on every clip of a session before it starts.
@@ -404,7 +194,7 @@ pub fn probe(path: &Path) -> Result<ClipInfo, String> {
 /// The worker thread's loop: every picture of the clip in presentation order, pushed into
 /// `queue` (waiting while it is full), once or — `looping` — again and again. Returns when the
 /// clip ends, the consumer closes the queue, or a frame does not decode.
-fn decode_into(path: &Path, looping: bool, queue: &FrameQueue) -> Result<(), String> {
+pub fn decode_into(path: &Path, looping: bool, queue: &FrameQueue) -> Result<(), String> {
     let mut demuxer = Demuxer::open(path)?;
     let mut index = 0u64;
     loop {
@@ -564,38 +354,22 @@ impl Bits<'_> {
     }
 }
 
-/// Which frame of a clip playing since `onset_s` is due at `now_s`: counted on without end for a
-/// looping clip, held on the last frame otherwise.
-pub fn frame_due(frames: u32, fps: f64, looping: bool, onset_s: f64, now_s: f64) -> u64 {
-    let elapsed = (now_s - onset_s).max(0.0);
-    let k = (elapsed * fps).floor() as u64;
-    if looping {
-        k
-    } else {
-        k.min(u64::from(frames.saturating_sub(1)))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frames::ClipStream;
 
     const BFRAMES: &str = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/tests/data/bframes-64x64-24fps.mp4"
     );
 
-    #[test]
-    fn frames_are_due_at_the_clip_rate_and_held_at_the_end_unless_looping() {
-        assert_eq!(frame_due(84, 24.0, false, 10.0, 10.0), 0);
-        assert_eq!(
-            frame_due(84, 24.0, false, 10.0, 10.0 + 1.0 / 24.0 + 1e-9),
-            1
-        );
-        assert_eq!(frame_due(84, 24.0, false, 10.0, 13.4), 81);
-        assert_eq!(frame_due(84, 24.0, false, 10.0, 99.0), 83);
-        assert_eq!(frame_due(84, 24.0, false, 10.0, 9.0), 0);
-        assert_eq!(frame_due(84, 24.0, true, 10.0, 14.0), 96);
+    /// The test clip streamed as a session streams it.
+    fn stream(info: ClipInfo, looping: bool) -> ClipStream {
+        ClipStream::spawn(info, move |queue| {
+            decode_into(Path::new(BFRAMES), looping, queue)
+        })
+        .unwrap()
     }
 
     /// Every frame of a stream, taken from the queue in order.
@@ -633,7 +407,7 @@ mod tests {
         assert!((info.duration_s - 1.0).abs() < 1e-6, "{}", info.duration_s);
         assert_eq!(info.codec, "H.264 High (100) 4:2:0 8-bit");
         assert!(!info.has_audio);
-        let stream = ClipStream::start(Path::new(BFRAMES), info, false).unwrap();
+        let stream = stream(info, false);
         let frames = drain(&stream, 24);
         let brightness: Vec<f64> = frames.iter().map(mean_red).collect();
         for (n, pair) in brightness.windows(2).enumerate() {
@@ -666,7 +440,7 @@ mod tests {
     fn the_decoder_never_runs_more_than_its_bound_ahead() {
         let info = probe(Path::new(BFRAMES)).unwrap();
         assert_eq!(info.queue_frames(), 6, "a quarter of a second at 24 fps");
-        let stream = ClipStream::start(Path::new(BFRAMES), info, true).unwrap();
+        let stream = stream(info, true);
         let started = std::time::Instant::now();
         while stream.queue().len() < stream.queue().capacity() {
             assert!(started.elapsed().as_secs() < 30, "the decoder stalled");
@@ -685,47 +459,6 @@ mod tests {
             assert_eq!(first.rgba, again.rgba, "frame {k} and the next pass's");
         }
         assert!(stream.queue().high_water() <= stream.queue().capacity());
-    }
-
-    #[test]
-    fn the_due_frame_is_the_newest_decoded_one_and_older_ones_are_dropped() {
-        let queue = FrameQueue::new(4);
-        for index in 0..4 {
-            assert!(queue.push(Frame {
-                index,
-                width: 1,
-                height: 1,
-                rgba: vec![index as u8; 4],
-            }));
-        }
-        let stream = ClipStream {
-            info: ClipInfo {
-                codec: String::new(),
-                width: 1,
-                height: 1,
-                fps: 24.0,
-                frames: 4,
-                duration_s: 4.0 / 24.0,
-                has_audio: false,
-            },
-            queue: Arc::new(queue),
-        };
-        assert_eq!(stream.take_due(2).map(|f| f.index), Some(2));
-        assert!(stream.take_due(2).is_none(), "frame 3 is not due yet");
-        assert_eq!(stream.take_due(9).map(|f| f.index), Some(3));
-        drop(stream); // closes the queue
-    }
-
-    #[test]
-    fn a_closed_queue_refuses_frames() {
-        let queue = FrameQueue::new(1);
-        queue.close();
-        assert!(!queue.push(Frame {
-            index: 0,
-            width: 1,
-            height: 1,
-            rgba: vec![],
-        }));
     }
 
     #[test]
@@ -801,5 +534,30 @@ mod tests {
                 .unwrap_err()
                 .contains("claims 9 bytes")
         );
+    }
+
+    fn data(name: &str) -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data")
+            .join(name)
+    }
+
+    /// A QuickTime MOV of H.264 probes as an MP4 does.
+    #[test]
+    fn a_mov_clip_is_probed() {
+        let info = probe(&data("clip-64x48.mov")).expect("probes");
+        assert_eq!((info.width, info.height, info.frames), (64, 48, 12));
+        assert!((info.fps - 24.0).abs() < 1e-9, "{info:?}");
+        assert!(!info.has_audio);
+        // QuickTime's own sound description (AAC in MOV, as cameras write it) is beyond the
+        // mp4 crate: refused with the command that drops the audio, which the session would
+        // not play anyway.
+        let with_audio = probe(&data("clip-audio-64x48.mov")).expect_err("refused");
+        assert!(
+            with_audio.contains("ffmpeg -i in.mov -an -c:v copy out.mov"),
+            "{with_audio}"
+        );
+        let mp4 = probe(&data("clip-audio-64x48.mp4")).expect("probes");
+        assert!(mp4.has_audio && mp4.frames == 12, "{mp4:?}");
     }
 }

@@ -34,17 +34,13 @@ pub fn has_stimuli(stimuli: &Path) -> bool {
     stimuli.join(crate::stimuli::MANIFEST).is_file()
 }
 
-/// The image side of the first start's reduced render (the setup screen names it, so a lab
-/// does not run real sessions on it unawares).
-pub const REDUCED_SIZE: u32 = 256;
-
 /// The render of the first start: the reference study at a reduced size (256 px, the learned
 /// methods trained on smaller databases) so that it takes minutes on a laptop's CPU. The full
 /// set is `stimuli-gen render` (README).
 pub fn reduced_render(out: PathBuf, seed: u64) -> RenderOptions {
     RenderOptions {
         out,
-        size: REDUCED_SIZE,
+        size: crate::stimuli::REDUCED_SIZE,
         seed,
         model_scale: stimuli_gen::learned::Scale::QUICK,
         ..RenderOptions::default()

@@ -277,10 +277,10 @@ fn look_at(
     }
     let probed = match crate::media::kind_of(&file) {
         Some(crate::media::MediaKind::Image) => {
-            crate::launch::decode_image_header(&path).map(|_| (1, None, None))
+            crate::decode::decode_image_header(&path).map(|_| (1, None, None))
         }
         Some(crate::media::MediaKind::Clip) => {
-            crate::clip::probe_stimulus(&path, frame_rate).map(|info| {
+            crate::stream::probe(&path, frame_rate).map(|info| {
                 if info.has_audio {
                     inventory.with_audio.push(file.clone());
                 }
@@ -296,7 +296,7 @@ fn look_at(
         }
     };
     let probed = probed.map_err(|e| strip_path(&e, &path));
-    let hashed = crate::stimuli::sha256_stimulus(&path).map_err(|e| e.to_string());
+    let hashed = crate::hash::sha256_stimulus(&path).map_err(|e| e.to_string());
     match (probed, hashed) {
         (Ok((frames, fps, duration_s)), Ok(sha256)) => {
             inventory.entries.push(StimulusEntry {

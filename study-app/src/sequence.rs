@@ -2,13 +2,13 @@
 //! `f_0002.png`, …, as Blender, Maya and Nuke render them) played at the set's `frame_rate`.
 //!
 //! [`frames`] lists a sequence's files in frame order, refusing gaps; [`probe`] reads every
-//! frame's header (never its pixels) and checks they share one size; [`sha256`] is the
-//! sequence's hash for the manifest; [`decode_into`] is the player's worker, filling the same
-//! bounded [`FrameQueue`] an H.264 clip fills.
+//! frame's header (never its pixels) and checks they share one size; [`decode_into`] is the
+//! player's worker, filling the same bounded [`FrameQueue`] an H.264 clip fills. The
+//! manifest's hash of a sequence is [`crate::hash::sha256_sequence`].
 
 use std::path::{Path, PathBuf};
 
-use crate::clip::{ClipInfo, Frame, FrameQueue, MAX_CLIP_SIDE};
+use crate::frames::{ClipInfo, Frame, FrameQueue, MAX_CLIP_SIDE};
 
 /// A sequence's frames in order: the files in the template's folder whose names are its
 /// prefix, a frame number of at least as many digits as the `#` run (zero-padded), and its
@@ -77,7 +77,7 @@ pub fn probe(path: &Path, fps: f64) -> Result<ClipInfo, String> {
     let files = frames(path)?;
     let mut size = None;
     for file in &files {
-        let (width, height) = crate::launch::decode_image_header(file)?;
+        let (width, height) = crate::decode::decode_image_header(file)?;
         if width > MAX_CLIP_SIDE || height > MAX_CLIP_SIDE {
             return Err(format!(
                 "{}: {width} × {height} frames; clips are at most {MAX_CLIP_SIDE} px a side",
@@ -98,7 +98,7 @@ pub fn probe(path: &Path, fps: f64) -> Result<ClipInfo, String> {
         }
     }
     let (width, height) = size.unwrap_or_default();
-    crate::launch::decode_image(&files[0])?;
+    crate::decode::decode_image(&files[0])?;
     let kind = crate::media::extension(&files[0].to_string_lossy()).to_ascii_uppercase();
     Ok(ClipInfo {
         codec: format!("{kind} image sequence"),
@@ -111,18 +111,6 @@ pub fn probe(path: &Path, fps: f64) -> Result<ClipInfo, String> {
     })
 }
 
-/// The sequence's SHA-256 for the manifest: of the frames' own SHA-256 digests (hex), one per
-/// line in frame order — so a changed, added or removed frame changes it.
-pub fn sha256(path: &Path) -> std::io::Result<String> {
-    let files = frames(path).map_err(std::io::Error::other)?;
-    let mut digests = String::new();
-    for file in &files {
-        digests += &crate::stimuli::sha256_file(file)?;
-        digests.push('\n');
-    }
-    protocols::hex_sha256_reader(digests.as_bytes())
-}
-
 /// The player's worker: each frame decoded in order into `queue` (waiting while it is full),
 /// once or, `looping`, again and again with the index counting on.
 pub fn decode_into(path: &Path, looping: bool, queue: &FrameQueue) -> Result<(), String> {
@@ -130,7 +118,7 @@ pub fn decode_into(path: &Path, looping: bool, queue: &FrameQueue) -> Result<(),
     let mut index = 0u64;
     loop {
         for file in &files {
-            let image = crate::launch::decode_image(file)?;
+            let image = crate::decode::decode_image(file)?;
             let frame = Frame {
                 index,
                 width: image.width(),
@@ -188,7 +176,6 @@ mod tests {
         let twice = frames(&pattern).unwrap_err();
         assert!(twice.contains("are both frame 2; keep one"), "{twice}");
         std::fs::remove_file(dir.join("f_00002.png")).unwrap();
-        let before = sha256(&pattern).unwrap();
         write_frames(&dir, &[5], (8, 6));
         let gap = frames(&pattern).unwrap_err();
         assert!(
@@ -199,11 +186,6 @@ mod tests {
         write_frames(&dir, &[4], (9, 6));
         let sized = probe(&pattern, 12.0).unwrap_err();
         assert!(sized.contains("every frame needs the same size"), "{sized}");
-        assert_ne!(
-            sha256(&pattern).unwrap(),
-            before,
-            "an added frame changes the hash"
-        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,8 +1,8 @@
 //! The session as a pure state machine: consent, the `before` questionnaires, instructions,
 //! the practice and main trials in the participant's seeded order, optional breaks, the
-//! `after` questionnaires, the end. Windows, clocks and disks are
-//! outside: the GUI (or the simulator) feeds events with monotonic timestamps and stores each
-//! finished trial's record before telling the session it is stored.
+//! `after` questionnaires, the end. Windows, clocks and disks are outside: the runner
+//! ([`crate::runner`]) feeds it events with monotonic timestamps and stores each finished
+//! trial's record before telling the session it is stored.
 
 use std::collections::BTreeMap;
 
@@ -264,6 +264,11 @@ impl Session {
         &self.screen
     }
 
+    /// The protocol the session runs.
+    pub fn protocol(&self) -> &Protocol {
+        &self.protocol
+    }
+
     pub fn schedule(&self) -> &Schedule {
         &self.schedule
     }
@@ -358,8 +363,10 @@ impl Session {
 
     /// Whether the current trial's response window is closed at `at_s`.
     fn window_closed(&self, at_s: f64) -> bool {
+        // Compared as instants, not as differences, so a front end that ticks at exactly
+        // `onset + timeout` (the simulator) closes the window in that tick.
         match (self.onset_s, self.protocol.timeline.timeout_s) {
-            (Some(onset), Some(timeout)) => at_s - onset - self.paused_s >= timeout,
+            (Some(onset), Some(timeout)) => at_s >= onset + self.paused_s + timeout,
             _ => false,
         }
     }
@@ -380,19 +387,36 @@ impl Session {
                 _ => TrialPhase::Stimulus,
             };
         }
-        let since = self.entered_s.map_or(0.0, |entered| now_s - entered);
-        let interval = if self.after_trial {
-            timeline.iti_s
-        } else {
-            0.0
-        };
-        if since < interval {
+        let entered = self.entered_s.unwrap_or(now_s);
+        let interval = self.interval_s();
+        if now_s < entered + interval {
             TrialPhase::Interval
-        } else if since < interval + timeline.fixation_s {
+        } else if now_s < entered + interval + timeline.fixation_s {
             TrialPhase::Fixation
         } else {
             TrialPhase::Stimulus
         }
+    }
+
+    /// The blank before the current trial: the protocol's interval after another trial of
+    /// this run, none before the first.
+    fn interval_s(&self) -> f64 {
+        if self.after_trial {
+            self.protocol.timeline.iti_s
+        } else {
+            0.0
+        }
+    }
+
+    /// When the current trial's stimulus is due (monotonic seconds): after its interval and
+    /// fixation from the trial's first tick. `None` before that tick and once it has shown.
+    pub fn stimulus_due_s(&self) -> Option<f64> {
+        self.current_trial()?;
+        if self.onset_s.is_some() {
+            return None;
+        }
+        let entered = self.entered_s?;
+        Some(entered + self.interval_s() + self.protocol.timeline.fixation_s)
     }
 
     /// The stimulus appeared at `at_s` (monotonic) / `utc` (wall clock).

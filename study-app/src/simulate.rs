@@ -1,7 +1,8 @@
 //! Simulated participants: the answers the protocol's `[simulation]` table plants
-//! ([`protocols::simulation`]), driven through the real [`Session`] state machine and written
-//! through the real [`storage`](crate::storage), so a whole study's data can be made, checked
-//! and analysed without a lab.
+//! ([`protocols::simulation`]), given through the session runner ([`crate::runner`]) that the
+//! lab window drives, on a simulated clock, and stored by the real
+//! [`storage`](crate::storage), so a whole study's data can be made, checked and analysed
+//! without a lab.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -11,8 +12,10 @@ use protocols::Protocol;
 use protocols::questionnaire::{Entry, Field, FieldKind};
 use protocols::simulation::Participant;
 
-use crate::session::{Screen, Session, SessionInfo};
-use crate::storage::{self, SessionFile, StorageError};
+use crate::runner::clock::{Clock, ManualClock};
+use crate::runner::{Event, Refusal, Runner};
+use crate::session::{Screen, SessionError};
+use crate::storage::{self, SessionFile, StorageError, Store};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
@@ -26,26 +29,17 @@ pub enum SimulateError {
         message: String,
     },
     #[error("simulated session got stuck: {0}")]
-    Session(#[from] crate::session::SessionError),
+    Session(#[from] SessionError),
+    #[error("simulated session got stuck: {0}")]
+    Refused(#[from] Refusal),
+    #[error("a simulated session could not be stored: {0}")]
+    Write(String),
     #[error("a simulated answer was refused: {0}")]
     Questionnaire(String),
 }
 
 /// The fixed wall-clock origin of simulated sessions (so reruns are byte-identical).
 const SIMULATED_EPOCH_UTC: (i32, u8, u8) = (2026, 1, 1);
-
-fn utc(seconds: f64) -> String {
-    let (y, m, d) = SIMULATED_EPOCH_UTC;
-    let date = time::Date::from_calendar_date(
-        y,
-        time::Month::try_from(m).unwrap_or(time::Month::January),
-        d,
-    )
-    .unwrap_or(time::Date::MIN);
-    let at = date.midnight().assume_utc() + time::Duration::seconds_f64(seconds);
-    at.format(&time::format_description::well_known::Rfc3339)
-        .unwrap_or_default()
-}
 
 /// Runs `participants` simulated sessions (ids `S01`, `S02`, …) into `results`. Returns the
 /// participant ids. Existing complete sessions are refused, as for real participants.
@@ -100,8 +94,6 @@ pub fn simulate(
         };
         prepared.push((index, participant_id, schedule, hashes));
     }
-    let spec = &protocol.simulation;
-    let timeline = &protocol.timeline;
     let mut ids = Vec::new();
     for (index, participant_id, schedule, hashes) in prepared {
         let session_file = SessionFile {
@@ -110,105 +102,153 @@ pub fn simulate(
             app_version: crate::APP_VERSION.to_owned(),
             participant_id: participant_id.clone(),
             session_id: "1".into(),
-            created_utc: utc(0.0),
+            created_utc: ManualClock::new(epoch()).utc(),
             condition_override: None,
             pilot: false,
-            schedule: schedule.clone(),
+            schedule,
             consent: None,
             display: None,
         };
         // A simulated session left open by a killed simulate resumes: its lock is taken over.
-        let mut store = storage::open_with(results, protocol, session_file, true)?;
-        let info = SessionInfo {
-            app_version: crate::APP_VERSION.into(),
-            participant_id: participant_id.clone(),
-            session_id: "1".into(),
-        };
-        let answered = store.answered_questionnaires()?;
-        let mut session = Session::new(protocol, schedule, info, store.next_trial())
-            .with_stimulus_hashes(hashes)
-            .with_answered_questionnaires(answered);
+        let store = storage::open_with(results, protocol, session_file, true)?;
+        let session = crate::launch::session_for(protocol, &store, hashes)?;
+        let mut runner = Runner::new(session, store, ManualClock::new(epoch()));
         let mut participant = Participant::new(protocol, seed, index);
-        let mut clock = 0.0;
-        session.accept_consent();
-        session.begin();
-        loop {
-            match session.screen().clone() {
-                Screen::End => break,
-                Screen::Break { .. } => {
-                    clock += spec.break_s;
-                    session.end_break();
-                }
-                Screen::AfterPractice { .. } => {
-                    clock += spec.iti_s;
-                    session.end_break();
-                }
-                Screen::Consent | Screen::Instructions => {
-                    session.accept_consent();
-                    session.begin();
-                }
-                Screen::Questionnaire { .. } => {
-                    let Some(questionnaire) = session.current_questionnaire().cloned() else {
-                        break;
-                    };
-                    let entries: Vec<Entry> = questionnaire
-                        .fields
-                        .iter()
-                        .map(|f| simulated_entry(f, index))
-                        .collect();
-                    let answers = session.check_questionnaire(&entries).map_err(|problems| {
-                        SimulateError::Questionnaire(format!(
-                            "questionnaire `{}`: {problems:?}",
-                            questionnaire.id
-                        ))
-                    })?;
-                    clock += 20.0;
-                    store.record_questionnaire(protocol, &questionnaire, &answers, &utc(clock))?;
-                    session.questionnaire_stored();
-                }
-                Screen::Trial { .. } => {
-                    let trial = session
-                        .current_trial()
-                        .cloned()
-                        .ok_or(crate::session::SessionError::NotInTrial)?;
-                    clock += spec.iti_s;
-                    // The protocol's timeline before the onset (nothing in the reference).
-                    if trial.trial_index > 0 {
-                        clock += timeline.iti_s;
-                    }
-                    clock += timeline.fixation_s;
-                    session.stimulus_onset(clock, &utc(clock))?;
-                    let onset = clock;
-                    let simulated = participant.trial(&trial);
-                    let closes = timeline.timeout_s.map(|t| onset + t);
-                    for (question, answer) in simulated.answers.into_iter().enumerate() {
-                        if let Some((value, after_first)) = answer {
-                            let at = clock + simulated.first_answer_s + after_first;
-                            // Answers after the response window closed are never given.
-                            if closes.is_none_or(|closes| at < closes) {
-                                session.answer(question, value, at)?;
-                            }
-                        }
-                    }
-                    clock += simulated.first_answer_s + simulated.continue_s;
-                    let record = match closes {
-                        Some(closes) if clock >= closes => {
-                            clock = closes;
-                            session.finish_timed_out()?
-                        }
-                        _ => session.finish_trial()?,
-                    };
-                    store.append(&record)?;
-                    session.stored();
-                    if !trial_pause.is_zero() {
-                        std::thread::sleep(trial_pause);
-                    }
-                }
-            }
-        }
+        run_participant(protocol, &mut runner, &mut participant, index, trial_pause)?;
         ids.push(participant_id);
     }
     Ok(ids)
+}
+
+/// The wall-clock time at the start of every simulated session (so reruns are
+/// byte-identical).
+fn epoch() -> time::OffsetDateTime {
+    let (y, m, d) = SIMULATED_EPOCH_UTC;
+    time::Date::from_calendar_date(
+        y,
+        time::Month::try_from(m).unwrap_or(time::Month::January),
+        d,
+    )
+    .unwrap_or(time::Date::MIN)
+    .midnight()
+    .assume_utc()
+}
+
+/// One simulated participant's session, through the runner: every screen's button, each
+/// questionnaire filled in, each trial answered at the times `participant` plans.
+fn run_participant(
+    protocol: &Protocol,
+    runner: &mut Runner<Store, ManualClock>,
+    participant: &mut Participant,
+    index: u32,
+    trial_pause: Duration,
+) -> Result<(), SimulateError> {
+    let spec = &protocol.simulation;
+    let mut clock = 0.0;
+    loop {
+        if let Some(error) = runner.consent_error() {
+            return Err(SimulateError::Write(error.to_owned()));
+        }
+        match runner.session().screen().clone() {
+            Screen::End => return Ok(()),
+            Screen::Consent | Screen::Instructions => runner.handle(Event::Continue)?,
+            Screen::Break { .. } => {
+                clock += spec.break_s;
+                runner.clock_mut().set(clock);
+                runner.handle(Event::Continue)?;
+            }
+            Screen::AfterPractice { .. } => {
+                clock += spec.iti_s;
+                runner.clock_mut().set(clock);
+                runner.handle(Event::Continue)?;
+            }
+            Screen::Questionnaire { .. } => {
+                let Some(questionnaire) = runner.session().current_questionnaire().cloned() else {
+                    return Ok(());
+                };
+                let entries: Vec<Entry> = questionnaire
+                    .fields
+                    .iter()
+                    .map(|f| simulated_entry(f, index))
+                    .collect();
+                clock += 20.0;
+                runner.clock_mut().set(clock);
+                match runner.handle(Event::Questionnaire(entries)) {
+                    Err(Refusal::Questionnaire(problems)) => {
+                        return Err(SimulateError::Questionnaire(format!(
+                            "questionnaire `{}`: {problems:?}",
+                            questionnaire.id
+                        )));
+                    }
+                    other => other?,
+                }
+                if let (_, Some(error)) = runner.questionnaire_feedback() {
+                    return Err(SimulateError::Write(error.to_owned()));
+                }
+            }
+            Screen::Trial { .. } => {
+                simulated_trial(protocol, runner, participant, &mut clock)?;
+                if let Some(error) = runner.session().write_error() {
+                    return Err(SimulateError::Write(error.to_owned()));
+                }
+                if !trial_pause.is_zero() {
+                    std::thread::sleep(trial_pause);
+                }
+            }
+        }
+    }
+}
+
+/// One trial: the participant's interval, the protocol's timeline to the onset, each answer
+/// at its planned time (none after the response window closed), then Continue — or the
+/// window closing first.
+fn simulated_trial(
+    protocol: &Protocol,
+    runner: &mut Runner<Store, ManualClock>,
+    participant: &mut Participant,
+    clock: &mut f64,
+) -> Result<(), SimulateError> {
+    let trial = runner
+        .session()
+        .current_trial()
+        .cloned()
+        .ok_or(SessionError::NotInTrial)?;
+    *clock += protocol.simulation.iti_s;
+    runner.clock_mut().set(*clock);
+    runner.handle(Event::Tick)?;
+    // The protocol's interval and fixation before the onset (none in the reference).
+    if let Some(due) = runner.session().stimulus_due_s() {
+        *clock = due;
+        runner.clock_mut().set(*clock);
+        runner.handle(Event::Tick)?;
+    }
+    let onset = runner.session().onset_s().ok_or(SessionError::NoOnset)?;
+    let simulated = participant.trial(&trial);
+    let closes = protocol.timeline.timeout_s.map(|t| onset + t);
+    for (question, answer) in simulated.answers.into_iter().enumerate() {
+        if let Some((value, after_first)) = answer {
+            let at = onset + simulated.first_answer_s + after_first;
+            // Answers after the response window closed are never given.
+            if closes.is_none_or(|closes| at < closes) {
+                runner.clock_mut().set(at);
+                runner.handle(Event::Answer { question, value })?;
+            }
+        }
+    }
+    *clock = onset + (simulated.first_answer_s + simulated.continue_s);
+    match closes {
+        // The window closes first: the runner stores the trial as timed out.
+        Some(closes) if *clock >= closes => {
+            *clock = closes;
+            runner.clock_mut().set(closes);
+            runner.handle(Event::Tick)?;
+        }
+        _ => {
+            runner.clock_mut().set(*clock);
+            runner.handle(Event::Continue)?;
+        }
+    }
+    Ok(())
 }
 
 /// A simulated participant's entry in a questionnaire field, varied by participant and

@@ -10,20 +10,9 @@ use protocols::{Protocol, Schedule};
 /// The manifest's name inside a stimulus folder.
 pub const MANIFEST: &str = "manifest.json";
 
-/// SHA-256 of a file, as lowercase hex (streamed: the file is never held whole).
-pub fn sha256_file(path: &Path) -> std::io::Result<String> {
-    protocols::hex_sha256_reader(std::fs::File::open(path)?)
-}
-
-/// A stimulus's SHA-256 as the manifest holds it: the file's, or an image sequence's
-/// ([`crate::sequence::sha256`]).
-pub fn sha256_stimulus(path: &Path) -> std::io::Result<String> {
-    if protocols::model::is_image_sequence(&path.to_string_lossy()) {
-        crate::sequence::sha256(path)
-    } else {
-        sha256_file(path)
-    }
-}
+/// The image side of the first start's reduced render (the setup screen names it, so a lab
+/// does not run real sessions on it unawares).
+pub const REDUCED_SIZE: u32 = 256;
 
 /// stim_file → SHA-256 for every trial of `schedule`, or a message saying what is wrong and
 /// what to do. A selected file (a set that selects files by name, bound by [`bind`]) must be
@@ -54,7 +43,7 @@ pub fn verify(
             ));
         }
         let path = stimuli.join(&entry.file);
-        match sha256_stimulus(&path) {
+        match crate::hash::sha256_stimulus(&path) {
             Err(e) => missing.push(format!("{} ({e})", path.display())),
             Ok(hash) if hash != entry.sha256 => changed.push(path.display().to_string()),
             Ok(hash) => {

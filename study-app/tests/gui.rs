@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use egui::Key;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
+use protocols::record::ResponseValue;
 use study_app::gui::StudyApp;
+use study_app::runner::Event;
 use study_app::session::Screen;
 
 /// A results CSV as a reader sees it: one map of column → value per row.
@@ -48,7 +50,7 @@ fn write_stimuli(dir: &std::path::Path, protocol: &protocols::Protocol) {
             stimulus_id: trial.stimulus_id.clone(),
             labels: trial.levels.clone(),
             file: trial.stim_file.clone(),
-            sha256: study_app::stimuli::sha256_file(&path).unwrap(),
+            sha256: study_app::hash::sha256_file(&path).unwrap(),
             frames: 1,
             fps: None,
             duration_s: None,
@@ -216,9 +218,63 @@ fn a_whole_session_clicked_by_label_writes_every_row_in_order() {
         // Each row carries the verified hash of the file it showed.
         assert_eq!(
             r["stim_sha256"],
-            study_app::stimuli::sha256_file(&stimuli.join(&r["stim_file"])).unwrap()
+            study_app::hash::sha256_file(&stimuli.join(&r["stim_file"])).unwrap()
         );
     }
+    // The same answers given to the runner without a window make the same rows: every column
+    // but the times.
+    let headless = temp("results-headless");
+    let request = study_app::launch::LaunchRequest {
+        participant_id: "P01".into(),
+        session_id: "1".into(),
+        participant_number: 1,
+        condition_override: None,
+        pilot: false,
+        now_utc: "2026-12-21T09:00:00Z".into(),
+        take_over_stale_lock: false,
+    };
+    let launched = study_app::launch::launch(
+        &protocol,
+        protocol.randomization.seed,
+        &headless,
+        &stimuli,
+        &request,
+    )
+    .unwrap();
+    let clock = study_app::runner::clock::ManualClock::new(time::OffsetDateTime::UNIX_EPOCH);
+    let mut runner = study_app::runner::Runner::new(launched.session, launched.store, clock)
+        .with_stimuli(launched.stimuli);
+    while matches!(
+        runner.session().screen(),
+        Screen::Consent | Screen::Instructions
+    ) {
+        runner.handle(Event::Continue).unwrap();
+    }
+    for (index, trial) in schedule.trials.iter().enumerate() {
+        runner.handle(Event::Tick).unwrap();
+        let answers = [
+            ResponseValue::Option(trial.levels["emotion"].clone()),
+            ResponseValue::Point(index as i64 % 7 + 1),
+            ResponseValue::Point(7 - index as i64 % 7),
+        ];
+        for (question, value) in answers.into_iter().enumerate() {
+            runner.handle(Event::Answer { question, value }).unwrap();
+        }
+        runner.handle(Event::Continue).unwrap();
+    }
+    assert_eq!(runner.session().screen(), &Screen::End);
+    drop(runner);
+    let runner_rows = read_rows(&headless.join("miencap/sub-P01/sub-P01_ses-1_trials.csv"));
+    assert_eq!(runner_rows.len(), rows.len());
+    let timing = |column: &str| {
+        column.starts_with("rt_") || column == "stim_onset_s" || column == "trial_start_utc"
+    };
+    for (window_row, runner_row) in rows.iter().zip(&runner_rows) {
+        for (column, value) in window_row.iter().filter(|(c, _)| !timing(c)) {
+            assert_eq!(&runner_row[column], value, "{column}");
+        }
+    }
+    std::fs::remove_dir_all(&headless).unwrap();
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
@@ -418,7 +474,7 @@ fn write_clips(
             stimulus_id: trial.stimulus_id.clone(),
             labels: trial.levels.clone(),
             file: trial.stim_file.clone(),
-            sha256: study_app::stimuli::sha256_file(&path).unwrap(),
+            sha256: study_app::hash::sha256_file(&path).unwrap(),
             frames: 12,
             fps: Some(24.0),
             duration_s: Some(0.5),

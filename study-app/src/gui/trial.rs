@@ -1,0 +1,389 @@
+//! A trial screen: progress, the stimulus area as the runner says (empty, a fixation cross,
+//! the stimuli letterboxed in one square), and the questions once the stimulus has shown —
+//! option buttons in the participant's order, scale points, the slider. Clicks become
+//! [`Event`]s; the textures are the view's own.
+
+use egui::{Align, Color32, Layout, RichText, TextureHandle, TextureOptions};
+use protocols::Protocol;
+use protocols::model::{Question, QuestionKind};
+use protocols::record::ResponseValue;
+use protocols::texts::{Progress, StimulusSize};
+
+use crate::frames::Frame;
+use crate::runner::{Event, Picture, Runner, StimulusArea};
+
+/// The trial screens' pictures on the GPU: each image uploaded at the start, one texture for
+/// the clip on screen (each due frame replaces its pixels), and where the last stimulus was
+/// painted.
+#[derive(Default)]
+pub(super) struct Textures {
+    images: Vec<Option<TextureHandle>>,
+    clip: Option<(usize, TextureHandle)>,
+    /// The last stimulus painted: its trial, its area and the picture's rectangle within it.
+    pub(super) rects: Option<(usize, egui::Rect, egui::Rect)>,
+}
+
+impl Textures {
+    /// Uploads the runner's images (named by their stimulus ids).
+    pub(super) fn upload(ctx: &egui::Context, runner: &mut Runner) -> Self {
+        let trials = runner.session().schedule().trials.len();
+        let names: Vec<String> = runner
+            .session()
+            .schedule()
+            .trials
+            .iter()
+            .map(|t| t.stimulus_id.clone())
+            .collect();
+        let mut images = vec![None; trials];
+        for (trial, image) in runner.take_images() {
+            let size = [image.width() as usize, image.height() as usize];
+            if let Some(slot) = images.get_mut(trial) {
+                *slot = Some(ctx.load_texture(
+                    names[trial].clone(),
+                    egui::ColorImage::from_rgba_unmultiplied(size, image.as_raw()),
+                    TextureOptions::LINEAR,
+                ));
+            }
+        }
+        Self {
+            images,
+            clip: None,
+            rects: None,
+        }
+    }
+
+    /// Puts `frame` of trial `trial`'s clip into the clip texture.
+    fn set_clip_frame(&mut self, ctx: &egui::Context, trial: usize, name: &str, frame: Frame) {
+        let image = color_image(frame);
+        match &mut self.clip {
+            // Same size: written into the existing texture (no new GPU allocation).
+            Some((t, texture)) if *t == trial && image.size == texture.size() => {
+                texture.set_partial([0, 0], image, TextureOptions::LINEAR);
+            }
+            Some((t, texture)) if *t == trial => texture.set(image, TextureOptions::LINEAR),
+            _ => {
+                let texture =
+                    ctx.load_texture(format!("{name}#clip"), image, TextureOptions::LINEAR);
+                self.clip = Some((trial, texture));
+            }
+        }
+    }
+
+    fn picture(&self, picture: Picture) -> Option<&TextureHandle> {
+        match picture {
+            Picture::Image { trial } => self.images.get(trial).and_then(Option::as_ref),
+            Picture::ClipFrame { trial, .. } => self
+                .clip
+                .as_ref()
+                .filter(|(t, _)| *t == trial)
+                .map(|(_, texture)| texture),
+        }
+    }
+}
+
+/// A decoded frame as egui's image, without copying: video is opaque, so its RGBA bytes are
+/// already premultiplied `Color32`s (a 1280 × 720 frame is 3.7 MB, 30 times a second).
+fn color_image(frame: Frame) -> egui::ColorImage {
+    let size = [frame.width as usize, frame.height as usize];
+    match bytemuck::try_cast_vec::<u8, Color32>(frame.rgba) {
+        Ok(pixels) => egui::ColorImage::new(size, pixels),
+        Err((_, rgba)) => egui::ColorImage::from_rgba_premultiplied(size, &rgba),
+    }
+}
+
+/// The side of the stimulus area in points: the protocol's pixels, its degrees of visual angle
+/// through the display profile (the screen's width in pixels is the monitor's, or the window's
+/// when the monitor is unknown, as in a full-screen session), or 45 % of the screen height.
+pub(super) fn stimulus_side(
+    ctx: &egui::Context,
+    size: StimulusSize,
+    display: Option<&protocols::display::DisplayProfile>,
+) -> f32 {
+    let per_point = ctx.pixels_per_point();
+    let by_screen = (ctx.content_rect().height() * 0.45).clamp(240.0, 620.0);
+    match (size, display) {
+        (StimulusSize::Pixels(px), _) => px as f32 / per_point,
+        (StimulusSize::Degrees(degrees), Some(profile)) => {
+            let screen_points = ctx
+                .input(|i| i.viewport().monitor_size)
+                .map_or(ctx.content_rect().width(), |s| s.x);
+            let pixels = profile.pixels(degrees, f64::from(screen_points * per_point));
+            pixels as f32 / per_point
+        }
+        // A session in degrees starts only with a profile (`launch::display_for`).
+        (StimulusSize::Degrees(_), None) | (StimulusSize::Screen, _) => by_screen,
+    }
+}
+
+/// A stimulus in its box: the box is always `area` (so the questions below never move), the
+/// picture scaled to fit it with its aspect ratio kept and centred — letterboxed or
+/// pillarboxed, never stretched. Returns the area and the picture's rectangle.
+fn letterboxed(
+    ui: &mut egui::Ui,
+    texture: &TextureHandle,
+    area: egui::Vec2,
+) -> (egui::Rect, egui::Rect) {
+    let (rect, _) = ui.allocate_exact_size(area, egui::Sense::hover());
+    let size = texture.size_vec2();
+    let scale = (area.x / size.x.max(1.0)).min(area.y / size.y.max(1.0));
+    let fitted = egui::Rect::from_center_size(rect.center(), size * scale);
+    egui::Image::new(texture).paint_at(ui, fitted);
+    (rect, fitted)
+}
+
+/// Trial k of n in the phase, as the protocol asks (text or a thin bar).
+fn progress(ui: &mut egui::Ui, protocol: &Protocol, runner: &Runner) {
+    let Some(trial) = runner.session().current_trial() else {
+        return;
+    };
+    let n = runner
+        .session()
+        .schedule()
+        .trials
+        .iter()
+        .filter(|t| t.is_practice == trial.is_practice)
+        .count();
+    let k = trial.trial_number;
+    match protocol.timeline.progress {
+        Progress::None => {}
+        Progress::Text => {
+            let text = protocol
+                .texts
+                .progress
+                .replace("{k}", &k.to_string())
+                .replace("{n}", &n.to_string());
+            ui.weak(text);
+        }
+        Progress::Bar => {
+            let fraction = k.saturating_sub(1) as f32 / n.max(1) as f32;
+            ui.add(egui::ProgressBar::new(fraction).desired_height(6.0));
+        }
+    }
+}
+
+/// A fixation cross in the middle of the stimulus area.
+fn fixation_cross(ui: &egui::Ui, rect: egui::Rect) {
+    let arm = rect.width().min(rect.height()) * 0.06;
+    let stroke = egui::Stroke::new(arm * 0.25, ui.visuals().strong_text_color());
+    let c = rect.center();
+    let painter = ui.painter();
+    painter.line_segment([c - egui::vec2(arm, 0.0), c + egui::vec2(arm, 0.0)], stroke);
+    painter.line_segment([c - egui::vec2(0.0, arm), c + egui::vec2(0.0, arm)], stroke);
+}
+
+/// Trial `index`: what the runner shows, then (from the onset) the questions and Continue.
+pub(super) fn trial(
+    ui: &mut egui::Ui,
+    protocol: &Protocol,
+    runner: &mut Runner,
+    display: Option<&protocols::display::DisplayProfile>,
+    textures: &mut Textures,
+    index: usize,
+    events: &mut Vec<Event>,
+) {
+    let Some((is_practice, stimulus_id)) = runner
+        .session()
+        .current_trial()
+        .map(|t| (t.is_practice, t.stimulus_id.clone()))
+    else {
+        return;
+    };
+    let texts = &protocol.texts;
+    progress(ui, protocol, runner);
+    if is_practice {
+        ui.label(RichText::new(texts.practice_label.as_str()).italics());
+    }
+    // A due clip frame is uploaded whatever shows: the first one before the onset.
+    if let Some(frame) = runner.take_frame() {
+        textures.set_clip_frame(ui.ctx(), index, &stimulus_id, frame);
+    }
+    if let Some(error) = runner.media_error() {
+        ui.colored_label(Color32::RED, error);
+        return;
+    }
+    // The stimulus area keeps its place through the interval, the fixation and the blank.
+    let side = stimulus_side(ui.ctx(), protocol.timeline.stimulus_size, display);
+    let area = egui::vec2(side, side);
+    ui.with_layout(Layout::top_down(Align::Center), |ui| {
+        match runner.stimulus_area() {
+            StimulusArea::Empty => {
+                ui.allocate_exact_size(area, egui::Sense::hover());
+            }
+            StimulusArea::Fixation => {
+                let (rect, _) = ui.allocate_exact_size(area, egui::Sense::hover());
+                fixation_cross(ui, rect);
+            }
+            StimulusArea::Stimuli(pictures) => {
+                for picture in pictures {
+                    if let Some(texture) = textures.picture(*picture) {
+                        let (area, fitted) = letterboxed(ui, texture, area);
+                        textures.rects = Some((index, area, fitted));
+                    }
+                }
+            }
+        }
+    });
+    // The questions come with the stimulus.
+    if runner.session().onset_s().is_none() {
+        return;
+    }
+    questions(ui, protocol, runner, events);
+    ui.add_space(10.0);
+    if let Some(error) = runner.session().write_error() {
+        super::screens::write_error_label(ui, texts, error);
+    }
+    // After a failed write, Continue stores the kept record again (a timed-out one too).
+    let session = runner.session();
+    let enabled = session.failed_record().is_some() || session.can_continue();
+    if ui
+        .add_enabled(enabled, egui::Button::new(texts.continue_label.as_str()))
+        .clicked()
+    {
+        events.push(Event::Continue);
+    }
+}
+
+/// Every question of the protocol with its answer so far; a click is an answer event.
+fn questions(ui: &mut egui::Ui, protocol: &Protocol, runner: &Runner, events: &mut Vec<Event>) {
+    let session = runner.session();
+    for (q, question) in protocol.questions.iter().enumerate() {
+        ui.add_space(6.0);
+        let prompt = if question.required {
+            question.prompt.clone()
+        } else {
+            format!("{} {}", question.prompt, protocol.texts.optional_label)
+        };
+        ui.label(RichText::new(prompt).strong());
+        let current = session.answers()[q].as_ref().map(|a| &a.value);
+        let chosen = match &question.kind {
+            QuestionKind::Choice { keys, .. } => {
+                // The options in this participant's order (borrowed, not copied every frame).
+                let shown = session.schedule().options_shown(question);
+                let mut chosen = None;
+                ui.horizontal_wrapped(|ui| {
+                    for (i, option) in shown.iter().enumerate() {
+                        let key = keys
+                            .get(&option.name)
+                            .map(|k| k.to_uppercase())
+                            .or_else(|| {
+                                (question.takes_default_digits() && i < 9)
+                                    .then(|| (i + 1).to_string())
+                            });
+                        let text = match key {
+                            Some(key) => format!("{key} {}", option.label),
+                            None => option.label.clone(),
+                        };
+                        let selected =
+                            matches!(current, Some(ResponseValue::Option(o)) if *o == option.name);
+                        if ui.selectable_label(selected, text).clicked() {
+                            chosen = Some(ResponseValue::Option(option.name.clone()));
+                        }
+                    }
+                });
+                chosen
+            }
+            QuestionKind::Scale {
+                min,
+                max,
+                min_label,
+                max_label,
+                keys,
+            } => {
+                let mut chosen = None;
+                // Anchors centred on the buttons' row, not on its top edge.
+                let row = Layout::left_to_right(Align::Center).with_main_wrap(true);
+                ui.allocate_ui_with_layout(answer_row(ui), row, |ui| {
+                    ui.label(min_label.as_str());
+                    for v in *min..=*max {
+                        let text = match keys.get(&v) {
+                            Some(key) => format!("{v} ({})", key.to_uppercase()),
+                            None => v.to_string(),
+                        };
+                        let selected = current == Some(&ResponseValue::Point(v));
+                        if ui.selectable_label(selected, text).clicked() {
+                            chosen = Some(ResponseValue::Point(v));
+                        }
+                    }
+                    ui.label(max_label.as_str());
+                });
+                chosen
+            }
+            QuestionKind::Slider {
+                min,
+                max,
+                min_label,
+                max_label,
+            } => {
+                let position = match current {
+                    Some(ResponseValue::Position(p)) => Some(*p),
+                    _ => None,
+                };
+                slider(ui, question, (*min, *max), (min_label, max_label), position)
+                    .map(ResponseValue::Position)
+            }
+        };
+        if let Some(value) = chosen {
+            events.push(Event::Answer { question: q, value });
+        }
+    }
+}
+
+/// The size of one row of answers: the column's width, a button's height.
+fn answer_row(ui: &egui::Ui) -> egui::Vec2 {
+    let button =
+        ui.text_style_height(&egui::TextStyle::Button) + 2.0 * ui.spacing().button_padding.y;
+    egui::vec2(ui.available_width(), button)
+}
+
+/// A visual analogue scale: a line between two anchors; a click or drag anywhere on it sets
+/// the answer, and only an answer shows a marker (no default position to anchor on).
+fn slider(
+    ui: &mut egui::Ui,
+    question: &Question,
+    (min, max): (f64, f64),
+    (min_label, max_label): (&str, &str),
+    position: Option<f64>,
+) -> Option<f64> {
+    let mut chosen = None;
+    ui.allocate_ui_with_layout(answer_row(ui), Layout::left_to_right(Align::Center), |ui| {
+        ui.label(min_label);
+        let width = (ui.available_width() - 200.0).clamp(200.0, 700.0);
+        let height = ui.text_style_height(&egui::TextStyle::Body) * 1.6;
+        let (rect, response) =
+            ui.allocate_exact_size(egui::vec2(width, height), egui::Sense::click_and_drag());
+        response.widget_info(|| {
+            egui::WidgetInfo::labeled(egui::Role::Slider, true, question.prompt.as_str())
+        });
+        let line_y = rect.center().y;
+        let stroke = egui::Stroke::new(2.0, ui.visuals().widgets.inactive.fg_stroke.color);
+        let painter = ui.painter();
+        painter.line_segment(
+            [
+                egui::pos2(rect.left(), line_y),
+                egui::pos2(rect.right(), line_y),
+            ],
+            stroke,
+        );
+        for x in [rect.left(), rect.right()] {
+            painter.line_segment(
+                [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
+                stroke,
+            );
+        }
+        if let Some(p) = position {
+            let x = rect.left() + ((p - min) / (max - min)) as f32 * rect.width();
+            painter.line_segment(
+                [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
+                egui::Stroke::new(4.0, ui.visuals().selection.bg_fill),
+            );
+        }
+        if (response.clicked() || response.dragged())
+            && let Some(pointer) = response.interact_pointer_pos()
+        {
+            let fraction = f64::from(((pointer.x - rect.left()) / rect.width()).clamp(0.0, 1.0));
+            chosen = Some(min + fraction * (max - min));
+        }
+        ui.label(max_label);
+    });
+    chosen
+}
