@@ -11,7 +11,7 @@ use clap::{Parser, Subcommand};
 #[command(
     name = "analysis",
     version,
-    about = "Repeated-measures ANOVA, post-hoc tests and assumption checks for Mien (or any long-format) CSVs",
+    about = "Statistics of Mien (or any long-format) data: repeated-measures ANOVA with post-hoc tests and assumption checks, the whole study report, mixed-effects models equal to lme4, and power by simulation",
     after_help = "Example (a 3 × 2 design of the style-uncanny example protocol's sessions):\n  \
         analysis anova results.csv --subject participant_id --within style,animation_source \\\n    \
         --dv naturalness --where is_practice=false\n\

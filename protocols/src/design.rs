@@ -297,7 +297,7 @@ mod tests {
     use super::*;
 
     fn ravdess() -> Protocol {
-        crate::parse_bytes(
+        crate::load::parse_bytes(
             std::path::Path::new("ravdess-recognition.toml"),
             include_bytes!("../examples/ravdess-recognition.toml"),
         )

@@ -40,7 +40,7 @@ pub struct RawProtocol {
     /// Raised limits for designs beyond the defaults (format 2).
     pub limits: Option<Spanned<RawLimits>>,
     /// Pages of fields before or after the trials (format 2).
-    pub questionnaires: Option<Spanned<Vec<crate::questionnaire::RawQuestionnaire>>>,
+    pub questionnaires: Option<Spanned<Vec<RawQuestionnaire>>>,
 }
 
 /// `[limits]` (format 2).
@@ -380,4 +380,30 @@ pub struct RawTimeline {
     /// The stimulus area's side in degrees of visual angle (the lab machine's display profile
     /// converts it to pixels).
     pub stimulus_degrees: Option<Spanned<f64>>,
+}
+
+/// `[[questionnaires]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawQuestionnaire {
+    pub id: Str,
+    pub when: Str,
+    pub title: Option<Str>,
+    pub fields: Spanned<Vec<RawField>>,
+}
+
+/// One field of a questionnaire.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawField {
+    pub id: Str,
+    pub kind: Str,
+    pub prompt: Str,
+    pub required: Option<Spanned<bool>>,
+    pub options: Option<Spanned<Vec<Str>>>,
+    pub labels: Option<StrMap>,
+    pub min: Option<Spanned<f64>>,
+    pub max: Option<Spanned<f64>>,
+    pub integer: Option<Spanned<bool>>,
+    pub max_chars: Option<Spanned<i64>>,
 }

@@ -8,18 +8,27 @@
 //! participant's condition and trial order, reproducibly on any machine.
 //! [`record`] defines the results-CSV row that sessions write and analyses read.
 //!
+//! The modules stand in floors (ARCHITECTURE.md, checked by `tests/floors.rs`): foundations
+//! (diagnostics, names, random streams, patterns, formulas), the validated protocol as plain
+//! data (`model` and its sections), the raw TOML (`format`), the design's expansion
+//! (`design`), validation (`validate`, one file per section), loading (`load`), and the run
+//! time over the data (`schedule`, `record`, `simulation`).
+//!
 //! This crate does no I/O beyond reading the files it is given, and knows nothing of windows,
 //! GPUs or data frames.
 
 pub mod analyses;
+pub mod columns;
 pub mod design;
 pub mod diagnostic;
 pub mod display;
 mod format;
 pub mod formula;
+pub mod level;
 pub mod load;
 pub mod manifest;
 pub mod model;
+pub mod names;
 pub mod pattern;
 pub mod questionnaire;
 pub mod record;
@@ -27,6 +36,7 @@ pub mod rng;
 pub mod schedule;
 pub mod simulation;
 pub mod texts;
+mod validate;
 
 pub use design::TrialSpec;
 pub use diagnostic::Diagnostic;

@@ -4,6 +4,8 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
+pub use crate::level::Level;
+
 /// Attribute names a trial has besides its factors; usable in randomization constraints and
 /// templates.
 pub const STIMULUS_ID_ATTRIBUTE: &str = "stimulus_id";
@@ -34,7 +36,7 @@ pub struct Protocol {
     pub timeline: crate::texts::Timeline,
     /// What simulated participants answer: the protocol's `[simulation]` table, or neutral
     /// defaults (no planted effects) when it has none.
-    pub simulation: crate::simulation::SimulationSpec,
+    pub simulation: crate::simulation::spec::SimulationSpec,
     /// What `analysis report` runs: `[[analyses]]`/`[[confusions]]`, or the defaults.
     pub report: crate::analyses::ReportPlan,
     /// The protocol file's `format_version` (1 or 2; both are read).
@@ -49,12 +51,6 @@ pub struct Study {
     pub version: String,
     pub title: String,
     pub description: String,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Level {
-    pub name: String,
-    pub label: String,
 }
 
 /// The role a character level plays in the design.

@@ -64,7 +64,7 @@ impl PathPattern {
                             return Err(fail(offset + i, "`{` is not closed by `}`".into()));
                         };
                         let name = &rest[..close];
-                        if !crate::load::is_identifier(name) {
+                        if !crate::names::is_identifier(name) {
                             return Err(fail(
                                 offset + i,
                                 format!(

@@ -15,6 +15,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value, json};
 
+use crate::columns::{HEAD, TAIL, TRIAL, role_column};
 use crate::model::{Protocol, Question, QuestionKind};
 
 /// The text written for a missing value.
@@ -183,64 +184,6 @@ pub struct TrialRecord {
     /// RFC 3339 UTC time the trial started, e.g. `2026-12-14T09:30:00.123Z`.
     pub trial_start_utc: String,
     pub status: TrialStatus,
-}
-
-/// Metadata columns before the between factor's column.
-const HEAD: &[&str] = &[
-    "study_id",
-    "app_version",
-    "protocol_sha256",
-    "participant_id",
-    "session_id",
-];
-/// Metadata columns between the between factor's column and the factors.
-const TRIAL: &[&str] = &[
-    "seed",
-    "is_practice",
-    "trial_index",
-    "trial_number",
-    "stimulus_set",
-    "stimulus_kind",
-    "stimulus_id",
-    "stim_file",
-    "stim_sha256",
-];
-/// Metadata columns after the answers.
-const TAIL: &[&str] = &[
-    "stim_onset_s",
-    "frames_expected",
-    "frames_presented",
-    "trial_start_utc",
-    "status",
-];
-
-/// The columns Mien writes on every row whatever the protocol; no factor or question may use
-/// their names.
-pub const METADATA_COLUMNS: &[&str] = &[
-    "study_id",
-    "app_version",
-    "protocol_sha256",
-    "participant_id",
-    "session_id",
-    "seed",
-    "is_practice",
-    "trial_index",
-    "trial_number",
-    "stimulus_set",
-    "stimulus_kind",
-    "stimulus_id",
-    "stim_file",
-    "stim_sha256",
-    "stim_onset_s",
-    "frames_expected",
-    "frames_presented",
-    "trial_start_utc",
-    "status",
-];
-
-/// The column holding the role of a factor with roles, next to the factor's own column.
-pub fn role_column(factor_column: &str) -> String {
-    format!("{factor_column}_role")
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -582,7 +525,7 @@ fn parse_value(question: &Question, column: &str, text: &str) -> Result<Response
 /// `Units`, or a scale's range and anchors where they apply.
 pub fn sidecar(protocol: &Protocol) -> Value {
     let layout = RecordLayout::new(protocol);
-    let levels_of = |levels: &[crate::model::Level]| {
+    let levels_of = |levels: &[crate::level::Level]| {
         Value::Object(
             levels
                 .iter()

@@ -6,7 +6,8 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::design::{TrialSpec, attribute_of, phase_trials};
-use crate::model::{Assignment, Level, OptionOrder, Order, Protocol, Question, QuestionKind};
+use crate::level::Level;
+use crate::model::{Assignment, OptionOrder, Order, Protocol, Question, QuestionKind};
 use crate::rng::{ALGORITHM_VERSION, GENERATOR, Purpose, Stream};
 
 /// How a participant's condition was chosen, recorded so it can be checked and reproduced.

@@ -166,7 +166,7 @@ fn run(cli: Cli) -> Result<(), String> {
         }) => plan(&protocol, participants, seed, json, csv),
         Some(Command::Stimuli { stimuli, check }) => stimuli_command(&protocol, &stimuli, check),
         Some(Command::Participants { results }) => {
-            let written = study_app::storage::write_participants_tsv(
+            let written = study_app::storage::questionnaires::write_participants_tsv(
                 &results.join(&protocol.study.id),
                 &protocol,
             )

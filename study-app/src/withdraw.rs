@@ -132,7 +132,7 @@ fn refresh_summary(
     protocol: &protocols::Protocol,
 ) -> Result<(), StorageError> {
     if !protocol.questionnaires.is_empty() || study_results.join("participants.tsv").exists() {
-        storage::write_participants_tsv(study_results, protocol)?;
+        crate::storage::questionnaires::write_participants_tsv(study_results, protocol)?;
     }
     Ok(())
 }

@@ -92,7 +92,7 @@ pub fn protocol_text(
     };
     for v in &columns {
         for (value, place) in &v.seen {
-            if !protocols::load::is_identifier(value) {
+            if !protocols::names::is_identifier(value) {
                 let what = if design.choices.contains(&v.column) {
                     format!("the answer in `{}`", v.column)
                 } else {
@@ -301,7 +301,7 @@ fn check_design(design: &DataDesign) -> Result<(), FromDataError> {
     names.extend(design.scales.iter().map(|s| &s.0));
     names.extend(design.sliders.iter().map(|s| &s.0));
     for (i, name) in names.iter().enumerate() {
-        if !protocols::load::is_identifier(name) {
+        if !protocols::names::is_identifier(name) {
             return fail(format!(
                 "`{name}`: a column used as a factor or answer is named with letters, digits, `_` and `-`\n  help: rename it with --map, e.g. --map {}={name}",
                 name.chars()

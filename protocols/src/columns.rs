@@ -1,0 +1,61 @@
+//! The results columns Mien writes on every row whatever the protocol, in their places around
+//! the protocol's own (the between factor's, the factors', the answers'), and the name of a
+//! factor's role column. No factor or question may use these names (checked at load).
+
+/// Metadata columns before the between factor's column.
+pub const HEAD: &[&str] = &[
+    "study_id",
+    "app_version",
+    "protocol_sha256",
+    "participant_id",
+    "session_id",
+];
+/// Metadata columns between the between factor's column and the factors.
+pub const TRIAL: &[&str] = &[
+    "seed",
+    "is_practice",
+    "trial_index",
+    "trial_number",
+    "stimulus_set",
+    "stimulus_kind",
+    "stimulus_id",
+    "stim_file",
+    "stim_sha256",
+];
+/// Metadata columns after the answers.
+pub const TAIL: &[&str] = &[
+    "stim_onset_s",
+    "frames_expected",
+    "frames_presented",
+    "trial_start_utc",
+    "status",
+];
+
+/// The columns Mien writes on every row whatever the protocol; no factor or question may use
+/// their names.
+pub const METADATA_COLUMNS: &[&str] = &[
+    "study_id",
+    "app_version",
+    "protocol_sha256",
+    "participant_id",
+    "session_id",
+    "seed",
+    "is_practice",
+    "trial_index",
+    "trial_number",
+    "stimulus_set",
+    "stimulus_kind",
+    "stimulus_id",
+    "stim_file",
+    "stim_sha256",
+    "stim_onset_s",
+    "frames_expected",
+    "frames_presented",
+    "trial_start_utc",
+    "status",
+];
+
+/// The column holding the role of a factor with roles, next to the factor's own column.
+pub fn role_column(factor_column: &str) -> String {
+    format!("{factor_column}_role")
+}

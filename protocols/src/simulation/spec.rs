@@ -1,0 +1,119 @@
+//! The `[simulation]` table as data: per question a measure (mean, shifts by cell, noises,
+//! confusions, answer delay) and the inattentive participants.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use serde::Serialize;
+
+use crate::rng::Stream;
+
+/// Random variation added to a measure.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Noise {
+    None,
+    /// Uniform on `[-w, w)`.
+    Uniform(f64),
+    /// Normal with this standard deviation.
+    Normal(f64),
+}
+
+impl Noise {
+    pub(crate) fn draw(self, stream: &mut Stream) -> f64 {
+        match self {
+            Self::None => 0.0,
+            Self::Uniform(w) => stream.uniform(-w, w),
+            Self::Normal(sd) => stream.normal(sd),
+        }
+    }
+}
+
+/// A shift of a measure on the trials of one cell.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Effect {
+    /// Attribute (a factor, `stimulus_set` or `stimulus_id`) → value; every one must match.
+    pub cell: BTreeMap<String, String>,
+    pub shift: f64,
+}
+
+/// What simulated participants answer to one question.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Measure {
+    /// Index of the question in the protocol.
+    pub question: usize,
+    /// Probability of the correct option (scored choice) or mean answer (scale, slider);
+    /// `None`: uniformly random answers.
+    pub mean: Option<f64>,
+    pub effects: Vec<Effect>,
+    pub participant_noise: Noise,
+    pub trial_noise: Noise,
+    /// Target level → the option wrong answers to it go to.
+    pub confusions: BTreeMap<String, String>,
+    /// Seconds after the first answer of the trial that this question is answered.
+    pub answer_s: f64,
+}
+
+/// How an inattentive participant answers choices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InattentiveChoices {
+    Random,
+    Attentive,
+}
+
+/// How an inattentive participant answers scales and sliders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InattentiveRatings {
+    /// One value per participant and question, drawn once, given on every trial.
+    Constant,
+    Random,
+    Attentive,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Inattentive {
+    /// 1-based participant numbers.
+    pub participants: BTreeSet<u32>,
+    pub choices: InattentiveChoices,
+    pub ratings: InattentiveRatings,
+    /// Replaces [`SimulationSpec::rt_s`] for these participants.
+    pub rt_s: Option<(f64, f64)>,
+}
+
+/// The protocol's `[simulation]` table, validated.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimulationSpec {
+    /// Whether the protocol declares one (otherwise these are the neutral defaults).
+    pub declared: bool,
+    /// Seconds from onset to the first answer, uniform on `[low, high)`.
+    pub rt_s: (f64, f64),
+    /// Seconds from the first answer to Continue.
+    pub continue_s: f64,
+    /// Seconds before each stimulus onset.
+    pub iti_s: f64,
+    pub break_s: f64,
+    /// In question order; questions without a measure are answered at random.
+    pub measures: Vec<Measure>,
+    pub inattentive: Vec<Inattentive>,
+}
+
+impl Default for SimulationSpec {
+    fn default() -> Self {
+        Self {
+            declared: false,
+            rt_s: (1.2, 3.5),
+            continue_s: 2.0,
+            iti_s: 1.0,
+            break_s: 30.0,
+            measures: Vec::new(),
+            inattentive: Vec::new(),
+        }
+    }
+}
+
+/// When question `question` of `count` is answered, after the first answer, if its measure
+/// names no `answer_s`: the questions spread evenly before Continue.
+pub fn default_answer_s(question: usize, count: usize, continue_s: f64) -> f64 {
+    continue_s * question as f64 / count.max(1) as f64
+}
