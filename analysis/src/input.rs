@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use protocols::pattern::PathPattern;
 
-use crate::load::{ScanError, read_text_records};
+use crate::scan::{ScanError, read_text_records};
 
 /// How to read the files.
 #[derive(Debug, Clone, Default)]

@@ -11,10 +11,12 @@ pub mod load;
 pub mod mixed;
 pub mod nonparametric;
 pub mod normality;
+pub mod numbers;
 pub mod posthoc;
 pub mod power;
 pub mod recognition;
 pub mod report;
+mod scan;
 pub mod table;
 mod tails;
 

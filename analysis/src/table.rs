@@ -4,19 +4,8 @@
 
 use std::fmt::Write;
 
-use crate::report::apa::decimal as num;
+use crate::numbers::{decimal as num, p_cell};
 use crate::{Adjustment, AnovaReport};
-
-/// A p-value as APA tables print it: `.034`, `<.001`.
-pub(crate) fn p_text(p: f64) -> String {
-    if p.is_nan() {
-        "n/a".into()
-    } else if p < 0.001 {
-        "<.001".into()
-    } else {
-        format!("{p:.3}").trim_start_matches('0').to_owned()
-    }
-}
 
 /// Renders the report as plain text for a terminal.
 pub fn render(report: &AnovaReport, adjustment: Adjustment) -> String {
@@ -70,7 +59,7 @@ pub fn render(report: &AnovaReport, adjustment: Adjustment) -> String {
             num(e.ss_effect, 3),
             num(e.ss_error, 3),
             num(e.f, 3),
-            p_text(p),
+            p_cell(p),
             num(e.partial_eta_sq, 3),
             num(e.generalized_eta_sq, 3),
         );
@@ -93,7 +82,7 @@ pub fn render(report: &AnovaReport, adjustment: Adjustment) -> String {
                 num(m.w, 4),
                 num(m.chi2, 3),
                 m.df,
-                p_text(m.p)
+                p_cell(m.p)
             ),
             None => format!("{:>8} {:>9} {:>4} {:>7}", ".", ".", ".", "."),
         };
@@ -133,7 +122,7 @@ pub fn render(report: &AnovaReport, adjustment: Adjustment) -> String {
             num(p.se, 3),
             p.df,
             num(p.t, 3),
-            p_text(p.p_adjusted(adjustment)),
+            p_cell(p.p_adjusted(adjustment)),
             num(p.ci_low, 3),
             num(p.ci_high, 3)
         );

@@ -64,12 +64,16 @@ fn the_reference_report_equals_the_golden_tables() {
         assert_eq!(old.len(), new.len(), "{name}: row count");
         for (line, (a, b)) in old.iter().zip(&new).enumerate() {
             for (column, value) in a {
-                assert_eq!(
-                    b.get(column),
-                    Some(value),
-                    "{name}:{}: column {column}",
-                    line + 2
+                let today = b.get(column);
+                // The same f64 written in its shortest form today (`2.7483381453944577e-05`
+                // where the golden table has `0.000027483381453944577`) is the same value.
+                let same_number = matches!(
+                    (value.parse::<f64>(), today.map(|t| t.parse::<f64>())),
+                    (Ok(x), Some(Ok(y))) if x.to_bits() == y.to_bits()
                 );
+                if !same_number {
+                    assert_eq!(today, Some(value), "{name}:{}: column {column}", line + 2);
+                }
             }
         }
         compared += 1;

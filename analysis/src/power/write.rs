@@ -11,8 +11,10 @@ use plotters::prelude::*;
 use protocols::Protocol;
 
 use super::{PowerResult, Target};
+use crate::numbers::exact;
+use crate::report::csv::csv_text;
 use crate::report::plots::{centered, draw_label, text, use_protocol_fonts};
-use crate::report::write::{csv_text, number, write_file};
+use crate::report::write::write_file;
 use crate::report::{ALL, Measure, ReportError, group_label};
 
 /// Writes every file into `out` (created); returns their paths.
@@ -92,9 +94,9 @@ fn csv_table(result: &PowerResult) -> String {
                 r.simulations.to_string(),
                 r.failed.to_string(),
                 r.significant.to_string(),
-                number(r.power),
-                number(r.mc_se),
-                number(r.mean_analysed),
+                exact(r.power),
+                exact(r.mc_se),
+                exact(r.mean_analysed),
             ]
         }),
     )

@@ -10,38 +10,7 @@ use crate::design::CellMeans;
 use crate::posthoc::Pairwise;
 
 use super::{ALPHA, Correction, Measure};
-
-/// A number with `digits` decimals (F, df, means and SDs of ratings).
-pub fn decimal(x: f64, digits: usize) -> String {
-    if x.is_finite() {
-        format!("{x:.digits$}")
-    } else {
-        "n/a".into()
-    }
-}
-
-/// A quantity that cannot exceed 1 (p, η², ε, W, a proportion): no leading zero, as APA asks.
-pub fn bounded(x: f64, digits: usize) -> String {
-    decimal(x, digits).replacen("0.", ".", 1)
-}
-
-/// `= .034` or `< .001`, for running text.
-pub fn p_value(p: f64) -> String {
-    if p < 0.001 {
-        "< .001".into()
-    } else {
-        format!("= {}", bounded(p, 3))
-    }
-}
-
-/// `.034` or `<.001`, for a table cell.
-pub fn p_cell(p: f64) -> String {
-    if p < 0.001 {
-        "<.001".into()
-    } else {
-        bounded(p, 3)
-    }
-}
+use crate::numbers::{bounded, decimal, p_value};
 
 /// The corrected test an effect reports under `correction`, where it has one.
 fn corrected_test(
@@ -95,7 +64,7 @@ pub fn sentences(
     measure: &Measure,
     adjust: Adjust,
 ) -> Vec<String> {
-    let adjustment = super::compute::adjustment(adjust);
+    let adjustment = super::adjustment(adjust);
     let mut out = Vec::new();
     for (e, &correction) in effects.iter().zip(corrections) {
         let p = reported_p(e, correction);
@@ -206,17 +175,6 @@ pub fn sentences(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn apa_numbers() {
-        assert_eq!(decimal(0.531, 2), "0.53");
-        assert_eq!(decimal(26.5312, 2), "26.53");
-        assert_eq!(bounded(0.7123, 2), ".71");
-        assert_eq!(p_value(0.0004), "< .001");
-        assert_eq!(p_value(0.0689), "= .069");
-        assert_eq!(p_cell(0.43), ".430");
-        assert_eq!(decimal(f64::NAN, 2), "n/a");
-    }
 
     #[test]
     fn effect_words_read_like_the_paper() {

@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
 use protocols::Protocol;
-use protocols::analyses::{Adjust, AnalysisSpec, ConfusionSpec, Nonparametric, Sphericity};
+use protocols::analyses::{AnalysisSpec, ConfusionSpec, Nonparametric, Sphericity};
 
 use super::confusion::ConfusionMatrix;
 use super::trials::Trial;
@@ -17,7 +17,7 @@ use super::{
 use crate::anova::{EffectResult, rm_anova};
 use crate::design::{CellMeans, Observation, WithinFactor};
 use crate::normality::{outliers_by_cell, shapiro_by_cell};
-use crate::posthoc::{Adjustment, pairwise, simple_pairwise};
+use crate::posthoc::{pairwise, simple_pairwise};
 
 /// The correction a rule applies to one effect: Mauchly's verdict (`gg_applied`, set by
 /// [`rm_anova`] as SPSS is usually read), or always GG / HF where there is one (df1 > 1).
@@ -28,13 +28,6 @@ pub fn correction(effect: &EffectResult, rule: Sphericity) -> Correction {
         (Sphericity::MauchlyThenGg, Some(_)) => Correction::None,
         (Sphericity::Gg, Some(_)) => Correction::GreenhouseGeisser,
         (Sphericity::Hf, Some(_)) => Correction::HuynhFeldt,
-    }
-}
-
-pub(crate) fn adjustment(adjust: Adjust) -> Adjustment {
-    match adjust {
-        Adjust::Bonferroni => Adjustment::Bonferroni,
-        Adjust::Holm => Adjustment::Holm,
     }
 }
 

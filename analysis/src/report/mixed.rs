@@ -13,8 +13,8 @@ use protocols::model::QuestionKind;
 use serde::Serialize;
 
 use super::trials::Trial;
-use crate::mixed::table::num;
 use crate::mixed::{self, Family, FitOptions, MixedReport, ReportOptions};
+use crate::numbers::{self, decimal as num};
 
 /// One fitted model of the report.
 #[derive(Debug, Clone, Serialize)]
@@ -143,7 +143,7 @@ fn fit_one(
         .iter()
         .filter_map(|c| names.iter().position(|n| n == c))
         .collect();
-    let data = super::write::csv_text(
+    let data = super::csv::csv_text(
         &columns.iter().map(String::as_str).collect::<Vec<_>>(),
         design.rows_used.iter().map(|&r| {
             positions
@@ -267,43 +267,13 @@ pub fn markdown(results: &[MixedModelResult], failures: &[MixedModelFailure]) ->
         for w in &m.warnings {
             let _ = writeln!(md, "> {w}\n");
         }
-        let _ = writeln!(md, "| term | df | χ² | p |\n|---|---|---|---|");
-        for t in &m.lrt {
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} | {} |",
-                t.term,
-                t.df,
-                num(t.chisq, 2),
-                super::apa::p_cell(t.p)
-            );
-        }
-        let _ = writeln!(md, "\n| random effect | SD |\n|---|---|");
-        for v in &m.random {
-            let name = format!("{} {}", v.group, v.term);
-            let _ = writeln!(md, "| {} | {} |", name.trim(), num(v.sd, 3));
-        }
-        if !m.emmeans.is_empty() {
-            let scale = if m.family == "binomial" {
-                "probability"
-            } else {
-                "mean"
-            };
-            let _ = writeln!(md, "\n| factor | level | {scale} | SE |\n|---|---|---|---|");
-            for e in &m.emmeans {
-                let _ = writeln!(
-                    md,
-                    "| {} | {} | {} | {} |",
-                    e.factor,
-                    e.level,
-                    num(e.estimate, 3),
-                    num(e.se, 3)
-                );
-            }
+        // The same tables as `analysis mixed` prints, from one model of them.
+        for table in crate::mixed::table::tables(m) {
+            let _ = writeln!(md, "{}", table.markdown());
         }
         let _ = writeln!(
             md,
-            "\nTables: `tables/{0}_fixed.csv` (fixed effects), `tables/{0}_lrt.csv`, `tables/{0}_emmeans.csv`, `tables/{0}_contrasts.csv` (pairwise, Bonferroni and Holm); everything in `results.json`.\n",
+            "Tables: `tables/{0}_fixed.csv` (fixed effects), `tables/{0}_lrt.csv`, `tables/{0}_emmeans.csv`, `tables/{0}_contrasts.csv` (pairwise, Bonferroni and Holm); everything in `results.json`.\n",
             r.stem
         );
     }
@@ -315,47 +285,47 @@ pub fn tables(results: &[MixedModelResult]) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for r in results {
         let m = &r.model;
-        let fixed = super::write::csv_text(
+        let fixed = super::csv::csv_text(
             &["term", "estimate", "se", "statistic", "df", "p"],
             m.fixed.iter().map(|f| {
                 vec![
                     f.term.clone(),
-                    super::write::number(f.estimate),
-                    super::write::number(f.se),
-                    super::write::number(f.t.or(f.z).unwrap_or(f64::NAN)),
-                    f.df.map_or(String::new(), super::write::number),
-                    super::write::number(f.p),
+                    numbers::exact(f.estimate),
+                    numbers::exact(f.se),
+                    numbers::exact(f.t.or(f.z).unwrap_or(f64::NAN)),
+                    f.df.map_or(String::new(), numbers::exact),
+                    numbers::exact(f.p),
                 ]
             }),
         );
         out.push((format!("{}_fixed.csv", r.stem), fixed));
-        let lrt = super::write::csv_text(
+        let lrt = super::csv::csv_text(
             &["term", "df", "chisq", "p"],
             m.lrt.iter().map(|t| {
                 vec![
                     t.term.clone(),
                     t.df.to_string(),
-                    super::write::number(t.chisq),
-                    super::write::number(t.p),
+                    numbers::exact(t.chisq),
+                    numbers::exact(t.p),
                 ]
             }),
         );
         out.push((format!("{}_lrt.csv", r.stem), lrt));
-        let emmeans = super::write::csv_text(
+        let emmeans = super::csv::csv_text(
             &["factor", "level", "estimate", "se", "link", "link_se"],
             m.emmeans.iter().map(|e| {
                 vec![
                     e.factor.clone(),
                     e.level.clone(),
-                    super::write::number(e.estimate),
-                    super::write::number(e.se),
-                    super::write::number(e.link),
-                    super::write::number(e.link_se),
+                    numbers::exact(e.estimate),
+                    numbers::exact(e.se),
+                    numbers::exact(e.link),
+                    numbers::exact(e.link_se),
                 ]
             }),
         );
         out.push((format!("{}_emmeans.csv", r.stem), emmeans));
-        let contrasts = super::write::csv_text(
+        let contrasts = super::csv::csv_text(
             &[
                 "factor",
                 "contrast",
@@ -370,12 +340,12 @@ pub fn tables(results: &[MixedModelResult]) -> Vec<(String, String)> {
                 vec![
                     c.factor.clone(),
                     c.contrast.clone(),
-                    super::write::number(c.estimate),
-                    super::write::number(c.se),
-                    super::write::number(c.z),
-                    super::write::number(c.p),
-                    super::write::number(c.p_bonferroni),
-                    super::write::number(c.p_holm),
+                    numbers::exact(c.estimate),
+                    numbers::exact(c.se),
+                    numbers::exact(c.z),
+                    numbers::exact(c.p),
+                    numbers::exact(c.p_bonferroni),
+                    numbers::exact(c.p_holm),
                 ]
             }),
         );

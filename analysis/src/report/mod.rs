@@ -14,6 +14,7 @@
 pub mod apa;
 pub mod compute;
 pub mod confusion;
+pub(crate) mod csv;
 pub mod from_data;
 pub mod mixed;
 pub mod plots;
@@ -31,7 +32,7 @@ use serde::Serialize;
 use crate::anova::{AnovaError, EffectResult};
 use crate::design::{DesignError, Excluded};
 use crate::normality::{CellNormality, CellOutliers};
-use crate::posthoc::Pairwise;
+use crate::posthoc::{Adjustment, Pairwise};
 use confusion::ConfusionMatrix;
 use trials::{Mapping, TrialsError};
 
@@ -502,4 +503,12 @@ pub fn run(
     progress("writing tables, figures and the report");
     write::write_outputs(protocol, &report, out, options.emit_r)?;
     Ok(report)
+}
+
+/// The post-hoc adjustment a protocol's `adjust` names.
+pub(crate) fn adjustment(adjust: Adjust) -> Adjustment {
+    match adjust {
+        Adjust::Bonferroni => Adjustment::Bonferroni,
+        Adjust::Holm => Adjustment::Holm,
+    }
 }

@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 use protocols::Protocol;
 use protocols::model::QuestionKind;
 
-use crate::load::{MISSING_VALUES, ScanError};
+use crate::load::MISSING_VALUES;
+use crate::scan::ScanError;
 
 /// Mien's metadata columns the report reads where a file has them.
 const PARTICIPANT: &str = "participant_id";

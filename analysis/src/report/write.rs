@@ -10,7 +10,9 @@ use std::path::Path;
 use protocols::Protocol;
 use protocols::analyses::{BetweenUse, Sphericity};
 
+use super::csv::csv_text;
 use super::{ALL, Analysis, Correction, Report, ReportError, apa, group_label, label_of, plots};
+use crate::numbers::{self, exact};
 
 pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     let fail = |e: std::io::Error| ReportError::Write {
@@ -25,23 +27,6 @@ pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     Ok(())
 }
 
-pub(crate) fn csv_text(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> String {
-    let mut writer = csv::Writer::from_writer(Vec::new());
-    let _ = writer.write_record(header);
-    for row in rows {
-        let _ = writer.write_record(&row);
-    }
-    String::from_utf8(writer.into_inner().unwrap_or_default()).unwrap_or_default()
-}
-
-pub(crate) fn number(x: f64) -> String {
-    if x.is_finite() {
-        format!("{x}")
-    } else {
-        "n/a".into()
-    }
-}
-
 fn effects_table(a: &Analysis) -> String {
     let effects = a.effects.iter().zip(&a.corrections).map(|(e, &c)| {
         let gg = e.corrected.as_ref().map(|c| &c.gg);
@@ -50,24 +35,24 @@ fn effects_table(a: &Analysis) -> String {
             e.effect.clone(),
             e.df1.to_string(),
             e.df2.to_string(),
-            number(e.ss_effect),
-            number(e.ss_error),
-            number(e.f),
-            number(e.p),
-            number(e.partial_eta_sq),
-            number(e.generalized_eta_sq),
-            e.mauchly.as_ref().map_or("n/a".into(), |m| number(m.w)),
-            e.mauchly.as_ref().map_or("n/a".into(), |m| number(m.p)),
-            e.epsilon.as_ref().map_or("n/a".into(), |x| number(x.gg)),
-            e.epsilon.as_ref().map_or("n/a".into(), |x| number(x.hf)),
-            gg.map_or("n/a".into(), |g| number(g.df1)),
-            gg.map_or("n/a".into(), |g| number(g.df2)),
-            gg.map_or("n/a".into(), |g| number(g.p)),
+            exact(e.ss_effect),
+            exact(e.ss_error),
+            exact(e.f),
+            exact(e.p),
+            exact(e.partial_eta_sq),
+            exact(e.generalized_eta_sq),
+            e.mauchly.as_ref().map_or("n/a".into(), |m| exact(m.w)),
+            e.mauchly.as_ref().map_or("n/a".into(), |m| exact(m.p)),
+            e.epsilon.as_ref().map_or("n/a".into(), |x| exact(x.gg)),
+            e.epsilon.as_ref().map_or("n/a".into(), |x| exact(x.hf)),
+            gg.map_or("n/a".into(), |g| exact(g.df1)),
+            gg.map_or("n/a".into(), |g| exact(g.df2)),
+            gg.map_or("n/a".into(), |g| exact(g.p)),
             e.gg_applied.to_string(),
             c.name().to_owned(),
-            number(df1),
-            number(df2),
-            number(apa::reported_p(e, c)),
+            exact(df1),
+            exact(df2),
+            exact(apa::reported_p(e, c)),
         ]
     });
     let header = [
@@ -113,15 +98,15 @@ fn pairwise_table(a: &Analysis) -> String {
             within,
             p.a.clone(),
             p.b.clone(),
-            number(p.mean_diff),
-            number(p.se),
-            number(p.t),
+            exact(p.mean_diff),
+            exact(p.se),
+            exact(p.t),
             p.df.to_string(),
-            number(p.p_unc),
-            number(p.p_bonf),
-            number(p.p_holm),
-            number(p.ci_low),
-            number(p.ci_high),
+            exact(p.p_unc),
+            exact(p.p_bonf),
+            exact(p.p_holm),
+            exact(p.ci_low),
+            exact(p.ci_high),
         ]
     });
     let header = [
@@ -158,7 +143,7 @@ fn descriptives_table(a: &Analysis) -> String {
             .iter()
             .map(|f| d.levels.get(*f).cloned().unwrap_or_else(|| ALL.into()))
             .collect();
-        row.extend([d.n.to_string(), number(d.mean), number(d.sd)]);
+        row.extend([d.n.to_string(), exact(d.mean), exact(d.sd)]);
         row
     });
     let mut header = factors.clone();
@@ -177,8 +162,8 @@ fn shapiro_table(a: &Analysis) -> String {
         vec![
             cell,
             s.n.to_string(),
-            s.w.map_or("n/a".into(), number),
-            s.p.map_or("n/a".into(), number),
+            s.w.map_or("n/a".into(), exact),
+            s.p.map_or("n/a".into(), exact),
             s.note.clone().unwrap_or_else(|| "n/a".into()),
         ]
     });
@@ -209,9 +194,9 @@ fn recognition_table(r: &crate::recognition::Recognition) -> String {
         vec![
             c.trials.to_string(),
             c.correct.to_string(),
-            number(c.accuracy),
-            number(c.chance),
-            number(c.p_binomial),
+            exact(c.accuracy),
+            exact(c.chance),
+            exact(c.p_binomial),
         ]
     };
     let rows = r
@@ -222,14 +207,14 @@ fn recognition_table(r: &crate::recognition::Recognition) -> String {
             row.extend(chance(&c.against_chance));
             row.extend([
                 c.participants.to_string(),
-                number(c.mean_hu),
-                number(c.mean_pc),
-                number(c.mean_arcsine_difference),
-                number(c.t),
+                exact(c.mean_hu),
+                exact(c.mean_pc),
+                exact(c.mean_arcsine_difference),
+                exact(c.t),
                 c.df.to_string(),
-                number(c.p),
-                number(c.p_bonferroni),
-                number(c.p_holm),
+                exact(c.p),
+                exact(c.p_bonferroni),
+                exact(c.p_holm),
             ]);
             row
         })
@@ -278,16 +263,16 @@ Per category: accuracy against chance (1 / number of options; exact one-sided bi
                 md,
                 "| {} | {} ({}/{}) | {} | {} | {} | {} ({}) | {} | {} |",
                 label_of(protocol, &m.target_factor, &c.category),
-                apa::bounded(a.accuracy, 3),
+                numbers::bounded(a.accuracy, 3),
                 a.correct,
                 a.trials,
-                apa::p_cell(a.p_binomial),
-                apa::bounded(c.mean_hu, 3),
-                apa::bounded(c.mean_pc, 3),
-                apa::decimal(c.t, 2),
+                numbers::p_cell(a.p_binomial),
+                numbers::bounded(c.mean_hu, 3),
+                numbers::bounded(c.mean_pc, 3),
+                numbers::decimal(c.t, 2),
                 c.df,
-                apa::p_cell(c.p_bonferroni),
-                apa::p_cell(c.p_holm)
+                numbers::p_cell(c.p_bonferroni),
+                numbers::p_cell(c.p_holm)
             );
         }
         let o = &r.overall;
@@ -300,7 +285,7 @@ Per category: accuracy against chance (1 / number of options; exact one-sided bi
         let bonferroni = if family > 1 {
             format!(
                 " (Bonferroni over this question's {family} matrices: p {})",
-                apa::p_value(chi.p_bonferroni)
+                numbers::p_value(chi.p_bonferroni)
             )
         } else {
             String::new()
@@ -308,16 +293,16 @@ Per category: accuracy against chance (1 / number of options; exact one-sided bi
         let _ = writeln!(
             md,
             "\nOverall accuracy {} ({}/{}) against chance {}: p {}. Cohen's κ = {}. χ²({}) = {}{}, p {}{bonferroni}.",
-            apa::bounded(o.accuracy, 3),
+            numbers::bounded(o.accuracy, 3),
             o.correct,
             o.trials,
-            apa::bounded(o.chance, 3),
-            apa::p_value(o.p_binomial),
-            apa::bounded(r.kappa, 3),
+            numbers::bounded(o.chance, 3),
+            numbers::p_value(o.p_binomial),
+            numbers::bounded(r.kappa, 3),
             chi.df,
-            apa::decimal(chi.statistic, 2),
+            numbers::decimal(chi.statistic, 2),
             if chi.yates { " (Yates-corrected)" } else { "" },
-            apa::p_value(chi.p),
+            numbers::p_value(chi.p),
         );
         if let Some(effects) = &r.anova {
             for e in effects {
@@ -328,9 +313,9 @@ Per category: accuracy against chance (1 / number of options; exact one-sided bi
                     e.effect,
                     r.anova_participants,
                     apa::df_text(e, c),
-                    apa::decimal(e.f, 2),
-                    apa::p_value(apa::reported_p(e, c)),
-                    apa::bounded(e.partial_eta_sq, 2),
+                    numbers::decimal(e.f, 2),
+                    numbers::p_value(apa::reported_p(e, c)),
+                    numbers::bounded(e.partial_eta_sq, 2),
                     if c == Correction::None {
                         ""
                     } else {
@@ -365,7 +350,7 @@ fn stimulus_table(report: &Report) -> String {
         row.extend(
             measures
                 .iter()
-                .map(|m| r.means.get(*m).map_or_else(|| "n/a".into(), |x| number(*x))),
+                .map(|m| r.means.get(*m).map_or_else(|| "n/a".into(), |x| exact(*x))),
         );
         row
     });
@@ -387,7 +372,7 @@ fn cells_table(protocol: &Protocol, a: &Analysis, within: &[String]) -> String {
             row.push(c.group.clone().unwrap_or_default());
         }
         row.extend(c.levels.iter().cloned());
-        row.push(number(c.value));
+        row.push(exact(c.value));
         row
     });
     csv_text(&header, rows)
@@ -419,14 +404,14 @@ check <- function(stem, within, between = NULL) {
   rownames(mien) <- key(mien$effect)
   for (effect in rownames(none)) {
     m <- mien[key(effect), ]
-    d_f <- abs(number(m$F) - none[effect, "F"])
-    d_p <- abs(number(m$p) - none[effect, "Pr(>F)"])
-    has_gg <- !is.na(number(m$gg_p)) && !is.null(adj) && effect %in% rownames(adj)
-    d_gg <- if (has_gg) abs(number(m$gg_p) - adj[effect, "Pr(>F[GG])"]) else 0
+    d_f <- abs(exact(m$F) - none[effect, "F"])
+    d_p <- abs(exact(m$p) - none[effect, "Pr(>F)"])
+    has_gg <- !is.na(exact(m$gg_p)) && !is.null(adj) && effect %in% rownames(adj)
+    d_gg <- if (has_gg) abs(exact(m$gg_p) - adj[effect, "Pr(>F[GG])"]) else 0
     largest <<- pmax(largest, c(d_f, d_p, d_gg))
     cat(sprintf("%-24s %-32s F = %12.6g (afex %12.6g)  p = %.6g (afex %.6g)%s\n", stem, effect,
-                number(m$F), none[effect, "F"], number(m$p), none[effect, "Pr(>F)"],
-                if (has_gg) sprintf("  GG p = %.6g (afex %.6g)", number(m$gg_p),
+                exact(m$F), none[effect, "F"], exact(m$p), none[effect, "Pr(>F)"],
+                if (has_gg) sprintf("  GG p = %.6g (afex %.6g)", exact(m$gg_p),
                                     adj[effect, "Pr(>F[GG])"]) else ""))
   }
 }
@@ -552,12 +537,12 @@ pub(super) fn write_outputs(
                         "n/a".into(),
                         "n/a".into(),
                         f.n.to_string(),
-                        number(f.chi2),
+                        exact(f.chi2),
                         f.df.to_string(),
-                        number(f.p),
+                        exact(f.p),
                         "n/a".into(),
                         "n/a".into(),
-                        number(f.kendall_w),
+                        exact(f.kendall_w),
                         "chi2".into(),
                     ]
                 })
@@ -568,11 +553,11 @@ pub(super) fn write_outputs(
                         s.a.clone(),
                         s.b.clone(),
                         s.n.to_string(),
-                        number(s.statistic),
+                        exact(s.statistic),
                         "n/a".into(),
-                        number(s.p),
-                        number(s.p_bonf),
-                        number(s.p_holm),
+                        exact(s.p),
+                        exact(s.p_bonf),
+                        exact(s.p_holm),
                         "n/a".into(),
                         s.method.to_owned(),
                     ]
@@ -617,7 +602,7 @@ pub(super) fn write_outputs(
         let header: Vec<&str> = header.iter().map(String::as_str).collect();
         let rows = m.rows.iter().enumerate().map(|(i, target)| {
             let mut row = vec![target.clone()];
-            row.extend(m.percent[i].iter().map(|p| number(*p)));
+            row.extend(m.percent[i].iter().map(|p| exact(*p)));
             row.push(m.counts[i].iter().sum::<u64>().to_string());
             row
         });
@@ -636,7 +621,7 @@ pub(super) fn write_outputs(
             let header: Vec<&str> = header.iter().map(String::as_str).collect();
             let rows = r.differences.iter().map(|(participant, values)| {
                 std::iter::once(participant.clone())
-                    .chain(values.iter().map(|v| number(*v)))
+                    .chain(values.iter().map(|v| exact(*v)))
                     .collect()
             });
             write_file(
@@ -895,9 +880,9 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
         );
         let stat = |x: f64| {
             if a.measure.is_proportion() {
-                apa::bounded(x, 3)
+                numbers::bounded(x, 3)
             } else {
-                apa::decimal(x, 2)
+                numbers::decimal(x, 2)
             }
         };
         for table in &a.descriptives {
@@ -928,7 +913,7 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
         );
         for (e, &c) in a.effects.iter().zip(&a.corrections) {
             let mauchly = match (&e.mauchly, &e.mauchly_note) {
-                (Some(m), _) => format!("{} ({})", apa::bounded(m.w, 3), apa::p_cell(m.p)),
+                (Some(m), _) => format!("{} ({})", numbers::bounded(m.w, 3), numbers::p_cell(m.p)),
                 (None, Some(_)) => "undefined".into(),
                 _ => "—".into(),
             };
@@ -938,17 +923,17 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
                 e.effect,
                 if c == Correction::None { "" } else { "\\*" },
                 apa::df_text(e, c),
-                apa::decimal(e.f, 3),
-                apa::p_cell(apa::reported_p(e, c)),
-                apa::bounded(e.partial_eta_sq, 3),
-                apa::bounded(e.generalized_eta_sq, 3),
+                numbers::decimal(e.f, 3),
+                numbers::p_cell(apa::reported_p(e, c)),
+                numbers::bounded(e.partial_eta_sq, 3),
+                numbers::bounded(e.generalized_eta_sq, 3),
                 mauchly,
                 e.epsilon
                     .as_ref()
-                    .map_or("—".into(), |x| apa::bounded(x.gg, 3)),
+                    .map_or("—".into(), |x| numbers::bounded(x.gg, 3)),
                 e.epsilon
                     .as_ref()
-                    .map_or("—".into(), |x| apa::bounded(x.hf, 3))
+                    .map_or("—".into(), |x| numbers::bounded(x.hf, 3))
             );
         }
         let note = match a.sphericity {
@@ -965,7 +950,7 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
             let _ = writeln!(md, "{s}");
         }
         if let Some(np) = &a.nonparametric {
-            let adjustment = super::compute::adjustment(a.adjust);
+            let adjustment = super::adjustment(a.adjust);
             let _ = writeln!(
                 md,
                 "\nNonparametric tests ({}): Friedman per factor on the participants' marginal means; Wilcoxon signed-rank pairs, {}-adjusted.\n",
@@ -982,10 +967,10 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
                     "| {} | {} | {} | {} | {} | {} |",
                     f.factor,
                     f.n,
-                    apa::decimal(f.chi2, 2),
+                    numbers::decimal(f.chi2, 2),
                     f.df,
-                    apa::p_cell(f.p),
-                    apa::bounded(f.kendall_w, 3)
+                    numbers::p_cell(f.p),
+                    numbers::bounded(f.kendall_w, 3)
                 );
             }
             let _ = writeln!(
@@ -1000,9 +985,9 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
                     label_of(protocol, &s.factor, &s.a),
                     label_of(protocol, &s.factor, &s.b),
                     s.n,
-                    apa::decimal(s.statistic, 1),
-                    apa::p_cell(s.p),
-                    apa::p_cell(s.p_adjusted(adjustment))
+                    numbers::decimal(s.statistic, 1),
+                    numbers::p_cell(s.p),
+                    numbers::p_cell(s.p_adjusted(adjustment))
                 );
             }
         }
