@@ -291,3 +291,29 @@ pub fn tables(r: &MixedReport) -> Vec<Table> {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Table;
+
+    fn table() -> Table {
+        let mut t = Table::new("Fixed effects", &[("Term", false), ("Estimate", true)]);
+        t.rows.push(vec!["(Intercept)".into(), "4.3459".into()]);
+        t.rows.push(vec!["cond1".into(), "-0.46".into()]);
+        t
+    }
+
+    /// One table, two renderings: names left and numbers right in columns as wide as their
+    /// widest cell for the terminal; a pipe table under a bold title for Markdown.
+    #[test]
+    fn a_table_renders_as_text_and_as_markdown() {
+        assert_eq!(
+            table().text(),
+            "Fixed effects\n  Term         Estimate\n  (Intercept)    4.3459\n  cond1           -0.46\n"
+        );
+        assert_eq!(
+            table().markdown(),
+            "**Fixed effects**\n\n| Term | Estimate |\n| --- | --- |\n| (Intercept) | 4.3459 |\n| cond1 | -0.46 |\n"
+        );
+    }
+}
