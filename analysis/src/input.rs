@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use protocols::pattern::PathPattern;
 
-use crate::scan::{ScanError, read_text_records};
+use crate::scan::{Record, ScanError, read_text_records};
 
 /// How to read the files.
 #[derive(Debug, Clone, Default)]
@@ -88,32 +88,143 @@ pub(crate) fn read_table(path: &Path, options: &ReadOptions) -> Result<Table, Sc
         let (names, rows) = read_text_records(path, options.separator)?;
         Table { names, rows }
     };
-    if let Some(pattern) = &options.path_pattern {
-        let text = path.to_string_lossy();
-        let Some(values) = pattern.matches(&text) else {
-            return Err(ScanError::Path(format!(
-                "the path does not match --path-pattern `{}`\n  help: the pattern matches the path's last parts (`{{name}}` one or more characters, `*` any, neither crossing a `/`)",
-                pattern.text()
-            )));
-        };
-        for field in pattern.fields() {
-            if table.names.iter().any(|n| n == field) {
-                return Err(ScanError::Located {
-                    line: 1,
-                    column: table.names.iter().position(|n| n == field).unwrap_or(0) + 1,
-                    message: format!(
-                        "the file has a column `{field}` and --path-pattern reads `{{{field}}}` from the path too\n  help: name the placeholder otherwise"
-                    ),
-                });
-            }
-            let value = values.get(field).map_or("", String::as_str);
-            table.names.push(field.to_owned());
-            for row in &mut table.rows {
-                row.push_field(value);
-            }
+    let from_path = path_values(path, options)?;
+    add_path_names(&mut table.names, &from_path)?;
+    for (_, value) in &from_path {
+        for row in &mut table.rows {
+            row.push_field(value);
         }
     }
     Ok(table)
+}
+
+/// One row as [`scan_table`] gives it: the file's own fields, then the values read from the
+/// path.
+#[derive(Debug)]
+pub(crate) struct Row<'a> {
+    record: &'a csv::StringRecord,
+    from_path: &'a [(String, String)],
+}
+
+impl Row<'_> {
+    /// Field `i` of the row's columns (the file's, then the path's).
+    pub(crate) fn get(&self, i: usize) -> Option<&str> {
+        match self.record.get(i) {
+            Some(field) => Some(field),
+            None => self
+                .from_path
+                .get(i.checked_sub(self.record.len())?)
+                .map(|(_, value)| value.as_str()),
+        }
+    }
+
+    /// The row's 1-based line in its file (a sheet's row number), if known.
+    pub(crate) fn line(&self) -> Option<usize> {
+        self.record.position().map(|p| p.line() as usize)
+    }
+}
+
+/// What [`scan_table`] hands on: the column names once (the file's, then the path's), then
+/// each row.
+#[derive(Debug)]
+pub(crate) enum Scanned<'a> {
+    Header(&'a [String]),
+    Row(&'a Row<'a>),
+}
+
+/// [`read_table`] without keeping a delimited file's rows: `visit` gets the column names (and
+/// may refuse them: then no row follows and its error is the result), then each row in turn.
+/// A large text file costs no allocation per row; a workbook is read whole first.
+pub(crate) fn scan_table<E: From<ScanError>>(
+    path: &Path,
+    options: &ReadOptions,
+    mut visit: impl FnMut(Scanned) -> Result<(), E>,
+) -> Result<(), E> {
+    if is_workbook(path) {
+        let table = read_table(path, options)?;
+        visit(Scanned::Header(&table.names))?;
+        for record in &table.rows {
+            visit(Scanned::Row(&Row {
+                record,
+                from_path: &[],
+            }))?;
+        }
+        return Ok(());
+    }
+    let from_path = path_values(path, options)?;
+    let mut refused: Option<E> = None;
+    let mut accepted = false;
+    let scanned = crate::scan::scan_text_records(path, options.separator, |record| {
+        if refused.is_some() {
+            return;
+        }
+        let visited = match record {
+            Record::Header(names) => {
+                let mut names = names.to_vec();
+                let checked = add_path_names(&mut names, &from_path)
+                    .map_err(E::from)
+                    .and_then(|()| visit(Scanned::Header(&names)));
+                accepted = checked.is_ok();
+                checked
+            }
+            Record::Row(record) if accepted => visit(Scanned::Row(&Row {
+                record,
+                from_path: &from_path,
+            })),
+            Record::Row(_) => Ok(()),
+        };
+        if let Err(e) = visited {
+            refused = Some(e);
+        }
+    });
+    // A refused header is the message, even where a later row is malformed too.
+    if let Some(e) = refused {
+        return Err(e);
+    }
+    scanned.map_err(E::from)
+}
+
+/// The values `--path-pattern` reads from `path`, by field in the pattern's order.
+fn path_values(path: &Path, options: &ReadOptions) -> Result<Vec<(String, String)>, ScanError> {
+    let Some(pattern) = &options.path_pattern else {
+        return Ok(Vec::new());
+    };
+    let text = path.to_string_lossy();
+    let Some(values) = pattern.matches(&text) else {
+        return Err(ScanError::Path(format!(
+            "the path does not match --path-pattern `{}`\n  help: the pattern matches the path's last parts (`{{name}}` one or more characters, `*` any, neither crossing a `/`)",
+            pattern.text()
+        )));
+    };
+    Ok(pattern
+        .fields()
+        .into_iter()
+        .map(|field| {
+            let value = values.get(field).cloned().unwrap_or_default();
+            (field.to_owned(), value)
+        })
+        .collect())
+}
+
+/// The path's fields appended to a file's column names; a field the file has as a column too
+/// is refused.
+fn add_path_names(
+    names: &mut Vec<String>,
+    from_path: &[(String, String)],
+) -> Result<(), ScanError> {
+    for (field, _) in from_path {
+        if let Some(i) = names.iter().position(|n| n == field) {
+            return Err(ScanError::Located {
+                line: 1,
+                column: i + 1,
+                message: format!(
+                    "the file has a column `{field}` and --path-pattern reads `{{{field}}}` from the path too\n  help: name the placeholder otherwise"
+                ),
+            });
+        }
+        names.push(field.clone());
+    }
+    Ok(())
 }
 
 /// A workbook's sheet (the named one, or the first): its first non-empty row is the header;

@@ -9,6 +9,8 @@ use polars::prelude::*;
 pub use crate::design::Excluded;
 use crate::design::{CellMeans, DesignError, Observation, WithinFactor};
 use crate::input::ReadOptions;
+use crate::input::Scanned;
+use crate::scan::ScanError;
 
 /// Text read as a missing value in any column: R (`NA`), BIDS/Mien (`n/a`), SPSS (`.`), empty.
 pub const MISSING_VALUES: &[&str] = &["NA", "n/a", "N/A", "NaN", "."];
@@ -153,62 +155,95 @@ struct Frame {
 type ColumnCheck<'a> = dyn Fn(&Path, &[String]) -> Result<(), LoadError> + 'a;
 
 impl Frame {
+    /// Each file streamed into the frame's columns as it is read (no row is kept as a record:
+    /// a file of 840,000 rows would otherwise cost 840,000 allocations).
     fn read(
         files: &[PathBuf],
         read: &ReadOptions,
         roles: &ColumnCheck,
         numeric: Option<&str>,
     ) -> Result<Frame, LoadError> {
+        /// Why a file's scan stopped: the file, or its columns.
+        enum Stop {
+            Scan(ScanError),
+            Columns(LoadError),
+        }
+        impl From<ScanError> for Stop {
+            fn from(e: ScanError) -> Self {
+                Stop::Scan(e)
+            }
+        }
         let mut columns: Vec<String> = Vec::new();
-        let mut tables = Vec::with_capacity(files.len());
-        for path in files {
-            let table = crate::input::read_table(path, read)
-                .map_err(|e| LoadError::Scan(e.describe(path)))?;
-            roles(path, &table.names)?;
-            for name in &table.names {
-                if !columns.contains(name) {
-                    columns.push(name.clone());
-                }
-            }
-            tables.push(table);
-        }
-        let height: usize = tables.iter().map(|t| t.rows.len()).sum();
-        let mut places = Vec::with_capacity(height);
-        for (file, table) in tables.iter().enumerate() {
-            for (i, row) in table.rows.iter().enumerate() {
-                places.push((file, row.position().map_or(i + 2, |p| p.line() as usize)));
-            }
-        }
-        let mut frame_columns = Vec::with_capacity(columns.len() + 1);
-        for name in &columns {
-            let mut values: Vec<Option<&str>> = Vec::with_capacity(height);
-            for table in &tables {
-                match table.names.iter().position(|n| n == name) {
-                    Some(index) => values.extend(table.rows.iter().map(|r| {
-                        r.get(index)
-                            .map(str::trim)
-                            .filter(|v| !v.is_empty() && !MISSING_VALUES.contains(v))
-                    })),
-                    None => values.extend(std::iter::repeat_n(None, table.rows.len())),
-                }
-            }
-            frame_columns.push(Column::new(name.as_str().into(), values));
-        }
-        // The dependent variable parsed here, with the reading's decimal separator; text that
-        // is not a number stays null beside its (non-null) text, to be reported with its place.
-        if let Some(name) = numeric {
-            let mut values: Vec<Option<f64>> = Vec::with_capacity(height);
-            for table in &tables {
-                match table.names.iter().position(|n| n == name) {
-                    Some(index) => values.extend(
-                        table
-                            .rows
+        let mut builders: Vec<StringChunkedBuilder> = Vec::new();
+        let mut values: Vec<Option<f64>> = Vec::new();
+        let mut places: Vec<(usize, usize)> = Vec::new();
+        let mut file_columns: Vec<Vec<String>> = Vec::with_capacity(files.len());
+        for (file, path) in files.iter().enumerate() {
+            // Per frame column, its index among this file's columns.
+            let mut layout: Vec<Option<usize>> = Vec::new();
+            let mut value_index = None;
+            let mut names_seen = Vec::new();
+            let scanned = crate::input::scan_table(path, read, |scanned| {
+                match scanned {
+                    Scanned::Header(names) => {
+                        roles(path, names).map_err(Stop::Columns)?;
+                        for name in names {
+                            if !columns.contains(name) {
+                                columns.push(name.clone());
+                                // Rows of earlier files lack the column.
+                                let mut builder =
+                                    StringChunkedBuilder::new(name.as_str().into(), 0);
+                                for _ in 0..places.len() {
+                                    builder.append_null();
+                                }
+                                builders.push(builder);
+                            }
+                        }
+                        layout = columns
                             .iter()
-                            .map(|r| r.get(index).and_then(|v| read.number(v))),
-                    ),
-                    None => values.extend(std::iter::repeat_n(None, table.rows.len())),
+                            .map(|c| names.iter().position(|n| n == c))
+                            .collect();
+                        value_index = numeric.and_then(|dv| names.iter().position(|n| n == dv));
+                        names_seen = names.to_vec();
+                    }
+                    Scanned::Row(row) => {
+                        for (builder, index) in builders.iter_mut().zip(&layout) {
+                            builder.append_option(
+                                index
+                                    .and_then(|i| row.get(i))
+                                    .map(str::trim)
+                                    .filter(|v| !v.is_empty() && !MISSING_VALUES.contains(v)),
+                            );
+                        }
+                        // The dependent variable parsed here, with the reading's decimal
+                        // separator; text that is not a number stays null beside its
+                        // (non-null) text, to be reported with its place.
+                        if numeric.is_some() {
+                            values.push(
+                                value_index
+                                    .and_then(|i| row.get(i))
+                                    .and_then(|v| read.number(v)),
+                            );
+                        }
+                        let line = row.line().unwrap_or(places.len() + 2);
+                        places.push((file, line));
+                    }
                 }
+                Ok(())
+            });
+            match scanned {
+                Ok(()) => {}
+                Err(Stop::Scan(e)) => return Err(LoadError::Scan(e.describe(path))),
+                Err(Stop::Columns(e)) => return Err(e),
             }
+            file_columns.push(names_seen);
+        }
+        let height = places.len();
+        let mut frame_columns: Vec<Column> = builders
+            .into_iter()
+            .map(|b| b.finish().into_column())
+            .collect();
+        if numeric.is_some() {
             frame_columns.push(Column::new(VALUE.into(), values));
         }
         let rows: Vec<IdxSize> = (0..height as IdxSize).collect();
@@ -221,7 +256,7 @@ impl Frame {
             columns,
             places,
             files: files.to_vec(),
-            file_columns: tables.into_iter().map(|t| t.names).collect(),
+            file_columns,
         })
     }
 

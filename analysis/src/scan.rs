@@ -40,6 +40,29 @@ pub(crate) fn read_text_records(
     path: &Path,
     separator: Option<u8>,
 ) -> Result<(Vec<String>, Vec<csv::StringRecord>), ScanError> {
+    let mut header = Vec::new();
+    let mut rows = Vec::new();
+    scan_text_records(path, separator, |record| match record {
+        Record::Header(names) => header = names.to_vec(),
+        Record::Row(row) => rows.push(row.clone()),
+    })?;
+    Ok((header, rows))
+}
+
+/// What [`scan_text_records`] hands on: the column names once, then each row.
+#[derive(Debug)]
+pub(crate) enum Record<'a> {
+    Header(&'a [String]),
+    Row(&'a csv::StringRecord),
+}
+
+/// [`read_text_records`] without keeping the rows: `visit` gets the column names, then each
+/// row in turn, in one record the reader reuses (so a large file costs no allocation per row).
+pub(crate) fn scan_text_records(
+    path: &Path,
+    separator: Option<u8>,
+    mut visit: impl FnMut(Record),
+) -> Result<(), ScanError> {
     let bytes = std::fs::read(path).map_err(|e| ScanError::Io(e.to_string()))?;
     let text =
         protocols::diagnostic::utf8(Path::new(""), &bytes).map_err(|d| ScanError::Located {
@@ -74,11 +97,15 @@ pub(crate) fn read_text_records(
         .iter()
         .map(str::to_owned)
         .collect();
-    let mut rows = Vec::new();
-    for record in reader.records() {
-        rows.push(record.map_err(|e| csv_fault(&e, text, header.len()))?);
+    visit(Record::Header(&header));
+    let mut record = csv::StringRecord::new();
+    while reader
+        .read_record(&mut record)
+        .map_err(|e| csv_fault(&e, text, header.len()))?
+    {
+        visit(Record::Row(&record));
     }
-    Ok((header, rows))
+    Ok(())
 }
 
 /// A csv crate error at its line, with the help the faults need.
