@@ -33,27 +33,9 @@ pub const TAIL: &[&str] = &[
 
 /// The columns Mien writes on every row whatever the protocol; no factor or question may use
 /// their names.
-pub const METADATA_COLUMNS: &[&str] = &[
-    "study_id",
-    "app_version",
-    "protocol_sha256",
-    "participant_id",
-    "session_id",
-    "seed",
-    "is_practice",
-    "trial_index",
-    "trial_number",
-    "stimulus_set",
-    "stimulus_kind",
-    "stimulus_id",
-    "stim_file",
-    "stim_sha256",
-    "stim_onset_s",
-    "frames_expected",
-    "frames_presented",
-    "trial_start_utc",
-    "status",
-];
+pub fn metadata_columns() -> impl Iterator<Item = &'static str> {
+    HEAD.iter().chain(TRIAL).chain(TAIL).copied()
+}
 
 /// The column holding the role of a factor with roles, next to the factor's own column.
 pub fn role_column(factor_column: &str) -> String {

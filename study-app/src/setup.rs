@@ -91,8 +91,8 @@ impl Setup {
     }
 
     /// Looks at the disk again where the form changed or time passed: the session the ids
-    /// name (when they change), the stimulus folder (at most once a second, at `now_s`), a
-    /// stale lock (after a start failed).
+    /// name and a stale lock on it (when they change), the stimulus folder (at most once a
+    /// second, at `now_s`).
     pub fn refresh(&mut self, lab: &Lab, now_s: f64) {
         let key = (
             self.form.participant_id.clone(),
@@ -105,23 +105,27 @@ impl Setup {
                 None
             };
             self.existing = Some((key, rows));
+            self.stale_lock = self.message.as_ref().and_then(|_| self.stale_holder(lab));
         }
         if self.stimuli.as_ref().is_none_or(|(at, _)| now_s - at > 1.0) {
             self.stimuli = Some((now_s, stimuli_line(&lab.stimuli)));
         }
-        // A lock left by a study-app that crashed or was killed on this computer: offered for
-        // takeover, never taken silently.
-        self.stale_lock = None;
-        if self.message.is_some()
-            && let Ok(paths) = storage::SessionPaths::new(
-                &lab.results,
-                &lab.protocol.study.id,
-                &self.form.participant_id,
-                &self.form.session_id,
-            )
-            && let Ok(storage::LockState::Stale(holder)) = storage::lock_state(&paths.lock)
-        {
-            self.stale_lock = Some(holder);
+    }
+
+    /// A lock on the form's session left by a study-app that crashed or was killed on this
+    /// computer: offered for takeover, never taken silently. Looked at when a start fails and
+    /// when the ids change, not on every paint.
+    fn stale_holder(&self, lab: &Lab) -> Option<LockInfo> {
+        let paths = storage::SessionPaths::new(
+            &lab.results,
+            &lab.protocol.study.id,
+            &self.form.participant_id,
+            &self.form.session_id,
+        )
+        .ok()?;
+        match storage::lock_state(&paths.lock) {
+            Ok(storage::LockState::Stale(holder)) => Some(holder),
+            _ => None,
         }
     }
 
@@ -202,10 +206,12 @@ impl Setup {
                     started.elapsed().as_secs_f64()
                 );
                 self.message = None;
+                self.stale_lock = None;
                 Some((runner, note))
             }
             Err(message) => {
                 self.message = Some(message);
+                self.stale_lock = self.stale_holder(lab);
                 None
             }
         }

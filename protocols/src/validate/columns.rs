@@ -21,14 +21,8 @@ impl Validator<'_> {
         between: Option<&Between>,
         questions: &[Question],
     ) {
-        let mut seen: BTreeMap<String, String> = crate::columns::METADATA_COLUMNS
-            .iter()
-            .map(|c| {
-                (
-                    (*c).to_owned(),
-                    "a column Mien writes on every row".to_owned(),
-                )
-            })
+        let mut seen: BTreeMap<String, String> = crate::columns::metadata_columns()
+            .map(|c| (c.to_owned(), "a column Mien writes on every row".to_owned()))
             .collect();
         // (column, what writes it, where the file says so or what it defaults from)
         let mut wanted: Vec<(String, String, Range<usize>)> = Vec::new();
