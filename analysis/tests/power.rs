@@ -20,21 +20,18 @@ fn run_on(protocol: &protocols::Protocol, options: &PowerOptions, threads: usize
         .unwrap()
 }
 
-/// G*Power's noncentral F for a one-way RM within effect (computed by
-/// `make_power_fixture.py` with scipy from the same protocol file) and the simulated power
-/// agree within 3 Monte-Carlo SEs at each of three sample sizes. The simulation analyses as
-/// the report does — Mauchly, then GG where it rejects — which costs a little power in the
-/// ~5 % of studies where Mauchly rejects by chance; at 2,000 studies that is under one SE.
-#[test]
-fn one_way_power_agrees_with_the_noncentral_f_closed_form() {
-    let protocol = protocols::load(&fixture("power/oneway.toml")).unwrap();
+/// `power/<name>.toml` simulated 2,000 times at each sample size of `<name>.expected.json`
+/// (the closed form, by a committed scipy script), on 2 threads.
+fn closed_form_case(name: &str) -> (serde_json::Value, PowerResult) {
+    let protocol = protocols::load(&fixture(&format!("power/{name}.toml"))).unwrap();
     let expected: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(fixture("power/oneway.expected.json")).unwrap(),
+        &std::fs::read_to_string(fixture(&format!("power/{name}.expected.json"))).unwrap(),
     )
     .unwrap();
-    let rows = expected["rows"].as_array().unwrap();
     let options = PowerOptions {
-        sample_sizes: rows
+        sample_sizes: expected["rows"]
+            .as_array()
+            .unwrap()
             .iter()
             .map(|r| r["n"].as_u64().unwrap() as u32)
             .collect(),
@@ -43,6 +40,18 @@ fn one_way_power_agrees_with_the_noncentral_f_closed_form() {
         alpha: expected["alpha"].as_f64().unwrap(),
     };
     let result = run_on(&protocol, &options, 2);
+    (expected, result)
+}
+
+/// G*Power's noncentral F for a one-way RM within effect (computed by
+/// `make_power_fixture.py` with scipy from the same protocol file) and the simulated power
+/// agree within 3 Monte-Carlo SEs at each of three sample sizes. The simulation analyses as
+/// the report does — Mauchly, then GG where it rejects — which costs a little power in the
+/// ~5 % of studies where Mauchly rejects by chance; at 2,000 studies that is under one SE.
+#[test]
+fn one_way_power_agrees_with_the_noncentral_f_closed_form() {
+    let (expected, result) = closed_form_case("oneway");
+    let rows = expected["rows"].as_array().unwrap();
     assert_eq!(result.rows.len(), 3, "one effect at three sample sizes");
     for (row, closed) in result.rows.iter().zip(rows) {
         let closed_power = closed["power"].as_f64().unwrap();
@@ -57,6 +66,39 @@ fn one_way_power_agrees_with_the_noncentral_f_closed_form() {
         );
         assert_eq!(row.effect, "level");
         assert_eq!(row.failed, 0);
+        assert!(z.abs() <= 3.0, "n = {}: z = {z}", row.n);
+    }
+}
+
+/// The between effect of a two-group design (planted in `[simulation]` on the between level,
+/// alone and with a within level): the mixed ANOVA's power equals the two-sample noncentral t
+/// of the participant means (`make_between_power_fixture.py`, scipy) within 3 Monte-Carlo SEs
+/// at each of three sample sizes.
+#[test]
+fn two_group_power_agrees_with_the_noncentral_t_closed_form() {
+    let (expected, result) = closed_form_case("twogroup");
+    let rows = expected["rows"].as_array().unwrap();
+    let between = expected["effect"].as_str().unwrap();
+    let simulated: Vec<_> = result.rows.iter().filter(|r| r.effect == between).collect();
+    assert_eq!(
+        simulated.len(),
+        3,
+        "the between effect at three sample sizes"
+    );
+    for (row, closed) in simulated.into_iter().zip(rows) {
+        let closed_power = closed["power"].as_f64().unwrap();
+        let z = (row.power - closed_power) / row.mc_se;
+        println!(
+            "n = {}: simulated {:.4} ± {:.4}, noncentral t {:.4} (δ = {:.3}), z = {z:.2}",
+            row.n,
+            row.power,
+            row.mc_se,
+            closed_power,
+            closed["ncp"].as_f64().unwrap()
+        );
+        assert_eq!(row.group, "all", "the mixed ANOVA");
+        assert_eq!(row.failed, 0);
+        assert_eq!(row.mean_analysed, f64::from(row.n));
         assert!(z.abs() <= 3.0, "n = {}: z = {z}", row.n);
     }
 }

@@ -41,6 +41,21 @@ pub struct RawProtocol {
     pub limits: Option<Spanned<RawLimits>>,
     /// Pages of fields before or after the trials (format 2).
     pub questionnaires: Option<Spanned<Vec<RawQuestionnaire>>>,
+    /// Which factor is the character, the performance, the capture method (format 2).
+    pub roles: Option<Spanned<RawRoles>>,
+}
+
+/// `[roles]` (format 2): each role's factor, and per role what its levels stand for where a
+/// level's name is not itself the value.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRoles {
+    pub character: Option<Str>,
+    pub performance: Option<Str>,
+    pub method: Option<Str>,
+    pub characters: Option<StrMap>,
+    pub performances: Option<StrMap>,
+    pub methods: Option<StrMap>,
 }
 
 /// `[limits]` (format 2).

@@ -33,6 +33,7 @@ pub mod pattern;
 pub mod questionnaire;
 pub mod record;
 pub mod rng;
+pub mod roles;
 pub mod schedule;
 pub mod simulation;
 pub mod texts;

@@ -39,6 +39,9 @@ pub struct Protocol {
     pub simulation: crate::simulation::spec::SimulationSpec,
     /// What `analysis report` runs: `[[analyses]]`/`[[confusions]]`, or the defaults.
     pub report: crate::analyses::ReportPlan,
+    /// Which factor is the character, the performance and the capture method, for a
+    /// generator: the `[roles]` table, or `None` when the protocol has none.
+    pub roles: Option<crate::roles::Roles>,
     /// The protocol file's `format_version` (1 or 2; both are read).
     pub format_version: i64,
     /// SHA-256 (hex) of the protocol file's bytes, recorded with every session.
@@ -395,9 +398,13 @@ impl Protocol {
         self.stimulus_sets.iter().find(|s| s.id == id)
     }
 
-    /// The factor that carries character roles, if any.
+    /// The character factor: `[roles] character`, else the factor that declares primary and
+    /// secondary characters, if any.
     pub fn character_factor(&self) -> Option<&Factor> {
-        self.factors.iter().find(|f| f.roles.is_some())
+        match self.roles.as_ref().and_then(|r| r.character.as_ref()) {
+            Some(role) => self.factor(&role.factor),
+            None => self.factors.iter().find(|f| f.roles.is_some()),
+        }
     }
 
     /// The question with this id.

@@ -21,6 +21,69 @@ struct Case {
 
 const CASES: &[Case] = &[
     Case {
+        name: "a role naming an undeclared factor",
+        find: "performance = \"emotion\"",
+        replace: "performance = \"emotoin\"",
+        at: "\"emotoin\"",
+        says: &[
+            "[roles] performance names factor `emotoin`, which is not declared",
+            "did you mean `emotion`?",
+        ],
+    },
+    Case {
+        name: "a role naming the between factor",
+        find: "method = \"method\"\n\n[between]",
+        replace: "method = \"media\"\n\n[between]",
+        at: "\"media\"\n\n[between]",
+        says: &[
+            "`media`, the between factor",
+            "a role names a within factor",
+        ],
+    },
+    Case {
+        name: "one factor in two roles",
+        find: "performance = \"emotion\"\nmethod",
+        replace: "performance = \"character\"\nmethod",
+        at: "\"character\"\nmethod",
+        says: &["factor `character` is already the character factor"],
+    },
+    Case {
+        name: "a role's map naming an undeclared level",
+        find: "method = \"method\"\n\n[between]",
+        replace: "method = \"method\"\nmethods = { blendshap = \"blendshape\" }\n\n[between]",
+        at: "blendshap =",
+        says: &[
+            "level `blendshap` is not declared in `method`",
+            "did you mean `blendshape`?",
+        ],
+    },
+    Case {
+        name: "a role's map without its factor",
+        find: "method = \"method\"\n\n[between]",
+        replace: "methods = { blendshape = \"nrt\" }\n\n[between]",
+        at: "{ blendshape = \"nrt\" }",
+        says: &["[roles] methods maps levels, but [roles] names no method factor"],
+    },
+    Case {
+        name: "a character role beside the factor with primary and secondary characters",
+        find: "character = \"character\"\nperformance = \"emotion\"\nmethod = \"method\"",
+        replace: "character = \"method\"\nperformance = \"emotion\"",
+        at: "\"method\"\nperformance",
+        says: &[
+            "[roles] character is `method`, but factor `character` declares the primary and secondary characters",
+        ],
+    },
+    Case {
+        name: "a simulated between effect on an undeclared level",
+        find: "where = { method = \"blendshape\" }, shift = -0.45",
+        replace: "where = { media = \"vidoe\" }, shift = -0.45",
+        at: "\"vidoe\"",
+        says: &[
+            "level `vidoe` is not declared in `media`",
+            "did you mean `video`?",
+        ],
+    },
+    Case {
         name: "unknown key with a did-you-mean",
         find: "levels = [\"neutral\"",
         replace: "levles = [\"neutral\"",

@@ -4,7 +4,6 @@
 
 use protocols::Protocol;
 
-use crate::character;
 use crate::generate::{MethodOutput, RenderOptions, run_method, train_models};
 use crate::learned::{self, LandmarkRig, argmax, flicker, rig_features};
 use crate::performance::{self, Actor, Intensity};
@@ -39,9 +38,7 @@ pub fn evaluate(
     actors: &[u32],
 ) -> anyhow::Result<(Vec<EvaluationRow>, learned::Metrics)> {
     let (models, performer) = train_models(protocol, options)?;
-    let factor = protocol
-        .character_factor()
-        .ok_or_else(|| anyhow::anyhow!("the protocol has no character factor"))?;
+    let characters = crate::cast::study_characters(protocol, &options.character_dirs)?;
     let mut rows = vec![];
     let mut performances = vec![];
     for &a in actors {
@@ -70,9 +67,9 @@ pub fn evaluate(
             }
         }
     }
-    for character_name in factor.level_names() {
-        let file = character::find(character_name, &options.character_dirs)?;
-        let rig: Rig = crate::rigs::load(&file)?.0;
+    for cast in &characters {
+        let character_name = cast.key.as_str();
+        let rig: Rig = crate::rigs::load(&cast.file)?.0;
         let landmarks = LandmarkRig::new(&rig)?;
         for method in EVALUATED {
             let (mut hits, mut distance, mut frames) = (0usize, 0.0f64, 0usize);

@@ -14,6 +14,7 @@ use protocols::manifest::{Generator, MANIFEST_VERSION, Manifest, StimulusEntry};
 use protocols::model::StimulusKind;
 use protocols::{Protocol, TrialSpec};
 
+use crate::cast::{self, IMPLEMENTED_METHODS, PerformanceSource};
 use crate::character;
 use crate::contact_sheet;
 use crate::landmarks::{self, FEATURE_NAMES};
@@ -23,9 +24,6 @@ use crate::render::{self, Renderer};
 use crate::rig::{self, Rig};
 use crate::video;
 
-/// Capture methods this build implements: the Faceware-style baseline and the two learned
-/// methods (see [`crate::learned`]).
-pub const IMPLEMENTED_METHODS: [&str; 3] = ["blendshape", "nrt", "rt"];
 /// Methods that need the trained models.
 const LEARNED_METHODS: [&str; 2] = ["nrt", "rt"];
 
@@ -40,8 +38,8 @@ pub struct RenderOptions {
     /// `attribute=value[,value…]` filters, all of which a stimulus must pass.
     pub only: Vec<String>,
     pub character_dirs: Vec<PathBuf>,
-    /// A folder of `<emotion>.csv` performances (Mien or Live Link Face CSV) instead of the
-    /// built-in synthetic actor.
+    /// A folder of `<name>.csv` performances (Mien or Live Link Face CSV) for the built-in
+    /// performance names, instead of the built-in synthetic actor.
     pub performances: Option<PathBuf>,
     /// Built-in actor for the main stimuli, and a different one for practice.
     pub actor: u32,
@@ -52,10 +50,11 @@ pub struct RenderOptions {
     pub model_scale: Scale,
 }
 
-impl Default for RenderOptions {
-    fn default() -> Self {
+impl RenderOptions {
+    /// The reference defaults (512 px, 24 fps, 3.5 s clips, the reference models), into `out`.
+    pub fn new(out: PathBuf) -> Self {
         Self {
-            out: PathBuf::from("stimuli/miencap"),
+            out,
             size: 512,
             fps: 24.0,
             frames: 84,
@@ -173,36 +172,38 @@ fn jobs(protocol: &Protocol, only: &[String]) -> anyhow::Result<Vec<Job>> {
     Ok(out)
 }
 
-/// The performance behind each (emotion, practice?) pair.
+/// The performance behind each (source, practice?) pair.
 fn performance_for(
     options: &RenderOptions,
-    emotion: &str,
+    source: &PerformanceSource,
     practice: bool,
-    cache: &mut BTreeMap<(String, bool), Performance>,
+    cache: &mut BTreeMap<(PerformanceSource, bool), Performance>,
 ) -> anyhow::Result<Performance> {
-    let key = (emotion.to_string(), practice);
+    let key = (source.clone(), practice);
     if let Some(p) = cache.get(&key) {
         return Ok(p.clone());
     }
-    let performance = match &options.performances {
-        Some(dir) => {
-            let name = if practice {
-                format!("practice_{emotion}.csv")
+    let file = match (source, &options.performances) {
+        (PerformanceSource::File(path), _) => Some(path.clone()),
+        (PerformanceSource::BuiltIn(name), Some(dir)) => {
+            let practice_file = dir.join(format!("practice_{name}.csv"));
+            Some(if practice && practice_file.exists() {
+                practice_file
             } else {
-                format!("{emotion}.csv")
-            };
-            let path = dir.join(&name);
-            let path = if practice && !path.exists() {
-                dir.join(format!("{emotion}.csv"))
-            } else {
-                path
-            };
+                dir.join(format!("{name}.csv"))
+            })
+        }
+        (PerformanceSource::BuiltIn(_), None) => None,
+    };
+    let performance = match (file, source) {
+        (Some(path), _) => {
             let mut p = performance::load(&path, options.fps)?;
             p.frames.truncate(options.frames.max(1));
             p.apex_frame = p.apex_frame.min(p.frames.len() - 1);
             p
         }
-        None => {
+        (None, source) => {
+            let name = source.name();
             let actor = Actor::built_in(
                 if practice {
                     options.practice_actor
@@ -213,7 +214,7 @@ fn performance_for(
             );
             performance::synthesize(
                 &actor,
-                emotion,
+                &name,
                 Intensity::Strong,
                 options.seed,
                 options.fps,
@@ -221,7 +222,7 @@ fn performance_for(
             )
             .with_context(|| {
                 format!(
-                    "no built-in performance for emotion `{emotion}`; known: {}",
+                    "no built-in performance `{name}`; known: {}",
                     performance::EMOTIONS.join(", ")
                 )
             })?
@@ -320,35 +321,18 @@ impl MethodOutput {
     }
 }
 
-/// The protocol's characters, primary first (the level with role `primary`, else the first).
-fn study_characters(protocol: &Protocol) -> anyhow::Result<Vec<String>> {
-    let factor = protocol
-        .character_factor()
-        .context("the protocol has no character factor")?;
-    let mut names: Vec<String> = factor.level_names().map(String::from).collect();
-    if let Some(i) = names
-        .iter()
-        .position(|n| factor.role_of(n) == Some(protocols::model::CharacterRole::Primary))
-    {
-        let primary = names.remove(i);
-        names.insert(0, primary);
-    }
-    Ok(names)
-}
-
 /// Trains the learned methods' models for the protocol's characters and saves them (with
 /// their metrics) under `out/models/`.
 pub fn train_models(
     protocol: &Protocol,
     options: &RenderOptions,
 ) -> anyhow::Result<(Models, LandmarkRig)> {
-    let names = study_characters(protocol)?;
     let mut rigs = vec![];
-    for name in &names {
-        let file = character::find(name, &options.character_dirs)?;
-        rigs.push((name.clone(), crate::rigs::load(&file)?.0));
+    for c in cast::study_characters(protocol, &options.character_dirs)? {
+        rigs.push((c.key, crate::rigs::load(&c.file)?.0));
     }
-    let performer = crate::rigs::load(&character::find("performer", &options.character_dirs)?)?.0;
+    let performer =
+        crate::rigs::load(&character::find(cast::PERFORMER, &options.character_dirs)?)?.0;
     let (primary, secondaries) = rigs.split_first().context("no characters")?;
     let secondaries: Vec<(&str, &Rig)> = secondaries.iter().map(|(n, r)| (n.as_str(), r)).collect();
     let models = learned::train(
@@ -373,48 +357,47 @@ pub fn render_protocol(
     if options.fps <= 0.0 || options.frames == 0 {
         bail!("--fps and the clip length must be positive");
     }
-    let all = jobs(protocol, &options.only)?;
-    let (jobs, unavailable): (Vec<Job>, Vec<Job>) = all.into_iter().partition(|j| {
-        j.trial.kind == StimulusKind::Human
-            || j.trial
-                .levels
-                .get("method")
-                .is_none_or(|m| IMPLEMENTED_METHODS.contains(&m.as_str()))
-    });
+    // Every stimulus's recipe is read from the roles before anything is written: a role's
+    // value that names nothing usable stops the render with the folder untouched.
+    let mut all = vec![];
+    for job in jobs(protocol, &options.only)? {
+        let recipe = cast::recipe(protocol, &job.trial)?;
+        all.push((job, recipe));
+    }
+    let (jobs, unavailable): (Vec<_>, Vec<_>) = all
+        .into_iter()
+        .partition(|(_, recipe)| cast::implemented(&recipe.method));
     let skipped: Vec<String> = unavailable
         .iter()
-        .map(|j| j.trial.stimulus_id.clone())
+        .map(|(j, _)| j.trial.stimulus_id.clone())
         .collect();
-    if !skipped.is_empty() && !options.skip_unavailable {
-        let methods: std::collections::BTreeSet<&str> = unavailable
-            .iter()
-            .filter_map(|j| j.trial.levels.get("method").map(String::as_str))
-            .collect();
+    if let Some((first, recipe)) = unavailable.first()
+        && !options.skip_unavailable
+    {
+        let methods: std::collections::BTreeSet<&str> =
+            unavailable.iter().map(|(_, r)| r.method.as_str()).collect();
+        let place = cast::method_place(protocol, &first.trial)
+            .map_or_else(String::new, |p| format!("{p}: "));
         bail!(
-            "{} stimuli use capture methods this build does not implement ({}; implemented: {}).\n  help: \
-             render the rest with --only, or pass --skip-unavailable to render what can be and list the rest",
+            "{place}{} stimuli use capture methods this build does not implement ({}; implemented: {}), the first `{}`.\n  help: \
+             map the method levels to implemented ones ([roles] methods), render the rest with --only, or pass --skip-unavailable to render what can be and list the rest",
             skipped.len(),
             methods.into_iter().collect::<Vec<_>>().join(", "),
-            IMPLEMENTED_METHODS.join(", ")
+            IMPLEMENTED_METHODS.join(", "),
+            recipe.method
         );
     }
     // Every character's rig is loaded before anything is written: a character file or glTF
     // head that cannot be used stops the render with the folder untouched.
     let mut rigs: BTreeMap<String, (Rig, Vec<u32>)> = BTreeMap::new();
-    for job in &jobs {
-        let name = match job.trial.kind {
-            StimulusKind::Human => "performer".to_owned(),
-            StimulusKind::Character => job
-                .trial
-                .levels
-                .get("character")
-                .context("a character stimulus without a character level")?
-                .clone(),
-        };
-        if rigs.contains_key(&name) {
+    for (job, recipe) in &jobs {
+        if rigs.contains_key(&recipe.character) {
             continue;
         }
-        let file = character::find(&name, &options.character_dirs)?;
+        let file = match &recipe.character_binding {
+            None => character::find(cast::PERFORMER, &options.character_dirs)?,
+            Some(binding) => cast::character_of(binding, &options.character_dirs)?.1,
+        };
         let (rig, ignored) = crate::rigs::load(&file)?;
         // Every stimulus has landmark tracks; a head without landmarks stops the render here,
         // before anything is written.
@@ -423,7 +406,10 @@ pub fn render_protocol(
                 path: file.path.clone(),
                 line: 1,
                 column: 1,
-                message: why,
+                message: format!(
+                    "{why} (the character of stimulus `{}`)",
+                    job.trial.stimulus_id
+                ),
                 help: None,
             }
             .into());
@@ -436,7 +422,7 @@ pub fn render_protocol(
             ));
         }
         let weld = render::weld_map(&rig.rest.positions);
-        rigs.insert(name, (rig, weld));
+        rigs.insert(recipe.character.clone(), (rig, weld));
     }
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("creating {}", options.out.display()))?;
@@ -451,12 +437,9 @@ pub fn render_protocol(
 
     let mut renderer = Renderer::new(options.size)?;
     let camera = renderer.camera;
-    let needs_models = jobs.iter().any(|j| {
-        j.trial
-            .levels
-            .get("method")
-            .is_some_and(|m| LEARNED_METHODS.contains(&m.as_str()))
-    });
+    let needs_models = jobs
+        .iter()
+        .any(|(_, r)| LEARNED_METHODS.contains(&r.method.as_str()));
     let learned = if needs_models {
         progress.note(
             "training the learned methods' models (databases, emotion model, NRT, RT, adaptation)…",
@@ -473,40 +456,24 @@ pub fn render_protocol(
     let needs_clip = |job: &Job| job.files.iter().any(|(_, f)| f.ends_with(".mp4"));
     let total_frames: usize = jobs
         .iter()
-        .map(|j| if needs_clip(j) { options.frames } else { 1 })
+        .map(|(j, _)| if needs_clip(j) { options.frames } else { 1 })
         .sum();
     progress.set_length(total_frames as u64);
 
-    for job in &jobs {
+    for (job, recipe) in &jobs {
         let t = &job.trial;
-        let emotion = t
-            .levels
-            .get("emotion")
-            .context("a stimulus without an emotion level")?;
-        let practice =
-            t.stimulus_set == "practice" || protocol.practice.sets.contains(&t.stimulus_set);
-        let performance = performance_for(options, emotion, practice, &mut performances)?;
-        let (character_name, method) = match t.kind {
-            StimulusKind::Human => ("performer".to_string(), "human".to_string()),
-            StimulusKind::Character => (
-                t.levels
-                    .get("character")
-                    .context("a character stimulus without a character level")?
-                    .clone(),
-                t.levels
-                    .get("method")
-                    .cloned()
-                    .unwrap_or_else(|| "blendshape".into()),
-            ),
-        };
+        let practice = protocol.practice.sets.contains(&t.stimulus_set);
+        let performance =
+            performance_for(options, &recipe.performance, practice, &mut performances)?;
+        let (character_name, method) = (&recipe.character, &recipe.method);
         let (rig, weld) = rigs
-            .get(&character_name)
+            .get(character_name)
             .context("a character's rig was not loaded")?;
         renderer.set_mesh(&rig.rest);
         let landmark_vertices = rig.landmark_vertices().map_err(anyhow::Error::msg)?;
         let output = run_method(
-            &method,
-            &character_name,
+            method,
+            character_name,
             rig,
             &performance,
             learned.as_ref().map(|(m, p)| (m, p)),
@@ -621,17 +588,17 @@ pub fn render_protocol(
             row: match (t.kind, practice) {
                 (StimulusKind::Human, _) => "human".into(),
                 (_, true) => "practice".into(),
-                _ => format!("{character_name} · {method}"),
+                _ => recipe.row.clone(),
             },
-            column: emotion.clone(),
+            column: recipe.performance_level.clone(),
             rgb: apex_rgb,
         });
     }
-    for ((emotion, practice), p) in &performances {
+    for ((source, practice), p) in &performances {
         let name = if *practice {
-            format!("practice_{emotion}")
+            format!("practice_{}", source.name())
         } else {
-            emotion.clone()
+            source.name()
         };
         write(
             &options.out,
@@ -661,11 +628,15 @@ pub fn render_protocol(
     )?;
     std::fs::rename(options.out.join("manifest.json.partial"), &manifest_path)
         .with_context(|| format!("writing {}", manifest_path.display()))?;
-    let emotions: Vec<String> = protocol
-        .factor("emotion")
+    // The sheet's columns: the performance factor's levels.
+    let columns: Vec<String> = protocol
+        .roles
+        .as_ref()
+        .and_then(|r| r.performance.as_ref())
+        .and_then(|role| protocol.factor(&role.factor))
         .map(|f| f.levels.iter().map(|l| l.name.clone()).collect())
         .unwrap_or_default();
-    let sheet_png = contact_sheet::compose(&sheet, &emotions, options.size)?;
+    let sheet_png = contact_sheet::compose(&sheet, &columns, options.size)?;
     write(&options.out, "contact-sheet.png", &sheet_png)?;
     Ok(RenderSummary {
         stimuli: jobs.len(),

@@ -8,6 +8,7 @@
 pub mod arkit;
 pub mod auto_landmarks;
 pub mod camera;
+pub mod cast;
 pub mod character;
 pub mod contact_sheet;
 pub mod evaluate;

@@ -308,7 +308,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let protocol = load_protocol(protocol.as_deref())?;
             let options = RenderOptions {
-                out: out.unwrap_or_else(|| default_out(&protocol)),
                 seed: seed.unwrap_or(protocol.randomization.seed),
                 character_dirs: characters,
                 model_scale: if quick_models {
@@ -316,7 +315,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 } else {
                     Scale::REFERENCE
                 },
-                ..RenderOptions::default()
+                ..RenderOptions::new(out.unwrap_or_else(|| default_out(&protocol)))
             };
             let (rows, metrics) = stimuli_gen::evaluate::evaluate(&protocol, &options, &actors)?;
             println!(

@@ -225,7 +225,7 @@ fn unimplemented_methods_are_refused_not_faked() {
             r#"levels = ["blendshape", "nrt", "mocap"]"#,
         )
         .replace("rt = \"RT MienCap\"", "mocap = \"Optical mocap\"");
-    std::fs::write(dir.join("protocol.toml"), text).unwrap();
+    std::fs::write(dir.join("protocol.toml"), &text).unwrap();
     let output = bin()
         .args(["render", "--size", "64", "--protocol"])
         .arg(dir.join("protocol.toml"))
@@ -237,6 +237,14 @@ fn unimplemented_methods_are_refused_not_faked() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
         stderr.contains("28 stimuli use capture methods this build does not implement (mocap"),
+        "{stderr}"
+    );
+    // At the level the protocol lists, which stands for its own name.
+    let offset = text.find("\"mocap\"]").unwrap();
+    let line = text[..offset].lines().count();
+    let column = offset - text[..offset].rfind('\n').unwrap();
+    assert!(
+        stderr.contains(&format!("protocol.toml:{line}:{column}:")),
         "{stderr}"
     );
     assert!(!dir.join("out/manifest.json").exists());
@@ -830,5 +838,148 @@ fn an_imported_avatar_turns_its_head_joint_and_its_neck_base_stays() {
         std::fs::read(dir.join("rest.png")).unwrap(),
         std::fs::read(dir.join("turned.png")).unwrap()
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn example(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../protocols/examples/{name}"))
+}
+
+/// The row of a track CSV at `frame`.
+fn track_row(path: &Path, frame: u32) -> String {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .find(|l| l.split(',').next() == Some(&frame.to_string()))
+        .unwrap_or_else(|| panic!("{}: no frame {frame}", path.display()))
+        .to_owned()
+}
+
+#[test]
+fn any_factor_names_render_through_the_roles_with_every_method() {
+    let dir = scratch("roles");
+    let out = dir.join("out");
+    let protocol = example("retarget-roles.toml");
+    let protocol = protocol.to_str().unwrap();
+    let seed = ["--seed", "7"];
+    render(
+        &out,
+        &[&["--protocol", protocol, "--quick-models"][..], &seed].concat(),
+    );
+    let m = manifest(&out);
+    assert_eq!(m.stimuli.len(), 2 + 2 * 2 * 3);
+    for id in [
+        "lead_angry_linear",
+        "second_glad_offline",
+        "second_angry_live",
+    ] {
+        let e = m.stimuli.iter().find(|e| e.stimulus_id == id).unwrap();
+        assert_eq!(e.file, format!("images/{id}.png"));
+        assert!(e.labels.contains_key("avatar") && e.labels.contains_key("retarget"));
+    }
+    // The learned methods trained on the roles' characters: mira primary, rafe adapted.
+    assert!(out.join("models/adapt_rafe.safetensors").exists());
+    assert!(!out.join("models/adapt_juno.safetensors").exists());
+    // `lead × angry × linear` is mira × anger × blendshape: the reference's stimulus, frame
+    // for frame, and the take is the built-in actor's anger.
+    let reference = dir.join("reference");
+    render(
+        &reference,
+        &[&["--only", "stimulus_id=mira_anger_blendshape"][..], &seed].concat(),
+    );
+    let apex = m
+        .stimuli
+        .iter()
+        .find(|e| e.stimulus_id == "lead_angry_linear")
+        .and_then(|e| e.apex_frame)
+        .unwrap();
+    for track in ["controllers", "landmarks"] {
+        assert_eq!(
+            track_row(
+                &out.join(format!("tracks/lead_angry_linear_{track}.csv")),
+                apex
+            ),
+            track_row(
+                &reference.join(format!("tracks/mira_anger_blendshape_{track}.csv")),
+                apex
+            ),
+        );
+    }
+    assert_eq!(
+        std::fs::read(out.join("performances/anger.csv")).unwrap(),
+        std::fs::read(reference.join("performances/anger.csv")).unwrap()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_role_value_that_names_nothing_is_reported_at_its_place_in_the_protocol() {
+    let dir = scratch("badrole");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(example("retarget-roles.toml")).unwrap();
+    for (find, replace, at, says) in [
+        (
+            "second = \"rafe\"",
+            "second = \"raef\"",
+            "\"raef\"",
+            "level `second` stands for `raef`, which is no built-in character",
+        ),
+        (
+            "glad = \"happiness\"",
+            "glad = \"joy\"",
+            "\"joy\"",
+            "level `glad` stands for `joy`, which is no built-in performance",
+        ),
+        (
+            "glad = \"happiness\"",
+            "glad = \"takes/glad.csv\"",
+            "\"takes/glad.csv\"",
+            "stands for the performance file",
+        ),
+        (
+            "live = \"rt\"",
+            "live = \"mocap\"",
+            "\"mocap\"",
+            "4 stimuli use capture methods this build does not implement (mocap",
+        ),
+    ] {
+        let edited = text.replacen(find, replace, 1);
+        let path = dir.join("protocol.toml");
+        std::fs::write(&path, &edited).unwrap();
+        let output = bin()
+            .args(["render", "--size", "64", "--duration", "0.2", "--protocol"])
+            .arg(&path)
+            .arg("--out")
+            .arg(dir.join("out"))
+            .output()
+            .unwrap();
+        assert!(!output.status.success());
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let offset = edited.find(at).unwrap();
+        let line = edited[..offset].lines().count();
+        let column = offset - edited[..offset].rfind('\n').map_or(0, |i| i + 1) + 1;
+        assert!(
+            stderr.contains(&format!("protocol.toml:{line}:{column}")),
+            "{find}: {stderr}"
+        );
+        assert!(stderr.contains(says), "{find}: {stderr}");
+        assert!(!dir.join("out").exists(), "nothing is written");
+    }
+    // Without [roles], stimuli-gen says what to declare.
+    let edited = text.replacen("[roles]\n", "[nothing]\n", 1);
+    let start = edited.find("[nothing]").unwrap();
+    let end = edited[start..].find("\n\n").unwrap() + start;
+    let edited = format!("{}{}", &edited[..start], &edited[end..]);
+    std::fs::write(dir.join("protocol.toml"), &edited).unwrap();
+    let output = bin()
+        .args(["render", "--protocol"])
+        .arg(dir.join("protocol.toml"))
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("declares no [roles]"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -39,11 +39,10 @@ pub fn has_stimuli(stimuli: &Path) -> bool {
 /// set is `stimuli-gen render` (README).
 pub fn reduced_render(out: PathBuf, seed: u64) -> RenderOptions {
     RenderOptions {
-        out,
         size: crate::stimuli::REDUCED_SIZE,
         seed,
         model_scale: stimuli_gen::learned::Scale::QUICK,
-        ..RenderOptions::default()
+        ..RenderOptions::new(out)
     }
 }
 

@@ -96,6 +96,11 @@ pub fn simulate(
     }
     let mut ids = Vec::new();
     for (index, participant_id, schedule, hashes) in prepared {
+        // Effects naming the between factor apply to the participant's assigned level.
+        let condition = protocol
+            .between
+            .as_ref()
+            .map(|_| schedule.condition.clone());
         let session_file = SessionFile {
             study_id: protocol.study.id.clone(),
             protocol_sha256: protocol.sha256.clone(),
@@ -113,7 +118,7 @@ pub fn simulate(
         let store = storage::open_with(results, protocol, session_file, true)?;
         let session = crate::launch::session_for(protocol, &store, hashes)?;
         let mut runner = Runner::new(session, store, ManualClock::new(epoch()));
-        let mut participant = Participant::new(protocol, seed, index);
+        let mut participant = Participant::new(protocol, seed, index, condition.as_deref());
         run_participant(protocol, &mut runner, &mut participant, index, trial_pause)?;
         ids.push(participant_id);
     }

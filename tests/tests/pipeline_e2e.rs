@@ -45,12 +45,11 @@ fn pipeline() -> Run {
     let results = temp("results");
     let out = temp("report");
     let render = stimuli_gen::generate::RenderOptions {
-        out: stimuli.clone(),
         size: 64,
         frames: 12,
         seed: protocol.randomization.seed,
         model_scale: stimuli_gen::learned::Scale::QUICK,
-        ..Default::default()
+        ..stimuli_gen::generate::RenderOptions::new(stimuli.clone())
     };
     let rendered = stimuli_gen::generate::render_protocol(
         &protocol,
@@ -60,6 +59,7 @@ fn pipeline() -> Run {
     .unwrap();
     assert_eq!(rendered.stimuli, 92, "the whole protocol, nothing skipped");
     assert!(rendered.skipped.is_empty(), "{:?}", rendered.skipped);
+    renders_as_before_the_roles(&stimuli);
     let pause = std::time::Duration::ZERO;
     study_app::simulate::simulate(&protocol, &results, 24, 7, pause, Some(&stimuli)).unwrap();
     let options = ReportOptions {
@@ -79,6 +79,35 @@ fn pipeline() -> Run {
         out,
         report,
     }
+}
+
+/// The render reads `[roles]` instead of factor names and makes the same stimuli as before it
+/// did: every file's SHA-256 as the build before (commit 55aae25) wrote it with the same
+/// options (`tests/golden/reference-render/`, whose `check.sh` compares every file on the
+/// machine that made them). Checked here: what is computed on the CPU without SIMD-dependent
+/// libraries — the performances, and the tracks of the human and blendshape stimuli; images,
+/// clips and the learned methods' tracks follow llvmpipe's and candle's CPU paths.
+fn renders_as_before_the_roles(stimuli: &Path) {
+    let golden =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/reference-render/quick-64px-12f.sha256");
+    let text = std::fs::read_to_string(golden).unwrap();
+    let mut checked = 0;
+    for line in text.lines() {
+        let (hash, file) = line.split_once("  ").unwrap();
+        let exact = file.starts_with("performances/")
+            || (file.starts_with("tracks/")
+                && (file.starts_with("tracks/human_")
+                    || file.starts_with("tracks/practice_")
+                    || file.contains("_blendshape_")));
+        if !exact {
+            continue;
+        }
+        let bytes = std::fs::read(stimuli.join(file)).unwrap();
+        assert_eq!(protocols::hex_sha256(&bytes), hash, "{file}");
+        checked += 1;
+    }
+    // 8 performances; (7 human + 28 blendshape + 1 practice) × 2 tracks.
+    assert_eq!(checked, 8 + 36 * 2);
 }
 
 #[test]

@@ -121,6 +121,43 @@ fn a_simulated_study_with_exclusions_and_timeouts_is_the_one_study_app_collects(
     same_study_as_the_report("protocols/examples/catch-trials.toml", 9, 0);
 }
 
+/// A between effect planted in `[simulation]` (on the group, and on the group with a within
+/// level): `study-app simulate` collects it as the power analysis simulates it, p for p, and
+/// `analysis report` finds it, and without the effect finds none.
+#[test]
+fn a_planted_between_effect_is_collected_and_found_by_the_report() {
+    let path = "analysis/tests/fixtures/power/twogroup.toml";
+    same_study_as_the_report(path, 12, 1);
+    let protocol = fixed_order(path);
+    let results = collect(&protocol, 80, 21, "between");
+    let report = report_of(&protocol, &results);
+    let mixed = report
+        .analyses
+        .iter()
+        .find(|a| a.mixed)
+        .expect("the mixed ANOVA");
+    let effect = mixed
+        .effects
+        .iter()
+        .find(|e| e.effect == "group")
+        .expect("the between effect");
+    assert!(effect.p < 1e-3, "group: p = {}", effect.p);
+    std::fs::remove_dir_all(&results).unwrap();
+    // Without the between effects the groups do not differ.
+    let text = std::fs::read_to_string(root().join(path))
+        .unwrap()
+        .replace("order = \"shuffle\"", "order = \"fixed\"");
+    let start = text.find("effects = [").unwrap();
+    let null = format!("{}\n", &text[..start]);
+    let protocol = protocols::parse_bytes(&root().join(path), null.as_bytes()).unwrap();
+    let results = collect(&protocol, 80, 21, "between-null");
+    let report = report_of(&protocol, &results);
+    let mixed = report.analyses.iter().find(|a| a.mixed).unwrap();
+    let effect = mixed.effects.iter().find(|e| e.effect == "group").unwrap();
+    assert!(effect.p > 1e-3, "no between effect: p = {}", effect.p);
+    std::fs::remove_dir_all(&results).unwrap();
+}
+
 /// A pilot of 1,500 participants of the one-way design: its cell means and covariance give the
 /// power the protocol's own effects give in closed form (G*Power's noncentral F, the scipy
 /// fixture), up to the pilot's sampling error and the Monte-Carlo error.

@@ -169,7 +169,8 @@ struct TargetDesign<'p> {
 /// A main trial of the design.
 #[derive(Debug)]
 struct MainTrial {
-    plan: TrialPlan,
+    /// Per between level (one plan without a between factor): how it is answered.
+    plans: Vec<TrialPlan>,
     stimulus_set: String,
     /// Per question: the index of the correct option, for a choice scored against a factor
     /// of which this trial has a level.
@@ -180,7 +181,8 @@ struct MainTrial {
 #[derive(Debug)]
 pub struct Design<'p> {
     protocol: &'p Protocol,
-    practice: Vec<TrialPlan>,
+    /// Per between level (one list without a between factor), the practice trials' plans.
+    practice: Vec<Vec<TrialPlan>>,
     main: Vec<MainTrial>,
     targets: Vec<TargetDesign<'p>>,
     exclusions: bool,
@@ -194,15 +196,32 @@ impl<'p> Design<'p> {
         // be met could not be run at all.
         protocols::schedule(protocol, protocol.randomization.seed, 0)
             .map_err(|e| PowerError::Schedule(e.to_string()))?;
-        let practice = protocols::design::phase_trials(protocol, &protocol.practice)
+        // A between effect makes a trial's plan depend on the participant's level.
+        let conditions: Vec<Option<&str>> = match &protocol.between {
+            Some(b) => b.levels.iter().map(|l| Some(l.name.as_str())).collect(),
+            None => vec![None],
+        };
+        let plans = |t: &protocols::TrialSpec| -> Vec<TrialPlan> {
+            conditions
+                .iter()
+                .map(|c| TrialPlan::new(protocol, *c, |name| t.attribute(name)))
+                .collect()
+        };
+        let practice_specs = protocols::design::phase_trials(protocol, &protocol.practice);
+        let practice = conditions
             .iter()
-            .map(|t| TrialPlan::new(protocol, |name| t.attribute(name)))
+            .map(|c| {
+                practice_specs
+                    .iter()
+                    .map(|t| TrialPlan::new(protocol, *c, |name| t.attribute(name)))
+                    .collect()
+            })
             .collect();
         let specs = protocols::design::phase_trials(protocol, &protocol.main);
         let main = specs
             .iter()
             .map(|t| MainTrial {
-                plan: TrialPlan::new(protocol, |name| t.attribute(name)),
+                plans: plans(t),
                 stimulus_set: t.stimulus_set.clone(),
                 correct_option: protocol
                     .questions
@@ -342,9 +361,12 @@ impl<'p> Design<'p> {
     ) {
         let protocol = self.protocol;
         let questions = protocol.questions.len();
-        let mut participant = Participant::new(protocol, study_seed, index);
+        let condition =
+            group.and_then(|g| Some(protocol.between.as_ref()?.levels[g].name.as_str()));
+        let mut participant = Participant::new(protocol, study_seed, index, condition);
+        let plan_of = group.unwrap_or(0);
         // The practice trials take their draws first, as in a session.
-        for plan in &self.practice {
+        for plan in &self.practice[plan_of] {
             participant.answer(plan);
         }
         let timeout = protocol.timeline.timeout_s;
@@ -352,7 +374,7 @@ impl<'p> Design<'p> {
             Vec::with_capacity(self.main.len() * questions);
         let mut first_rt: Vec<Option<f64>> = Vec::with_capacity(self.main.len());
         for trial in &self.main {
-            let simulated = participant.answer(&trial.plan);
+            let simulated = participant.answer(&trial.plans[plan_of]);
             let mut first = None::<f64>;
             for (value, after_first) in simulated.answers {
                 let rt = simulated.first_answer_s + after_first;

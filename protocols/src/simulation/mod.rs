@@ -3,8 +3,9 @@
 //!
 //! Per question a *measure*: for a choice scored against a factor, the probability of the
 //! correct option; for a scale or slider, the mean answer. Each is `mean` plus the `shift` of
-//! every effect whose cell (`where = { factor = level, … }`, also `stimulus_set` and
-//! `stimulus_id`) matches the trial, plus a per-participant offset (`participant_noise`) and,
+//! every effect whose cell (`where = { factor = level, … }`, also `stimulus_set`,
+//! `stimulus_id` and the between factor, alone or with within levels) matches the trial and
+//! the participant's between level, plus a per-participant offset (`participant_noise`) and,
 //! for ratings, per-trial noise (`trial_noise`); noise is `{ uniform = w }` (on `[-w, w)`) or
 //! `{ normal = sd }`. A rating may instead give `sd` and `correlation`: normal noises whose
 //! single answers have that SD and correlate that much within a participant (with one trial
@@ -95,9 +96,23 @@ pub struct TrialPlan {
 impl TrialPlan {
     /// The plan of a trial whose attributes (factor levels, `stimulus_set`, `stimulus_id`)
     /// `attribute` reads, e.g. [`ScheduledTrial::attribute`] or
-    /// [`TrialSpec::attribute`](crate::TrialSpec::attribute).
-    pub fn new<'t>(protocol: &Protocol, attribute: impl Fn(&str) -> Option<&'t str>) -> Self {
+    /// [`TrialSpec::attribute`](crate::TrialSpec::attribute), for a participant in between
+    /// level `condition` (`None` without a between factor): an effect naming the between
+    /// factor applies to that level's participants.
+    pub fn new<'t>(
+        protocol: &Protocol,
+        condition: Option<&str>,
+        attribute: impl Fn(&str) -> Option<&'t str>,
+    ) -> Self {
         let spec = &protocol.simulation;
+        let between = protocol.between.as_ref().map(|b| b.name.as_str());
+        let in_cell = |k: &str, v: &str| {
+            if Some(k) == between {
+                condition == Some(v)
+            } else {
+                attribute(k) == Some(v)
+            }
+        };
         let questions = protocol
             .questions
             .iter()
@@ -112,7 +127,7 @@ impl TrialPlan {
                 let shifted = measure
                     .effects
                     .iter()
-                    .filter(|e| e.cell.iter().all(|(k, v)| attribute(k) == Some(v.as_str())))
+                    .filter(|e| e.cell.iter().all(|(k, v)| in_cell(k, v)))
                     .fold(mean, |acc, e| acc + e.shift);
                 match &question.kind {
                     QuestionKind::Choice {
@@ -164,6 +179,8 @@ pub struct NumericTrial {
 #[derive(Debug)]
 pub struct Participant<'p> {
     protocol: &'p Protocol,
+    /// The participant's between level, which effects naming the between factor match.
+    condition: Option<String>,
     stream: Stream,
     offsets: Vec<f64>,
     inattentive: Option<&'p Inattentive>,
@@ -174,8 +191,9 @@ pub struct Participant<'p> {
 }
 
 impl<'p> Participant<'p> {
-    /// Participant `index` (0-based) of a simulated study with `seed`.
-    pub fn new(protocol: &'p Protocol, seed: u64, index: u32) -> Self {
+    /// Participant `index` (0-based) of a simulated study with `seed`, in between level
+    /// `condition` (`None` without a between factor).
+    pub fn new(protocol: &'p Protocol, seed: u64, index: u32, condition: Option<&str>) -> Self {
         let spec = &protocol.simulation;
         let mut stream = Stream::simulated_participant(seed, index);
         let offsets = (0..protocol.questions.len())
@@ -213,6 +231,7 @@ impl<'p> Participant<'p> {
             .collect();
         Self {
             protocol,
+            condition: condition.map(str::to_owned),
             stream,
             offsets,
             inattentive,
@@ -223,7 +242,9 @@ impl<'p> Participant<'p> {
 
     /// The answers to one trial.
     pub fn trial(&mut self, trial: &ScheduledTrial) -> SimulatedTrial {
-        let plan = TrialPlan::new(self.protocol, |name| trial.attribute(name));
+        let plan = TrialPlan::new(self.protocol, self.condition.as_deref(), |name| {
+            trial.attribute(name)
+        });
         let numeric = self.answer(&plan);
         SimulatedTrial {
             answers: numeric

@@ -22,6 +22,7 @@ mod questionnaires;
 mod questions;
 mod randomization;
 mod report_defaults;
+mod roles;
 mod simulation;
 mod stimuli;
 mod texts;

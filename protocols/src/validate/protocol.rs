@@ -60,6 +60,12 @@ impl Validator<'_> {
             }
         }
         let randomization = self.randomization(raw.randomization.as_ref(), &factors);
+        let roles = self.roles_table(
+            raw.roles.as_ref(),
+            raw.factors.get_ref(),
+            &factors,
+            between.as_ref(),
+        );
         if !self.diagnostics.is_empty() {
             return None;
         }
@@ -113,6 +119,7 @@ impl Validator<'_> {
             timeline,
             simulation: crate::simulation::spec::SimulationSpec::default(),
             report: crate::analyses::ReportPlan::default(),
+            roles,
             format_version: *raw.format_version.get_ref(),
             sha256,
         };

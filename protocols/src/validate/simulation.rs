@@ -301,8 +301,15 @@ impl Validator<'_> {
             let trials = crate::design::phase_trials(protocol, &protocol.practice)
                 .into_iter()
                 .chain(crate::design::phase_trials(protocol, &protocol.main));
+            // Every participant of a between level sees the design's trials, so a between
+            // level in the cell matches any trial.
+            let between = protocol.between.as_ref().map(|b| b.name.as_str());
             let matches = trials
-                .filter(|t| cell.iter().all(|(k, v)| t.attribute(k) == Some(v.as_str())))
+                .filter(|t| {
+                    cell.iter().all(|(k, v)| {
+                        Some(k.as_str()) == between || t.attribute(k) == Some(v.as_str())
+                    })
+                })
                 .count();
             if matches == 0 && cell.len() == effect.cell.get_ref().len() && !cell.is_empty() {
                 self.error(
@@ -382,7 +389,8 @@ impl Validator<'_> {
         })
     }
 
-    /// A `where` entry: a factor and one of its levels, or a stimulus set / stimulus id.
+    /// A `where` entry: a factor (within or between) and one of its levels, or a stimulus set
+    /// / stimulus id.
     pub(crate) fn cell_value(
         &mut self,
         name: &crate::format::Str,
@@ -402,6 +410,14 @@ impl Validator<'_> {
                 }
             }
             STIMULUS_ID_ATTRIBUTE => {}
+            between if protocol.between.as_ref().is_some_and(|b| b.name == between) => {
+                let factor = protocol.between.as_ref()?;
+                let levels: Vec<&str> = factor.levels.iter().map(|l| l.name.as_str()).collect();
+                if !levels.contains(&level.get_ref().as_str()) {
+                    self.undeclared(level, "level", &factor.name, &levels);
+                    return None;
+                }
+            }
             _ => {
                 let factor = self.factor_ref(name, &protocol.factors, "a simulated effect")?;
                 let levels: Vec<&str> = factor.level_names().collect();
