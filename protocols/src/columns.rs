@@ -22,6 +22,25 @@ pub const TRIAL: &[&str] = &[
     "stim_file",
     "stim_sha256",
 ];
+/// The columns of a paired trial's members, after [`TRIAL`] in a protocol with paired sets:
+/// place `a` (left) and place `b` (right), each member's stimulus, file,
+/// hash and level of the compared factor. No factor or question may use these names.
+pub const PAIR: &[&str] = &[
+    "pair_layout",
+    "a_stimulus_id",
+    "a_stim_file",
+    "a_stim_sha256",
+    "a_level",
+    "b_stimulus_id",
+    "b_stim_file",
+    "b_stim_sha256",
+    "b_level",
+];
+/// The timing column of a paired trial, after [`TAIL`]'s frame counts: how much later the
+/// second member's first frame was presented than the first's (side by side: both at once,
+/// ideally 0), in milliseconds.
+pub const PAIR_TIMING: &str = "pair_onset_difference_ms";
+
 /// Metadata columns after the answers.
 pub const TAIL: &[&str] = &[
     "stim_onset_s",

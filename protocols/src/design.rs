@@ -8,15 +8,49 @@ use crate::model::{
     COPY_ATTRIBUTE, Phase, Protocol, STIMULUS_ID_ATTRIBUTE, STIMULUS_SET_ATTRIBUTE, StimulusKind,
     StimulusSet, Template,
 };
+use crate::pairs::Pairs;
 
 /// One trial of the design: which stimulus, and the level of every factor it fixes.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct TrialSpec {
     pub stimulus_set: String,
     pub kind: StimulusKind,
-    /// Factor name → level, for the factors this trial's set crosses or fixes.
+    /// Factor name → level, for the factors this trial's set crosses or fixes (of a paired
+    /// trial: its cell, without the compared factor).
     pub levels: BTreeMap<String, String>,
+    /// A paired trial's id: its members' ids in canonical order, joined by `+`.
     pub stimulus_id: String,
+    /// The two stimuli of a paired trial.
+    pub pair: Option<PairSpec>,
+}
+
+/// A paired trial's members in the design's canonical order (the `against` level, or the
+/// earlier level, first); the schedule decides which is shown in place `a`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct PairSpec {
+    /// The compared factor; `None` for a stimulus against itself.
+    pub factor: Option<String>,
+    pub members: [Member; 2],
+    /// Which member is known to be better (a catch pair), if one is.
+    pub better: Option<usize>,
+    /// The pair's position among its set's pairs, from 0, and the phase's repeat it is in
+    /// (what counterbalancing alternates on).
+    pub index: usize,
+    pub repeat: usize,
+}
+
+/// One stimulus of a pair: its id and every level it has (the compared factor's included).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Member {
+    pub stimulus_id: String,
+    pub levels: BTreeMap<String, String>,
+}
+
+impl Member {
+    /// The member's level of the compared factor (`None` for identical pairs).
+    pub fn level(&self, factor: Option<&str>) -> Option<&str> {
+        self.levels.get(factor?).map(String::as_str)
+    }
 }
 
 impl TrialSpec {
@@ -31,12 +65,48 @@ impl TrialSpec {
     /// For a set that selects its files by name, the pattern with this trial's levels written
     /// in: the file itself is bound by the folder's manifest ([`select_files`]).
     pub fn stimulus_file(&self, protocol: &Protocol, condition: &str) -> Option<String> {
-        let set = protocol.stimulus_set(&self.stimulus_set)?;
+        file_of(
+            protocol,
+            &self.stimulus_set,
+            &self.levels,
+            &self.stimulus_id,
+            condition,
+        )
+    }
+
+    /// The file of member `member` (0 or 1) of a paired trial, for a between level.
+    pub fn member_file(
+        &self,
+        protocol: &Protocol,
+        condition: &str,
+        member: usize,
+    ) -> Option<String> {
+        let m = self.pair.as_ref()?.members.get(member)?;
+        file_of(
+            protocol,
+            &self.stimulus_set,
+            &m.levels,
+            &m.stimulus_id,
+            condition,
+        )
+    }
+}
+
+/// The file of a stimulus of `set_id` with these levels and id, for a between level.
+fn file_of(
+    protocol: &Protocol,
+    set_id: &str,
+    levels: &BTreeMap<String, String>,
+    stimulus_id: &str,
+    condition: &str,
+) -> Option<String> {
+    {
+        let set = protocol.stimulus_set(set_id)?;
         let template = set
             .files
             .get(condition)
             .or_else(|| set.files.get("default"))?;
-        let mut values = self.levels.clone();
+        let mut values = levels.clone();
         if let Some(between) = &protocol.between {
             values.insert(between.name.clone(), condition.to_owned());
         }
@@ -55,7 +125,7 @@ impl TrialSpec {
                 .collect();
             return Some(render_keeping_unknown(template, &encoded));
         }
-        values.insert(STIMULUS_ID_ATTRIBUTE.to_owned(), self.stimulus_id.clone());
+        values.insert(STIMULUS_ID_ATTRIBUTE.to_owned(), stimulus_id.to_owned());
         Some(template.render(&values))
     }
 }
@@ -84,7 +154,8 @@ fn render_keeping_unknown(template: &Template, values: &BTreeMap<String, String>
 }
 
 /// Every combination of the set's crossed factors, the first factor varying slowest; a set
-/// selecting `per_cell` > 1 files gives that many stimuli per combination (`{copy}` 1, 2, …).
+/// selecting `per_cell` > 1 files gives that many stimuli per combination (`{copy}` 1, 2, …);
+/// a paired set gives its pairs instead ([`PairSpec`]).
 pub fn set_trials(protocol: &Protocol, set: &StimulusSet) -> Vec<TrialSpec> {
     let mut combinations: Vec<BTreeMap<String, String>> = vec![set.fixed.clone()];
     for factor_name in &set.cross {
@@ -103,7 +174,7 @@ pub fn set_trials(protocol: &Protocol, set: &StimulusSet) -> Vec<TrialSpec> {
             .collect();
     }
     let copies = set.select.as_ref().map_or(1, |s| s.per_cell);
-    combinations
+    let singles: Vec<TrialSpec> = combinations
         .into_iter()
         .flat_map(|levels| {
             (1..=copies).map(move |copy| {
@@ -116,10 +187,71 @@ pub fn set_trials(protocol: &Protocol, set: &StimulusSet) -> Vec<TrialSpec> {
                     kind: set.kind,
                     stimulus_id: set.stimulus_id.render(&values),
                     levels: levels.clone(),
+                    pair: None,
                 }
             })
         })
-        .collect()
+        .collect();
+    match &set.pairs {
+        Some(pairs) => paired_trials(set, pairs, singles),
+        None => singles,
+    }
+}
+
+/// A paired set's trials: per cell of its factors other than the compared one (in the
+/// crossing's order), one trial per pair of compared levels; or each stimulus against itself.
+fn paired_trials(set: &StimulusSet, pairs: &Pairs, singles: Vec<TrialSpec>) -> Vec<TrialSpec> {
+    let member = |t: &TrialSpec| Member {
+        stimulus_id: t.stimulus_id.clone(),
+        levels: t.levels.clone(),
+    };
+    let paired = |cell: BTreeMap<String, String>, members: [Member; 2], better, index| TrialSpec {
+        stimulus_set: set.id.clone(),
+        kind: set.kind,
+        stimulus_id: format!("{}+{}", members[0].stimulus_id, members[1].stimulus_id),
+        levels: cell,
+        pair: Some(PairSpec {
+            factor: pairs.factor().map(str::to_owned),
+            members,
+            better,
+            index,
+            repeat: 0,
+        }),
+    };
+    let Some(factor) = pairs.factor() else {
+        return singles
+            .iter()
+            .enumerate()
+            .map(|(index, t)| paired(t.levels.clone(), [member(t), member(t)], None, index))
+            .collect();
+    };
+    // Cells in the order their first stimulus comes in the crossing.
+    let mut cells: Vec<(BTreeMap<String, String>, Vec<&TrialSpec>)> = Vec::new();
+    for t in &singles {
+        let mut cell = t.levels.clone();
+        cell.remove(factor);
+        match cells.iter_mut().find(|(c, _)| *c == cell) {
+            Some((_, members)) => members.push(t),
+            None => cells.push((cell, vec![t])),
+        }
+    }
+    let mut out = Vec::new();
+    for (cell, stimuli) in cells {
+        let of = |level: &str| {
+            stimuli
+                .iter()
+                .find(|t| t.levels.get(factor).is_some_and(|l| l == level))
+        };
+        for (first, second) in pairs.level_pairs().into_iter().flatten() {
+            let (Some(x), Some(y)) = (of(&first), of(&second)) else {
+                continue;
+            };
+            let better = pairs.better().map(|b| if b == first { 0 } else { 1 });
+            let index = out.len();
+            out.push(paired(cell.clone(), [member(x), member(y)], better, index));
+        }
+    }
+    out
 }
 
 /// A selected file: the stimulus it shows, the file, and every field its name gave (after
@@ -286,8 +418,13 @@ pub fn phase_trials(protocol: &Protocol, phase: &Phase) -> Vec<TrialSpec> {
         .flat_map(|set| set_trials(protocol, set))
         .collect();
     let mut trials = Vec::with_capacity(one_pass.len() * phase.repeat);
-    for _ in 0..phase.repeat {
-        trials.extend(one_pass.iter().cloned());
+    for repeat in 0..phase.repeat {
+        trials.extend(one_pass.iter().cloned().map(|mut t| {
+            if let Some(pair) = &mut t.pair {
+                pair.repeat = repeat;
+            }
+            t
+        }));
     }
     trials
 }

@@ -203,6 +203,30 @@ pub struct RawStimulusSet {
     /// Frames per second of the set's image sequences (format 2): file templates whose name
     /// holds a run of `#` (`frames/{stimulus_id}/f_####.png`), one image per frame.
     pub frame_rate: Option<Spanned<f64>>,
+    /// The set's trials show two of its stimuli (format 2).
+    pub pairs: Option<Spanned<RawPairs>>,
+}
+
+/// `[stimulus_sets.pairs]` (format 2).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPairs {
+    /// The crossed factor whose levels are compared.
+    pub compare: Option<Str>,
+    /// The compared levels (default: all of the factor's).
+    pub levels: Option<Spanned<Vec<Str>>>,
+    /// Each other level against this one (default: every pair).
+    pub against: Option<Str>,
+    /// The known-better level of catch pairs.
+    pub better: Option<Str>,
+    /// Each stimulus against itself (catch trials).
+    pub identical: Option<Spanned<bool>>,
+    /// `side_by_side` (default; `sequential` is refused by this version).
+    pub layout: Option<Str>,
+    /// Blank between the members of a sequential pair (refused with them).
+    pub gap_ms: Option<Spanned<f64>>,
+    /// `random` (default) or `counterbalanced`.
+    pub positions: Option<Str>,
 }
 
 /// `[stimulus_sets.select]`: the set's `files` are patterns ([`crate::pattern`]) whose
@@ -255,6 +279,10 @@ pub struct RawQuestion {
     pub max_label: Option<Str>,
     /// Option name (choice) or point (scale) → the key that answers it (format 2).
     pub keys: Option<StrMap>,
+    /// For a preference: whether "no preference" is offered (format 2).
+    pub tie: Option<Spanned<bool>>,
+    /// For a preference: the column of the chosen member's level (format 2).
+    pub level_column: Option<Str>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -312,6 +340,12 @@ pub struct RawMeasure {
     pub confusions: Option<StrMap>,
     /// Seconds after the first answer that this question is answered.
     pub answer_s: Option<Spanned<f64>>,
+    /// A preference: each compared level's worth (its Bradley–Terry scale value, log-odds).
+    pub worth: Option<Spanned<BTreeMap<Str, Spanned<f64>>>>,
+    /// A preference: log-odds added for the member in place `a` (left).
+    pub position_bias: Option<Spanned<f64>>,
+    /// A preference offering no preference: the probability of that answer.
+    pub tie_share: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

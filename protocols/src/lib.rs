@@ -29,6 +29,7 @@ pub mod load;
 pub mod manifest;
 pub mod model;
 pub mod names;
+pub mod pairs;
 pub mod pattern;
 pub mod questionnaire;
 pub mod record;

@@ -155,6 +155,8 @@ pub struct StimulusSet {
     pub select: Option<Selection>,
     /// Frames per second of the set's image sequences (templates with a `#` run).
     pub frame_rate: Option<f64>,
+    /// Its trials show two of its stimuli, compared by a preference question.
+    pub pairs: Option<crate::pairs::Pairs>,
 }
 
 /// Whether a stimulus path names an image sequence: an image whose file name (not a folder)
@@ -319,6 +321,9 @@ pub struct Question {
     pub rt_column: String,
     /// Continue waits for a required question's answer.
     pub required: bool,
+    /// A preference question (a choice among the pair's places `a`, `b`, `tie`), asked on
+    /// paired trials.
+    pub preference: Option<crate::pairs::Preference>,
     #[serde(flatten)]
     pub kind: QuestionKind,
 }
@@ -338,7 +343,8 @@ impl Question {
     /// with at most 9 points, that binds no keys of its own.
     pub fn takes_default_digits(&self) -> bool {
         match &self.kind {
-            QuestionKind::Choice { keys, .. } => keys.is_empty(),
+            // A preference's places also take 1, 2 (and 3 for no preference) beside its arrows.
+            QuestionKind::Choice { keys, .. } => keys.is_empty() || self.preference.is_some(),
             QuestionKind::Scale { min, max, keys, .. } => keys.is_empty() && *min == 1 && *max <= 9,
             QuestionKind::Slider { .. } => false,
         }
@@ -359,7 +365,8 @@ impl Question {
 pub const KEY_NAMES: &[&str] = &[
     "a", "b", "c", "d", "e", "f", "g", "h", "i", "j", "k", "l", "m", "n", "o", "p", "q", "r", "s",
     "t", "u", "v", "w", "x", "y", "z", "0", "1", "2", "3", "4", "5", "6", "7", "8", "9", "space",
-    "f1", "f2", "f3", "f4", "f5", "f6", "f7", "f8", "f9", "f10", "f11", "f12",
+    "f1", "f2", "f3", "f4", "f5", "f6", "f7", "f8", "f9", "f10", "f11", "f12", "left", "right",
+    "up", "down",
 ];
 
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -29,6 +29,8 @@ pub enum Purpose {
     AssignmentBlock(u32),
     /// The on-screen order of shuffled choice options for participant `index`.
     OptionOrder(u32),
+    /// Which member of each randomly positioned pair participant `index` sees in place `a`.
+    PairPositions(u32),
 }
 
 impl Purpose {
@@ -38,6 +40,7 @@ impl Purpose {
             Self::AssignmentBlock(b) => (u64::from(b) << 1) | 1,
             // Orders and blocks use stream numbers below 2^33; this range is disjoint.
             Self::OptionOrder(i) => (1 << 62) | u64::from(i),
+            Self::PairPositions(i) => (1 << 62) | (1 << 61) | u64::from(i),
         }
     }
 }

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::design::{TrialSpec, attribute_of, phase_trials};
 use crate::level::Level;
 use crate::model::{Assignment, OptionOrder, Order, Protocol, Question, QuestionKind};
+use crate::pairs::{PLACES, Positions};
 use crate::rng::{ALGORITHM_VERSION, GENERATOR, Purpose, Stream};
 
 /// How a participant's condition was chosen, recorded so it can be checked and reproduced.
@@ -33,8 +34,43 @@ pub struct ScheduledTrial {
     pub stimulus_id: String,
     /// The stimulus file for this participant's condition, relative to the stimulus folder.
     pub stim_file: String,
-    /// Factor name → level.
+    /// Factor name → level (of a paired trial: its cell, without the compared factor).
     pub levels: BTreeMap<String, String>,
+    /// A paired trial's members, in the places this participant sees them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pair: Option<ScheduledPair>,
+}
+
+/// A paired trial as scheduled: which member is in place `a` (left) and which in
+/// `b`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ScheduledPair {
+    /// The compared factor; `None` for a stimulus against itself.
+    pub factor: Option<String>,
+    pub a: ScheduledMember,
+    pub b: ScheduledMember,
+    /// Whether `a` holds the design's second member.
+    pub flipped: bool,
+    /// The place (`a` or `b`) of the known-better member of a catch pair.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub better: Option<String>,
+}
+
+/// One member of a scheduled pair.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ScheduledMember {
+    pub stimulus_id: String,
+    /// Relative to the stimulus folder, for this participant's condition.
+    pub stim_file: String,
+    /// Its level of the compared factor (`n/a` for identical pairs).
+    pub level: String,
+}
+
+impl ScheduledPair {
+    /// The members in place order, `a` then `b`.
+    pub fn members(&self) -> [&ScheduledMember; 2] {
+        [&self.a, &self.b]
+    }
 }
 
 /// Everything needed to reproduce and audit one participant's session order.
@@ -106,15 +142,39 @@ impl Schedule {
                     trial.stimulus_set
                 )
             })?;
+            let no_file = || format!("stimulus set `{}` has no file for `{condition}`", set.id);
+            if let Some(pair) = &mut trial.pair {
+                let spec = |m: &ScheduledMember| {
+                    let mut levels = trial.levels.clone();
+                    if let Some(factor) = &pair.factor {
+                        levels.insert(factor.clone(), m.level.clone());
+                    }
+                    TrialSpec {
+                        stimulus_set: set.id.clone(),
+                        kind: set.kind,
+                        levels,
+                        stimulus_id: m.stimulus_id.clone(),
+                        pair: None,
+                    }
+                };
+                pair.a.stim_file = spec(&pair.a)
+                    .stimulus_file(protocol, condition)
+                    .ok_or_else(no_file)?;
+                pair.b.stim_file = spec(&pair.b)
+                    .stimulus_file(protocol, condition)
+                    .ok_or_else(no_file)?;
+                continue;
+            }
             let spec = TrialSpec {
                 stimulus_set: set.id.clone(),
                 kind: set.kind,
                 levels: trial.levels.clone(),
                 stimulus_id: trial.stimulus_id.clone(),
+                pair: None,
             };
-            trial.stim_file = spec.stimulus_file(protocol, condition).ok_or_else(|| {
-                format!("stimulus set `{}` has no file for `{condition}`", set.id)
-            })?;
+            trial.stim_file = spec
+                .stimulus_file(protocol, condition)
+                .ok_or_else(no_file)?;
         }
         self.condition = condition.to_owned();
         Ok(())
@@ -230,6 +290,11 @@ pub fn schedule(
         .chain(order.iter().map(|&i| (false, &main[i])));
     let mut practice_number = 0;
     let mut main_number = 0;
+    let mut positions = Stream::new(
+        &protocol.study.id,
+        seed,
+        Purpose::PairPositions(participant_index),
+    );
     let trials = placed
         .enumerate()
         .map(|(trial_index, (is_practice, spec))| {
@@ -246,10 +311,23 @@ pub fn schedule(
                 stimulus_set: spec.stimulus_set.clone(),
                 kind: spec.kind.as_str().to_owned(),
                 stimulus_id: spec.stimulus_id.clone(),
-                stim_file: spec
-                    .stimulus_file(protocol, &condition)
-                    .unwrap_or_else(|| "n/a".into()),
+                stim_file: match spec.pair {
+                    Some(_) => "n/a".into(),
+                    None => spec
+                        .stimulus_file(protocol, &condition)
+                        .unwrap_or_else(|| "n/a".into()),
+                },
                 levels: spec.levels.clone(),
+                pair: spec.pair.as_ref().map(|pair| {
+                    scheduled_pair(
+                        protocol,
+                        spec,
+                        pair,
+                        &condition,
+                        participant_index,
+                        &mut positions,
+                    )
+                }),
             }
         })
         .collect();
@@ -267,6 +345,50 @@ pub fn schedule(
         trials,
         option_orders: option_orders(protocol, seed, participant_index),
     })
+}
+
+/// A paired trial's members in this participant's places: `random` positions flip on a coin
+/// from the participant's pair-positions stream (one draw per paired trial, in presentation
+/// order); `counterbalanced` ones flip when the pair's index in its set, its repeat and the
+/// participant's index add up to an odd number.
+fn scheduled_pair(
+    protocol: &Protocol,
+    spec: &TrialSpec,
+    pair: &crate::design::PairSpec,
+    condition: &str,
+    participant_index: u32,
+    stream: &mut Stream,
+) -> ScheduledPair {
+    let positions = protocol
+        .stimulus_set(&spec.stimulus_set)
+        .and_then(|s| s.pairs.as_ref())
+        .map_or(Positions::Random, |p| p.positions);
+    let flipped = match positions {
+        Positions::Random => stream.below(2) == 1,
+        Positions::Counterbalanced => {
+            (pair.index + pair.repeat + participant_index as usize) % 2 == 1
+        }
+    };
+    let member = |i: usize| {
+        let m = &pair.members[i];
+        ScheduledMember {
+            stimulus_id: m.stimulus_id.clone(),
+            stim_file: spec
+                .member_file(protocol, condition, i)
+                .unwrap_or_else(|| "n/a".into()),
+            level: m.level(pair.factor.as_deref()).unwrap_or("n/a").to_owned(),
+        }
+    };
+    let (first, second) = if flipped { (1, 0) } else { (0, 1) };
+    ScheduledPair {
+        factor: pair.factor.clone(),
+        a: member(first),
+        b: member(second),
+        flipped,
+        better: pair
+            .better
+            .map(|b| if b == first { PLACES[0] } else { PLACES[1] }.to_owned()),
+    }
 }
 
 /// Each shuffled choice's options in this participant's order, drawn in question order from
@@ -449,6 +571,22 @@ pub fn violates_constraints(
 }
 
 impl ScheduledTrial {
+    /// The stimulus files the trial shows: its own, or a pair's members in place order.
+    pub fn files(&self) -> Vec<&str> {
+        match &self.pair {
+            Some(pair) => vec![pair.a.stim_file.as_str(), pair.b.stim_file.as_str()],
+            None => vec![self.stim_file.as_str()],
+        }
+    }
+
+    /// The stimulus ids of [`ScheduledTrial::files`], in the same order.
+    pub fn stimulus_ids(&self) -> Vec<&str> {
+        match &self.pair {
+            Some(pair) => vec![pair.a.stimulus_id.as_str(), pair.b.stimulus_id.as_str()],
+            None => vec![self.stimulus_id.as_str()],
+        }
+    }
+
     /// See [`TrialSpec::attribute`].
     pub fn attribute(&self, name: &str) -> Option<&str> {
         attribute_of(name, &self.stimulus_id, &self.stimulus_set, &self.levels)

@@ -104,6 +104,7 @@ fn row(protocol: &Protocol, participant: u32, trial: usize) -> TrialRecord {
         } else {
             TrialStatus::TimedOut
         },
+        pair: None,
     }
 }
 

@@ -42,12 +42,13 @@ pub enum Stimulus {
     },
 }
 
-/// A started session: the state machine, its storage and one stimulus per trial.
+/// A started session: the state machine, its storage and per trial its stimuli (one, or a
+/// pair's two in place order).
 #[derive(Debug)]
 pub struct Launched {
     pub session: Session,
     pub store: Store,
-    pub stimuli: Vec<Stimulus>,
+    pub stimuli: Vec<Vec<Stimulus>>,
 }
 
 /// The lab machine's display profile (`<results>/display.toml`), required when the protocol
@@ -113,14 +114,11 @@ pub fn launch(
     if let Some(other) = schedule
         .trials
         .iter()
-        .find(|t| crate::media::kind_of(&t.stim_file).is_none())
+        .flat_map(|t| t.files())
+        .find(|file| crate::media::kind_of(file).is_none())
     {
         // Never record ratings of a stimulus the participant could not see.
-        return Err(format!(
-            "{}: {}",
-            other.stim_file,
-            crate::media::refusal(&other.stim_file)
-        ));
+        return Err(format!("{other}: {}", crate::media::refusal(other)));
     }
     let file = SessionFile {
         study_id: protocol.study.id.clone(),
@@ -143,17 +141,21 @@ pub fn launch(
     let session = session_for(protocol, &store, hashes).map_err(|e| e.to_string())?;
     let mut loaded = Vec::new();
     for trial in &store.session.schedule.trials {
-        let path = stimuli.join(&trial.stim_file);
-        let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-        if crate::media::kind_of(&trial.stim_file) == Some(crate::media::MediaKind::Clip) {
-            let frame_rate = protocol
-                .stimulus_set(&trial.stimulus_set)
-                .and_then(|s| s.frame_rate);
-            let info = crate::stream::probe(&path, frame_rate).map_err(|e| located(&e))?;
-            loaded.push(Stimulus::Clip { path, info });
-        } else {
-            loaded.push(Stimulus::Image(crate::decode::decode_image(&path)?));
+        let mut members = Vec::new();
+        for file in trial.files() {
+            let path = stimuli.join(file);
+            let located = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+            if crate::media::kind_of(file) == Some(crate::media::MediaKind::Clip) {
+                let frame_rate = protocol
+                    .stimulus_set(&trial.stimulus_set)
+                    .and_then(|s| s.frame_rate);
+                let info = crate::stream::probe(&path, frame_rate).map_err(|e| located(&e))?;
+                members.push(Stimulus::Clip { path, info });
+            } else {
+                members.push(Stimulus::Image(crate::decode::decode_image(&path)?));
+            }
         }
+        loaded.push(members);
     }
     Ok(Launched {
         session,

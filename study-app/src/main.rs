@@ -353,9 +353,48 @@ fn summary(protocol: &Protocol) -> String {
         practice.len(),
         main.len()
     );
+    for set in &protocol.stimulus_sets {
+        use protocols::pairs::{Comparison, Positions};
+        let Some(pairs) = &set.pairs else { continue };
+        let what = match &pairs.comparison {
+            Comparison::Identical => "each stimulus against itself (catch)".to_owned(),
+            Comparison::Levels {
+                factor,
+                against,
+                better,
+                ..
+            } => format!(
+                "{} pair(s) of {factor} per cell{}{}",
+                pairs.level_pairs().len(),
+                against
+                    .as_ref()
+                    .map_or_else(String::new, |a| format!(", each against {a}")),
+                better
+                    .as_ref()
+                    .map_or_else(String::new, |b| format!(", {b} known better (catch)"))
+            ),
+        };
+        let positions = match pairs.positions {
+            Positions::Random => "positions at random",
+            Positions::Counterbalanced => "positions counterbalanced",
+        };
+        out += &format!(
+            "pairs   {:<10} {what}; {}, {positions}\n",
+            set.id,
+            pairs.layout.as_str().replace('_', " ")
+        );
+    }
     for q in &protocol.questions {
         use protocols::model::{OptionOrder, QuestionKind};
         let what = match &q.kind {
+            QuestionKind::Choice { options, .. } if q.preference.is_some() => format!(
+                "preference: {}",
+                options
+                    .iter()
+                    .map(|o| o.label.as_str())
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            ),
             QuestionKind::Choice {
                 options,
                 order,

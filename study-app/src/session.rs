@@ -8,7 +8,9 @@ use std::collections::BTreeMap;
 
 use protocols::model::{Protocol, QuestionKind};
 use protocols::questionnaire::{Answer, Entry, Questionnaire, When};
-use protocols::record::{Response, ResponseValue, TrialRecord, TrialStatus};
+use protocols::record::{
+    MemberRecord, PairRecord, Response, ResponseValue, TrialRecord, TrialStatus,
+};
 use protocols::{Schedule, ScheduledTrial};
 
 /// Where the session is.
@@ -123,6 +125,8 @@ pub struct Session {
     onset_s: Option<f64>,
     trial_start_utc: String,
     frames_presented: Option<u32>,
+    /// A paired trial's clips: how much later `b`'s first frame was presented than `a`'s.
+    pair_onset_difference_ms: Option<f64>,
     /// Frames the stimulus has (1 for an image).
     frames_expected: u32,
     /// Set by Esc: the session waits for the experimenter to confirm or resume.
@@ -176,6 +180,7 @@ impl Session {
             onset_s: None,
             trial_start_utc: String::new(),
             frames_presented: None,
+            pair_onset_difference_ms: None,
             frames_expected: 1,
             pause_requested: false,
             write_error: None,
@@ -434,6 +439,12 @@ impl Session {
         self.frames_presented = Some(frames);
     }
 
+    /// A paired trial's clips: how much later (ms) place `b`'s first frame was presented
+    /// than place `a`'s.
+    pub fn pair_onset_difference(&mut self, ms: f64) {
+        self.pair_onset_difference_ms = Some(ms);
+    }
+
     /// When the current trial's stimulus appeared (monotonic seconds), once it has.
     pub fn onset_s(&self) -> Option<f64> {
         self.onset_s
@@ -668,6 +679,29 @@ impl Session {
             frames_presented: self.frames_presented,
             trial_start_utc: self.trial_start_utc.clone(),
             status,
+            pair: trial.pair.as_ref().map(|pair| {
+                let member = |m: &protocols::schedule::ScheduledMember| MemberRecord {
+                    stimulus_id: m.stimulus_id.clone(),
+                    stim_file: m.stim_file.clone(),
+                    stim_sha256: self
+                        .stimulus_hashes
+                        .get(&m.stim_file)
+                        .cloned()
+                        .unwrap_or_else(|| protocols::record::MISSING.to_owned()),
+                    level: m.level.clone(),
+                };
+                PairRecord {
+                    layout: self
+                        .protocol
+                        .stimulus_set(&trial.stimulus_set)
+                        .and_then(|s| s.pairs.as_ref())
+                        .map_or("side_by_side", |p| p.layout.as_str())
+                        .to_owned(),
+                    a: member(&pair.a),
+                    b: member(&pair.b),
+                    onset_difference_ms: self.pair_onset_difference_ms,
+                }
+            }),
         })
     }
 
@@ -684,6 +718,7 @@ impl Session {
         self.answers = vec![None; self.protocol.questions.len()];
         self.onset_s = None;
         self.frames_presented = None;
+        self.pair_onset_difference_ms = None;
         self.frames_expected = 1;
         self.entered_s = None;
         self.after_trial = true;

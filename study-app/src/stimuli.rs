@@ -28,26 +28,33 @@ pub fn verify(
     let mut unlisted = Vec::new();
     let mut missing = Vec::new();
     let mut changed = Vec::new();
+    let mut files = 0;
     for trial in &schedule.trials {
-        let Some(entry) = manifest.entry_for_file(&trial.stim_file) else {
-            unlisted.push(trial.stim_file.clone());
-            continue;
-        };
-        if selects(protocol, &trial.stimulus_set) && entry.stimulus_id != trial.stimulus_id {
-            return Err(format!(
-                "{}: {} is listed for stimulus {}, but this session shows it as {}: the folder's files were bound again after the session's schedule was made. Restore the manifest the session began with, or start a new session.",
-                manifest_path.display(),
-                trial.stim_file,
-                entry.stimulus_id,
-                trial.stimulus_id
-            ));
-        }
-        let path = stimuli.join(&entry.file);
-        match crate::hash::sha256_stimulus(&path) {
-            Err(e) => missing.push(format!("{} ({e})", path.display())),
-            Ok(hash) if hash != entry.sha256 => changed.push(path.display().to_string()),
-            Ok(hash) => {
-                hashes.insert(trial.stim_file.clone(), hash);
+        for (file, stimulus_id) in trial.files().into_iter().zip(trial.stimulus_ids()) {
+            files += 1;
+            if hashes.contains_key(file) {
+                continue; // a pair's member seen on an earlier trial
+            }
+            let Some(entry) = manifest.entry_for_file(file) else {
+                unlisted.push(file.to_owned());
+                continue;
+            };
+            if selects(protocol, &trial.stimulus_set) && entry.stimulus_id != stimulus_id {
+                return Err(format!(
+                    "{}: {} is listed for stimulus {}, but this session shows it as {}: the folder's files were bound again after the session's schedule was made. Restore the manifest the session began with, or start a new session.",
+                    manifest_path.display(),
+                    file,
+                    entry.stimulus_id,
+                    stimulus_id
+                ));
+            }
+            let path = stimuli.join(&entry.file);
+            match crate::hash::sha256_stimulus(&path) {
+                Err(e) => missing.push(format!("{} ({e})", path.display())),
+                Ok(hash) if hash != entry.sha256 => changed.push(path.display().to_string()),
+                Ok(hash) => {
+                    hashes.insert(file.to_owned(), hash);
+                }
             }
         }
     }
@@ -56,7 +63,7 @@ pub fn verify(
             "{}: {} of the session's {} stimulus files are not in the manifest (first: {}). Render the stimuli for this protocol with stimuli-gen, or write the manifest of a folder of stimuli made elsewhere with `study-app stimuli --stimuli <folder>`, or pass --stimuli with the folder made for it.",
             manifest_path.display(),
             unlisted.len(),
-            schedule.trials.len(),
+            files,
             unlisted[0]
         ));
     }
@@ -64,7 +71,7 @@ pub fn verify(
         return Err(format!(
             "{} of the session's {} stimulus files cannot be read (first: {}). Render the stimuli again, or restore the folder.",
             missing.len(),
-            schedule.trials.len(),
+            files,
             missing[0]
         ));
     }

@@ -154,7 +154,10 @@ fn to_onset(runner: &mut Runner<Store, ManualClock>, t: f64, after_trial: bool) 
     };
     assert_eq!(
         runner.stimulus_area(),
-        &StimulusArea::Stimuli(vec![Picture::Image { trial: index }])
+        &StimulusArea::Stimuli(vec![Picture::Image {
+            trial: index,
+            member: 0
+        }])
     );
     runner.session().onset_s().unwrap()
 }

@@ -40,6 +40,7 @@ fn a_whole_session_of_rows_round_trips_through_csv() {
             frames_presented: Some(1),
             trial_start_utc: "2026-12-14T00:00:00Z".into(),
             status: TrialStatus::Completed,
+            pair: None,
         })
         .collect();
     let mut text = layout.csv_header();

@@ -23,9 +23,10 @@ pub mod spec;
 
 use crate::level::Level;
 use crate::model::{Protocol, QuestionKind};
+use crate::pairs::TIE;
 use crate::record::ResponseValue;
 use crate::rng::Stream;
-use crate::schedule::ScheduledTrial;
+use crate::schedule::{ScheduledPair, ScheduledTrial};
 use crate::simulation::spec::{
     Inattentive, InattentiveChoices, InattentiveRatings, Noise, default_answer_s,
 };
@@ -85,6 +86,13 @@ enum QuestionPlan {
         mean: f64,
         trial_noise: Noise,
     },
+    /// A preference on a paired trial: P(tie), then P(place `a`) among the rest.
+    Preference {
+        tie: f64,
+        p_a: f64,
+        /// Index of the `tie` option, when offered.
+        tie_option: Option<usize>,
+    },
 }
 
 /// Per question, how a trial is answered; see [`TrialPlan::new`].
@@ -121,6 +129,10 @@ impl TrialPlan {
                 let Some(measure) = spec.measures.iter().find(|m| m.question == q) else {
                     return QuestionPlan::Random;
                 };
+                if measure.preference.is_some() {
+                    // Planned from the pair's places: [`TrialPlan::with_pair`].
+                    return QuestionPlan::Random;
+                }
                 let Some(mean) = measure.mean else {
                     return QuestionPlan::Random;
                 };
@@ -163,6 +175,41 @@ impl TrialPlan {
             })
             .collect();
         Self { questions }
+    }
+}
+
+impl TrialPlan {
+    /// The plan with each preference question answered by its Bradley–Terry model for the
+    /// members in these places (a single-stimulus trial, `None`, keeps random answers).
+    pub fn with_pair(mut self, protocol: &Protocol, pair: Option<&ScheduledPair>) -> Self {
+        let Some(pair) = pair else {
+            return self;
+        };
+        for (q, plan) in self.questions.iter_mut().enumerate() {
+            let Some(model) = protocol
+                .simulation
+                .measures
+                .iter()
+                .find(|m| m.question == q)
+                .and_then(|m| m.preference.as_ref())
+            else {
+                continue;
+            };
+            let tie_option = protocol.questions[q]
+                .option_names()
+                .iter()
+                .position(|o| o == TIE);
+            *plan = QuestionPlan::Preference {
+                tie: if tie_option.is_some() {
+                    model.tie_share
+                } else {
+                    0.0
+                },
+                p_a: model.p_a(&pair.a.level, &pair.b.level),
+                tie_option,
+            };
+        }
+        self
     }
 }
 
@@ -244,7 +291,8 @@ impl<'p> Participant<'p> {
     pub fn trial(&mut self, trial: &ScheduledTrial) -> SimulatedTrial {
         let plan = TrialPlan::new(self.protocol, self.condition.as_deref(), |name| {
             trial.attribute(name)
-        });
+        })
+        .with_pair(self.protocol, trial.pair.as_ref());
         let numeric = self.answer(&plan);
         SimulatedTrial {
             answers: numeric
@@ -325,6 +373,22 @@ impl<'p> Participant<'p> {
                 // Any other option: the pick among the options without the target.
                 let pick = self.stream.pick(options.len() - 1);
                 NumericAnswer::Option(if pick < target { pick } else { pick + 1 })
+            }
+            (
+                QuestionPlan::Preference {
+                    tie,
+                    p_a,
+                    tie_option,
+                },
+                QuestionKind::Choice { .. },
+            ) => {
+                // One draw: below `tie` no preference, then a or b in proportion.
+                let u = self.stream.unit();
+                match tie_option {
+                    Some(t) if u < tie => NumericAnswer::Option(t),
+                    _ if (u - tie) / (1.0 - tie) < p_a => NumericAnswer::Option(0),
+                    _ => NumericAnswer::Option(1),
+                }
             }
             (QuestionPlan::Rating { mean, trial_noise }, QuestionKind::Scale { min, max, .. }) => {
                 let value = mean + offset + trial_noise.draw(&mut self.stream);

@@ -51,6 +51,27 @@ pub struct Measure {
     pub confusions: BTreeMap<String, String>,
     /// Seconds after the first answer of the trial that this question is answered.
     pub answer_s: f64,
+    /// A preference question's model, instead of `mean`.
+    pub preference: Option<PreferenceModel>,
+}
+
+/// How simulated participants choose between a pair's members: the Bradley–Terry model
+/// (Bradley & Terry 1952) with a position bias, P(a) = 1 / (1 + exp(−(worth_a − worth_b +
+/// position_bias))), after "no preference" with probability `tie_share` where it is offered.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PreferenceModel {
+    /// Level of the compared factor → worth (log-odds scale); levels not named have 0.
+    pub worth: BTreeMap<String, f64>,
+    pub position_bias: f64,
+    pub tie_share: f64,
+}
+
+impl PreferenceModel {
+    /// P(the member in place `a` is chosen | not a tie), for members of these levels.
+    pub fn p_a(&self, a: &str, b: &str) -> f64 {
+        let worth = |level: &str| self.worth.get(level).copied().unwrap_or(0.0);
+        1.0 / (1.0 + (-(worth(a) - worth(b) + self.position_bias)).exp())
+    }
 }
 
 /// How an inattentive participant answers choices.

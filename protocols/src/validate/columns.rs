@@ -23,6 +23,12 @@ impl Validator<'_> {
     ) {
         let mut seen: BTreeMap<String, String> = crate::columns::metadata_columns()
             .map(|c| (c.to_owned(), "a column Mien writes on every row".to_owned()))
+            .chain(
+                crate::columns::PAIR
+                    .iter()
+                    .chain(&[crate::columns::PAIR_TIMING])
+                    .map(|c| ((*c).to_owned(), "a column of paired trials".to_owned())),
+            )
             .collect();
         // (column, what writes it, where the file says so or what it defaults from)
         let mut wanted: Vec<(String, String, Range<usize>)> = Vec::new();
@@ -76,6 +82,14 @@ impl Validator<'_> {
                 wanted.push((
                     c.clone(),
                     format!("the correctness of question `{}`", q.id),
+                    span,
+                ));
+            }
+            if let Some(preference) = &q.preference {
+                let span = rq.level_column.as_ref().map_or(rq.id.span(), Spanned::span);
+                wanted.push((
+                    preference.level_column.clone(),
+                    format!("the preferred level of question `{}`", q.id),
                     span,
                 ));
             }

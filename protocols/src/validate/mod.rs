@@ -17,6 +17,7 @@ mod columns;
 mod confusions;
 mod exclusions;
 mod factors;
+mod pairs;
 mod protocol;
 mod questionnaires;
 mod questions;

@@ -90,6 +90,10 @@ impl Validator<'_> {
         if !self.diagnostics.is_empty() {
             return None;
         }
+        self.pairs_and_preferences(&raw, &stimulus_sets, &questions);
+        if !self.diagnostics.is_empty() {
+            return None;
+        }
         let practice = match &raw.practice {
             Some(p) => self.phase("practice", p, &stimulus_sets),
             None => Some(Phase {

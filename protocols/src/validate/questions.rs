@@ -8,7 +8,9 @@ use toml::Spanned;
 
 use crate::diagnostic::{short_list, suggestion_help};
 use crate::format::{RawQuestion, Str};
+use crate::level::Level;
 use crate::model::{Factor, KEY_NAMES, OptionOrder, Question, QuestionKind};
+use crate::pairs::{PLACES, Preference, TIE};
 
 use super::{MAX_SCALE_POINTS, Validator};
 
@@ -102,13 +104,20 @@ impl Validator<'_> {
     pub(crate) fn question(&mut self, q: &RawQuestion, factors: &[Factor]) -> Option<Question> {
         let context = format!("question `{}`", q.id.get_ref());
         let kind_name = q.kind.get_ref().as_str();
-        if !["choice", "scale", "slider"].contains(&kind_name) {
+        const KINDS: [&str; 4] = ["choice", "scale", "slider", "preference"];
+        if !KINDS.contains(&kind_name) {
             self.error(
                 q.kind.span(),
                 format!("unknown question kind `{kind_name}`"),
-                Some(suggestion_help(kind_name, &["choice", "scale", "slider"])),
+                Some(suggestion_help(kind_name, &KINDS)),
             );
             return None;
+        }
+        if kind_name == "preference" {
+            self.needs_format_2(&Some(q.kind.clone()), "kind = \"preference\"");
+        } else {
+            self.forbid(&q.tie, "tie", kind_name);
+            self.forbid(&q.level_column, "level_column", kind_name);
         }
         if kind_name == "slider" && self.format_version < 2 {
             self.needs_format_2(&Some(q.kind.clone()), "kind = \"slider\"");
@@ -118,12 +127,18 @@ impl Validator<'_> {
         self.needs_format_2(&q.order, "order");
         self.needs_format_2(&q.correct_column, "correct_column");
         self.needs_format_2(&q.keys, "keys");
+        let id = q.id.get_ref().clone();
+        let mut preference = None;
         let kind = match kind_name {
             "choice" => self.choice(q, factors, &context)?,
             "scale" => self.scale(q, &context)?,
+            "preference" => {
+                let (kind, spec) = self.preference(q, &context)?;
+                preference = Some(spec);
+                kind
+            }
             _ => self.slider(q, &context)?,
         };
-        let id = q.id.get_ref().clone();
         Some(Question {
             column: q
                 .column
@@ -135,9 +150,80 @@ impl Validator<'_> {
             ),
             required: q.required.as_ref().is_none_or(|r| *r.get_ref()),
             prompt: q.prompt.get_ref().clone(),
+            preference,
             id,
             kind,
         })
+    }
+
+    /// A preference: a choice among the pair's places `a`, `b` (and `tie` with `tie = true`),
+    /// in that order, labelled "Left" / "Right" / "No preference" unless `labels` say
+    /// otherwise, answered by ← → (↓ for no preference) and by 1 2 (3) unless `keys` say
+    /// otherwise.
+    pub(crate) fn preference(
+        &mut self,
+        q: &RawQuestion,
+        context: &str,
+    ) -> Option<(QuestionKind, Preference)> {
+        self.forbid(&q.min, "min", "preference");
+        self.forbid(&q.max, "max", "preference");
+        self.forbid(&q.min_label, "min_label", "preference");
+        self.forbid(&q.max_label, "max_label", "preference");
+        self.forbid(&q.correct_factor, "correct_factor", "preference");
+        self.forbid(&q.correct_column, "correct_column", "preference");
+        self.forbid(&q.order, "order", "preference");
+        if let Some(options) = &q.options {
+            self.error(
+                options.span(),
+                format!("{context} is a preference: its options are the pair's places"),
+                Some("remove `options`; `tie = true` adds \"no preference\", `labels = { a = \"…\", b = \"…\", tie = \"…\" }` names them".to_owned()),
+            );
+        }
+        let tie = q.tie.as_ref().is_some_and(|t| *t.get_ref());
+        let mut names: Vec<&str> = PLACES.to_vec();
+        if tie {
+            names.push(TIE);
+        }
+        let mut options: Vec<Level> = names
+            .iter()
+            .zip(["Left", "Right", "No preference"])
+            .map(|(name, label)| Level {
+                name: (*name).to_owned(),
+                label: label.to_owned(),
+            })
+            .collect();
+        if let Some(labels) = &q.labels {
+            for (key, value) in labels.get_ref() {
+                match options.iter_mut().find(|o| &o.name == key.get_ref()) {
+                    Some(option) => option.label = value.get_ref().clone(),
+                    None => self.undeclared(key, "option", q.id.get_ref(), &names),
+                }
+            }
+        }
+        let mut keys = self.keys(q, context, |name| {
+            names.contains(&name).then(|| name.to_owned())
+        });
+        if q.keys.is_none() {
+            keys = names
+                .iter()
+                .zip(["left", "right", "down"])
+                .map(|(name, key)| ((*name).to_owned(), key.to_owned()))
+                .collect();
+        }
+        let level_column = q.level_column.as_ref().map_or_else(
+            || format!("{}_level", q.id.get_ref()),
+            |c| c.get_ref().clone(),
+        );
+        Some((
+            QuestionKind::Choice {
+                options,
+                order: OptionOrder::Fixed,
+                correct_factor: None,
+                correct_column: None,
+                keys,
+            },
+            Preference { tie, level_column },
+        ))
     }
 
     /// `rt_<id>_s`; in format 1, whose record had fixed columns, the names it wrote:
@@ -268,7 +354,7 @@ impl Validator<'_> {
                     key.span(),
                     format!("unknown key `{}`", key.get_ref()),
                     Some(format!(
-                        "{} (letters, digits, space, f1–f12; Enter and Escape belong to the session)",
+                        "{} (letters, digits, space, f1–f12, arrows; Enter and Escape belong to the session)",
                         suggestion_help(&name, KEY_NAMES)
                     )),
                 );

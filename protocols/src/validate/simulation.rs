@@ -227,6 +227,22 @@ impl Validator<'_> {
             "the simulated measure of question `{}`",
             m.question.get_ref()
         );
+        if protocol.questions[question].preference.is_some() {
+            return self.preference_measure(raw, question, protocol, continue_s, &context);
+        }
+        for (field, name) in [
+            (m.worth.as_ref().map(Spanned::span), "worth"),
+            (m.position_bias.as_ref().map(Spanned::span), "position_bias"),
+            (m.tie_share.as_ref().map(Spanned::span), "tie_share"),
+        ] {
+            if let Some(span) = field {
+                self.error(
+                    span,
+                    format!("{context}: `{name}` applies to a preference question"),
+                    None,
+                );
+            }
+        }
         let mean = m.mean.as_ref().map(|mean| (*mean.get_ref(), mean.span()));
         match (kind, &mean) {
             (
@@ -386,6 +402,7 @@ impl Validator<'_> {
             trial_noise,
             confusions,
             answer_s,
+            preference: None,
         })
     }
 

@@ -206,6 +206,18 @@ impl Validator<'_> {
             }
         }
         let frame_rate = self.frame_rate(s, &files, &context);
+        let pairs = match &s.pairs {
+            Some(raw) if s.select.is_some() => {
+                self.error(
+                    raw.span(),
+                    format!("{context} picks its files by name ([stimulus_sets.select]) and presents pairs; this version pairs only stimuli its file templates name"),
+                    Some("name the files with a template (files = { default = \"clips/{stimulus_id}.mp4\" })".to_owned()),
+                );
+                None
+            }
+            Some(raw) => self.pairs(raw, &cross, factors, &context),
+            None => None,
+        };
         let select = match &s.select {
             Some(raw) if self.diagnostics.len() == errors_before_files => {
                 self.selection(raw, &files, factors, &cross, &fixed, per_cell, &context)
@@ -243,6 +255,7 @@ impl Validator<'_> {
             files,
             select,
             frame_rate,
+            pairs,
         })
     }
 

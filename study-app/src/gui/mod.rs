@@ -86,8 +86,15 @@ impl StudyApp {
     }
 
     /// The current trial's stimulus area and the picture's rectangle in it, as last painted
-    /// (points), for checking sizes and letterboxing; `None` before its stimulus shows.
+    /// (points), for checking sizes and letterboxing; `None` before its stimulus shows. Of a
+    /// pair, the first member's ([`StudyApp::pair_rects`] has both).
     pub fn stimulus_rects(&self) -> Option<(egui::Rect, egui::Rect)> {
+        self.pair_rects().and_then(|rects| rects.first().copied())
+    }
+
+    /// Every stimulus of the current trial as last painted: its area and picture rectangle,
+    /// in place order.
+    pub fn pair_rects(&self) -> Option<Vec<(egui::Rect, egui::Rect)>> {
         let Stage::Running(r) = &self.stage else {
             return None;
         };
@@ -96,8 +103,9 @@ impl StudyApp {
         };
         r.textures
             .rects
-            .filter(|(trial, _, _)| trial == index)
-            .map(|(_, area, picture)| (area, picture))
+            .as_ref()
+            .filter(|(trial, _)| trial == index)
+            .map(|(_, rects)| rects.clone())
     }
 
     /// The protocol this app runs.

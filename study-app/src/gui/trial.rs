@@ -12,34 +12,36 @@ use protocols::texts::{Progress, StimulusSize};
 use crate::frames::Frame;
 use crate::runner::{Event, Picture, Runner, StimulusArea};
 
-/// The trial screens' pictures on the GPU: each image uploaded at the start, one texture for
-/// the clip on screen (each due frame replaces its pixels), and where the last stimulus was
-/// painted.
+/// The trial screens' pictures on the GPU: each image uploaded at the start (per trial and
+/// member), one texture per member for the clips on screen (each due frame replaces its
+/// pixels), and where the last stimuli were painted.
 #[derive(Default)]
 pub(super) struct Textures {
-    images: Vec<Option<TextureHandle>>,
-    clip: Option<(usize, TextureHandle)>,
-    /// The last stimulus painted: its trial, its area and the picture's rectangle within it.
-    pub(super) rects: Option<(usize, egui::Rect, egui::Rect)>,
+    images: Vec<Vec<Option<TextureHandle>>>,
+    /// Per member: the trial whose clip it shows, and its texture.
+    clips: Vec<Option<(usize, TextureHandle)>>,
+    /// The stimuli last painted: their trial, and per picture its area and the picture's
+    /// rectangle within it.
+    pub(super) rects: Option<(usize, Vec<(egui::Rect, egui::Rect)>)>,
 }
 
 impl Textures {
     /// Uploads the runner's images (named by their stimulus ids).
     pub(super) fn upload(ctx: &egui::Context, runner: &mut Runner) -> Self {
-        let trials = runner.session().schedule().trials.len();
-        let names: Vec<String> = runner
+        let names: Vec<Vec<String>> = runner
             .session()
             .schedule()
             .trials
             .iter()
-            .map(|t| t.stimulus_id.clone())
+            .map(|t| t.stimulus_ids().into_iter().map(str::to_owned).collect())
             .collect();
-        let mut images = vec![None; trials];
-        for (trial, image) in runner.take_images() {
+        let mut images: Vec<Vec<Option<TextureHandle>>> =
+            names.iter().map(|n| vec![None; n.len()]).collect();
+        for ((trial, member), image) in runner.take_images() {
             let size = [image.width() as usize, image.height() as usize];
-            if let Some(slot) = images.get_mut(trial) {
+            if let Some(slot) = images.get_mut(trial).and_then(|m| m.get_mut(member)) {
                 *slot = Some(ctx.load_texture(
-                    names[trial].clone(),
+                    names[trial][member].clone(),
                     egui::ColorImage::from_rgba_unmultiplied(size, image.as_raw()),
                     TextureOptions::LINEAR,
                 ));
@@ -47,15 +49,26 @@ impl Textures {
         }
         Self {
             images,
-            clip: None,
+            clips: Vec::new(),
             rects: None,
         }
     }
 
-    /// Puts `frame` of trial `trial`'s clip into the clip texture.
-    fn set_clip_frame(&mut self, ctx: &egui::Context, trial: usize, name: &str, frame: Frame) {
+    /// Puts `frame` of trial `trial`'s clip of member `member` into that member's texture.
+    fn set_clip_frame(
+        &mut self,
+        ctx: &egui::Context,
+        trial: usize,
+        member: usize,
+        name: &str,
+        frame: Frame,
+    ) {
         let image = color_image(frame);
-        match &mut self.clip {
+        if self.clips.len() <= member {
+            self.clips.resize_with(member + 1, || None);
+        }
+        let slot = &mut self.clips[member];
+        match slot {
             // Same size: written into the existing texture (no new GPU allocation).
             Some((t, texture)) if *t == trial && image.size == texture.size() => {
                 texture.set_partial([0, 0], image, TextureOptions::LINEAR);
@@ -64,17 +77,22 @@ impl Textures {
             _ => {
                 let texture =
                     ctx.load_texture(format!("{name}#clip"), image, TextureOptions::LINEAR);
-                self.clip = Some((trial, texture));
+                *slot = Some((trial, texture));
             }
         }
     }
 
     fn picture(&self, picture: Picture) -> Option<&TextureHandle> {
         match picture {
-            Picture::Image { trial } => self.images.get(trial).and_then(Option::as_ref),
-            Picture::ClipFrame { trial, .. } => self
-                .clip
-                .as_ref()
+            Picture::Image { trial, member } => self
+                .images
+                .get(trial)
+                .and_then(|m| m.get(member))
+                .and_then(Option::as_ref),
+            Picture::ClipFrame { trial, member, .. } => self
+                .clips
+                .get(member)
+                .and_then(Option::as_ref)
                 .filter(|(t, _)| *t == trial)
                 .map(|(_, texture)| texture),
         }
@@ -115,15 +133,15 @@ pub(super) fn stimulus_side(
     }
 }
 
-/// A stimulus in its box: the box is always `area` (so the questions below never move), the
+/// A stimulus in its box: the box is always `rect` (so the questions below never move), the
 /// picture scaled to fit it with its aspect ratio kept and centred — letterboxed or
 /// pillarboxed, never stretched. Returns the area and the picture's rectangle.
 fn letterboxed(
-    ui: &mut egui::Ui,
+    ui: &egui::Ui,
     texture: &TextureHandle,
-    area: egui::Vec2,
+    rect: egui::Rect,
 ) -> (egui::Rect, egui::Rect) {
-    let (rect, _) = ui.allocate_exact_size(area, egui::Sense::hover());
+    let area = rect.size();
     let size = texture.size_vec2();
     let scale = (area.x / size.x.max(1.0)).min(area.y / size.y.max(1.0));
     let fitted = egui::Rect::from_center_size(rect.center(), size * scale);
@@ -181,11 +199,10 @@ pub(super) fn trial(
     index: usize,
     events: &mut Vec<Event>,
 ) {
-    let Some((is_practice, stimulus_id)) = runner
-        .session()
-        .current_trial()
-        .map(|t| (t.is_practice, t.stimulus_id.clone()))
-    else {
+    let Some((is_practice, stimulus_ids)) = runner.session().current_trial().map(|t| {
+        let ids: Vec<String> = t.stimulus_ids().into_iter().map(str::to_owned).collect();
+        (t.is_practice, ids)
+    }) else {
         return;
     };
     let texts = &protocol.texts;
@@ -194,31 +211,43 @@ pub(super) fn trial(
         ui.label(RichText::new(texts.practice_label.as_str()).italics());
     }
     // A due clip frame is uploaded whatever shows: the first one before the onset.
-    if let Some(frame) = runner.take_frame() {
-        textures.set_clip_frame(ui.ctx(), index, &stimulus_id, frame);
+    for (member, frame) in runner.take_frames() {
+        let name = stimulus_ids.get(member).map_or("", String::as_str);
+        textures.set_clip_frame(ui.ctx(), index, member, name, frame);
     }
     if let Some(error) = runner.media_error() {
         ui.colored_label(Color32::RED, error);
         return;
     }
-    // The stimulus area keeps its place through the interval, the fixation and the blank.
-    let side = stimulus_side(ui.ctx(), protocol.timeline.stimulus_size, display);
+    // The stimulus area keeps its place through the interval, the fixation and the blank: one
+    // square, or a pair's two squares side by side at equal size (narrowed to fit the window).
+    let members = stimulus_ids.len().max(1);
+    let gap = 16.0;
+    let side = stimulus_side(ui.ctx(), protocol.timeline.stimulus_size, display)
+        .min((ui.available_width() - gap * (members - 1) as f32) / members as f32);
     let area = egui::vec2(side, side);
+    let whole = egui::vec2(side * members as f32 + gap * (members - 1) as f32, side);
     ui.with_layout(Layout::top_down(Align::Center), |ui| {
         match runner.stimulus_area() {
             StimulusArea::Empty => {
-                ui.allocate_exact_size(area, egui::Sense::hover());
+                ui.allocate_exact_size(whole, egui::Sense::hover());
             }
             StimulusArea::Fixation => {
-                let (rect, _) = ui.allocate_exact_size(area, egui::Sense::hover());
+                let (rect, _) = ui.allocate_exact_size(whole, egui::Sense::hover());
                 fixation_cross(ui, rect);
             }
             StimulusArea::Stimuli(pictures) => {
-                for picture in pictures {
+                let (row, _) = ui.allocate_exact_size(whole, egui::Sense::hover());
+                let mut painted = Vec::new();
+                for (k, picture) in pictures.iter().enumerate() {
+                    let min = row.min + egui::vec2((side + gap) * k as f32, 0.0);
+                    let cell = egui::Rect::from_min_size(min, area);
                     if let Some(texture) = textures.picture(*picture) {
-                        let (area, fitted) = letterboxed(ui, texture, area);
-                        textures.rects = Some((index, area, fitted));
+                        painted.push(letterboxed(ui, texture, cell));
                     }
+                }
+                if !painted.is_empty() {
+                    textures.rects = Some((index, painted));
                 }
             }
         }
@@ -262,13 +291,14 @@ fn questions(ui: &mut egui::Ui, protocol: &Protocol, runner: &Runner, events: &m
                 let mut chosen = None;
                 ui.horizontal_wrapped(|ui| {
                     for (i, option) in shown.iter().enumerate() {
-                        let key = keys
+                        // A preference's buttons show its digits (its arrow keys answer too;
+                        // egui's fonts have no arrow glyphs).
+                        let own_key = keys
                             .get(&option.name)
-                            .map(|k| k.to_uppercase())
-                            .or_else(|| {
-                                (question.takes_default_digits() && i < 9)
-                                    .then(|| (i + 1).to_string())
-                            });
+                            .filter(|_| question.preference.is_none());
+                        let key = own_key.map(|k| k.to_uppercase()).or_else(|| {
+                            (question.takes_default_digits() && i < 9).then(|| (i + 1).to_string())
+                        });
                         let text = match key {
                             Some(key) => format!("{key} {}", option.label),
                             None => option.label.clone(),

@@ -3,7 +3,8 @@
 //! its clock ([`clock::Clock`]) and its media (each clip's decoder queue, [`crate::frames`]); it
 //! takes [`Event`]s — time passing, keys, answers, the screen's button, a questionnaire page,
 //! pause, resume, withdraw — and says what to show: the screen ([`Runner::session`]) and the
-//! stimulus area ([`Runner::stimulus_area`], a list of stimuli: one today).
+//! stimulus area ([`Runner::stimulus_area`], a list of stimuli: one, or a pair's two side by
+//! side, whose clips start on the same tick).
 //!
 //! The lab window (`gui`) draws its state and sends it events; `simulate` drives it with a
 //! simulated participant on a [`clock::ManualClock`]. No front end stores anything itself: the
@@ -82,18 +83,24 @@ pub enum StimulusArea {
     Empty,
     /// The fixation cross.
     Fixation,
-    /// The stimuli shown, side by side (one today).
+    /// The stimuli shown, side by side at equal size: one, or a pair's members in place
+    /// order (`a` left, `b` right).
     Stimuli(Vec<Picture>),
 }
 
-/// One stimulus shown.
+/// One stimulus shown; `member` is its place in a pair (0: `a`, 1: `b`; 0 for a single
+/// stimulus).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Picture {
     /// Trial `trial`'s image, handed over at the start by [`Runner::take_images`].
-    Image { trial: usize },
-    /// Trial `trial`'s clip at frame `frame`: the newest frame [`Runner::take_frame`] handed
-    /// over.
-    ClipFrame { trial: usize, frame: u64 },
+    Image { trial: usize, member: usize },
+    /// Trial `trial`'s clip at frame `frame`: the newest frame [`Runner::take_frames`] handed
+    /// over for this member.
+    ClipFrame {
+        trial: usize,
+        member: usize,
+        frame: u64,
+    },
 }
 
 /// A session being run: see the module documentation.
@@ -102,14 +109,15 @@ pub struct Runner<S: SessionStore = Store, C: Clock = SystemClock> {
     session: Session,
     store: S,
     clock: C,
-    /// Per trial: the image, until the front end takes it at the start.
-    images: Vec<Option<image::RgbaImage>>,
-    /// Per trial: the clip file and what its probe found (hash-checked at the start).
-    clips: Vec<Option<(PathBuf, ClipInfo)>>,
-    /// The clip being shown: streaming from its trial's first tick.
-    playing: Option<Playback>,
-    /// The newest clip frame the front end has not taken yet.
-    fresh_frame: Option<Frame>,
+    /// Per trial and member: the image, until the front end takes it at the start.
+    images: Vec<Vec<Option<image::RgbaImage>>>,
+    /// Per trial and member: the clip file and what its probe found (hash-checked at the
+    /// start).
+    clips: Vec<Vec<Option<(PathBuf, ClipInfo)>>>,
+    /// The clips being shown, one per member: streaming from their trial's first tick.
+    playing: Vec<Playback>,
+    /// Per member, the newest clip frame the front end has not taken yet.
+    fresh_frames: Vec<(usize, Frame)>,
     area: StimulusArea,
     /// Whether the state changes with time alone (the front end should tick again soon).
     time_driven: bool,
@@ -138,8 +146,8 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             clock,
             images: Vec::new(),
             clips: Vec::new(),
-            playing: None,
-            fresh_frame: None,
+            playing: Vec::new(),
+            fresh_frames: Vec::new(),
             area: StimulusArea::Empty,
             time_driven: false,
             media_error: None,
@@ -153,19 +161,25 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
         }
     }
 
-    /// One stimulus per trial, as [`crate::launch`] read them.
-    pub fn with_stimuli(mut self, stimuli: Vec<Stimulus>) -> Self {
-        for stimulus in stimuli {
-            match stimulus {
-                Stimulus::Image(image) => {
-                    self.images.push(Some(image));
-                    self.clips.push(None);
-                }
-                Stimulus::Clip { path, info } => {
-                    self.images.push(None);
-                    self.clips.push(Some((path, info)));
+    /// Per trial its stimuli (one, or a pair's two in place order), as [`crate::launch`]
+    /// read them.
+    pub fn with_stimuli(mut self, stimuli: Vec<Vec<Stimulus>>) -> Self {
+        for members in stimuli {
+            let (mut images, mut clips) = (Vec::new(), Vec::new());
+            for stimulus in members {
+                match stimulus {
+                    Stimulus::Image(image) => {
+                        images.push(Some(image));
+                        clips.push(None);
+                    }
+                    Stimulus::Clip { path, info } => {
+                        images.push(None);
+                        clips.push(Some((path, info)));
+                    }
                 }
             }
+            self.images.push(images);
+            self.clips.push(clips);
         }
         self
     }
@@ -190,18 +204,23 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
         &mut self.clock
     }
 
-    /// The trials' images, taken once by the front end (a window uploads them as textures).
-    pub fn take_images(&mut self) -> Vec<(usize, image::RgbaImage)> {
-        self.images
-            .iter_mut()
-            .enumerate()
-            .filter_map(|(trial, image)| image.take().map(|image| (trial, image)))
-            .collect()
+    /// The trials' images by (trial, member), taken once by the front end (a window
+    /// uploads them as textures).
+    pub fn take_images(&mut self) -> Vec<((usize, usize), image::RgbaImage)> {
+        let mut out = Vec::new();
+        for (trial, members) in self.images.iter_mut().enumerate() {
+            for (member, image) in members.iter_mut().enumerate() {
+                if let Some(image) = image.take() {
+                    out.push(((trial, member), image));
+                }
+            }
+        }
+        out
     }
 
-    /// The newest clip frame to show (replacing the one on screen), once.
-    pub fn take_frame(&mut self) -> Option<Frame> {
-        self.fresh_frame.take()
+    /// Per member, the newest clip frame to show (replacing the one on screen), once.
+    pub fn take_frames(&mut self) -> Vec<(usize, Frame)> {
+        std::mem::take(&mut self.fresh_frames)
     }
 
     /// Lines for the experimenter's terminal since the last call.
@@ -381,12 +400,12 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
         Ok(())
     }
 
-    /// Ends the clip on screen: its summary and frame log, then its decoder.
+    /// Ends the clips on screen: their summaries and frame logs, then their decoders.
     fn end_playback(&mut self) {
-        if let Some(playback) = self.playing.take() {
+        for playback in std::mem::take(&mut self.playing) {
             playback.end(self.frame_log.as_deref(), &mut self.notes);
         }
-        self.fresh_frame = None;
+        self.fresh_frames.clear();
     }
 
     /// Time to `now`: a closed response window ends its trial; on a trial, its clip streams
@@ -406,7 +425,7 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
         };
         if self
             .playing
-            .as_ref()
+            .first()
             .is_some_and(|p| Some(p.trial) != on_trial)
         {
             self.end_playback();
@@ -436,19 +455,29 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             timeline.timeout_s.is_some(),
         );
         self.time_driven = timeout;
-        if self.playing.as_ref().is_none_or(|p| p.trial != index)
-            && let Some((path, info)) = self.clips.get(index).and_then(Option::as_ref)
+        let files = trial.files();
+        let ids = trial.stimulus_ids();
+        // Every member's clip starts streaming on the same tick.
+        if self.playing.first().is_none_or(|p| p.trial != index)
+            && let Some(clips) = self.clips.get(index).cloned()
+            && clips.iter().any(Option::is_some)
         {
-            match crate::stream::start(path, info.clone(), looping) {
-                Ok(stream) => {
-                    self.playing = Some(Playback::new(index, stream, looping, now));
-                    self.media_error = None;
-                }
-                Err(e) => {
-                    self.media_error = Some(format!("{}: {e}", trial.stim_file));
-                    return;
+            self.end_playback();
+            for (member, clip) in clips.iter().enumerate() {
+                let Some((path, info)) = clip else { continue };
+                match crate::stream::start(path, info.clone(), looping) {
+                    Ok(stream) => self
+                        .playing
+                        .push(Playback::new(index, stream, looping, now)),
+                    Err(e) => {
+                        self.playing.clear();
+                        self.media_error =
+                            Some(format!("{}: {e}", files.get(member).unwrap_or(&"")));
+                        return;
+                    }
                 }
             }
+            self.media_error = None;
         }
         match self.session.trial_phase(now) {
             TrialPhase::Interval => {
@@ -462,15 +491,22 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             }
             TrialPhase::Stimulus | TrialPhase::Blank => {}
         }
-        // The clip's first frame goes to the front end before the onset, so it shows on time:
-        // the onset waits (normally not at all) for the decoder's first frame, then a tick.
-        if let Some(playback) = self.playing.as_mut().filter(|p| !p.ready()) {
-            match playback.first_frame(now) {
-                Ok(Some(frame)) => self.fresh_frame = Some(frame),
-                Ok(None) => {}
-                Err(e) => {
-                    self.media_error = Some(format!("{}: {e}", trial.stim_file));
-                    return;
+        // The clips' first frames go to the front end before the onset, so they show on
+        // time, together: the onset waits (normally not at all) for every decoder's first
+        // frame, then a tick.
+        if self.playing.iter().any(|p| !p.ready()) {
+            for (member, playback) in self.playing.iter_mut().enumerate() {
+                if playback.ready() {
+                    continue;
+                }
+                match playback.first_frame(now) {
+                    Ok(Some(frame)) => self.fresh_frames.push((member, frame)),
+                    Ok(None) => {}
+                    Err(e) => {
+                        self.media_error =
+                            Some(format!("{}: {e}", files.get(member).unwrap_or(&"")));
+                        return;
+                    }
                 }
             }
             self.time_driven = true;
@@ -478,29 +514,49 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
         }
         let _ = self.session.stimulus_onset(now, &self.clock.utc());
         let onset = self.session.onset_s().unwrap_or(now);
-        if let Some(playback) = self.playing.as_mut() {
-            let (fresh, changing) = playback.advance(
-                &trial.stimulus_id,
-                onset,
-                now,
-                self.frame_log.as_deref(),
-                &mut self.notes,
-            );
-            if fresh.is_some() {
-                self.fresh_frame = fresh;
+        if !self.playing.is_empty() {
+            let mut pictures = Vec::with_capacity(self.playing.len());
+            for (member, playback) in self.playing.iter_mut().enumerate() {
+                let (fresh, changing) = playback.advance(
+                    ids.get(member).unwrap_or(&""),
+                    onset,
+                    now,
+                    self.frame_log.as_deref(),
+                    &mut self.notes,
+                );
+                if let Some(frame) = fresh {
+                    self.fresh_frames.retain(|(m, _)| *m != member);
+                    self.fresh_frames.push((member, frame));
+                }
+                pictures.push(Picture::ClipFrame {
+                    trial: index,
+                    member,
+                    frame: playback.on_screen(),
+                });
+                self.time_driven |= changing;
             }
-            self.area = StimulusArea::Stimuli(vec![Picture::ClipFrame {
-                trial: index,
-                frame: playback.on_screen(),
-            }]);
-            self.time_driven |= changing;
-            let (frames, presented) = (playback.frames(), playback.presented());
+            self.area = StimulusArea::Stimuli(pictures);
+            // The row counts the first clip's frames; a pair's second is in its onset
+            // difference and the frame log.
+            let (frames, presented) = (self.playing[0].frames(), self.playing[0].presented());
             self.session.frames_expected(frames);
             self.session.frames_presented(presented);
+            if let [a, b] = self.playing.as_slice()
+                && let (Some(a), Some(b)) = (a.first_presented_s(), b.first_presented_s())
+            {
+                self.session.pair_onset_difference(1000.0 * (b - a));
+            }
         } else if self.session.trial_phase(now) == TrialPhase::Blank {
             self.area = StimulusArea::Empty;
         } else {
-            self.area = StimulusArea::Stimuli(vec![Picture::Image { trial: index }]);
+            self.area = StimulusArea::Stimuli(
+                (0..files.len())
+                    .map(|member| Picture::Image {
+                        trial: index,
+                        member,
+                    })
+                    .collect(),
+            );
             // To blank it on time.
             self.time_driven |= images_timed;
         }

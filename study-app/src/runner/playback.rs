@@ -78,6 +78,11 @@ impl Playback {
         self.stream.info.frames
     }
 
+    /// When the first frame was presented (monotonic seconds), once it was.
+    pub(super) fn first_presented_s(&self) -> Option<f64> {
+        self.shown.get(&0).copied()
+    }
+
     /// Frames presented so far (first pass).
     pub(super) fn presented(&self) -> u32 {
         u32::try_from(self.shown.len()).unwrap_or(u32::MAX)

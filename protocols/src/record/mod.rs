@@ -13,10 +13,17 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use serde_json::{Map, Value, json};
 
-use crate::columns::{HEAD, TAIL, TRIAL, role_column};
+use crate::columns::{HEAD, PAIR, PAIR_TIMING, TAIL, TRIAL, role_column};
 use crate::model::{Protocol, Question, QuestionKind};
+use crate::pairs::TIE;
+
+mod sidecar;
+mod withdrawals;
+pub use sidecar::sidecar;
+pub use withdrawals::{
+    WITHDRAWALS_HEADER, WITHDRAWALS_LOG, WITHDRAWN_FOLDER, Withdrawal, parse_withdrawals,
+};
 
 /// The text written for a missing value.
 pub const MISSING: &str = "n/a";
@@ -24,83 +31,6 @@ pub const MISSING: &str = "n/a";
 /// The participant id of pilot sessions (`study-app run --pilot`): reserved for them, and
 /// left out of the study report.
 pub const PILOT_PARTICIPANT_ID: &str = "pilot";
-
-/// The folder of a study's results (`results/<study>/withdrawn/`) that withdrawn
-/// participants' folders are moved to. Reports never read it.
-pub const WITHDRAWN_FOLDER: &str = "withdrawn";
-/// The log of withdrawals in that folder: a header, then one tab-separated line per action.
-pub const WITHDRAWALS_LOG: &str = "withdrawals.tsv";
-/// The log's columns.
-pub const WITHDRAWALS_HEADER: &str = "participant_id\taction\ttime_utc\tby\treason";
-
-/// One line of the withdrawals log.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct Withdrawal {
-    pub participant_id: String,
-    /// `withdrawn` (files moved to the withdrawn folder) or `deleted` (then removed).
-    pub action: String,
-    pub time_utc: String,
-    /// The experimenter who acted.
-    pub by: String,
-    /// Why, in the experimenter's words.
-    pub reason: String,
-}
-
-impl Withdrawal {
-    /// The log line (no newline); tabs and line breaks in free text become spaces.
-    pub fn to_line(&self) -> String {
-        let clean = |t: &str| t.replace(['\t', '\n', '\r'], " ");
-        format!(
-            "{}\t{}\t{}\t{}\t{}",
-            clean(&self.participant_id),
-            clean(&self.action),
-            clean(&self.time_utc),
-            clean(&self.by),
-            clean(&self.reason)
-        )
-    }
-}
-
-/// Parses a withdrawals log; `Err((line, message))` at the first malformed line.
-pub fn parse_withdrawals(text: &str) -> Result<Vec<Withdrawal>, (usize, String)> {
-    let mut lines = text.lines().enumerate();
-    match lines.next() {
-        Some((_, header)) if header.trim_end() == WITHDRAWALS_HEADER => {}
-        _ => {
-            return Err((
-                1,
-                format!(
-                    "the header must be `{}`",
-                    WITHDRAWALS_HEADER.replace('\t', "⇥")
-                ),
-            ));
-        }
-    }
-    let mut out = Vec::new();
-    for (i, line) in lines {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line.split('\t').collect();
-        let [participant_id, action, time_utc, by, reason] = fields.as_slice() else {
-            return Err((i + 1, format!("{} fields, expected 5", fields.len())));
-        };
-        if !matches!(*action, "withdrawn" | "deleted") {
-            return Err((
-                i + 1,
-                format!("action `{action}`, expected withdrawn or deleted"),
-            ));
-        }
-        out.push(Withdrawal {
-            participant_id: (*participant_id).to_owned(),
-            action: (*action).to_owned(),
-            time_utc: (*time_utc).to_owned(),
-            by: (*by).to_owned(),
-            reason: (*reason).to_owned(),
-        });
-    }
-    Ok(out)
-}
 
 /// Whether the participant answered the trial.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -184,10 +114,45 @@ pub struct TrialRecord {
     /// RFC 3339 UTC time the trial started, e.g. `2026-12-14T09:30:00.123Z`.
     pub trial_start_utc: String,
     pub status: TrialStatus,
+    /// A paired trial's members, as presented; `None` on a single-stimulus trial.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pair: Option<PairRecord>,
+}
+
+/// A paired trial's members in their places (`a`: left; `b`: right).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairRecord {
+    /// How the pair was shown (`side_by_side`).
+    pub layout: String,
+    pub a: MemberRecord,
+    pub b: MemberRecord,
+    /// How much later `b`'s first frame was presented than `a`'s, in ms.
+    pub onset_difference_ms: Option<f64>,
+}
+
+/// One member of a recorded pair.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MemberRecord {
+    pub stimulus_id: String,
+    pub stim_file: String,
+    pub stim_sha256: String,
+    /// Its level of the compared factor (`n/a` for a stimulus against itself).
+    pub level: String,
+}
+
+impl PairRecord {
+    /// The member in place `place` (`a` or `b`).
+    pub fn member(&self, place: &str) -> Option<&MemberRecord> {
+        match place {
+            "a" => Some(&self.a),
+            "b" => Some(&self.b),
+            _ => None,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
-enum Column {
+pub(crate) enum Column {
     Metadata(&'static str),
     Between,
     /// Index into the protocol's factors.
@@ -197,13 +162,18 @@ enum Column {
     Answer(usize),
     Correct(usize),
     ResponseTime(usize),
+    /// One of [`PAIR`]'s member columns.
+    Pair(&'static str),
+    /// The chosen member's level of a preference question.
+    PreferredLevel(usize),
+    PairTiming,
 }
 
 /// The results columns of one protocol, and the conversion of records to and from rows.
 #[derive(Debug, Clone)]
 pub struct RecordLayout {
-    names: Vec<String>,
-    columns: Vec<Column>,
+    pub(crate) names: Vec<String>,
+    pub(crate) columns: Vec<Column>,
     protocol: Protocol,
 }
 
@@ -214,6 +184,10 @@ impl RecordLayout {
             columns.push(Column::Between);
         }
         columns.extend(TRIAL.iter().map(|c| Column::Metadata(c)));
+        let paired = protocol.stimulus_sets.iter().any(|s| s.pairs.is_some());
+        if paired {
+            columns.extend(PAIR.iter().map(|c| Column::Pair(c)));
+        }
         let scored = |name: &str| {
             protocol
                 .questions
@@ -239,9 +213,17 @@ impl RecordLayout {
             ) {
                 columns.push(Column::Correct(i));
             }
+            if q.preference.is_some() {
+                columns.push(Column::PreferredLevel(i));
+            }
         }
         columns.extend((0..protocol.questions.len()).map(Column::ResponseTime));
-        columns.extend(TAIL.iter().map(|c| Column::Metadata(c)));
+        for c in TAIL {
+            columns.push(Column::Metadata(c));
+            if paired && *c == "frames_presented" {
+                columns.push(Column::PairTiming);
+            }
+        }
         let names = columns
             .iter()
             .map(|c| match c {
@@ -261,6 +243,12 @@ impl RecordLayout {
                     _ => String::new(),
                 },
                 Column::ResponseTime(i) => protocol.questions[*i].rt_column.clone(),
+                Column::Pair(name) => (*name).to_owned(),
+                Column::PreferredLevel(i) => protocol.questions[*i]
+                    .preference
+                    .as_ref()
+                    .map_or_else(String::new, |p| p.level_column.clone()),
+                Column::PairTiming => PAIR_TIMING.to_owned(),
             })
             .collect();
         Self {
@@ -334,8 +322,27 @@ impl RecordLayout {
                 Column::Answer(i) => opt(response(record, *i).map(|r| r.value.to_string())),
                 Column::Correct(i) => opt(self.correct(*i, record).map(|c| c.to_string())),
                 Column::ResponseTime(i) => opt(response(record, *i).map(|r| r.rt_s.to_string())),
+                Column::Pair(name) => opt(record.pair.as_ref().map(|p| pair_field(p, name))),
+                Column::PreferredLevel(i) => opt(self.preferred_level(*i, record)),
+                Column::PairTiming => opt(record
+                    .pair
+                    .as_ref()
+                    .and_then(|p| p.onset_difference_ms)
+                    .map(|v| v.to_string())),
             })
             .collect()
+    }
+
+    /// The level of the member a preference question's answer chose, or `tie`.
+    pub fn preferred_level(&self, question: usize, record: &TrialRecord) -> Option<String> {
+        self.protocol.questions.get(question)?.preference.as_ref()?;
+        let ResponseValue::Option(place) = &response(record, question)?.value else {
+            return None;
+        };
+        if place == TIE {
+            return Some(TIE.to_owned());
+        }
+        Some(record.pair.as_ref()?.member(place)?.level.clone())
     }
 
     /// The row's fields by column name.
@@ -412,7 +419,10 @@ impl RecordLayout {
             frames_presented: None,
             trial_start_utc: String::new(),
             status: TrialStatus::Completed,
+            pair: None,
         };
+        let mut pair_fields: BTreeMap<&str, String> = BTreeMap::new();
+        let mut onset_difference_ms = None;
         let mut values: Vec<Option<ResponseValue>> = vec![None; self.protocol.questions.len()];
         let mut times: Vec<Option<f64>> = vec![None; self.protocol.questions.len()];
         for (i, column) in self.columns.iter().enumerate() {
@@ -460,7 +470,11 @@ impl RecordLayout {
                             .insert(self.protocol.factors[*f].name.clone(), level.to_owned());
                     }
                 }
-                Column::Role(_) | Column::Correct(_) => {}
+                Column::Role(_) | Column::Correct(_) | Column::PreferredLevel(_) => {}
+                Column::Pair(name) => {
+                    pair_fields.insert(name, text);
+                }
+                Column::PairTiming => onset_difference_ms = number(i)?,
                 Column::Answer(q) => {
                     values[*q] = present(i)
                         .map(|t| parse_value(&self.protocol.questions[*q], name, t))
@@ -468,6 +482,22 @@ impl RecordLayout {
                 }
                 Column::ResponseTime(q) => times[*q] = number(i)?,
             }
+        }
+        if !pair_fields.is_empty() {
+            let mut take = |name: &str| pair_fields.remove(name).unwrap_or_default();
+            let mut member = |place: &str| MemberRecord {
+                stimulus_id: take(&format!("{place}_stimulus_id")),
+                stim_file: take(&format!("{place}_stim_file")),
+                stim_sha256: take(&format!("{place}_stim_sha256")),
+                level: take(&format!("{place}_level")),
+            };
+            let (a, b) = (member("a"), member("b"));
+            record.pair = Some(PairRecord {
+                layout: take("pair_layout"),
+                a,
+                b,
+                onset_difference_ms,
+            });
         }
         for (q, (value, time)) in values.into_iter().zip(times).enumerate() {
             record.responses[q] = match (value, time) {
@@ -502,6 +532,23 @@ pub fn rows_by_column(text: &str) -> Result<Vec<BTreeMap<String, String>>, csv::
         .collect()
 }
 
+/// A [`PAIR`] column's value.
+fn pair_field(pair: &PairRecord, name: &str) -> String {
+    let (place, field) = match name.split_once('_') {
+        Some((place @ ("a" | "b"), field)) => (place, field),
+        _ => return pair.layout.clone(),
+    };
+    let Some(member) = pair.member(place) else {
+        return String::new();
+    };
+    match field {
+        "stimulus_id" => member.stimulus_id.clone(),
+        "stim_file" => member.stim_file.clone(),
+        "stim_sha256" => member.stim_sha256.clone(),
+        _ => member.level.clone(),
+    }
+}
+
 fn response(record: &TrialRecord, question: usize) -> Option<&Response> {
     record.responses.get(question).and_then(Option::as_ref)
 }
@@ -517,211 +564,5 @@ fn parse_value(question: &Question, column: &str, text: &str) -> Result<Response
             .parse()
             .map(ResponseValue::Position)
             .map_err(|e| format!("column `{column}`: `{text}`: {e}")),
-    }
-}
-
-/// The JSON sidecar (`…_trials.json`) describing every column, generated from the protocol.
-/// Shaped like a BIDS `_beh.json`: one entry per column with `Description`, and `Levels`,
-/// `Units`, or a scale's range and anchors where they apply.
-pub fn sidecar(protocol: &Protocol) -> Value {
-    let layout = RecordLayout::new(protocol);
-    let levels_of = |levels: &[crate::level::Level]| {
-        Value::Object(
-            levels
-                .iter()
-                .map(|l| (l.name.clone(), Value::String(l.label.clone())))
-                .collect(),
-        )
-    };
-    let mut out = Map::new();
-    for (name, column) in layout.names.iter().zip(&layout.columns) {
-        let mut entry = Map::new();
-        let mut put = |key: &str, value: Value| {
-            entry.insert(key.to_owned(), value);
-        };
-        match column {
-            Column::Metadata(meta) => {
-                put("Description", json!(metadata_description(meta)));
-                match *meta {
-                    "is_practice" => put("Levels", json!({"true": "practice", "false": "main"})),
-                    "stimulus_kind" => put(
-                        "Levels",
-                        json!({"human": "a recorded or rendered human performer", "character": "a character (rendered or authored)"}),
-                    ),
-                    "stim_onset_s" => put("Units", json!("s")),
-                    "status" => put(
-                        "Levels",
-                        json!({"completed": "every required question answered", "skipped": "skipped by the experimenter; no responses", "timed_out": "the response window closed first; unanswered questions are n/a"}),
-                    ),
-                    _ => {}
-                }
-            }
-            Column::Between => {
-                if let Some(b) = &protocol.between {
-                    let what = explained(&b.description);
-                    put(
-                        "Description",
-                        json!(format!(
-                            "Between-participants factor `{}`{what}; assigned by the protocol's scheme.",
-                            b.name
-                        )),
-                    );
-                    put("Levels", levels_of(&b.levels));
-                }
-            }
-            Column::Factor(i) => {
-                let f = &protocol.factors[*i];
-                let what = explained(&f.description);
-                put(
-                    "Description",
-                    json!(format!(
-                        "Within factor `{}`{what}. n/a on trials of a stimulus set without it.",
-                        f.name
-                    )),
-                );
-                put("Levels", levels_of(&f.levels));
-            }
-            Column::Role(i) => {
-                let f = &protocol.factors[*i];
-                put(
-                    "Description",
-                    json!(format!(
-                        "Role of the trial's `{}` level in the design; n/a on trials without it.",
-                        f.name
-                    )),
-                );
-                put(
-                    "Levels",
-                    json!({"primary": "the primary level (e.g. the character methods target directly)", "secondary": "a secondary level (e.g. driven through the primary)"}),
-                );
-            }
-            Column::Answer(i) => {
-                let q = &protocol.questions[*i];
-                let optional = if q.required {
-                    ""
-                } else {
-                    " Optional: n/a when not answered."
-                };
-                match &q.kind {
-                    QuestionKind::Choice { options, .. } => {
-                        put(
-                            "Description",
-                            json!(format!(
-                                "Answer to \"{}\" (one option).{optional}",
-                                q.prompt
-                            )),
-                        );
-                        put("Levels", levels_of(options));
-                    }
-                    QuestionKind::Scale {
-                        min,
-                        max,
-                        min_label,
-                        max_label,
-                        ..
-                    } => {
-                        let ends = [(json!(min), min_label), (json!(max), max_label)];
-                        let what = (q.prompt.as_str(), "", optional);
-                        range_entry(&mut entry, what, ends, "rating");
-                    }
-                    QuestionKind::Slider {
-                        min,
-                        max,
-                        min_label,
-                        max_label,
-                    } => {
-                        let ends = [(json!(min), min_label), (json!(max), max_label)];
-                        let kind = "visual analogue scale, continuous: ";
-                        let what = (q.prompt.as_str(), kind, optional);
-                        range_entry(&mut entry, what, ends, "slider position");
-                    }
-                }
-            }
-            Column::Correct(i) => {
-                let q = &protocol.questions[*i];
-                let factor = q.correct_factor().unwrap_or_default();
-                let factor_column = protocol
-                    .factor(factor)
-                    .map_or(factor, |f| f.column.as_str());
-                put(
-                    "Description",
-                    json!(format!(
-                        "1 if {} equals {factor_column}, else 0; n/a when unanswered or when the trial has no `{factor}` level.",
-                        q.column
-                    )),
-                );
-                put("Levels", json!({"0": "incorrect", "1": "correct"}));
-            }
-            Column::ResponseTime(i) => {
-                let q = &protocol.questions[*i];
-                put(
-                    "Description",
-                    json!(format!(
-                        "Time from stimulus onset to the last answer to question `{}` ({}).",
-                        q.id, q.column
-                    )),
-                );
-                put("Units", json!("s"));
-            }
-        }
-        out.insert(name.clone(), Value::Object(entry));
-    }
-    Value::Object(out)
-}
-
-/// A scale's or slider's entry: "prompt (kind anchors).optional", its units, range and anchor
-/// labels.
-fn range_entry(
-    entry: &mut Map<String, Value>,
-    (prompt, kind, optional): (&str, &str, &str),
-    ends: [(Value, &String); 2],
-    units: &str,
-) {
-    let [(min, min_label), (max, max_label)] = ends;
-    entry.insert(
-        "Description".into(),
-        json!(format!(
-            "{prompt} ({kind}{min} = {min_label}, {max} = {max_label}).{optional}"
-        )),
-    );
-    entry.insert("Units".into(), json!(units));
-    entry.insert(
-        "Anchors".into(),
-        json!({ min.to_string(): min_label, max.to_string(): max_label }),
-    );
-    entry.insert("MinValue".into(), min);
-    entry.insert("MaxValue".into(), max);
-}
-
-/// `": description"`, or nothing for an empty one.
-fn explained(description: &str) -> String {
-    if description.is_empty() {
-        String::new()
-    } else {
-        format!(": {description}")
-    }
-}
-
-fn metadata_description(column: &str) -> &'static str {
-    match column {
-        "study_id" => "Study identifier from the protocol file.",
-        "app_version" => "Version of the Mien study app that recorded the row.",
-        "protocol_sha256" => "SHA-256 of the protocol file the session ran.",
-        "participant_id" => "Participant identifier (letters, digits, - and _).",
-        "session_id" => "Session identifier within the participant.",
-        "seed" => "Study seed from which this participant's order was derived.",
-        "is_practice" => "true for practice trials, which analyses exclude.",
-        "trial_index" => "Position in the session, counting practice trials, from 0.",
-        "trial_number" => "Position within the phase (practice or main), from 1.",
-        "stimulus_set" => "Stimulus set of the protocol the trial came from.",
-        "stimulus_kind" => "What the stimulus shows.",
-        "stimulus_id" => "Stimulus identifier (stimuli manifest key).",
-        "stim_file" => "Stimulus file, relative to the stimulus folder.",
-        "stim_sha256" => "SHA-256 of the stimulus file as presented.",
-        "stim_onset_s" => "Stimulus onset on the session's monotonic clock.",
-        "frames_expected" => "Frames the stimulus should show (1 for an image).",
-        "frames_presented" => "Frames actually presented.",
-        "trial_start_utc" => "Wall-clock start of the trial, RFC 3339 UTC.",
-        _ => "Whether the trial was answered.",
     }
 }
