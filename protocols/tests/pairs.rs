@@ -210,29 +210,31 @@ fn a_paired_row_is_written_and_read_back_with_its_members_and_chosen_level() {
 /// 2,000 simulated participants of the example: for every ordered pair of levels (a, b), the
 /// share of `a` among the answers that are not ties is within the exact 99 % binomial
 /// interval of the planted Bradley–Terry probability with the position bias,
-/// 1 / (1 + exp(−(worth_a − worth_b + bias))); ties come 10 % of the time.
+/// 1 / (1 + exp(−(worth_a − worth_b + bias))), and the share of ties within that of
+/// Davidson's P(tie) (10 % between members of equal worth). (22 checks at 99 % each, on one
+/// fixed seed: deterministic.)
 #[test]
 fn simulated_preferences_follow_the_planted_bradley_terry_worths() {
     let protocol = load(&format!("{EXAMPLE}{PLANTED}"));
     let model = protocol.simulation.measures[0].preference.clone().unwrap();
-    let mut counts: BTreeMap<(String, String), (u64, u64)> = BTreeMap::new();
-    let (mut ties, mut answers) = (0u64, 0u64);
+    // Per ordered pair of levels: (a chosen, not ties, ties, answers).
+    let mut counts: BTreeMap<(String, String), (u64, u64, u64, u64)> = BTreeMap::new();
     for participant in 0..2000 {
-        let s = schedule(&protocol, 5, participant).unwrap();
-        let mut simulated = Participant::new(&protocol, 5, participant, None);
+        let s = schedule(&protocol, 6, participant).unwrap();
+        let mut simulated = Participant::new(&protocol, 6, participant, None);
         for trial in &s.trials {
             let pair = trial.pair.as_ref().unwrap();
             let Some((ResponseValue::Option(place), _)) = simulated.trial(trial).answers[0].clone()
             else {
                 panic!("a preference is answered with a place");
             };
-            answers += 1;
-            if place == "tie" {
-                ties += 1;
-                continue;
-            }
             let key = (pair.a.level.clone(), pair.b.level.clone());
             let entry = counts.entry(key).or_default();
+            entry.3 += 1;
+            if place == "tie" {
+                entry.2 += 1;
+                continue;
+            }
             entry.0 += u64::from(place == "a");
             entry.1 += 1;
         }
@@ -241,20 +243,27 @@ fn simulated_preferences_follow_the_planted_bradley_terry_worths() {
         let b = Binomial::new(p, n).unwrap();
         b.cdf(k) > 0.005 && b.sf(k.saturating_sub(1)) > 0.005
     };
-    assert!(within_99(ties, answers, 0.1), "{ties} ties of {answers}");
     // (ours, x) and (x, ours) for 4 x, the truth/broken pair both ways, n/a against itself.
     assert_eq!(counts.len(), 4 * 2 + 2 + 1);
-    for ((a, b), (chose_a, n)) in &counts {
-        let p = model.p_a(a, b);
+    for ((a, b), (chose_a, n, ties, answers)) in &counts {
+        let (p, p_tie) = (model.p_a(a, b), model.p_tie(a, b));
         println!(
-            "{a} vs {b}: {chose_a}/{n} = {:.3}, planted {p:.3}",
-            *chose_a as f64 / *n as f64
+            "{a} vs {b}: a {chose_a}/{n} = {:.3} (planted {p:.3}); ties {ties}/{answers} = {:.3} (planted {p_tie:.3})",
+            *chose_a as f64 / *n as f64,
+            *ties as f64 / *answers as f64
         );
         assert!(
             within_99(*chose_a, *n, p),
             "{a} vs {b}: {chose_a} of {n}, planted {p}"
         );
+        assert!(
+            within_99(*ties, *answers, p_tie),
+            "{a} vs {b}: {ties} ties of {answers}, planted {p_tie}"
+        );
     }
+    // A stimulus against itself: the planted tie share, a little less with the position bias.
+    let same = model.p_tie("n/a", "n/a");
+    assert!(same < 0.1 && same > 0.099, "{same}");
 }
 
 #[test]
@@ -319,4 +328,29 @@ fn malformed_pairs_are_located_and_explained() {
             "{find}: expected {says:?} in\n{message}"
         );
     }
+}
+
+#[test]
+fn the_attention_check_takes_only_catch_pairs_whose_answer_is_known() {
+    let with = |sets: &str, tie: bool| {
+        let text = format!(
+            "{}\n[exclusions]\nattention = {{ sets = {sets}, min_accuracy = 0.75 }}\n",
+            if tie {
+                EXAMPLE.to_owned()
+            } else {
+                EXAMPLE.replace("tie = true\n", "")
+            }
+        );
+        parse_bytes(Path::new("p.toml"), text.as_bytes())
+    };
+    let ok = with("[\"same\", \"known_bad\"]", true).unwrap();
+    let rule = ok.report.exclusions.attention.as_ref().unwrap();
+    assert_eq!(rule.question, "natural");
+    let message = with("[\"versus\"]", true).unwrap_err().to_string();
+    assert!(
+        message.contains("check set `versus` compares levels with no known-better one"),
+        "{message}"
+    );
+    let message = with("[\"same\"]", false).unwrap_err().to_string();
+    assert!(message.contains("offers no \"no preference\""), "{message}");
 }

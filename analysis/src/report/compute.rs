@@ -803,7 +803,10 @@ pub fn compute(
 ) -> Result<Report, ReportError> {
     let trials = read.trials.as_slice();
     let plan = &protocol.report;
-    if plan.analyses.is_empty() && plan.confusions.is_empty() {
+    // A paired protocol's report has its participants and exclusions (the attention check on
+    // catch pairs) even without an ANOVA.
+    let paired = protocol.stimulus_sets.iter().any(|s| s.pairs.is_some());
+    if plan.analyses.is_empty() && plan.confusions.is_empty() && !paired {
         return Err(ReportError::NothingToAnalyse(
             "no stimulus set crosses a factor, or no question is a scale, slider or scored choice"
                 .to_owned(),

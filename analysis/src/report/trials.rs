@@ -272,6 +272,34 @@ fn suggestion(names: &[String], wanted: &str) -> Option<String> {
         .map(|(_, c)| c.clone())
 }
 
+/// 1/0 for a preference answer on a catch pair whose answer is known — the known-better
+/// member's level chosen (the row's chosen-level column), or "no preference" for a stimulus
+/// against itself; `None` on other pairs and when unanswered.
+fn catch_answer_right<'r>(
+    protocol: &Protocol,
+    stimulus_set: &str,
+    question: &protocols::model::Question,
+    answer: Option<&str>,
+    get: impl Fn(&str) -> Option<&'r str>,
+) -> Option<f64> {
+    use protocols::pairs::{Comparison, TIE};
+    let pairs = protocol.stimulus_set(stimulus_set)?.pairs.as_ref()?;
+    let answer = answer?;
+    let right = match &pairs.comparison {
+        Comparison::Identical if question.preference.as_ref()?.tie => answer == TIE,
+        Comparison::Identical => return None,
+        Comparison::Levels {
+            better: Some(better),
+            ..
+        } => {
+            let column = &question.preference.as_ref()?.level_column;
+            get(column)? == better
+        }
+        Comparison::Levels { .. } => return None,
+    };
+    Some(if right { 1.0 } else { 0.0 })
+}
+
 /// The columns to read: (Mien name, required).
 fn wanted_columns(protocol: &Protocol) -> Vec<(String, bool)> {
     let mut out = vec![(PARTICIPANT.to_owned(), true)];
@@ -293,6 +321,9 @@ fn wanted_columns(protocol: &Protocol) -> Vec<(String, bool)> {
             }
         );
         out.push((q.column.clone(), measured));
+        if let Some(preference) = &q.preference {
+            out.push((preference.level_column.clone(), false));
+        }
         if let QuestionKind::Choice {
             correct_column: Some(c),
             correct_factor: Some(_),
@@ -493,6 +524,9 @@ fn read_file(
                         ));
                     }
                     let scored = match correct_factor {
+                        None if q.preference.is_some() => {
+                            catch_answer_right(protocol, &stimulus_set, q, answer, |c| get(c, row))
+                        }
                         None => None,
                         Some(factor) => {
                             let given = match correct_column {

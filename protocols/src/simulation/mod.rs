@@ -201,7 +201,7 @@ impl TrialPlan {
                 .position(|o| o == TIE);
             *plan = QuestionPlan::Preference {
                 tie: if tie_option.is_some() {
-                    model.tie_share
+                    model.p_tie(&pair.a.level, &pair.b.level)
                 } else {
                     0.0
                 },

@@ -55,22 +55,39 @@ pub struct Measure {
     pub preference: Option<PreferenceModel>,
 }
 
-/// How simulated participants choose between a pair's members: the Bradley–Terry model
-/// (Bradley & Terry 1952) with a position bias, P(a) = 1 / (1 + exp(−(worth_a − worth_b +
-/// position_bias))), after "no preference" with probability `tie_share` where it is offered.
+/// How simulated participants choose between a pair's members: Davidson's (1970, J. Am. Stat.
+/// Assoc. 65:317) extension of the Bradley–Terry model (Bradley & Terry 1952) with a position
+/// bias. With π = exp(worth), π_a also × exp(`position_bias`), and ν the tie parameter:
+/// P(a) = π_a / D, P(b) = π_b / D, P(tie) = ν √(π_a π_b) / D, D = π_a + π_b + ν √(π_a π_b). Among
+/// the answers that are not ties, P(a) = 1 / (1 + exp(−(worth_a − worth_b + bias))), the
+/// Bradley–Terry probability; ties are likeliest between members of equal worth (a stimulus
+/// against itself), where P(tie) = `tie_share` (so ν = 2 s / (1 − s)), and rarer the more the
+/// worths differ. Without a tie option ν = 0.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PreferenceModel {
     /// Level of the compared factor → worth (log-odds scale); levels not named have 0.
     pub worth: BTreeMap<String, f64>,
     pub position_bias: f64,
+    /// P(tie) between members of equal worth, without position bias.
     pub tie_share: f64,
 }
 
 impl PreferenceModel {
     /// P(the member in place `a` is chosen | not a tie), for members of these levels.
     pub fn p_a(&self, a: &str, b: &str) -> f64 {
-        let worth = |level: &str| self.worth.get(level).copied().unwrap_or(0.0);
-        1.0 / (1.0 + (-(worth(a) - worth(b) + self.position_bias)).exp())
+        1.0 / (1.0 + (-(self.worth(a) - self.worth(b) + self.position_bias)).exp())
+    }
+
+    /// P(tie) for members of these levels (Davidson's model; 0 when `tie_share` is 0).
+    pub fn p_tie(&self, a: &str, b: &str) -> f64 {
+        let nu = 2.0 * self.tie_share / (1.0 - self.tie_share);
+        // Divided through by √(π_a π_b): P(tie) = ν / (√(π_a/π_b) + √(π_b/π_a) + ν).
+        let half = (self.worth(a) + self.position_bias - self.worth(b)) / 2.0;
+        nu / (half.exp() + (-half).exp() + nu)
+    }
+
+    fn worth(&self, level: &str) -> f64 {
+        self.worth.get(level).copied().unwrap_or(0.0)
     }
 }
 

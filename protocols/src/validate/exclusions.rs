@@ -28,12 +28,29 @@ impl Validator<'_> {
             let a_span = a.span();
             let a = a.get_ref();
             let main: Vec<&str> = protocol.main.sets.iter().map(String::as_str).collect();
-            let question = self.scored_question(
-                a.question.as_ref(),
-                a_span.clone(),
-                protocol,
-                "the attention check",
-            );
+            // Paired trials are checked by their preference: catch pairs' answers are known.
+            let preference = protocol
+                .questions
+                .iter()
+                .find(|q| {
+                    q.preference.is_some()
+                        && a.question
+                            .as_ref()
+                            .is_none_or(|given| given.get_ref() == &q.id)
+                })
+                .map(|q| q.id.clone());
+            let question = match preference {
+                Some(id) => {
+                    self.catch_sets(a.sets.get_ref(), protocol, &id);
+                    Some(id)
+                }
+                None => self.scored_question(
+                    a.question.as_ref(),
+                    a_span.clone(),
+                    protocol,
+                    "the attention check",
+                ),
+            };
             let target = question
                 .as_deref()
                 .and_then(|q| protocol.question(q))

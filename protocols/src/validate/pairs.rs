@@ -400,3 +400,37 @@ impl Validator<'_> {
         })
     }
 }
+
+impl Validator<'_> {
+    /// The attention check's sets of a paired protocol: catch pairs whose answer is known — a
+    /// known-better level (`better`), or a stimulus against itself where "no preference" is
+    /// offered.
+    pub(crate) fn catch_sets(&mut self, sets: &[Str], protocol: &Protocol, question: &str) {
+        let offers_tie = protocol
+            .question(question)
+            .and_then(|q| q.preference.as_ref())
+            .is_some_and(|p| p.tie);
+        for set in sets {
+            let Some(pairs) = protocol
+                .stimulus_set(set.get_ref())
+                .and_then(|s| s.pairs.as_ref())
+            else {
+                continue; // an undeclared set is reported with the main sets
+            };
+            match &pairs.comparison {
+                Comparison::Levels { better: Some(_), .. } => {}
+                Comparison::Identical if offers_tie => {}
+                Comparison::Identical => self.error(
+                    set.span(),
+                    format!("check set `{}` shows each stimulus against itself, but `{question}` offers no \"no preference\", so no answer is known right", set.get_ref()),
+                    Some(format!("set tie = true on question `{question}`")),
+                ),
+                Comparison::Levels { .. } => self.error(
+                    set.span(),
+                    format!("check set `{}` compares levels with no known-better one, so its answers are not known", set.get_ref()),
+                    Some("give its pairs better = \"<level>\", or check with a set of identical pairs".to_owned()),
+                ),
+            }
+        }
+    }
+}
