@@ -147,7 +147,23 @@ fn jobs(protocol: &Protocol, only: &[String]) -> anyhow::Result<Vec<Job>> {
         );
     }
     for set in &protocol.stimulus_sets {
-        for trial in protocols::design::set_trials(protocol, set) {
+        // A paired set's stimuli are its pairs' members, each rendered once.
+        let stimuli = protocols::design::set_trials(protocol, set)
+            .into_iter()
+            .flat_map(|trial| match &trial.pair {
+                Some(pair) => pair
+                    .members
+                    .iter()
+                    .map(|m| TrialSpec {
+                        levels: m.levels.clone(),
+                        stimulus_id: m.stimulus_id.clone(),
+                        pair: None,
+                        ..trial.clone()
+                    })
+                    .collect(),
+                None => vec![trial],
+            });
+        for trial in stimuli {
             let pass = filters.iter().all(|(key, values)| {
                 trial
                     .attribute(key)
@@ -693,6 +709,22 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("trained models")
+        );
+    }
+
+    #[test]
+    fn a_paired_set_renders_each_member_once() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../study-app/benches/pair-clips.toml");
+        let protocol = protocols::load(&path).unwrap();
+        let all = jobs(&protocol, &[]).unwrap();
+        // 7 emotions × 3 methods, though the 14 pairs show NRT's clips twice.
+        assert_eq!(all.len(), 21);
+        assert!(all.iter().all(|j| j.trial.pair.is_none()));
+        assert!(all.iter().any(|j| j.trial.stimulus_id == "mira_fear_rt"));
+        assert_eq!(
+            all[0].files[0].1,
+            format!("clips/{}.mp4", all[0].trial.stimulus_id)
         );
     }
 
