@@ -23,7 +23,7 @@ pub const TRIAL: &[&str] = &[
     "stim_sha256",
 ];
 /// The columns of a paired trial's members, after [`TRIAL`] in a protocol with paired sets:
-/// place `a` (left) and place `b` (right), each member's stimulus, file,
+/// place `a` (left, or first) and place `b` (right, or second), each member's stimulus, file,
 /// hash and level of the compared factor. No factor or question may use these names.
 pub const PAIR: &[&str] = &[
     "pair_layout",

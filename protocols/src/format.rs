@@ -221,9 +221,9 @@ pub struct RawPairs {
     pub better: Option<Str>,
     /// Each stimulus against itself (catch trials).
     pub identical: Option<Spanned<bool>>,
-    /// `side_by_side` (default; `sequential` is refused by this version).
+    /// `side_by_side` (default) or `sequential`.
     pub layout: Option<Str>,
-    /// Blank between the members of a sequential pair (refused with them).
+    /// Blank between the members of a sequential pair (default 500 ms).
     pub gap_ms: Option<Spanned<f64>>,
     /// `random` (default) or `counterbalanced`.
     pub positions: Option<Str>,
@@ -342,7 +342,7 @@ pub struct RawMeasure {
     pub answer_s: Option<Spanned<f64>>,
     /// A preference: each compared level's worth (its Bradley–Terry scale value, log-odds).
     pub worth: Option<Spanned<BTreeMap<Str, Spanned<f64>>>>,
-    /// A preference: log-odds added for the member in place `a` (left).
+    /// A preference: log-odds added for the member in place `a` (left, or first).
     pub position_bias: Option<Spanned<f64>>,
     /// A preference offering no preference: the probability of that answer.
     pub tie_share: Option<Spanned<f64>>,

@@ -3,8 +3,8 @@
 //! itself (a catch trial) — side by side or one after the other, and the preference question
 //! that asks which of the two.
 //!
-//! The two members of a pair are named by their place on screen: `a` is the left one, `b`
-//! the right one. The design lists each pair in
+//! The two members of a pair are named by their place: `a` is the left one (side by side)
+//! or the first (sequential), `b` the right or second. The design lists each pair in
 //! a canonical order; the schedule decides, per participant and trial, which member goes to
 //! `a` ([`Positions`]), and the record writes both members with their places.
 
@@ -16,19 +16,23 @@ pub const PLACES: [&str; 2] = ["a", "b"];
 /// The preference option of "no preference".
 pub const TIE: &str = "tie";
 
-/// How the two members are shown. (Sequential pairs — one after the other with a gap — are
-/// refused at load by this version: the session's timeline shows one stimulus phase.)
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+/// How the two members are shown.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "layout")]
 pub enum Layout {
     /// Both at once, at equal size, `a` on the left; clips start on the same tick.
     SideBySide,
+    /// `a` first under the label "A" (a clip for its length, an image for the timeline's
+    /// `stimulus_ms`), then `gap_s` of blank, then `b` under "B". The trial's onset — where the
+    /// questions appear and response times start — is `b`'s.
+    Sequential { gap_s: f64 },
 }
 
 impl Layout {
     pub fn as_str(self) -> &'static str {
         match self {
             Self::SideBySide => "side_by_side",
+            Self::Sequential { .. } => "sequential",
         }
     }
 }

@@ -41,7 +41,7 @@ pub struct ScheduledTrial {
     pub pair: Option<ScheduledPair>,
 }
 
-/// A paired trial as scheduled: which member is in place `a` (left) and which in
+/// A paired trial as scheduled: which member is in place `a` (left, or first) and which in
 /// `b`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ScheduledPair {

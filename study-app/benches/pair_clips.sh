@@ -8,7 +8,8 @@
 #
 #   study-app/benches/pair_clips.sh [APP] [STIMULI_GEN] [TRIALS]   # default target/release/…, 6
 #
-# MIEN_BENCH_STIMULI=dir reuses stimuli rendered before; MIEN_BENCH_TRIAL_SCREENSHOT=file.png
+# MIEN_BENCH_STIMULI=dir reuses stimuli rendered before; MIEN_BENCH_PROTOCOL=file runs another
+# protocol of the same stimuli (a sequential variant); MIEN_BENCH_TRIAL_SCREENSHOT=file.png
 # saves the first trial's screen. Needs xvfb, xdotool, imagemagick (for screenshots).
 set -euo pipefail
 app=${1:-target/release/study-app}
@@ -30,7 +31,7 @@ trap 'kill $xvfb 2>/dev/null || true' EXIT
 sleep 1
 export DISPLAY=$display
 mkdir -p -m 700 /tmp/xdg-bench && export XDG_RUNTIME_DIR=/tmp/xdg-bench
-"$app" --protocol "$here/pair-clips.toml" run --windowed --results "$work/results" \
+"$app" --protocol "${MIEN_BENCH_PROTOCOL:-$here/pair-clips.toml}" run --windowed --results "$work/results" \
   --stimuli "$stimuli" --frame-log "$work/frames.csv" 2> "$work/app.log" &
 running=$!
 sleep 4

@@ -227,6 +227,15 @@ fn simulated_trial(
         runner.clock_mut().set(*clock);
         runner.handle(Event::Tick)?;
     }
+    // A sequential pair: its first member's time, then the gap, before the onset.
+    while runner.session().onset_s().is_none() {
+        let Some(due) = runner.sequential_due_s() else {
+            break;
+        };
+        *clock = due;
+        runner.clock_mut().set(*clock);
+        runner.handle(Event::Tick)?;
+    }
     let onset = runner.session().onset_s().ok_or(SessionError::NoOnset)?;
     let simulated = participant.trial(&trial);
     let closes = protocol.timeline.timeout_s.map(|t| onset + t);

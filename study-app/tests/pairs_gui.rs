@@ -210,3 +210,57 @@ fn an_ab_session_is_answered_by_keyboard_alone() {
     std::fs::remove_dir_all(&results).unwrap();
     std::fs::remove_dir_all(&stimuli).unwrap();
 }
+
+/// Sequential clip pairs: the first clip plays alone under "A", a 100 ms blank, then the second
+/// under "B"; the questions come with the second, and the row's onset difference is the first
+/// clip's length (0.5 s) plus the gap.
+#[test]
+fn sequential_clip_pairs_play_one_after_the_other() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples/ab-preference.toml"),
+    )
+    .unwrap()
+    .replace(
+        "against = \"ours\" }",
+        "against = \"ours\", layout = \"sequential\", gap_ms = 100 }",
+    )
+    .replace(
+        "{ identical = true }",
+        "{ identical = true, layout = \"sequential\", gap_ms = 100 }",
+    )
+    .replace(
+        "better = \"truth\" }",
+        "better = \"truth\", layout = \"sequential\", gap_ms = 100 }",
+    );
+    let protocol = protocols::parse_bytes(Path::new("sequential.toml"), text.as_bytes()).unwrap();
+    let (results, stimuli) = (temp("sequential"), temp("sequential-stimuli"));
+    write_clips(&stimuli, &protocol);
+    let mut h = window(&protocol, &results, &stimuli);
+    begin(&mut h, "Q01");
+    for index in 0..3 {
+        assert_eq!(h.state().screen(), Some(&Screen::Trial { index }));
+        // One square at a time, never two.
+        wait_until(&mut h, |h| {
+            h.state().pair_rects().is_some_and(|r| {
+                assert_eq!(r.len(), 1);
+                true
+            })
+        });
+        wait_until(&mut h, |h| h.query_by_label("1 A").is_some());
+        h.key_press(Key::Num1);
+        h.run_steps(2);
+        h.key_press(Key::Enter);
+        h.run_steps(2);
+    }
+    let rows = rows(&results.join("ab-preference/sub-Q01/sub-Q01_ses-1_trials.csv"));
+    assert_eq!(rows.len(), 3);
+    for row in &rows {
+        assert_eq!(row["pair_layout"], "sequential");
+        assert_eq!(row["natural"], "a");
+        let difference: f64 = row["pair_onset_difference_ms"].parse().unwrap();
+        assert!((590.0..900.0).contains(&difference), "{difference} ms");
+    }
+    drop(h);
+    std::fs::remove_dir_all(&results).unwrap();
+    std::fs::remove_dir_all(&stimuli).unwrap();
+}

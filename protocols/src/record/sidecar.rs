@@ -142,7 +142,7 @@ pub fn sidecar(protocol: &Protocol) -> Value {
                 if *name == "pair_layout" {
                     put(
                         "Levels",
-                        json!({"side_by_side": "both members at once; a on the left, b on the right"}),
+                        json!({"side_by_side": "both members at once; a on the left, b on the right", "sequential": "a first (labelled A), a blank, then b (B); the trial's onset is b's"}),
                     );
                 }
             }
@@ -160,7 +160,7 @@ pub fn sidecar(protocol: &Protocol) -> Value {
                 put(
                     "Description",
                     json!(
-                        "How much later b's first frame was presented than a's (both start at once: ideally 0); n/a for images."
+                        "How much later b was first presented than a: side by side both start at once (ideally 0; n/a for images); sequential, a's duration plus the gap, as presented."
                     ),
                 );
                 put("Units", json!("ms"));
@@ -242,13 +242,17 @@ fn metadata_description(column: &str) -> &'static str {
 fn pair_description(column: &str) -> &'static str {
     match column {
         "pair_layout" => "How the pair was shown.",
-        "a_stimulus_id" => "Stimulus in place a, on the left (stimuli manifest key).",
+        "a_stimulus_id" => {
+            "Stimulus in place a, on the left or shown first (stimuli manifest key)."
+        }
         "a_stim_file" => "File of the stimulus in place a, relative to the stimulus folder.",
         "a_stim_sha256" => "SHA-256 of the stimulus file in place a as presented.",
         "a_level" => {
             "Level of the compared factor of the stimulus in place a (n/a for a stimulus against itself)."
         }
-        "b_stimulus_id" => "Stimulus in place b, on the right (stimuli manifest key).",
+        "b_stimulus_id" => {
+            "Stimulus in place b, on the right or shown second (stimuli manifest key)."
+        }
         "b_stim_file" => "File of the stimulus in place b, relative to the stimulus folder.",
         "b_stim_sha256" => "SHA-256 of the stimulus file in place b as presented.",
         _ => {

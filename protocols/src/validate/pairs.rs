@@ -12,6 +12,11 @@ use crate::simulation::spec::{Measure, Noise, PreferenceModel, default_answer_s}
 
 use super::Validator;
 
+/// The blank between a sequential pair's members when the protocol names none.
+pub const DEFAULT_GAP_MS: f64 = 500.0;
+/// The longest blank between a sequential pair's members.
+pub const MAX_GAP_MS: f64 = 10_000.0;
+
 impl Validator<'_> {
     /// The pairs of a set that crosses `cross`; `None` after a reported problem.
     pub(crate) fn pairs(
@@ -43,22 +48,30 @@ impl Validator<'_> {
         } else {
             self.compared_levels(raw, cross, factors, context)?
         };
-        if let Some(gap) = &p.gap_ms {
-            self.error(
-                gap.span(),
-                "gap_ms applies to sequential pairs, which this version does not present",
-                Some("side-by-side members are shown at once; remove gap_ms".to_owned()),
-            );
-        }
         let layout = match p.layout.as_ref().map(|l| (l.get_ref().as_str(), l.span())) {
-            None | Some(("side_by_side", _)) => Layout::SideBySide,
-            Some(("sequential", span)) => {
-                self.error(
-                    span,
-                    format!("{context}: layout = \"sequential\" (one member after the other) is not presented by this version's session"),
-                    Some("use layout = \"side_by_side\" (both at once, clips starting on the same tick)".to_owned()),
-                );
-                return None;
+            None | Some(("side_by_side", _)) => {
+                if let Some(gap) = &p.gap_ms {
+                    self.error(
+                        gap.span(),
+                        "gap_ms applies to layout = \"sequential\"",
+                        Some("side-by-side members are shown at once".to_owned()),
+                    );
+                }
+                Layout::SideBySide
+            }
+            Some(("sequential", _)) => {
+                let gap_ms = p.gap_ms.as_ref().map_or(DEFAULT_GAP_MS, |g| *g.get_ref());
+                if !(0.0..=MAX_GAP_MS).contains(&gap_ms) {
+                    let span = p.gap_ms.as_ref().map_or(raw.span(), Spanned::span);
+                    self.error(
+                        span,
+                        format!("gap_ms = {gap_ms}: the blank between the members is 0 to {MAX_GAP_MS} ms"),
+                        None,
+                    );
+                }
+                Layout::Sequential {
+                    gap_s: gap_ms / 1000.0,
+                }
             }
             Some((other, span)) => {
                 self.error(
@@ -211,12 +224,15 @@ impl Validator<'_> {
     }
 
     /// Over the protocol: its sets are all paired or all single; paired trials have a
-    /// preference question and single ones none.
+    /// preference question and single ones none; sequential pairs' images have a duration
+    /// (`stimulus_ms`) and their clips play once; a protocol of sequential pairs labels the
+    /// places A and B unless the question names them.
     pub(crate) fn pairs_and_preferences(
         &mut self,
         raw: &RawProtocol,
         sets: &[StimulusSet],
-        questions: &[Question],
+        questions: &mut [Question],
+        timeline: &crate::texts::Timeline,
     ) {
         let paired: Vec<&StimulusSet> = sets.iter().filter(|s| s.pairs.is_some()).collect();
         let preference = questions.iter().position(|q| q.preference.is_some());
@@ -276,6 +292,56 @@ impl Validator<'_> {
                 ),
                 Some("give it [stimulus_sets.pairs] (identical = true for catch trials of a stimulus against itself), or run it as a study of its own".to_owned()),
             );
+        }
+        for set in &paired {
+            let Some(Layout::Sequential { .. }) = set.pairs.as_ref().map(|p| p.layout) else {
+                continue;
+            };
+            let Some(span) = raw
+                .stimulus_sets
+                .get_ref()
+                .iter()
+                .find(|r| r.id.get_ref() == &set.id)
+                .and_then(|r| r.pairs.as_ref())
+                .map(Spanned::span)
+            else {
+                continue;
+            };
+            let clips = set.files.values().any(|t| crate::model::is_clip_path(&t.0));
+            if !clips && timeline.stimulus_s.is_none() {
+                self.error(
+                    span.clone(),
+                    format!("stimulus set `{}` shows its image pairs one after the other, but an image has no length of its own", set.id),
+                    Some("set [timeline] stimulus_ms, how long each member shows".to_owned()),
+                );
+            }
+            if clips && timeline.clip == crate::texts::ClipPlayback::Loop {
+                self.error(
+                    span,
+                    format!("stimulus set `{}` shows its clips one after the other, so they cannot loop", set.id),
+                    Some("remove [timeline] clip = \"loop\", or show the pairs side by side".to_owned()),
+                );
+            }
+        }
+        let sequential = paired.iter().all(|s| {
+            s.pairs
+                .as_ref()
+                .is_some_and(|p| matches!(p.layout, Layout::Sequential { .. }))
+        });
+        for question in questions.iter_mut().filter(|q| q.preference.is_some()) {
+            let named = raw_question(&question.id).and_then(|r| r.labels.as_ref());
+            if let (true, crate::model::QuestionKind::Choice { options, .. }) =
+                (sequential, &mut question.kind)
+            {
+                for (option, label) in options.iter_mut().zip(["A", "B"]) {
+                    let given = named.is_some_and(|labels| {
+                        labels.get_ref().keys().any(|k| k.get_ref() == &option.name)
+                    });
+                    if !given {
+                        label.clone_into(&mut option.label);
+                    }
+                }
+            }
         }
     }
 }

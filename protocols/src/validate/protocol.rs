@@ -90,7 +90,8 @@ impl Validator<'_> {
         if !self.diagnostics.is_empty() {
             return None;
         }
-        self.pairs_and_preferences(&raw, &stimulus_sets, &questions);
+        let mut questions = questions;
+        self.pairs_and_preferences(&raw, &stimulus_sets, &mut questions, &timeline);
         if !self.diagnostics.is_empty() {
             return None;
         }

@@ -158,8 +158,8 @@ impl Validator<'_> {
 
     /// A preference: a choice among the pair's places `a`, `b` (and `tie` with `tie = true`),
     /// in that order, labelled "Left" / "Right" / "No preference" unless `labels` say
-    /// otherwise, answered by ← → (↓ for no preference) and by 1 2 (3) unless `keys` say
-    /// otherwise.
+    /// otherwise (sequential pairs default to "A" / "B" once the sets are known), answered by
+    /// ← → (↓ for no preference) and by 1 2 (3) unless `keys` say otherwise.
     pub(crate) fn preference(
         &mut self,
         q: &RawQuestion,

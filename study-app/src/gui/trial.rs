@@ -149,6 +149,30 @@ fn letterboxed(
     (rect, fitted)
 }
 
+/// A sequential pair's member's place label ("A", "B": the preference question's labels of
+/// its places) in the top-left corner of its square, over the picture.
+fn place_label(ui: &egui::Ui, protocol: &Protocol, picture: Picture, cell: egui::Rect) {
+    let member = match picture {
+        Picture::Image { member, .. } | Picture::ClipFrame { member, .. } => member,
+    };
+    let label = protocol
+        .questions
+        .iter()
+        .find(|q| q.preference.is_some())
+        .and_then(|q| match &q.kind {
+            QuestionKind::Choice { options, .. } => options.get(member),
+            _ => None,
+        })
+        .map_or_else(|| ["A", "B"][member.min(1)].to_owned(), |o| o.label.clone());
+    let at = cell.min + egui::vec2(8.0, 6.0);
+    let font = egui::FontId::proportional(28.0);
+    let painter = ui.painter();
+    let galley = painter.layout_no_wrap(label, font, Color32::WHITE);
+    let back = egui::Rect::from_min_size(at, galley.size()).expand(4.0);
+    painter.rect_filled(back, 4.0, Color32::from_black_alpha(160));
+    painter.galley(at, galley, Color32::WHITE);
+}
+
 /// Trial k of n in the phase, as the protocol asks (text or a thin bar).
 fn progress(ui: &mut egui::Ui, protocol: &Protocol, runner: &Runner) {
     let Some(trial) = runner.session().current_trial() else {
@@ -220,8 +244,19 @@ pub(super) fn trial(
         return;
     }
     // The stimulus area keeps its place through the interval, the fixation and the blank: one
-    // square, or a pair's two squares side by side at equal size (narrowed to fit the window).
-    let members = stimulus_ids.len().max(1);
+    // square, or a pair's two squares side by side at equal size (narrowed to fit the window);
+    // a sequential pair's members take the one square in turn, each under its place's label.
+    let sequential = runner
+        .session()
+        .current_trial()
+        .and_then(|t| protocol.stimulus_set(&t.stimulus_set))
+        .and_then(|s| s.pairs.as_ref())
+        .is_some_and(|p| matches!(p.layout, protocols::pairs::Layout::Sequential { .. }));
+    let members = if sequential {
+        1
+    } else {
+        stimulus_ids.len().max(1)
+    };
     let gap = 16.0;
     let side = stimulus_side(ui.ctx(), protocol.timeline.stimulus_size, display)
         .min((ui.available_width() - gap * (members - 1) as f32) / members as f32);
@@ -244,6 +279,9 @@ pub(super) fn trial(
                     let cell = egui::Rect::from_min_size(min, area);
                     if let Some(texture) = textures.picture(*picture) {
                         painted.push(letterboxed(ui, texture, cell));
+                    }
+                    if sequential {
+                        place_label(ui, protocol, *picture, cell);
                     }
                 }
                 if !painted.is_empty() {

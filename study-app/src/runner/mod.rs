@@ -13,6 +13,7 @@
 
 pub mod clock;
 mod playback;
+mod sequential;
 pub mod store;
 
 use std::path::{Path, PathBuf};
@@ -134,6 +135,8 @@ pub struct Runner<S: SessionStore = Store, C: Clock = SystemClock> {
     /// Lines for the experimenter's terminal (clip timing), until taken.
     notes: Vec<String>,
     withdrawn: bool,
+    /// The current trial's sequential pair's first member, once it has shown.
+    first: Option<sequential::FirstMember>,
 }
 
 impl<S: SessionStore, C: Clock> Runner<S, C> {
@@ -158,6 +161,7 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             frame_log: None,
             notes: Vec::new(),
             withdrawn: false,
+            first: None,
         }
     }
 
@@ -402,6 +406,7 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
 
     /// Ends the clips on screen: their summaries and frame logs, then their decoders.
     fn end_playback(&mut self) {
+        self.first = None;
         for playback in std::mem::take(&mut self.playing) {
             playback.end(self.frame_log.as_deref(), &mut self.notes);
         }
@@ -491,10 +496,27 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             }
             TrialPhase::Stimulus | TrialPhase::Blank => {}
         }
+        // A sequential pair shows its first member, then the gap, before the onset: the
+        // second member's.
+        let sequential_gap = self
+            .session
+            .protocol()
+            .stimulus_set(&trial.stimulus_set)
+            .and_then(|s| s.pairs.as_ref())
+            .and_then(|p| match p.layout {
+                protocols::pairs::Layout::Sequential { gap_s } => Some(gap_s),
+                protocols::pairs::Layout::SideBySide => None,
+            });
+        if let Some(gap_s) = sequential_gap
+            && self.session.onset_s().is_none()
+            && !self.first_member(now, index, &ids, gap_s)
+        {
+            return;
+        }
         // The clips' first frames go to the front end before the onset, so they show on
         // time, together: the onset waits (normally not at all) for every decoder's first
         // frame, then a tick.
-        if self.playing.iter().any(|p| !p.ready()) {
+        if sequential_gap.is_none() && self.playing.iter().any(|p| !p.ready()) {
             for (member, playback) in self.playing.iter_mut().enumerate() {
                 if playback.ready() {
                     continue;
@@ -514,9 +536,11 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
         }
         let _ = self.session.stimulus_onset(now, &self.clock.utc());
         let onset = self.session.onset_s().unwrap_or(now);
+        // A sequential pair's second member shows alone.
+        let shown_from = usize::from(sequential_gap.is_some());
         if !self.playing.is_empty() {
             let mut pictures = Vec::with_capacity(self.playing.len());
-            for (member, playback) in self.playing.iter_mut().enumerate() {
+            for (member, playback) in self.playing.iter_mut().enumerate().skip(shown_from) {
                 let (fresh, changing) = playback.advance(
                     ids.get(member).unwrap_or(&""),
                     onset,
@@ -542,6 +566,7 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             self.session.frames_expected(frames);
             self.session.frames_presented(presented);
             if let [a, b] = self.playing.as_slice()
+                && sequential_gap.is_none()
                 && let (Some(a), Some(b)) = (a.first_presented_s(), b.first_presented_s())
             {
                 self.session.pair_onset_difference(1000.0 * (b - a));
@@ -550,7 +575,7 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             self.area = StimulusArea::Empty;
         } else {
             self.area = StimulusArea::Stimuli(
-                (0..files.len())
+                (shown_from..files.len())
                     .map(|member| Picture::Image {
                         trial: index,
                         member,

@@ -78,6 +78,11 @@ impl Playback {
         self.stream.info.frames
     }
 
+    /// The clip's length: its frames at its frame rate.
+    pub(super) fn duration_s(&self) -> f64 {
+        f64::from(self.stream.info.frames) / self.stream.info.fps
+    }
+
     /// When the first frame was presented (monotonic seconds), once it was.
     pub(super) fn first_presented_s(&self) -> Option<f64> {
         self.shown.get(&0).copied()
