@@ -14,6 +14,7 @@ pub mod normality;
 pub mod numbers;
 pub mod posthoc;
 pub mod power;
+pub mod preference;
 pub mod recognition;
 pub mod report;
 mod scan;

@@ -89,6 +89,71 @@ fn catch_pairs_are_scored_by_the_attention_check() {
             );
         }
     }
+    // The preferences of the included participants, against a count over their CSVs.
+    let excluded: Vec<&str> = report
+        .exclusions
+        .participants
+        .iter()
+        .map(|e| e.participant.as_str())
+        .collect();
+    let mut expected: std::collections::BTreeMap<(String, String), [u64; 3]> = Default::default();
+    let mut left = [0u64; 2];
+    for p in 1..=10 {
+        let id = format!("S{p:02}");
+        if excluded.contains(&id.as_str()) {
+            continue;
+        }
+        let csv = results.join(format!("ab-preference/sub-{id}/sub-{id}_ses-1_trials.csv"));
+        for row in
+            protocols::record::rows_by_column(&std::fs::read_to_string(csv).unwrap()).unwrap()
+        {
+            if row["natural"] != "tie" {
+                left[0] += u64::from(row["natural"] == "a");
+                left[1] += 1;
+            }
+            if row["stimulus_set"] != "versus" {
+                continue;
+            }
+            let other = if row["a_level"] == "ours" {
+                &row["b_level"]
+            } else {
+                &row["a_level"]
+            };
+            let entry = expected.entry(("ours".into(), other.clone())).or_default();
+            match row["natural_level"].as_str() {
+                "ours" => entry[0] += 1,
+                "tie" => entry[2] += 1,
+                _ => entry[1] += 1,
+            }
+        }
+    }
+    let preferences = report.preferences.as_ref().unwrap();
+    let (set, pairs) = &preferences.sets[0];
+    assert_eq!(set, "versus");
+    assert_eq!(pairs.len(), 4, "ours against each of the other four");
+    for pair in pairs {
+        let key = (pair.count.first.clone(), pair.count.second.clone());
+        let [first, second, ties] = expected[&key];
+        assert_eq!(
+            (
+                pair.count.first_chosen,
+                pair.count.second_chosen,
+                pair.count.ties
+            ),
+            (first, second, ties),
+            "{key:?}"
+        );
+        assert!(pair.ci_low <= pair.share_first && pair.share_first <= pair.ci_high);
+    }
+    assert_eq!(
+        (
+            preferences.position_bias.left_chosen,
+            preferences.position_bias.answers
+        ),
+        (left[0], left[1])
+    );
+    let markdown = std::fs::read_to_string(results.join("report/report.md")).unwrap();
+    assert!(markdown.contains("## Preferences"), "{markdown}");
     // The inattentive participants answer at random and fail; the attentive ones mostly pass.
     for participant in ["S03", "S07"] {
         assert!(

@@ -989,6 +989,7 @@ pub fn compute(
         mixed_models,
         mixed_model_failures,
         confusion: matrices,
+        preferences: super::preferences::compute(protocol, &main),
         stimuli,
         conventions: crate::conventions(),
     })

@@ -18,6 +18,7 @@ pub(crate) mod csv;
 pub mod from_data;
 pub mod mixed;
 pub mod plots;
+pub mod preferences;
 pub mod trials;
 pub(crate) mod write;
 
@@ -306,6 +307,9 @@ pub struct Report {
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub mixed_model_failures: Vec<mixed::MixedModelFailure>,
     pub confusion: Vec<ConfusionMatrix>,
+    /// A paired protocol's preferences (its preference question), after the exclusions.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub preferences: Option<preferences::Preferences>,
     pub stimuli: Vec<StimulusRow>,
     pub conventions: BTreeMap<&'static str, &'static str>,
 }

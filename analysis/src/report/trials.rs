@@ -67,6 +67,9 @@ pub struct Trial {
     pub first_rt_s: Option<f64>,
     /// Every required question answered.
     pub answered: bool,
+    /// A paired trial's members' levels of the compared factor, in place order (`a_level`,
+    /// `b_level`), where the file has them.
+    pub pair_levels: Option<(String, String)>,
     /// Where the row is: its file and 1-based line, for messages.
     pub file: PathBuf,
     pub line: usize,
@@ -309,6 +312,9 @@ fn wanted_columns(protocol: &Protocol) -> Vec<(String, bool)> {
     }
     for f in &protocol.factors {
         out.push((f.column.clone(), true));
+    }
+    if protocol.stimulus_sets.iter().any(|s| s.pairs.is_some()) {
+        out.extend(["a_level", "b_level"].map(|c| (c.to_owned(), false)));
     }
     for q in &protocol.questions {
         // A question the report analyses must be in the file; another (an unscored choice)
@@ -611,6 +617,9 @@ fn read_file(
             correct,
             first_rt_s,
             answered,
+            pair_levels: get("a_level", row)
+                .zip(get("b_level", row))
+                .map(|(a, b)| (a.to_owned(), b.to_owned())),
         });
     }
     Ok(())

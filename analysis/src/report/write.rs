@@ -859,6 +859,9 @@ fn render_markdown(protocol: &Protocol, report: &Report, figures: &[String]) -> 
     }
     md.push_str(&plan_text(protocol, report));
     md.push_str(&exclusions_text(report));
+    if let Some(preferences) = &report.preferences {
+        md.push_str(&super::preferences::markdown(protocol, preferences));
+    }
     for a in &report.analyses {
         let _ = writeln!(md, "## {}\n", analysis_title(protocol, report, a));
         let _ = writeln!(

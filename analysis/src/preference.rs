@@ -1,0 +1,162 @@
+//! Paired-comparison preferences as papers report them: per compared pair the share of
+//! answers preferring its first member, the exact (Clopper–Pearson 1934) 95 % interval and the
+//! two-sided exact binomial test against 1/2 — both as R's `binom.test` computes them —, Holm
+//! (1979) across the pairs; and the position bias, the share of answers choosing the left (or
+//! first) member, tested the same way. Ties ("no preference") are counted and left out of the
+//! shares and tests (stated in the report). Pure functions over counts.
+
+use serde::Serialize;
+use statrs::distribution::{Binomial, Discrete, DiscreteCDF};
+use statrs::function::beta::beta_reg;
+
+/// The two-sided exact binomial test of `k` successes in `n` trials against probability `p`,
+/// as R's `binom.test`: the probability of every outcome no likelier than `k` (with R's
+/// relative tolerance 1 + 10⁻⁷ on "no likelier").
+pub fn binomial_two_sided(k: u64, n: u64, p: f64) -> f64 {
+    let Ok(binomial) = Binomial::new(p, n) else {
+        return f64::NAN;
+    };
+    if n == 0 {
+        return 1.0;
+    }
+    let d = binomial.pmf(k) * (1.0 + 1e-7);
+    let m = n as f64 * p;
+    let x = k as f64;
+    let value = if x == m {
+        1.0
+    } else if x < m {
+        // Outcomes above the mode no likelier than k.
+        let y = (m.ceil() as u64..=n)
+            .filter(|&i| binomial.pmf(i) <= d)
+            .count() as u64;
+        binomial.cdf(k) + if y == 0 { 0.0 } else { binomial.sf(n - y) }
+    } else {
+        let y = (0..=m.floor() as u64)
+            .filter(|&i| binomial.pmf(i) <= d)
+            .count() as u64;
+        (if y == 0 { 0.0 } else { binomial.cdf(y - 1) }) + binomial.sf(k - 1)
+    };
+    value.min(1.0)
+}
+
+/// The Clopper–Pearson interval of `k` successes in `n` at `level`: the Beta quantiles
+/// B(α/2; k, n − k + 1) and B(1 − α/2; k + 1, n − k), 0 and 1 at the ends.
+pub fn clopper_pearson(k: u64, n: u64, level: f64) -> (f64, f64) {
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let alpha = 1.0 - level;
+    let (k, n) = (k as f64, n as f64);
+    let low = if k == 0.0 {
+        0.0
+    } else {
+        beta_quantile(alpha / 2.0, k, n - k + 1.0)
+    };
+    let high = if k == n {
+        1.0
+    } else {
+        beta_quantile(1.0 - alpha / 2.0, k + 1.0, n - k)
+    };
+    (low, high)
+}
+
+/// The `q` quantile of Beta(a, b): the regularized incomplete beta function (statrs) inverted
+/// by bisection to the last bit (statrs' own inverse stops earlier than R's `qbeta`).
+fn beta_quantile(q: f64, a: f64, b: f64) -> f64 {
+    let (mut low, mut high) = (0.0f64, 1.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (low + high);
+        if mid <= low || mid >= high {
+            break;
+        }
+        if beta_reg(a, b, mid) < q {
+            low = mid;
+        } else {
+            high = mid;
+        }
+    }
+    0.5 * (low + high)
+}
+
+/// How often each member of one compared pair was preferred.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairCount {
+    /// The compared factor's levels: the design's first (the `against` level, or the earlier
+    /// one) and second.
+    pub first: String,
+    pub second: String,
+    pub first_chosen: u64,
+    pub second_chosen: u64,
+    pub ties: u64,
+}
+
+/// One pair's preference, tested.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairPreference {
+    #[serde(flatten)]
+    pub count: PairCount,
+    /// first_chosen / (first_chosen + second_chosen).
+    pub share_first: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+    /// Two-sided exact binomial test of the share against 1/2.
+    pub p: f64,
+    /// Holm-adjusted over the report's pairs.
+    pub p_holm: f64,
+}
+
+/// The choices of the left (or first) member among answers that are not ties.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PositionBias {
+    pub left_chosen: u64,
+    pub answers: u64,
+    pub share_left: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+    pub p: f64,
+}
+
+/// Every pair tested, Holm across them.
+pub fn preferences(counts: Vec<PairCount>) -> Vec<PairPreference> {
+    let mut out: Vec<PairPreference> = counts
+        .into_iter()
+        .map(|count| {
+            let n = count.first_chosen + count.second_chosen;
+            let (ci_low, ci_high) = clopper_pearson(count.first_chosen, n, 0.95);
+            PairPreference {
+                share_first: if n > 0 {
+                    count.first_chosen as f64 / n as f64
+                } else {
+                    f64::NAN
+                },
+                ci_low,
+                ci_high,
+                p: binomial_two_sided(count.first_chosen, n, 0.5),
+                p_holm: f64::NAN,
+                count,
+            }
+        })
+        .collect();
+    let adjusted = crate::posthoc::holm_adjust(&out.iter().map(|p| p.p).collect::<Vec<_>>());
+    for (pair, p) in out.iter_mut().zip(adjusted) {
+        pair.p_holm = p;
+    }
+    out
+}
+
+/// The position bias of `left_chosen` left choices in `answers`.
+pub fn position_bias(left_chosen: u64, answers: u64) -> PositionBias {
+    let (ci_low, ci_high) = clopper_pearson(left_chosen, answers, 0.95);
+    PositionBias {
+        left_chosen,
+        answers,
+        share_left: if answers > 0 {
+            left_chosen as f64 / answers as f64
+        } else {
+            f64::NAN
+        },
+        ci_low,
+        ci_high,
+        p: binomial_two_sided(left_chosen, answers, 0.5),
+    }
+}

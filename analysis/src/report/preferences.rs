@@ -1,0 +1,169 @@
+//! The report's preferences of a paired protocol: per compared pair of each paired set, how
+//! often each member was preferred (counted from the rows' `a_level`/`b_level` and the
+//! preference's place), its share with the exact 95 % interval and binomial test, Holm across
+//! pairs ([`crate::preference`]); and the position bias over every paired trial.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use protocols::Protocol;
+use protocols::pairs::{Comparison, TIE};
+use serde::Serialize;
+
+use crate::preference::{PairCount, PairPreference, PositionBias, position_bias, preferences};
+use crate::report::trials::Trial;
+
+/// What the report says of a paired protocol's preference question.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Preferences {
+    pub question: String,
+    /// Per paired set (in the protocol's order) comparing levels, its pairs.
+    pub sets: Vec<(String, Vec<PairPreference>)>,
+    pub position_bias: PositionBias,
+    /// Answers of "no preference", left out of the shares and tests.
+    pub ties: u64,
+}
+
+/// The preferences of the analysed main trials, or `None` without a preference question.
+pub fn compute(protocol: &Protocol, main: &[&Trial]) -> Option<Preferences> {
+    let (q, question) = protocol
+        .questions
+        .iter()
+        .enumerate()
+        .find(|(_, q)| q.preference.is_some())?;
+    let mut counts: Vec<(String, Vec<PairCount>)> = Vec::new();
+    for set in &protocol.stimulus_sets {
+        let Some(pairs) = &set.pairs else { continue };
+        if !matches!(pairs.comparison, Comparison::Levels { .. }) {
+            continue;
+        }
+        let listed: Vec<PairCount> = pairs
+            .level_pairs()
+            .into_iter()
+            .flatten()
+            .map(|(first, second)| PairCount {
+                first,
+                second,
+                first_chosen: 0,
+                second_chosen: 0,
+                ties: 0,
+            })
+            .collect();
+        counts.push((set.id.clone(), listed));
+    }
+    let (mut left, mut answered, mut ties) = (0u64, 0u64, 0u64);
+    for trial in main {
+        let paired = protocol
+            .stimulus_set(&trial.stimulus_set)
+            .is_some_and(|s| s.pairs.is_some());
+        let Some(place) = trial.answers[q].as_deref().filter(|_| paired) else {
+            continue;
+        };
+        // Every paired trial shows its bias, a stimulus against itself too.
+        if place == TIE {
+            ties += 1;
+        } else {
+            answered += 1;
+            left += u64::from(place == "a");
+        }
+        let Some((a, b)) = &trial.pair_levels else {
+            continue;
+        };
+        let Some((_, pairs)) = counts.iter_mut().find(|(id, _)| *id == trial.stimulus_set) else {
+            continue;
+        };
+        let Some(pair) = pairs
+            .iter_mut()
+            .find(|p| (&p.first, &p.second) == (a, b) || (&p.first, &p.second) == (b, a))
+        else {
+            continue;
+        };
+        let chosen = match place {
+            "a" => a,
+            "b" => b,
+            _ => {
+                pair.ties += 1;
+                continue;
+            }
+        };
+        if *chosen == pair.first {
+            pair.first_chosen += 1;
+        } else {
+            pair.second_chosen += 1;
+        }
+    }
+    // Holm over every pair of the report.
+    let flat: Vec<PairCount> = counts.iter().flat_map(|(_, p)| p.iter().cloned()).collect();
+    let mut tested = preferences(flat).into_iter();
+    let sets = counts
+        .into_iter()
+        .map(|(id, pairs)| (id, tested.by_ref().take(pairs.len()).collect()))
+        .collect();
+    Some(Preferences {
+        question: question.id.clone(),
+        sets,
+        position_bias: position_bias(left, answered),
+        ties,
+    })
+}
+
+/// The report's "Preferences" section, in Markdown.
+pub fn markdown(protocol: &Protocol, preferences: &Preferences) -> String {
+    let mut md = String::from("## Preferences\n\n");
+    let question = protocol.question(&preferences.question);
+    let prompt = question.map_or("", |q| q.prompt.as_str());
+    let _ = writeln!(
+        md,
+        "`{}` (\"{prompt}\"): per pair the share of answers preferring its first level, with the exact (Clopper–Pearson) 95 % CI and the two-sided exact binomial test against 50 %, Holm-adjusted over the {} pairs. \"No preference\" answers ({} in all) are counted and left out of the shares.\n",
+        preferences.question,
+        preferences.sets.iter().map(|(_, p)| p.len()).sum::<usize>(),
+        preferences.ties
+    );
+    let labels: BTreeMap<&str, &str> = protocol
+        .factors
+        .iter()
+        .flat_map(|f| f.levels.iter().map(|l| (l.name.as_str(), l.label.as_str())))
+        .collect();
+    let label = |level: &str| labels.get(level).copied().unwrap_or(level).to_owned();
+    for (set, pairs) in &preferences.sets {
+        let _ = writeln!(md, "Stimulus set `{set}`:\n");
+        md.push_str("| pair | first preferred | second preferred | no preference | share first (95 % CI) | p | p (Holm) |\n|---|---|---|---|---|---|---|\n");
+        for p in pairs {
+            let _ = writeln!(
+                md,
+                "| {} vs {} | {} | {} | {} | {} [{}, {}] | {} | {} |",
+                label(&p.count.first),
+                label(&p.count.second),
+                p.count.first_chosen,
+                p.count.second_chosen,
+                p.count.ties,
+                percent(p.share_first),
+                percent(p.ci_low),
+                percent(p.ci_high),
+                crate::numbers::p_cell(p.p),
+                crate::numbers::p_cell(p.p_holm),
+            );
+        }
+        md.push('\n');
+    }
+    let bias = &preferences.position_bias;
+    let _ = writeln!(
+        md,
+        "Position bias: the left (or first) member was preferred in {} of {} answers, {} [{}, {}], binomial p {}.\n",
+        bias.left_chosen,
+        bias.answers,
+        percent(bias.share_left),
+        percent(bias.ci_low),
+        percent(bias.ci_high),
+        crate::numbers::p_value(bias.p)
+    );
+    md
+}
+
+fn percent(x: f64) -> String {
+    if x.is_finite() {
+        format!("{:.1} %", 100.0 * x)
+    } else {
+        "n/a".to_owned()
+    }
+}
