@@ -160,3 +160,117 @@ pub fn position_bias(left_chosen: u64, answers: u64) -> PositionBias {
         p: binomial_two_sided(left_chosen, answers, 0.5),
     }
 }
+
+/// The link of a paired-comparison scale: Bradley–Terry (Bradley & Terry 1952), P(i over j) =
+/// logistic(λ_i − λ_j); Thurstone's Case V (Thurstone 1927), P(i over j) = Φ(λ_i − λ_j) (in
+/// units of the difference's SD, as BradleyTerry2's `BTm` with a probit link reports them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Link {
+    Logit,
+    Probit,
+}
+
+/// One level's scale value and its standard error (0 for the reference level).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScaleValue {
+    pub level: String,
+    pub estimate: f64,
+    pub se: f64,
+}
+
+/// The maximum-likelihood scale values of `levels` from pair counts, the `reference` level
+/// fixed at 0, with standard errors from the inverse Fisher information — the binomial GLM
+/// without intercept on the ±1 design of each pair, as `BTm(cbind(wins1, wins2), player1,
+/// player2, refcat = reference)` fits it. Ties count half for each member. Solved by Fisher
+/// scoring to convergence of every value within 10⁻¹².
+pub fn scale_values(
+    levels: &[String],
+    reference: &str,
+    counts: &[PairCount],
+    link: Link,
+) -> Result<Vec<ScaleValue>, String> {
+    use nalgebra::{DMatrix, DVector};
+    use statrs::distribution::{Continuous, ContinuousCDF, Normal};
+    let free: Vec<&String> = levels.iter().filter(|l| *l != reference).collect();
+    let column = |level: &str| free.iter().position(|l| *l == level);
+    let k = free.len();
+    if k == 0 || !levels.iter().any(|l| l == reference) {
+        return Err(format!(
+            "the reference level `{reference}` is not among the compared levels"
+        ));
+    }
+    let normal = Normal::standard();
+    let rows: Vec<(Option<usize>, Option<usize>, f64, f64)> = counts
+        .iter()
+        .map(|c| {
+            let half = c.ties as f64 / 2.0;
+            (
+                column(&c.first),
+                column(&c.second),
+                c.first_chosen as f64 + half,
+                c.first_chosen as f64 + c.second_chosen as f64 + c.ties as f64,
+            )
+        })
+        .filter(|r| r.3 > 0.0)
+        .collect();
+    let mut beta = DVector::<f64>::zeros(k);
+    let mut information = DMatrix::<f64>::zeros(k, k);
+    for _ in 0..200 {
+        let mut score = DVector::<f64>::zeros(k);
+        information.fill(0.0);
+        for &(i, j, wins, n) in &rows {
+            let eta = i.map_or(0.0, |i| beta[i]) - j.map_or(0.0, |j| beta[j]);
+            // μ, dμ/dη and the Fisher weight per trial.
+            let (mu, slope) = match link {
+                Link::Logit => {
+                    let mu = 1.0 / (1.0 + (-eta).exp());
+                    (mu, mu * (1.0 - mu))
+                }
+                Link::Probit => (normal.cdf(eta), normal.pdf(eta)),
+            };
+            let variance = (mu * (1.0 - mu)).max(1e-300);
+            let u = (wins - n * mu) * slope / variance;
+            let w = n * slope * slope / variance;
+            let x = |a: Option<usize>, b: Option<usize>, m: usize| {
+                f64::from(u8::from(a == Some(m))) - f64::from(u8::from(b == Some(m)))
+            };
+            for p in 0..k {
+                let xp = x(i, j, p);
+                if xp == 0.0 {
+                    continue;
+                }
+                score[p] += xp * u;
+                for q in 0..k {
+                    information[(p, q)] += xp * x(i, j, q) * w;
+                }
+            }
+        }
+        let Some(inverse) = information.clone().try_inverse() else {
+            return Err("the pairs do not connect every level to the reference (the comparison graph is not connected), so the scale is not identified".to_owned());
+        };
+        let step = &inverse * score;
+        beta += &step;
+        if step.amax() < 1e-12 {
+            break;
+        }
+    }
+    let inverse = information
+        .try_inverse()
+        .ok_or_else(|| "the scale's information matrix is singular".to_owned())?;
+    Ok(levels
+        .iter()
+        .map(|level| match column(level) {
+            Some(c) => ScaleValue {
+                level: level.clone(),
+                estimate: beta[c],
+                se: inverse[(c, c)].max(0.0).sqrt(),
+            },
+            None => ScaleValue {
+                level: level.clone(),
+                estimate: 0.0,
+                se: 0.0,
+            },
+        })
+        .collect())
+}

@@ -48,3 +48,54 @@ fn binomial_tests_intervals_and_holm_equal_r() {
         );
     }
 }
+
+/// Bradley–Terry (logit) and Thurstone Case V (probit) scale values and SEs equal
+/// BradleyTerry2's `BTm` (`make_scale_fixture.R`) to 1e-6 on tie-free counts.
+#[test]
+fn scale_values_equal_bradleyterry2() {
+    use analysis::preference::{Link, scale_values};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/preference");
+    let mut counts = Vec::new();
+    for row in csv::Reader::from_path(dir.join("scale.counts.csv"))
+        .unwrap()
+        .records()
+    {
+        let row = row.unwrap();
+        counts.push(PairCount {
+            first: row[0].to_owned(),
+            second: row[1].to_owned(),
+            first_chosen: row[2].parse().unwrap(),
+            second_chosen: row[3].parse().unwrap(),
+            ties: 0,
+        });
+    }
+    let levels: Vec<String> = ["ours", "base1", "base2", "base3", "truth"]
+        .map(str::to_owned)
+        .to_vec();
+    let mut checked = 0;
+    for row in csv::Reader::from_path(dir.join("scale.expected.csv"))
+        .unwrap()
+        .records()
+    {
+        let row = row.unwrap();
+        let link = if &row[0] == "logit" {
+            Link::Logit
+        } else {
+            Link::Probit
+        };
+        let values = scale_values(&levels, "ours", &counts, link).unwrap();
+        let value = values.iter().find(|v| v.level == row[1]).unwrap();
+        let (estimate, se): (f64, f64) = (row[2].parse().unwrap(), row[3].parse().unwrap());
+        assert!(
+            (value.estimate - estimate).abs() < 1e-6,
+            "{row:?}: {value:?}"
+        );
+        assert!((value.se - se).abs() < 1e-6, "{row:?}: {value:?}");
+        checked += 1;
+    }
+    assert_eq!(checked, 10);
+    // A level compared with nothing cannot be scaled.
+    let mut lonely = levels.clone();
+    lonely.push("alone".into());
+    assert!(scale_values(&lonely, "ours", &counts, Link::Logit).is_err());
+}

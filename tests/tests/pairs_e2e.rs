@@ -128,8 +128,17 @@ fn catch_pairs_are_scored_by_the_attention_check() {
         }
     }
     let preferences = report.preferences.as_ref().unwrap();
-    let (set, pairs) = &preferences.sets[0];
+    let versus = &preferences.sets[0];
+    let (set, pairs) = (&versus.set, &versus.pairs);
     assert_eq!(set, "versus");
+    // Scaled from `ours`, the level every pair holds; BT and Thurstone agree in order.
+    let bt = versus.bradley_terry.as_ref().unwrap();
+    let th = versus.thurstone.as_ref().unwrap();
+    assert_eq!(versus.reference, "ours");
+    assert_eq!((bt[0].level.as_str(), bt[0].estimate), ("ours", 0.0));
+    for (b, t) in bt.iter().zip(th) {
+        assert_eq!(b.estimate.signum(), t.estimate.signum(), "{b:?} {t:?}");
+    }
     assert_eq!(pairs.len(), 4, "ours against each of the other four");
     for pair in pairs {
         let key = (pair.count.first.clone(), pair.count.second.clone());

@@ -1,7 +1,8 @@
 //! The report's preferences of a paired protocol: per compared pair of each paired set, how
 //! often each member was preferred (counted from the rows' `a_level`/`b_level` and the
 //! preference's place), its share with the exact 95 % interval and binomial test, Holm across
-//! pairs ([`crate::preference`]); and the position bias over every paired trial.
+//! pairs, and the levels' Bradley–Terry and Thurstone scale values ([`crate::preference`]);
+//! and the position bias over every paired trial.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -10,18 +11,35 @@ use protocols::Protocol;
 use protocols::pairs::{Comparison, TIE};
 use serde::Serialize;
 
-use crate::preference::{PairCount, PairPreference, PositionBias, position_bias, preferences};
+use crate::preference::{
+    Link, PairCount, PairPreference, PositionBias, ScaleValue, position_bias, preferences,
+    scale_values,
+};
 use crate::report::trials::Trial;
 
 /// What the report says of a paired protocol's preference question.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Preferences {
     pub question: String,
-    /// Per paired set (in the protocol's order) comparing levels, its pairs.
-    pub sets: Vec<(String, Vec<PairPreference>)>,
+    /// Per paired set (in the protocol's order) comparing levels, its pairs and scales.
+    pub sets: Vec<SetPreferences>,
     pub position_bias: PositionBias,
     /// Answers of "no preference", left out of the shares and tests.
     pub ties: u64,
+}
+
+/// One paired set's pairs, tested, and its levels' scale values.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SetPreferences {
+    pub set: String,
+    pub pairs: Vec<PairPreference>,
+    /// The level every scale value is measured from (0): the set's `against` level, or its
+    /// first compared level.
+    pub reference: String,
+    /// Bradley–Terry and Thurstone Case V scale values (ties split half-and-half), or why
+    /// the pairs do not identify them.
+    pub bradley_terry: Result<Vec<ScaleValue>, String>,
+    pub thurstone: Result<Vec<ScaleValue>, String>,
 }
 
 /// The preferences of the analysed main trials, or `None` without a preference question.
@@ -32,11 +50,17 @@ pub fn compute(protocol: &Protocol, main: &[&Trial]) -> Option<Preferences> {
         .enumerate()
         .find(|(_, q)| q.preference.is_some())?;
     let mut counts: Vec<(String, Vec<PairCount>)> = Vec::new();
+    let mut scaled: Vec<(Vec<String>, String)> = Vec::new();
     for set in &protocol.stimulus_sets {
         let Some(pairs) = &set.pairs else { continue };
-        if !matches!(pairs.comparison, Comparison::Levels { .. }) {
+        let Comparison::Levels {
+            levels, against, ..
+        } = &pairs.comparison
+        else {
             continue;
-        }
+        };
+        let reference = against.clone().or_else(|| levels.first().cloned());
+        scaled.push((levels.clone(), reference.unwrap_or_default()));
         let listed: Vec<PairCount> = pairs
             .level_pairs()
             .into_iter()
@@ -97,7 +121,17 @@ pub fn compute(protocol: &Protocol, main: &[&Trial]) -> Option<Preferences> {
     let mut tested = preferences(flat).into_iter();
     let sets = counts
         .into_iter()
-        .map(|(id, pairs)| (id, tested.by_ref().take(pairs.len()).collect()))
+        .zip(scaled)
+        .map(|((set, pairs), (levels, reference))| {
+            let scale = |link| scale_values(&levels, &reference, &pairs, link);
+            SetPreferences {
+                bradley_terry: scale(Link::Logit),
+                thurstone: scale(Link::Probit),
+                pairs: tested.by_ref().take(pairs.len()).collect(),
+                reference,
+                set,
+            }
+        })
         .collect();
     Some(Preferences {
         question: question.id.clone(),
@@ -116,7 +150,11 @@ pub fn markdown(protocol: &Protocol, preferences: &Preferences) -> String {
         md,
         "`{}` (\"{prompt}\"): per pair the share of answers preferring its first level, with the exact (Clopper–Pearson) 95 % CI and the two-sided exact binomial test against 50 %, Holm-adjusted over the {} pairs. \"No preference\" answers ({} in all) are counted and left out of the shares.\n",
         preferences.question,
-        preferences.sets.iter().map(|(_, p)| p.len()).sum::<usize>(),
+        preferences
+            .sets
+            .iter()
+            .map(|s| s.pairs.len())
+            .sum::<usize>(),
         preferences.ties
     );
     let labels: BTreeMap<&str, &str> = protocol
@@ -125,7 +163,14 @@ pub fn markdown(protocol: &Protocol, preferences: &Preferences) -> String {
         .flat_map(|f| f.levels.iter().map(|l| (l.name.as_str(), l.label.as_str())))
         .collect();
     let label = |level: &str| labels.get(level).copied().unwrap_or(level).to_owned();
-    for (set, pairs) in &preferences.sets {
+    for SetPreferences {
+        set,
+        pairs,
+        reference,
+        bradley_terry,
+        thurstone,
+    } in &preferences.sets
+    {
         let _ = writeln!(md, "Stimulus set `{set}`:\n");
         md.push_str("| pair | first preferred | second preferred | no preference | share first (95 % CI) | p | p (Holm) |\n|---|---|---|---|---|---|---|\n");
         for p in pairs {
@@ -145,6 +190,33 @@ pub fn markdown(protocol: &Protocol, preferences: &Preferences) -> String {
             );
         }
         md.push('\n');
+        match (bradley_terry, thurstone) {
+            (Ok(bt), Ok(th)) => {
+                let _ = writeln!(
+                    md,
+                    "Scale values (maximum likelihood, as BradleyTerry2's `BTm`; {} = 0; ties split half-and-half): Bradley–Terry (logit) and Thurstone Case V (probit, in units of the difference's SD), each with its SE.\n",
+                    label(reference)
+                );
+                md.push_str(
+                    "| level | Bradley–Terry | SE | Thurstone | SE |\n|---|---|---|---|---|\n",
+                );
+                for (b, t) in bt.iter().zip(th) {
+                    let _ = writeln!(
+                        md,
+                        "| {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                        label(&b.level),
+                        b.estimate,
+                        b.se,
+                        t.estimate,
+                        t.se
+                    );
+                }
+                md.push('\n');
+            }
+            (Err(why), _) | (_, Err(why)) => {
+                let _ = writeln!(md, "No scale values: {why}.\n");
+            }
+        }
     }
     let bias = &preferences.position_bias;
     let _ = writeln!(
