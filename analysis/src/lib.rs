@@ -12,6 +12,7 @@ pub mod mixed;
 pub mod nonparametric;
 pub mod normality;
 pub mod numbers;
+pub mod pairs_file;
 pub mod posthoc;
 pub mod power;
 pub mod preference;

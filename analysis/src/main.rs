@@ -45,6 +45,42 @@ enum Command {
     /// likelihood-ratio tests per term (afex), Satterthwaite F tests (lmerTest), marginal
     /// means and pairwise contrasts (emmeans).
     Mixed(MixedArgs),
+    /// Another tool's A/B preference file (one row per answer: participant, left, right,
+    /// choice): per pair the share preferred with its exact 95 % CI and binomial test (Holm),
+    /// Bradley–Terry and Thurstone scale values with SEs, the position bias.
+    Pairs(PairsArgs),
+}
+
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Example (a crowd-working script's export; the choice is left/right or the chosen level):\n  \
+    analysis pairs ab.csv --participant worker --left left_method --right right_method --choice chosen"
+)]
+struct PairsArgs {
+    /// Long-format tables (CSV, TSV, .xlsx …), one row per answer; several are read as one.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    #[command(flatten)]
+    input: InputArgs,
+    #[arg(long)]
+    participant: String,
+    /// The column of the left (or first) stimulus's level.
+    #[arg(long)]
+    left: String,
+    #[arg(long)]
+    right: String,
+    /// The column of the choice: the chosen level, or left/right (l/r, a/b, 1/2).
+    #[arg(long)]
+    choice: String,
+    /// The choice's value for "no preference".
+    #[arg(long, default_value = "tie")]
+    tie: String,
+    /// The level the scale values are measured from (default: the first in byte order).
+    #[arg(long)]
+    reference: Option<String>,
+    /// Print one JSON object instead of the tables.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -338,6 +374,7 @@ fn main() -> ExitCode {
         Command::Report(args) => report(args),
         Command::Power(args) => power(args),
         Command::Mixed(args) => mixed(args),
+        Command::Pairs(args) => pairs(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -359,6 +396,29 @@ fn level_orders(pairs: &[(String, String)]) -> BTreeMap<String, Vec<String>> {
             )
         })
         .collect()
+}
+
+fn pairs(args: PairsArgs) -> Result<(), String> {
+    let read = args.input.options();
+    let files = analysis::input::find_files(&args.files, &read).map_err(|e| e.to_string())?;
+    let names = [&args.participant, &args.left, &args.right, &args.choice].map(String::clone);
+    let data = analysis::input::read_combined(&files, &read, &names, &[])?;
+    let columns = analysis::pairs_file::PairColumns {
+        participant: args.participant,
+        left: args.left,
+        right: args.right,
+        choice: args.choice,
+        tie: args.tie,
+        reference: args.reference,
+    };
+    let result = analysis::pairs_file::analyse(&data, &columns)?;
+    if args.json {
+        let json = serde_json::to_string_pretty(&result).map_err(|e| e.to_string())?;
+        println!("{json}");
+    } else {
+        print!("{}", analysis::pairs_file::markdown(&result));
+    }
+    Ok(())
 }
 
 fn mixed(args: MixedArgs) -> Result<(), String> {

@@ -99,3 +99,120 @@ fn scale_values_equal_bradleyterry2() {
     lonely.push("alone".into());
     assert!(scale_values(&lonely, "ours", &counts, Link::Logit).is_err());
 }
+
+/// `analysis pairs` on another tool's file (the fixture's answers, one row each, sides
+/// alternating, the choice as the level or as left/right): the pair counts are the fixture's,
+/// the binomial tests and CIs equal R's `binom.test`, the scale values BradleyTerry2's.
+#[test]
+fn another_tools_ab_file_is_analysed_as_r_does() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/preference");
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_analysis"))
+        .args(["pairs"])
+        .arg(dir.join("other-tool.csv"))
+        .args([
+            "--participant",
+            "participant",
+            "--left",
+            "left",
+            "--right",
+            "right",
+        ])
+        .args(["--choice", "choice", "--reference", "ours", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let result: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(result["answers"], 399);
+    assert_eq!(result["participants"], 12);
+    let pairs = result["pairs"].as_array().unwrap();
+    assert_eq!(pairs.len(), 9);
+    for row in csv::Reader::from_path(dir.join("other-tool.binomial.csv"))
+        .unwrap()
+        .records()
+    {
+        let row = row.unwrap();
+        let (a, b) = (&row[0], &row[1]);
+        let pair = pairs
+            .iter()
+            .find(|p| {
+                (p["first"] == a && p["second"] == b) || (p["first"] == b && p["second"] == a)
+            })
+            .unwrap();
+        let flipped = pair["first"] != a;
+        let number = |i: usize| row[i].parse::<f64>().unwrap();
+        close(
+            pair["p"].as_f64().unwrap(),
+            number(2),
+            &format!("p {a} vs {b}"),
+        );
+        let (low, high) = (
+            pair["ci_low"].as_f64().unwrap(),
+            pair["ci_high"].as_f64().unwrap(),
+        );
+        let (r_low, r_high) = if flipped {
+            (1.0 - number(4), 1.0 - number(3))
+        } else {
+            (number(3), number(4))
+        };
+        assert!(
+            (low - r_low).abs() < 1e-9 && (high - r_high).abs() < 1e-9,
+            "{a} vs {b}"
+        );
+    }
+    let expected = csv::Reader::from_path(dir.join("scale.expected.csv"))
+        .unwrap()
+        .records()
+        .map(|r| r.unwrap())
+        .collect::<Vec<_>>();
+    for row in &expected {
+        let key = if &row[0] == "logit" {
+            "bradley_terry"
+        } else {
+            "thurstone"
+        };
+        let value = result[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|v| v["level"] == row[1])
+            .unwrap();
+        let estimate: f64 = row[2].parse().unwrap();
+        assert!(
+            (value["estimate"].as_f64().unwrap() - estimate).abs() < 1e-6,
+            "{row:?}"
+        );
+    }
+    // A choice that names neither stimulus is located.
+    let bad = std::env::temp_dir().join(format!("mien-pairs-bad-{}.csv", std::process::id()));
+    std::fs::write(
+        &bad,
+        "participant,left,right,choice\nw1,ours,base1,ours\nw1,ours,base1,maybe\n",
+    )
+    .unwrap();
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_analysis"))
+        .arg("pairs")
+        .arg(&bad)
+        .args([
+            "--participant",
+            "participant",
+            "--left",
+            "left",
+            "--right",
+            "right",
+            "--choice",
+            "choice",
+        ])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains(":3:") && stderr.contains("choice `maybe`"),
+        "{stderr}"
+    );
+    std::fs::remove_file(&bad).unwrap();
+}

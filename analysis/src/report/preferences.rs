@@ -172,23 +172,7 @@ pub fn markdown(protocol: &Protocol, preferences: &Preferences) -> String {
     } in &preferences.sets
     {
         let _ = writeln!(md, "Stimulus set `{set}`:\n");
-        md.push_str("| pair | first preferred | second preferred | no preference | share first (95 % CI) | p | p (Holm) |\n|---|---|---|---|---|---|---|\n");
-        for p in pairs {
-            let _ = writeln!(
-                md,
-                "| {} vs {} | {} | {} | {} | {} [{}, {}] | {} | {} |",
-                label(&p.count.first),
-                label(&p.count.second),
-                p.count.first_chosen,
-                p.count.second_chosen,
-                p.count.ties,
-                percent(p.share_first),
-                percent(p.ci_low),
-                percent(p.ci_high),
-                crate::numbers::p_cell(p.p),
-                crate::numbers::p_cell(p.p_holm),
-            );
-        }
+        md.push_str(&pairs_table(pairs, &label));
         md.push('\n');
         match (bradley_terry, thurstone) {
             (Ok(bt), Ok(th)) => {
@@ -197,20 +181,7 @@ pub fn markdown(protocol: &Protocol, preferences: &Preferences) -> String {
                     "Scale values (maximum likelihood, as BradleyTerry2's `BTm`; {} = 0; ties split half-and-half): Bradley–Terry (logit) and Thurstone Case V (probit, in units of the difference's SD), each with its SE.\n",
                     label(reference)
                 );
-                md.push_str(
-                    "| level | Bradley–Terry | SE | Thurstone | SE |\n|---|---|---|---|---|\n",
-                );
-                for (b, t) in bt.iter().zip(th) {
-                    let _ = writeln!(
-                        md,
-                        "| {} | {:.3} | {:.3} | {:.3} | {:.3} |",
-                        label(&b.level),
-                        b.estimate,
-                        b.se,
-                        t.estimate,
-                        t.se
-                    );
-                }
+                md.push_str(&scale_table(bt, th, &label));
                 md.push('\n');
             }
             (Err(why), _) | (_, Err(why)) => {
@@ -218,18 +189,69 @@ pub fn markdown(protocol: &Protocol, preferences: &Preferences) -> String {
             }
         }
     }
-    let bias = &preferences.position_bias;
-    let _ = writeln!(
-        md,
-        "Position bias: the left (or first) member was preferred in {} of {} answers, {} [{}, {}], binomial p {}.\n",
+    md.push_str(&bias_sentence(&preferences.position_bias));
+    md.push_str("\n\n");
+    md
+}
+
+/// The pairs as a Markdown table: each member's count, ties, the first's share with its CI,
+/// p and Holm's p.
+pub fn pairs_table(pairs: &[PairPreference], label: &dyn Fn(&str) -> String) -> String {
+    let mut md = String::from(
+        "| pair | first preferred | second preferred | no preference | share first (95 % CI) | p | p (Holm) |\n|---|---|---|---|---|---|---|\n",
+    );
+    for p in pairs {
+        let _ = writeln!(
+            md,
+            "| {} vs {} | {} | {} | {} | {} [{}, {}] | {} | {} |",
+            label(&p.count.first),
+            label(&p.count.second),
+            p.count.first_chosen,
+            p.count.second_chosen,
+            p.count.ties,
+            percent(p.share_first),
+            percent(p.ci_low),
+            percent(p.ci_high),
+            crate::numbers::p_cell(p.p),
+            crate::numbers::p_cell(p.p_holm),
+        );
+    }
+    md
+}
+
+/// The Bradley–Terry and Thurstone scale values with their SEs, as a Markdown table.
+pub fn scale_table(
+    bradley_terry: &[ScaleValue],
+    thurstone: &[ScaleValue],
+    label: &dyn Fn(&str) -> String,
+) -> String {
+    let mut md =
+        String::from("| level | Bradley–Terry | SE | Thurstone | SE |\n|---|---|---|---|---|\n");
+    for (b, t) in bradley_terry.iter().zip(thurstone) {
+        let _ = writeln!(
+            md,
+            "| {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            label(&b.level),
+            b.estimate,
+            b.se,
+            t.estimate,
+            t.se
+        );
+    }
+    md
+}
+
+/// The position bias in one sentence.
+pub fn bias_sentence(bias: &PositionBias) -> String {
+    format!(
+        "Position bias: the left (or first) member was preferred in {} of {} answers, {} [{}, {}], binomial p {}.",
         bias.left_chosen,
         bias.answers,
         percent(bias.share_left),
         percent(bias.ci_low),
         percent(bias.ci_high),
         crate::numbers::p_value(bias.p)
-    );
-    md
+    )
 }
 
 fn percent(x: f64) -> String {
