@@ -182,7 +182,7 @@ pub fn markdown(result: &PairsResult) -> String {
         result.ties,
         pairs_table(&result.pairs, &same),
         result.reference,
-        scale_table(&result.bradley_terry, &result.thurstone, &same),
+        scale_table(&result.bradley_terry, &result.thurstone, None, &same),
         bias_sentence(&result.position_bias)
     )
 }

@@ -274,3 +274,84 @@ pub fn scale_values(
         })
         .collect())
 }
+
+/// Percentile bootstrap intervals of the scale values over participants (Efron & Tibshirani
+/// 1993, ch. 13): each resample draws as many participants as there are, with replacement,
+/// sums their pair counts and refits; a resample whose pairs do not identify the scale is
+/// left out and counted.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BootstrapIntervals {
+    pub samples: usize,
+    /// Resamples left out (their pairs did not connect every level).
+    pub failed: usize,
+    /// Per level in `levels`' order: (2.5 %, 97.5 %) percentiles of its scale value, as R's
+    /// `quantile` (type 7).
+    pub intervals: Vec<(String, f64, f64)>,
+}
+
+/// The bootstrap of [`scale_values`] over `participants` (each one's counts of the same
+/// pairs, in the same order), `samples` resamples drawn from `stream`.
+pub fn bootstrap_scale(
+    levels: &[String],
+    reference: &str,
+    participants: &[Vec<PairCount>],
+    link: Link,
+    samples: usize,
+    stream: &mut protocols::rng::Stream,
+) -> BootstrapIntervals {
+    let mut draws: Vec<Vec<f64>> = vec![Vec::with_capacity(samples); levels.len()];
+    let mut failed = 0;
+    let n = participants.len();
+    for _ in 0..samples {
+        let Some(template) = participants.first() else {
+            failed += 1;
+            continue;
+        };
+        let mut summed: Vec<PairCount> = template
+            .iter()
+            .map(|c| PairCount {
+                first_chosen: 0,
+                second_chosen: 0,
+                ties: 0,
+                ..c.clone()
+            })
+            .collect();
+        for _ in 0..n {
+            let who = &participants[stream.below(n)];
+            for (total, c) in summed.iter_mut().zip(who) {
+                total.first_chosen += c.first_chosen;
+                total.second_chosen += c.second_chosen;
+                total.ties += c.ties;
+            }
+        }
+        match scale_values(levels, reference, &summed, link) {
+            Ok(values) => {
+                for (d, v) in draws.iter_mut().zip(values) {
+                    d.push(v.estimate);
+                }
+            }
+            Err(_) => failed += 1,
+        }
+    }
+    let quantile = |sorted: &[f64], q: f64| -> f64 {
+        if sorted.is_empty() {
+            return f64::NAN;
+        }
+        let h = (sorted.len() - 1) as f64 * q;
+        let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+        sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
+    };
+    let intervals = levels
+        .iter()
+        .zip(draws)
+        .map(|(level, mut d)| {
+            d.sort_by(f64::total_cmp);
+            (level.clone(), quantile(&d, 0.025), quantile(&d, 0.975))
+        })
+        .collect();
+    BootstrapIntervals {
+        samples,
+        failed,
+        intervals,
+    }
+}

@@ -216,3 +216,62 @@ fn another_tools_ab_file_is_analysed_as_r_does() {
     );
     std::fs::remove_file(&bad).unwrap();
 }
+
+/// The bootstrap over participants: participants who all answered alike resample to the same
+/// totals' proportions, so every interval is the point estimate itself; participants who
+/// differ give intervals that hold the pooled estimates (the reference level's is [0, 0]), and
+/// a seed gives one result.
+#[test]
+fn bootstrap_intervals_resample_participants() {
+    use analysis::preference::{Link, bootstrap_scale, scale_values};
+    let levels: Vec<String> = ["a", "b", "c"].map(str::to_owned).to_vec();
+    let pair = |first: &str, second: &str, f: u64, s: u64| PairCount {
+        first: first.to_owned(),
+        second: second.to_owned(),
+        first_chosen: f,
+        second_chosen: s,
+        ties: 0,
+    };
+    let one = vec![
+        pair("a", "b", 3, 1),
+        pair("a", "c", 2, 2),
+        pair("b", "c", 1, 3),
+    ];
+    let alike = vec![one.clone(); 20];
+    let stream = || protocols::rng::Stream::new("test", 1, protocols::rng::Purpose::Bootstrap(0));
+    let estimates = scale_values(&levels, "a", &one, Link::Logit).unwrap();
+    let same = bootstrap_scale(&levels, "a", &alike, Link::Logit, 200, &mut stream());
+    assert_eq!(same.failed, 0);
+    for ((level, low, high), value) in same.intervals.iter().zip(&estimates) {
+        assert_eq!(level, &value.level);
+        assert!((low - value.estimate).abs() < 1e-9 && (high - value.estimate).abs() < 1e-9);
+    }
+    // Participants who differ: intervals around the pooled estimates.
+    let varied: Vec<Vec<PairCount>> = (0..30u64)
+        .map(|i| {
+            vec![
+                pair("a", "b", 2 + i % 3, 1 + i % 2),
+                pair("a", "c", 1 + i % 2, 2),
+                pair("b", "c", i % 3, 2 + i % 2),
+            ]
+        })
+        .collect();
+    let mut pooled = varied[0].clone();
+    for p in &varied[1..] {
+        for (t, c) in pooled.iter_mut().zip(p) {
+            t.first_chosen += c.first_chosen;
+            t.second_chosen += c.second_chosen;
+        }
+    }
+    let estimates = scale_values(&levels, "a", &pooled, Link::Probit).unwrap();
+    let first = bootstrap_scale(&levels, "a", &varied, Link::Probit, 500, &mut stream());
+    let again = bootstrap_scale(&levels, "a", &varied, Link::Probit, 500, &mut stream());
+    assert_eq!(first, again, "one seed, one result");
+    assert_eq!(first.intervals[0], ("a".to_owned(), 0.0, 0.0));
+    for ((_, low, high), value) in first.intervals.iter().zip(&estimates).skip(1) {
+        assert!(
+            *low < value.estimate && value.estimate < *high,
+            "{low} {value:?} {high}"
+        );
+    }
+}

@@ -31,6 +31,8 @@ pub enum Purpose {
     OptionOrder(u32),
     /// Which member of each randomly positioned pair participant `index` sees in place `a`.
     PairPositions(u32),
+    /// The participants a report's bootstrap resamples, for its analysis `index`.
+    Bootstrap(u32),
 }
 
 impl Purpose {
@@ -41,6 +43,7 @@ impl Purpose {
             // Orders and blocks use stream numbers below 2^33; this range is disjoint.
             Self::OptionOrder(i) => (1 << 62) | u64::from(i),
             Self::PairPositions(i) => (1 << 62) | (1 << 61) | u64::from(i),
+            Self::Bootstrap(i) => (1 << 61) | u64::from(i),
         }
     }
 }

@@ -139,6 +139,18 @@ fn catch_pairs_are_scored_by_the_attention_check() {
     for (b, t) in bt.iter().zip(th) {
         assert_eq!(b.estimate.signum(), t.estimate.signum(), "{b:?} {t:?}");
     }
+    // Bootstrap intervals over participants hold the estimates.
+    let (bt_ci, th_ci) = versus.intervals.as_ref().unwrap();
+    for (values, intervals) in [(bt, bt_ci), (th, th_ci)] {
+        assert_eq!(intervals.samples, 1000);
+        for (v, (level, low, high)) in values.iter().zip(&intervals.intervals) {
+            assert_eq!(&v.level, level);
+            assert!(
+                *low <= v.estimate && v.estimate <= *high,
+                "{v:?} [{low}, {high}]"
+            );
+        }
+    }
     assert_eq!(pairs.len(), 4, "ours against each of the other four");
     for pair in pairs {
         let key = (pair.count.first.clone(), pair.count.second.clone());

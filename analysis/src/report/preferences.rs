@@ -12,8 +12,8 @@ use protocols::pairs::{Comparison, TIE};
 use serde::Serialize;
 
 use crate::preference::{
-    Link, PairCount, PairPreference, PositionBias, ScaleValue, position_bias, preferences,
-    scale_values,
+    BootstrapIntervals, Link, PairCount, PairPreference, PositionBias, ScaleValue, bootstrap_scale,
+    position_bias, preferences, scale_values,
 };
 use crate::report::trials::Trial;
 
@@ -40,6 +40,79 @@ pub struct SetPreferences {
     /// the pairs do not identify them.
     pub bradley_terry: Result<Vec<ScaleValue>, String>,
     pub thurstone: Result<Vec<ScaleValue>, String>,
+    /// Their percentile bootstrap intervals over participants (Bradley–Terry, Thurstone),
+    /// where the scales are identified.
+    pub intervals: Option<(BootstrapIntervals, BootstrapIntervals)>,
+}
+
+/// Resamples of the bootstrap intervals of the scale values.
+pub const BOOTSTRAP_SAMPLES: usize = 1000;
+
+/// The counts of `trials` into `template`'s pairs (per set), with the position-bias counts.
+struct Tally {
+    counts: Vec<(String, Vec<PairCount>)>,
+    left: u64,
+    answered: u64,
+    ties: u64,
+}
+
+fn tally(
+    protocol: &Protocol,
+    q: usize,
+    trials: &[&Trial],
+    template: &[(String, Vec<PairCount>)],
+) -> Tally {
+    let mut out = Tally {
+        counts: template.to_vec(),
+        left: 0,
+        answered: 0,
+        ties: 0,
+    };
+    for trial in trials {
+        let paired = protocol
+            .stimulus_set(&trial.stimulus_set)
+            .is_some_and(|s| s.pairs.is_some());
+        let Some(place) = trial.answers[q].as_deref().filter(|_| paired) else {
+            continue;
+        };
+        // Every paired trial shows its bias, a stimulus against itself too.
+        if place == TIE {
+            out.ties += 1;
+        } else {
+            out.answered += 1;
+            out.left += u64::from(place == "a");
+        }
+        let Some((a, b)) = &trial.pair_levels else {
+            continue;
+        };
+        let Some((_, pairs)) = out
+            .counts
+            .iter_mut()
+            .find(|(id, _)| *id == trial.stimulus_set)
+        else {
+            continue;
+        };
+        let Some(pair) = pairs
+            .iter_mut()
+            .find(|p| (&p.first, &p.second) == (a, b) || (&p.first, &p.second) == (b, a))
+        else {
+            continue;
+        };
+        let chosen = match place {
+            "a" => a,
+            "b" => b,
+            _ => {
+                pair.ties += 1;
+                continue;
+            }
+        };
+        if *chosen == pair.first {
+            pair.first_chosen += 1;
+        } else {
+            pair.second_chosen += 1;
+        }
+    }
+    out
 }
 
 /// The preferences of the analysed main trials, or `None` without a preference question.
@@ -49,7 +122,7 @@ pub fn compute(protocol: &Protocol, main: &[&Trial]) -> Option<Preferences> {
         .iter()
         .enumerate()
         .find(|(_, q)| q.preference.is_some())?;
-    let mut counts: Vec<(String, Vec<PairCount>)> = Vec::new();
+    let mut template: Vec<(String, Vec<PairCount>)> = Vec::new();
     let mut scaled: Vec<(Vec<String>, String)> = Vec::new();
     for set in &protocol.stimulus_sets {
         let Some(pairs) = &set.pairs else { continue };
@@ -73,60 +146,59 @@ pub fn compute(protocol: &Protocol, main: &[&Trial]) -> Option<Preferences> {
                 ties: 0,
             })
             .collect();
-        counts.push((set.id.clone(), listed));
+        template.push((set.id.clone(), listed));
     }
-    let (mut left, mut answered, mut ties) = (0u64, 0u64, 0u64);
-    for trial in main {
-        let paired = protocol
-            .stimulus_set(&trial.stimulus_set)
-            .is_some_and(|s| s.pairs.is_some());
-        let Some(place) = trial.answers[q].as_deref().filter(|_| paired) else {
-            continue;
-        };
-        // Every paired trial shows its bias, a stimulus against itself too.
-        if place == TIE {
-            ties += 1;
-        } else {
-            answered += 1;
-            left += u64::from(place == "a");
-        }
-        let Some((a, b)) = &trial.pair_levels else {
-            continue;
-        };
-        let Some((_, pairs)) = counts.iter_mut().find(|(id, _)| *id == trial.stimulus_set) else {
-            continue;
-        };
-        let Some(pair) = pairs
-            .iter_mut()
-            .find(|p| (&p.first, &p.second) == (a, b) || (&p.first, &p.second) == (b, a))
-        else {
-            continue;
-        };
-        let chosen = match place {
-            "a" => a,
-            "b" => b,
-            _ => {
-                pair.ties += 1;
-                continue;
-            }
-        };
-        if *chosen == pair.first {
-            pair.first_chosen += 1;
-        } else {
-            pair.second_chosen += 1;
-        }
+    let all = tally(protocol, q, main, &template);
+    // Each participant's own counts, for the bootstrap.
+    let mut by_participant: BTreeMap<&str, Vec<&Trial>> = BTreeMap::new();
+    for t in main {
+        by_participant
+            .entry(t.participant.as_str())
+            .or_default()
+            .push(t);
     }
+    let participants: Vec<Tally> = by_participant
+        .values()
+        .map(|trials| tally(protocol, q, trials, &template))
+        .collect();
     // Holm over every pair of the report.
-    let flat: Vec<PairCount> = counts.iter().flat_map(|(_, p)| p.iter().cloned()).collect();
+    let flat: Vec<PairCount> = all
+        .counts
+        .iter()
+        .flat_map(|(_, p)| p.iter().cloned())
+        .collect();
     let mut tested = preferences(flat).into_iter();
-    let sets = counts
+    let sets = all
+        .counts
         .into_iter()
         .zip(scaled)
-        .map(|((set, pairs), (levels, reference))| {
+        .enumerate()
+        .map(|(s, ((set, pairs), (levels, reference)))| {
             let scale = |link| scale_values(&levels, &reference, &pairs, link);
+            let own: Vec<Vec<PairCount>> =
+                participants.iter().map(|p| p.counts[s].1.clone()).collect();
+            let bootstrap = |link: Link, k: u32| {
+                let mut stream = protocols::rng::Stream::new(
+                    &protocol.study.id,
+                    protocol.randomization.seed,
+                    protocols::rng::Purpose::Bootstrap(2 * s as u32 + k),
+                );
+                bootstrap_scale(
+                    &levels,
+                    &reference,
+                    &own,
+                    link,
+                    BOOTSTRAP_SAMPLES,
+                    &mut stream,
+                )
+            };
+            let (bradley_terry, thurstone) = (scale(Link::Logit), scale(Link::Probit));
+            let intervals = (bradley_terry.is_ok() && thurstone.is_ok())
+                .then(|| (bootstrap(Link::Logit, 0), bootstrap(Link::Probit, 1)));
             SetPreferences {
-                bradley_terry: scale(Link::Logit),
-                thurstone: scale(Link::Probit),
+                bradley_terry,
+                thurstone,
+                intervals,
                 pairs: tested.by_ref().take(pairs.len()).collect(),
                 reference,
                 set,
@@ -136,8 +208,8 @@ pub fn compute(protocol: &Protocol, main: &[&Trial]) -> Option<Preferences> {
     Some(Preferences {
         question: question.id.clone(),
         sets,
-        position_bias: position_bias(left, answered),
-        ties,
+        position_bias: position_bias(all.left, all.answered),
+        ties: all.ties,
     })
 }
 
@@ -169,6 +241,7 @@ pub fn markdown(protocol: &Protocol, preferences: &Preferences) -> String {
         reference,
         bradley_terry,
         thurstone,
+        intervals,
     } in &preferences.sets
     {
         let _ = writeln!(md, "Stimulus set `{set}`:\n");
@@ -178,10 +251,18 @@ pub fn markdown(protocol: &Protocol, preferences: &Preferences) -> String {
             (Ok(bt), Ok(th)) => {
                 let _ = writeln!(
                     md,
-                    "Scale values (maximum likelihood, as BradleyTerry2's `BTm`; {} = 0; ties split half-and-half): Bradley–Terry (logit) and Thurstone Case V (probit, in units of the difference's SD), each with its SE.\n",
-                    label(reference)
+                    "Scale values (maximum likelihood, as BradleyTerry2's `BTm`; {} = 0; ties split half-and-half): Bradley–Terry (logit) and Thurstone Case V (probit, in units of the difference's SD), each with its SE and its 95 % percentile bootstrap interval over participants ({BOOTSTRAP_SAMPLES} resamples{}).\n",
+                    label(reference),
+                    intervals.as_ref().map_or(String::new(), |(b, t)| {
+                        let failed = b.failed.max(t.failed);
+                        if failed > 0 {
+                            format!("; {failed} left out, their pairs not connecting every level")
+                        } else {
+                            String::new()
+                        }
+                    })
                 );
-                md.push_str(&scale_table(bt, th, &label));
+                md.push_str(&scale_table(bt, th, intervals.as_ref(), &label));
                 md.push('\n');
             }
             (Err(why), _) | (_, Err(why)) => {
@@ -219,18 +300,34 @@ pub fn pairs_table(pairs: &[PairPreference], label: &dyn Fn(&str) -> String) -> 
     md
 }
 
-/// The Bradley–Terry and Thurstone scale values with their SEs, as a Markdown table.
+/// The Bradley–Terry and Thurstone scale values with their SEs (and bootstrap intervals,
+/// where given), as a Markdown table.
 pub fn scale_table(
     bradley_terry: &[ScaleValue],
     thurstone: &[ScaleValue],
+    intervals: Option<&(BootstrapIntervals, BootstrapIntervals)>,
     label: &dyn Fn(&str) -> String,
 ) -> String {
-    let mut md =
-        String::from("| level | Bradley–Terry | SE | Thurstone | SE |\n|---|---|---|---|---|\n");
-    for (b, t) in bradley_terry.iter().zip(thurstone) {
+    let mut md = match intervals {
+        Some(_) => String::from(
+            "| level | Bradley–Terry | SE | 95 % bootstrap | Thurstone | SE | 95 % bootstrap |\n|---|---|---|---|---|---|---|\n",
+        ),
+        None => {
+            String::from("| level | Bradley–Terry | SE | Thurstone | SE |\n|---|---|---|---|---|\n")
+        }
+    };
+    let interval = |b: &BootstrapIntervals, i: usize| {
+        b.intervals
+            .get(i)
+            .map_or_else(String::new, |(_, lo, hi)| format!(" [{lo:.3}, {hi:.3}] |"))
+    };
+    for (i, (b, t)) in bradley_terry.iter().zip(thurstone).enumerate() {
+        let (bi, ti) = intervals.map_or((String::new(), String::new()), |(bb, tb)| {
+            (interval(bb, i), interval(tb, i))
+        });
         let _ = writeln!(
             md,
-            "| {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            "| {} | {:.3} | {:.3} |{bi} {:.3} | {:.3} |{ti}",
             label(&b.level),
             b.estimate,
             b.se,
