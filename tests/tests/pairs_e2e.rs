@@ -175,6 +175,22 @@ fn catch_pairs_are_scored_by_the_attention_check() {
     );
     let markdown = std::fs::read_to_string(results.join("report/report.md")).unwrap();
     assert!(markdown.contains("## Preferences"), "{markdown}");
+    // The figures: each pair's share, each level's scale value, per compared set.
+    for figure in [
+        "preference_versus",
+        "scale_versus",
+        "preference_known_bad",
+        "scale_known_bad",
+    ] {
+        for extension in ["png", "svg"] {
+            let path = results.join(format!("report/figures/{figure}.{extension}"));
+            assert!(
+                std::fs::metadata(&path).is_ok_and(|m| m.len() > 0),
+                "{}",
+                path.display()
+            );
+        }
+    }
     // The inattentive participants answer at random and fail; the attentive ones mostly pass.
     for participant in ["S03", "S07"] {
         assert!(

@@ -18,6 +18,7 @@ pub(crate) mod csv;
 pub mod from_data;
 pub mod mixed;
 pub mod plots;
+mod preference_plots;
 pub mod preferences;
 pub mod trials;
 pub(crate) mod write;
