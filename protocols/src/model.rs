@@ -159,6 +159,14 @@ pub struct StimulusSet {
     pub pairs: Option<crate::pairs::Pairs>,
 }
 
+impl StimulusSet {
+    /// The gap between the members of this set's sequential pairs; `None` for single stimuli
+    /// and side-by-side pairs.
+    pub fn sequential_gap_s(&self) -> Option<f64> {
+        self.pairs.as_ref()?.layout.gap_s()
+    }
+}
+
 /// Whether a stimulus path names an image sequence: an image whose file name (not a folder)
 /// holds a run of `#`, one digit each (`f_####.png` is `f_0001.png`, `f_0002.png`, …), as Blender, Maya and
 /// Nuke write frame numbers.

@@ -29,6 +29,14 @@ pub enum Layout {
 }
 
 impl Layout {
+    /// The blank between a sequential pair's members; `None` side by side.
+    pub fn gap_s(self) -> Option<f64> {
+        match self {
+            Self::SideBySide => None,
+            Self::Sequential { gap_s } => Some(gap_s),
+        }
+    }
+
     pub fn as_str(self) -> &'static str {
         match self {
             Self::SideBySide => "side_by_side",

@@ -47,7 +47,7 @@ enum Command {
         /// Folders with character files, searched before the built-ins.
         #[arg(long)]
         characters: Vec<PathBuf>,
-        /// A folder of <emotion>.csv performances (Mien or Live Link Face CSV) to use instead of the built-in actor.
+        /// A folder of <performance>.csv takes (Mien or Live Link Face CSV), one per built-in performance name the roles use (practice_<performance>.csv for practice), instead of the built-in actor.
         #[arg(long)]
         performances: Option<PathBuf>,
         /// Built-in actor (1–24; odd male, even female) for the main stimuli.

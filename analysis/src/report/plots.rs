@@ -1,7 +1,7 @@
 //! Figures: confusion-matrix heatmaps in the plan's panel layout (panels down by stimulus set
 //! or a factor's levels, across by the between levels) and bar charts of mean ± SD per level
 //! of the plan's bar factor, grouped by another, on each measure's own range (a paired
-//! protocol's preference figures are `preference_plots`'s). Drawn with plotters in
+//! protocol's preference figures are `preference_plots`'s, drawn with these helpers). Drawn with plotters in
 //! pixel coordinates, the same code for PNG and SVG, with an embedded font (egui's Ubuntu
 //! Light) so the figures are identical on machines without system fonts. A label with
 //! characters that font lacks (Chinese level labels, say) is drawn whole with the protocol
@@ -703,9 +703,6 @@ pub fn write_figures(
                 spec.bars.groups.as_deref()
             )
         ));
-    }
-    if let Some(preferences) = &report.preferences {
-        files.extend(super::preference_plots::write(protocol, preferences, dir)?);
     }
     Ok(files)
 }

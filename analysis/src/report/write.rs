@@ -636,7 +636,14 @@ pub(super) fn write_outputs(
             stimulus_table(report).as_bytes(),
         )?;
     }
-    let figure_files = plots::write_figures(protocol, report, &figures)?;
+    let mut figure_files = plots::write_figures(protocol, report, &figures)?;
+    if let Some(preferences) = &report.preferences {
+        figure_files.extend(super::preference_plots::write(
+            protocol,
+            preferences,
+            &figures,
+        )?);
+    }
     let markdown = render_markdown(protocol, report, &figure_files);
     write_file(&out.join("report.md"), markdown.as_bytes())?;
     let html = render_html(report, &markdown, &figures)?;

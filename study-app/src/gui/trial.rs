@@ -250,8 +250,8 @@ pub(super) fn trial(
         .session()
         .current_trial()
         .and_then(|t| protocol.stimulus_set(&t.stimulus_set))
-        .and_then(|s| s.pairs.as_ref())
-        .is_some_and(|p| matches!(p.layout, protocols::pairs::Layout::Sequential { .. }));
+        .and_then(protocols::model::StimulusSet::sequential_gap_s)
+        .is_some();
     let members = if sequential {
         1
     } else {

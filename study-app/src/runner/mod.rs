@@ -502,11 +502,7 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             .session
             .protocol()
             .stimulus_set(&trial.stimulus_set)
-            .and_then(|s| s.pairs.as_ref())
-            .and_then(|p| match p.layout {
-                protocols::pairs::Layout::Sequential { gap_s } => Some(gap_s),
-                protocols::pairs::Layout::SideBySide => None,
-            });
+            .and_then(protocols::model::StimulusSet::sequential_gap_s);
         if let Some(gap_s) = sequential_gap
             && self.session.onset_s().is_none()
             && !self.first_member(now, index, &ids, gap_s)

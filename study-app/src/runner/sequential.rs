@@ -118,17 +118,11 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             return None;
         }
         let trial = self.session.current_trial()?;
-        let gap_s = match self
+        let gap_s = self
             .session
             .protocol()
             .stimulus_set(&trial.stimulus_set)?
-            .pairs
-            .as_ref()?
-            .layout
-        {
-            protocols::pairs::Layout::Sequential { gap_s } => gap_s,
-            protocols::pairs::Layout::SideBySide => return None,
-        };
+            .sequential_gap_s()?;
         let first = self.first?;
         match first.ended_s {
             Some(ended) => Some(ended + gap_s),
