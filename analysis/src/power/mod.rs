@@ -41,9 +41,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::design::{BetweenFactor, CellMeans, WithinFactor};
-use crate::report::compute::{
-    ExclusionFacts, anova_groups, correction, participant_exclusion, within_factors,
-};
+use crate::report::compute::{anova_groups, correction, within_factors};
+use crate::report::exclusions::{ExclusionFacts, participant_exclusion};
 use crate::report::{ALL, Measure, MeasureKind, apa};
 
 pub use write::{tables, write_outputs};

@@ -4,7 +4,11 @@
 
 use serde::Serialize;
 
+use protocols::Protocol;
+use protocols::analyses::ConfusionSpec;
+
 use super::trials::Trial;
+use super::{ALL, level_names};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ConfusionMatrix {
@@ -159,4 +163,165 @@ fn cell(
         .as_ref()
         .and_then(|a| columns.iter().position(|c| c == a))?;
     Some((row, column))
+}
+
+/// The confusion matrices of one `[[confusions]]` entry: per group, a panel per set without
+/// the `rows` factor and per level of it (or per set when there is no `rows`), and the same
+/// again per level of `per`.
+pub(super) fn confusions(
+    protocol: &Protocol,
+    spec: &ConfusionSpec,
+    extra_per: Option<&str>,
+    prefix: &str,
+    groups: &[String],
+    main: &[&Trial],
+) -> Vec<ConfusionMatrix> {
+    let Some(question) = protocol
+        .questions
+        .iter()
+        .position(|q| q.id == spec.question)
+    else {
+        return Vec::new();
+    };
+    let q = &protocol.questions[question];
+    let Some(target) = q.correct_factor() else {
+        return Vec::new();
+    };
+    let rows = level_names(protocol, target);
+    let columns = q.option_names();
+    // The sets whose trials have a level of the scored factor.
+    let sets: Vec<&protocols::model::StimulusSet> = protocol
+        .main
+        .sets
+        .iter()
+        .filter_map(|s| protocol.stimulus_set(s))
+        .filter(|s| s.cross.iter().any(|f| f == target) || s.fixed.contains_key(target))
+        .collect();
+    // Panels: (name, title, which trials).
+    type Select<'a> = Box<dyn Fn(&Trial) -> bool + 'a>;
+    let mut panels: Vec<(String, String, Select)> = Vec::new();
+    match &spec.rows {
+        Some(factor) => {
+            for set in sets
+                .iter()
+                .filter(|s| !s.cross.contains(factor) && !s.fixed.contains_key(factor))
+            {
+                let id = set.id.clone();
+                panels.push((
+                    set.id.clone(),
+                    super::capitalise(&set.id),
+                    Box::new(move |t: &Trial| t.stimulus_set == id),
+                ));
+            }
+            if let Some(f) = protocol.factor(factor) {
+                for level in &f.levels {
+                    let (factor, name) = (factor.clone(), level.name.clone());
+                    panels.push((
+                        level.name.clone(),
+                        level.label.clone(),
+                        Box::new(move |t: &Trial| t.levels.get(&factor) == Some(&name)),
+                    ));
+                }
+            }
+        }
+        None => {
+            for set in &sets {
+                let id = set.id.clone();
+                panels.push((
+                    set.id.clone(),
+                    super::capitalise(&set.id),
+                    Box::new(move |t: &Trial| t.stimulus_set == id),
+                ));
+            }
+        }
+    }
+    let per: Vec<&str> = spec
+        .per
+        .as_deref()
+        .into_iter()
+        .chain(extra_per.filter(|p| spec.per.as_deref() != Some(*p)))
+        .collect();
+    let mut out = Vec::new();
+    for group in groups {
+        let in_group: Vec<&Trial> = main
+            .iter()
+            .copied()
+            .filter(|t| group == ALL || t.group.as_deref() == Some(group.as_str()))
+            .collect();
+        // With `columns`: each panel again per level of that factor.
+        let column_levels: Vec<Option<String>> = match &spec.columns {
+            Some(factor) => level_names(protocol, factor)
+                .into_iter()
+                .map(Some)
+                .collect(),
+            None => vec![None],
+        };
+        for (name, title, select) in &panels {
+            // A panel whose trials lack the column factor (a set without it) is one matrix.
+            let across = spec.columns.as_ref().is_some_and(|factor| {
+                in_group
+                    .iter()
+                    .any(|t| select(t) && t.levels.contains_key(factor))
+            });
+            let levels_here: &[Option<String>] = if across { &column_levels } else { &[None] };
+            for column_level in levels_here {
+                let chosen: Vec<&Trial> = in_group
+                    .iter()
+                    .copied()
+                    .filter(|t| select(t))
+                    .filter(|t| match (&spec.columns, column_level) {
+                        (Some(factor), Some(level)) => t.levels.get(factor) == Some(level),
+                        _ => true,
+                    })
+                    .collect();
+                let matrix = |split: Option<(&str, &str)>, trials: &[&Trial]| {
+                    let mut m = ConfusionMatrix::of(
+                        &spec.question,
+                        question,
+                        target,
+                        prefix,
+                        group,
+                        name,
+                        title,
+                        split,
+                        trials,
+                        &rows,
+                        &columns,
+                    );
+                    m.column_level = column_level.clone();
+                    m
+                };
+                let mut whole = matrix(None, &chosen);
+                let counts = whole.participant_counts(question, &chosen);
+                if !counts.is_empty() {
+                    whole.recognition = Some(crate::recognition::recognition(
+                        target, &rows, &columns, &counts,
+                    ));
+                }
+                out.push(whole);
+                for factor in &per {
+                    // Only panels whose trials have the factor split by it.
+                    if chosen.iter().all(|t| !t.levels.contains_key(*factor)) {
+                        continue;
+                    }
+                    for level in level_names(protocol, factor) {
+                        let split: Vec<&Trial> = chosen
+                            .iter()
+                            .copied()
+                            .filter(|t| t.levels.get(*factor) == Some(&level))
+                            .collect();
+                        out.push(matrix(Some((factor, &level)), &split));
+                    }
+                }
+            }
+        }
+    }
+    // χ² tests of one `[[confusions]]` entry form one family: Bonferroni over its matrices.
+    let tested = out.iter().filter(|m| m.recognition.is_some()).count();
+    for m in &mut out {
+        if let Some(r) = &mut m.recognition {
+            r.chi_square.p_bonferroni = (r.chi_square.p * tested as f64).min(1.0);
+        }
+    }
+    out
 }

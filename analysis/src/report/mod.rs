@@ -15,11 +15,14 @@ pub mod apa;
 pub mod compute;
 pub mod confusion;
 pub(crate) mod csv;
+mod csv_tables;
+pub(crate) mod exclusions;
 pub mod from_data;
 pub mod mixed;
 pub mod plots;
 mod preference_plots;
 pub mod preferences;
+mod r_script;
 pub mod trials;
 pub(crate) mod write;
 
@@ -516,4 +519,12 @@ pub(crate) fn adjustment(adjust: Adjust) -> Adjustment {
         Adjust::Bonferroni => Adjustment::Bonferroni,
         Adjust::Holm => Adjustment::Holm,
     }
+}
+
+/// A factor's level names in declared order (none for an undeclared factor).
+pub(crate) fn level_names(protocol: &Protocol, factor: &str) -> Vec<String> {
+    protocol
+        .factor(factor)
+        .map(|f| f.levels.iter().map(|l| l.name.clone()).collect())
+        .unwrap_or_default()
 }

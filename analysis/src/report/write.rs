@@ -11,6 +11,11 @@ use protocols::Protocol;
 use protocols::analyses::{BetweenUse, Sphericity};
 
 use super::csv::csv_text;
+use super::csv_tables::{
+    cells_table, descriptives_table, effects_table, pairwise_table, recognition_table,
+    shapiro_table, stimulus_table,
+};
+use super::r_script::r_script;
 use super::{ALL, Analysis, Correction, Report, ReportError, apa, group_label, label_of, plots};
 use crate::numbers::{self, exact};
 
@@ -25,458 +30,6 @@ pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     file.as_file().sync_all().map_err(fail)?;
     file.persist(path).map_err(|e| fail(e.error))?;
     Ok(())
-}
-
-fn effects_table(a: &Analysis) -> String {
-    let effects = a.effects.iter().zip(&a.corrections).map(|(e, &c)| {
-        let gg = e.corrected.as_ref().map(|c| &c.gg);
-        let (df1, df2) = apa::reported_df(e, c);
-        vec![
-            e.effect.clone(),
-            e.df1.to_string(),
-            e.df2.to_string(),
-            exact(e.ss_effect),
-            exact(e.ss_error),
-            exact(e.f),
-            exact(e.p),
-            exact(e.partial_eta_sq),
-            exact(e.generalized_eta_sq),
-            e.mauchly.as_ref().map_or("n/a".into(), |m| exact(m.w)),
-            e.mauchly.as_ref().map_or("n/a".into(), |m| exact(m.p)),
-            e.epsilon.as_ref().map_or("n/a".into(), |x| exact(x.gg)),
-            e.epsilon.as_ref().map_or("n/a".into(), |x| exact(x.hf)),
-            gg.map_or("n/a".into(), |g| exact(g.df1)),
-            gg.map_or("n/a".into(), |g| exact(g.df2)),
-            gg.map_or("n/a".into(), |g| exact(g.p)),
-            e.gg_applied.to_string(),
-            c.name().to_owned(),
-            exact(df1),
-            exact(df2),
-            exact(apa::reported_p(e, c)),
-        ]
-    });
-    let header = [
-        "effect",
-        "df1",
-        "df2",
-        "ss_effect",
-        "ss_error",
-        "F",
-        "p",
-        "partial_eta_sq",
-        "generalized_eta_sq",
-        "mauchly_W",
-        "mauchly_p",
-        "epsilon_gg",
-        "epsilon_hf",
-        "gg_df1",
-        "gg_df2",
-        "gg_p",
-        "gg_applied",
-        "correction",
-        "reported_df1",
-        "reported_df2",
-        "reported_p",
-    ];
-    csv_text(&header, effects)
-}
-
-fn pairwise_table(a: &Analysis) -> String {
-    let pairs = a.pairwise.iter().map(|p| {
-        let within = p
-            .within_level_of
-            .as_ref()
-            .map(|w| {
-                w.iter()
-                    .map(|(k, v)| format!("{k}={v}"))
-                    .collect::<Vec<_>>()
-                    .join(";")
-            })
-            .unwrap_or_else(|| "n/a".into());
-        vec![
-            p.factor.clone(),
-            within,
-            p.a.clone(),
-            p.b.clone(),
-            exact(p.mean_diff),
-            exact(p.se),
-            exact(p.t),
-            p.df.to_string(),
-            exact(p.p_unc),
-            exact(p.p_bonf),
-            exact(p.p_holm),
-            exact(p.ci_low),
-            exact(p.ci_high),
-        ]
-    });
-    let header = [
-        "factor",
-        "within_level_of",
-        "a",
-        "b",
-        "mean_diff",
-        "se",
-        "t",
-        "df",
-        "p_unc",
-        "p_bonf",
-        "p_holm",
-        "ci_low",
-        "ci_high",
-    ];
-    csv_text(&header, pairs)
-}
-
-/// Every marginal table of the analysis in one tidy file: a column per factor that any of
-/// them is over (in first-use order), `all` where a row's table is not over it.
-fn descriptives_table(a: &Analysis) -> String {
-    let mut factors: Vec<&str> = Vec::new();
-    for t in &a.descriptives {
-        for f in &t.factors {
-            if !factors.contains(&f.as_str()) {
-                factors.push(f);
-            }
-        }
-    }
-    let rows = a.descriptives.iter().flat_map(|t| &t.rows).map(|d| {
-        let mut row: Vec<String> = factors
-            .iter()
-            .map(|f| d.levels.get(*f).cloned().unwrap_or_else(|| ALL.into()))
-            .collect();
-        row.extend([d.n.to_string(), exact(d.mean), exact(d.sd)]);
-        row
-    });
-    let mut header = factors.clone();
-    header.extend(["n", "mean", "sd"]);
-    csv_text(&header, rows)
-}
-
-fn shapiro_table(a: &Analysis) -> String {
-    let sw = a.shapiro_wilk.iter().map(|s| {
-        let cell = s
-            .cell
-            .iter()
-            .map(|(k, v)| format!("{k}={v}"))
-            .collect::<Vec<_>>()
-            .join(";");
-        vec![
-            cell,
-            s.n.to_string(),
-            s.w.map_or("n/a".into(), exact),
-            s.p.map_or("n/a".into(), exact),
-            s.note.clone().unwrap_or_else(|| "n/a".into()),
-        ]
-    });
-    csv_text(&["cell", "n", "W", "p", "note"], sw)
-}
-
-/// Per category: accuracy against chance, Hu, pc and the paired test; then the overall
-/// accuracy.
-fn recognition_table(r: &crate::recognition::Recognition) -> String {
-    let header = [
-        "category",
-        "trials",
-        "correct",
-        "accuracy",
-        "chance",
-        "p_binomial",
-        "participants",
-        "mean_hu",
-        "mean_pc",
-        "mean_arcsine_difference",
-        "t",
-        "df",
-        "p",
-        "p_bonferroni",
-        "p_holm",
-    ];
-    let chance = |c: &crate::recognition::AgainstChance| {
-        vec![
-            c.trials.to_string(),
-            c.correct.to_string(),
-            exact(c.accuracy),
-            exact(c.chance),
-            exact(c.p_binomial),
-        ]
-    };
-    let rows = r
-        .categories
-        .iter()
-        .map(|c| {
-            let mut row = vec![c.category.clone()];
-            row.extend(chance(&c.against_chance));
-            row.extend([
-                c.participants.to_string(),
-                exact(c.mean_hu),
-                exact(c.mean_pc),
-                exact(c.mean_arcsine_difference),
-                exact(c.t),
-                c.df.to_string(),
-                exact(c.p),
-                exact(c.p_bonferroni),
-                exact(c.p_holm),
-            ]);
-            row
-        })
-        .chain(std::iter::once({
-            let mut row = vec!["overall".to_owned()];
-            row.extend(chance(&r.overall));
-            row.extend(std::iter::repeat_n(String::new(), 9));
-            row
-        }));
-    csv_text(&header, rows)
-}
-
-/// The recognition section of report.md: a table and the pooled tests per matrix.
-fn recognition_text(protocol: &Protocol, report: &Report) -> String {
-    let mut md = String::new();
-    let matrices: Vec<&super::confusion::ConfusionMatrix> = report
-        .confusion
-        .iter()
-        .filter(|m| m.recognition.is_some())
-        .collect();
-    if matrices.is_empty() {
-        return md;
-    }
-    let _ = writeln!(
-        md,
-        "## Recognition
-
-Per category: accuracy against chance (1 / number of options; exact one-sided binomial test), Wagner's (1993) unbiased hit rate Hu and chance proportion pc (means over participants), and the paired t-test of arcsin(√Hu) against arcsin(√pc) (Bonferroni / Holm over the categories). Tables: `tables/recognition_*.csv`; the participants' arcsin(√Hu) − arcsin(√pc): `data/recognition_*.csv`.\n"
-    );
-    for m in matrices {
-        let Some(r) = &m.recognition else { continue };
-        let group = if m.group == ALL {
-            String::new()
-        } else {
-            format!(", {}", group_label(protocol, &m.group))
-        };
-        let _ = writeln!(md, "### `{}`: {}{group}\n", m.question, m.title);
-        let _ = writeln!(
-            md,
-            "| {} | accuracy | p (binomial) | Hu | pc | t (df) | p Bonf. | p Holm |\n|---|---|---|---|---|---|---|---|",
-            m.target_factor
-        );
-        for c in &r.categories {
-            let a = &c.against_chance;
-            let _ = writeln!(
-                md,
-                "| {} | {} ({}/{}) | {} | {} | {} | {} ({}) | {} | {} |",
-                label_of(protocol, &m.target_factor, &c.category),
-                numbers::bounded(a.accuracy, 3),
-                a.correct,
-                a.trials,
-                numbers::p_cell(a.p_binomial),
-                numbers::bounded(c.mean_hu, 3),
-                numbers::bounded(c.mean_pc, 3),
-                numbers::decimal(c.t, 2),
-                c.df,
-                numbers::p_cell(c.p_bonferroni),
-                numbers::p_cell(c.p_holm)
-            );
-        }
-        let o = &r.overall;
-        let chi = &r.chi_square;
-        let family = report
-            .confusion
-            .iter()
-            .filter(|x| x.question == m.question && x.recognition.is_some())
-            .count();
-        let bonferroni = if family > 1 {
-            format!(
-                " (Bonferroni over this question's {family} matrices: p {})",
-                numbers::p_value(chi.p_bonferroni)
-            )
-        } else {
-            String::new()
-        };
-        let _ = writeln!(
-            md,
-            "\nOverall accuracy {} ({}/{}) against chance {}: p {}. Cohen's κ = {}. χ²({}) = {}{}, p {}{bonferroni}.",
-            numbers::bounded(o.accuracy, 3),
-            o.correct,
-            o.trials,
-            numbers::bounded(o.chance, 3),
-            numbers::p_value(o.p_binomial),
-            numbers::bounded(r.kappa, 3),
-            chi.df,
-            numbers::decimal(chi.statistic, 2),
-            if chi.yates { " (Yates-corrected)" } else { "" },
-            numbers::p_value(chi.p),
-        );
-        if let Some(effects) = &r.anova {
-            for e in effects {
-                let c = super::compute::correction(e, Sphericity::MauchlyThenGg);
-                let _ = writeln!(
-                    md,
-                    "RM-ANOVA of arcsin(√Hu) − arcsin(√pc) by {} (n = {}): F({}) = {}, p {}, ηp² = {}{}.",
-                    e.effect,
-                    r.anova_participants,
-                    apa::df_text(e, c),
-                    numbers::decimal(e.f, 2),
-                    numbers::p_value(apa::reported_p(e, c)),
-                    numbers::bounded(e.partial_eta_sq, 2),
-                    if c == Correction::None {
-                        ""
-                    } else {
-                        " (Greenhouse-Geisser)"
-                    }
-                );
-            }
-        }
-        md.push('\n');
-    }
-    md
-}
-
-fn stimulus_table(report: &Report) -> String {
-    let mut measures: Vec<&str> = Vec::new();
-    for row in &report.stimuli {
-        for m in row.means.keys() {
-            if !measures.contains(&m.as_str()) {
-                measures.push(m);
-            }
-        }
-    }
-    let mut header = vec!["stimulus_set", "stimulus_id", "group", "trials"];
-    header.extend(measures.iter().copied());
-    let rows = report.stimuli.iter().map(|r| {
-        let mut row = vec![
-            r.stimulus_set.clone(),
-            r.stimulus_id.clone(),
-            r.group.clone(),
-            r.trials.to_string(),
-        ];
-        row.extend(
-            measures
-                .iter()
-                .map(|m| r.means.get(*m).map_or_else(|| "n/a".into(), |x| exact(*x))),
-        );
-        row
-    });
-    csv_text(&header, rows)
-}
-
-/// `data/<stem>.csv`: the participant × cell means the analysis was computed from.
-fn cells_table(protocol: &Protocol, a: &Analysis, within: &[String]) -> String {
-    let mut header: Vec<&str> = vec!["participant"];
-    let between = protocol.between.as_ref().filter(|_| a.mixed);
-    if let Some(b) = between {
-        header.push(&b.name);
-    }
-    header.extend(within.iter().map(String::as_str));
-    header.push("value");
-    let rows = a.cells.iter().map(|c| {
-        let mut row = vec![c.participant.clone()];
-        if between.is_some() {
-            row.push(c.group.clone().unwrap_or_default());
-        }
-        row.extend(c.levels.iter().cloned());
-        row.push(exact(c.value));
-        row
-    });
-    csv_text(&header, rows)
-}
-
-/// `report.R`: every ANOVA again with afex (Singmann et al.; type III sums of squares, as
-/// here), from `data/`, each F and p compared with `tables/`.
-fn r_script(protocol: &Protocol, report: &Report) -> String {
-    let mut r = String::from(
-        r#"# Reproduces every ANOVA of this report with R afex, from the report's own data/ (one mean
-# per participant and cell, after exclusions) and compares F, p and the Greenhouse-Geisser p
-# with tables/. Run in the report folder: Rscript report.R  (install.packages("afex") first).
-suppressPackageStartupMessages(library(afex))
-largest <- c(F = 0, p = 0, gg_p = 0)
-key <- function(x) vapply(strsplit(x, ":"), function(p) paste(sort(p), collapse = ":"), "")
-number <- function(x) suppressWarnings(as.numeric(x))
-# Every cell as text, as the report wrote it (no type guessing).
-read_text <- function(folder, file) read.csv(file.path(folder, file), colClasses = "character")
-check <- function(stem, within, between = NULL) {
-  d <- read_text("data", paste0(stem, ".csv"))
-  d$value <- as.numeric(d$value)
-  fit <- aov_ez(id = "participant", dv = "value", data = d, within = within,
-                between = between, type = 3)
-  none <- as.data.frame(anova(fit, correction = "none"))
-  # car leaves out the epsilons of effects whose covariance is singular (df above n - groups);
-  # Mien reports them from the singular matrix (see results.json conventions): not compared.
-  adj <- suppressWarnings(summary(fit)$pval.adjustments)
-  mien <- read_text("tables", paste0("anova_", stem, ".csv"))
-  rownames(mien) <- key(mien$effect)
-  for (effect in rownames(none)) {
-    m <- mien[key(effect), ]
-    d_f <- abs(exact(m$F) - none[effect, "F"])
-    d_p <- abs(exact(m$p) - none[effect, "Pr(>F)"])
-    has_gg <- !is.na(exact(m$gg_p)) && !is.null(adj) && effect %in% rownames(adj)
-    d_gg <- if (has_gg) abs(exact(m$gg_p) - adj[effect, "Pr(>F[GG])"]) else 0
-    largest <<- pmax(largest, c(d_f, d_p, d_gg))
-    cat(sprintf("%-24s %-32s F = %12.6g (afex %12.6g)  p = %.6g (afex %.6g)%s\n", stem, effect,
-                exact(m$F), none[effect, "F"], exact(m$p), none[effect, "Pr(>F)"],
-                if (has_gg) sprintf("  GG p = %.6g (afex %.6g)", exact(m$gg_p),
-                                    adj[effect, "Pr(>F[GG])"]) else ""))
-  }
-}
-"#,
-    );
-    let quoted = |items: &[String]| {
-        items
-            .iter()
-            .map(|i| format!("\"{i}\""))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    for a in &report.analyses {
-        let Some(spec) = report.plan.analyses.iter().find(|s| s.id == a.analysis) else {
-            continue;
-        };
-        let between = match (&protocol.between, a.mixed) {
-            (Some(b), true) => format!(", between = \"{}\"", b.name),
-            _ => String::new(),
-        };
-        let _ = writeln!(
-            r,
-            "check(\"{}\", c({}){between})",
-            a.stem,
-            quoted(&spec.within)
-        );
-    }
-    r.push_str(
-        r#"cat(sprintf("largest difference from afex: F %.3g, p %.3g, GG p %.3g\n", largest["F"], largest["p"], largest["gg_p"]))
-"#,
-    );
-    if !report.mixed_models.is_empty() {
-        r.push_str(
-            r#"
-# The mixed models, refitted by lme4 from data/ (the trials each model read) and compared in
-# logLik; glmer's inner tolerance tightened (its default 1e-7 stops PIRLS early).
-suppressPackageStartupMessages(library(lme4))
-options(contrasts = c("contr.sum", "contr.poly"))
-check_mixed <- function(stem, formula, binomial, numeric, loglik) {
-  d <- read_text("data", paste0(stem, ".csv"))
-  for (v in names(d)) d[[v]] <- if (v %in% numeric) as.numeric(d[[v]]) else factor(d[[v]])
-  m <- if (binomial) glmer(as.formula(formula), d, family = binomial,
-                           control = glmerControl(tolPwrss = 1e-10))
-       else lmer(as.formula(formula), d)
-  cat(sprintf("%-24s logLik %.6f (lme4 %.6f)\n", stem, loglik, as.numeric(logLik(m))))
-}
-"#,
-        );
-        for m in &report.mixed_models {
-            let _ = writeln!(
-                r,
-                "check_mixed(\"{}\", \"{}\", {}, c({}), {:.10})",
-                m.stem,
-                m.model.formula.replace('\\', "\\\\").replace('"', "\\\""),
-                if m.model.family == "binomial" {
-                    "TRUE"
-                } else {
-                    "FALSE"
-                },
-                quoted(&m.numeric_columns),
-                m.model.loglik
-            );
-        }
-    }
-    r
 }
 
 pub(super) fn write_outputs(
@@ -649,6 +202,108 @@ pub(super) fn write_outputs(
     let html = render_html(report, &markdown, &figures)?;
     write_file(&out.join("report.html"), html.as_bytes())?;
     Ok(())
+}
+
+/// The recognition section of report.md: a table and the pooled tests per matrix.
+fn recognition_text(protocol: &Protocol, report: &Report) -> String {
+    let mut md = String::new();
+    let matrices: Vec<&super::confusion::ConfusionMatrix> = report
+        .confusion
+        .iter()
+        .filter(|m| m.recognition.is_some())
+        .collect();
+    if matrices.is_empty() {
+        return md;
+    }
+    let _ = writeln!(
+        md,
+        "## Recognition
+
+Per category: accuracy against chance (1 / number of options; exact one-sided binomial test), Wagner's (1993) unbiased hit rate Hu and chance proportion pc (means over participants), and the paired t-test of arcsin(√Hu) against arcsin(√pc) (Bonferroni / Holm over the categories). Tables: `tables/recognition_*.csv`; the participants' arcsin(√Hu) − arcsin(√pc): `data/recognition_*.csv`.\n"
+    );
+    for m in matrices {
+        let Some(r) = &m.recognition else { continue };
+        let group = if m.group == ALL {
+            String::new()
+        } else {
+            format!(", {}", group_label(protocol, &m.group))
+        };
+        let _ = writeln!(md, "### `{}`: {}{group}\n", m.question, m.title);
+        let _ = writeln!(
+            md,
+            "| {} | accuracy | p (binomial) | Hu | pc | t (df) | p Bonf. | p Holm |\n|---|---|---|---|---|---|---|---|",
+            m.target_factor
+        );
+        for c in &r.categories {
+            let a = &c.against_chance;
+            let _ = writeln!(
+                md,
+                "| {} | {} ({}/{}) | {} | {} | {} | {} ({}) | {} | {} |",
+                label_of(protocol, &m.target_factor, &c.category),
+                numbers::bounded(a.accuracy, 3),
+                a.correct,
+                a.trials,
+                numbers::p_cell(a.p_binomial),
+                numbers::bounded(c.mean_hu, 3),
+                numbers::bounded(c.mean_pc, 3),
+                numbers::decimal(c.t, 2),
+                c.df,
+                numbers::p_cell(c.p_bonferroni),
+                numbers::p_cell(c.p_holm)
+            );
+        }
+        let o = &r.overall;
+        let chi = &r.chi_square;
+        let family = report
+            .confusion
+            .iter()
+            .filter(|x| x.question == m.question && x.recognition.is_some())
+            .count();
+        let bonferroni = if family > 1 {
+            format!(
+                " (Bonferroni over this question's {family} matrices: p {})",
+                numbers::p_value(chi.p_bonferroni)
+            )
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            md,
+            "\nOverall accuracy {} ({}/{}) against chance {}: p {}. Cohen's κ = {}. χ²({}) = {}{}, p {}{bonferroni}.",
+            numbers::bounded(o.accuracy, 3),
+            o.correct,
+            o.trials,
+            numbers::bounded(o.chance, 3),
+            numbers::p_value(o.p_binomial),
+            numbers::bounded(r.kappa, 3),
+            chi.df,
+            numbers::decimal(chi.statistic, 2),
+            if chi.yates { " (Yates-corrected)" } else { "" },
+            numbers::p_value(chi.p),
+        );
+        if let Some(effects) = &r.anova {
+            for e in effects {
+                let c = super::compute::correction(e, Sphericity::MauchlyThenGg);
+                let _ = writeln!(
+                    md,
+                    "RM-ANOVA of arcsin(√Hu) − arcsin(√pc) by {} (n = {}): F({}) = {}, p {}, ηp² = {}{}.",
+                    e.effect,
+                    r.anova_participants,
+                    apa::df_text(e, c),
+                    numbers::decimal(e.f, 2),
+                    numbers::p_value(apa::reported_p(e, c)),
+                    numbers::bounded(e.partial_eta_sq, 2),
+                    if c == Correction::None {
+                        ""
+                    } else {
+                        " (Greenhouse-Geisser)"
+                    }
+                );
+            }
+        }
+        md.push('\n');
+    }
+    md
 }
 
 fn plan_text(protocol: &Protocol, report: &Report) -> String {
