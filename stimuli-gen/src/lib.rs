@@ -16,6 +16,7 @@ pub mod face;
 pub mod generate;
 pub mod gltf_head;
 pub mod gltf_read;
+pub mod gltf_write;
 pub mod landmarks;
 pub mod learned;
 pub mod mesh;

@@ -444,7 +444,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let file = character::find(&character, &characters)?;
             let (rig, _) = stimuli_gen::rigs::load(&file)?;
-            let glb = stimuli_gen::gltf_head::export_glb(&rig.name, &rig.rest, &rig.targets)
+            let glb = stimuli_gen::gltf_write::export_glb(&rig.name, &rig.rest, &rig.targets)
                 .map_err(|e| anyhow::anyhow!("writing glTF: {e}"))?;
             std::fs::write(&out, glb)?;
             eprintln!(
