@@ -91,7 +91,7 @@ pub fn index_ignore_case(name: &str) -> Option<usize> {
 /// Exporters' names for the rig's shapes that word-matching (see [`resolve`]) does not find:
 /// (the name's key — its words in lower case, a side word moved to the end —, rig shape).
 /// Character Creator 4's ARKit-like set, Faceshift's 51 (ARKit's predecessor) and VRoid's
-/// eye closing, the only VRoid `Fcl_*` expression with an ARKit equivalent.
+/// eye closing, the VRoid `Fcl_*` shape that is an ARKit one.
 pub const ALIASES: &[(&str, &str)] = &[
     // Character Creator 4 (Reallusion), per side where CC splits it.
     ("browraiseinnerleft", "browInnerUpLeft"),
@@ -167,30 +167,139 @@ pub fn key(name: &str) -> String {
     out
 }
 
-/// The rig shape (index in [`SHAPE_NAMES`]) a morph target's name stands for: the character's
-/// own `aliases` first (name → shape, exact), then the name itself in any capitalisation,
-/// then its [`key`] against the shapes' keys and [`ALIASES`]. `None`: not a blendshape (a
+/// VRoid Studio's own expressions (`Fcl_MTH_A`, `Fcl_MTH_Joy`, …) read as the ARKit shapes
+/// nearest in what they move: (key, shape, or for a shape VRoid makes once for both sides,
+/// the left and right shapes its two halves drive). An approximation: VRoid's mouth vowels
+/// move jaw and lips together, its emotions whole regions; used only where the file has no
+/// moving target of the ARKit name, and a character's `[aliases]` overrides it.
+pub const VROID_APPROXIMATIONS: &[(&str, VroidShape)] = &[
+    // The open "a" mouth: mostly the jaw.
+    ("fclmtha", VroidShape::Whole("jawOpen")),
+    ("fclmthu", VroidShape::Whole("mouthPucker")),
+    ("fclmtho", VroidShape::Whole("mouthFunnel")),
+    // The spread "i" lips: the corners pulled out.
+    (
+        "fclmthi",
+        VroidShape::Halves("mouthStretchLeft", "mouthStretchRight"),
+    ),
+    (
+        "fclmthjoy",
+        VroidShape::Halves("mouthSmileLeft", "mouthSmileRight"),
+    ),
+    (
+        "fclmthsorrow",
+        VroidShape::Halves("mouthFrownLeft", "mouthFrownRight"),
+    ),
+    (
+        "fclbrwangry",
+        VroidShape::Halves("browDownLeft", "browDownRight"),
+    ),
+    ("fclbrwsurprised", VroidShape::Whole("browInnerUp")),
+    (
+        "fcleyesurprised",
+        VroidShape::Halves("eyeWideLeft", "eyeWideRight"),
+    ),
+];
+
+/// What one VRoid expression stands for (see [`VROID_APPROXIMATIONS`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VroidShape {
+    /// One shape.
+    Whole(&'static str),
+    /// A shape of both sides: its character-left half drives the first, its right the second.
+    Halves(&'static str, &'static str),
+}
+
+/// How a morph target's name was matched to a shape, best first: where a file has two
+/// targets for one shape, the best-matched one that moves vertices is the shape.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Match {
+    /// The character file's own `[aliases]`.
+    CharacterAlias,
+    /// The ARKit name exactly.
+    ExactName,
+    /// The name in another capitalisation (`EyeBlinkLeft`).
+    AnyCase,
+    /// The name's words in another convention (`Eye_Blink_L`).
+    Words,
+    /// An exporter's other name for it ([`ALIASES`]).
+    ExporterAlias,
+    /// A VRoid expression read as the nearest shape ([`VROID_APPROXIMATIONS`]).
+    Approximation,
+}
+
+/// Which part of a morph target drives a shape.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Part {
+    Whole,
+    /// The character-left half (a VRoid shape of both sides).
+    LeftHalf,
+    RightHalf,
+}
+
+/// A shape a morph target stands for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Resolved {
+    /// Index in [`SHAPE_NAMES`].
+    pub shape: usize,
+    pub matched: Match,
+    pub part: Part,
+}
+
+/// The rig shapes a morph target's name stands for: the character's own `aliases` first
+/// (name → shape, exact), then the name itself, exactly or in any capitalisation, then its
+/// [`key`] against the shapes' keys and [`ALIASES`], then [`VROID_APPROXIMATIONS`] (two
+/// shapes for a VRoid shape of both sides, one half each). Empty: not a blendshape (a
 /// viseme, a corrective).
-pub fn resolve(name: &str, aliases: &std::collections::BTreeMap<String, String>) -> Option<usize> {
+pub fn resolve(name: &str, aliases: &std::collections::BTreeMap<String, String>) -> Vec<Resolved> {
+    let whole = |shape: usize, matched: Match| {
+        vec![Resolved {
+            shape,
+            matched,
+            part: Part::Whole,
+        }]
+    };
     if let Some(shape) = aliases.get(name) {
-        return shape_index(shape);
+        return shape_index(shape).map_or_else(Vec::new, |i| whole(i, Match::CharacterAlias));
+    }
+    if let Some(i) = shape_index(name) {
+        return whole(i, Match::ExactName);
     }
     if let Some(i) = SHAPE_NAMES
         .iter()
         .position(|n| n.eq_ignore_ascii_case(name))
     {
-        return Some(i);
+        return whole(i, Match::AnyCase);
     }
     let wanted = key(name);
-    SHAPE_NAMES
+    if let Some(i) = SHAPE_NAMES.iter().position(|n| key(n) == wanted) {
+        return whole(i, Match::Words);
+    }
+    if let Some(i) = ALIASES
         .iter()
-        .position(|n| key(n) == wanted)
-        .or_else(|| {
-            ALIASES
-                .iter()
-                .find(|(k, _)| *k == wanted)
-                .and_then(|(_, shape)| shape_index(shape))
-        })
+        .find(|(k, _)| *k == wanted)
+        .and_then(|(_, shape)| shape_index(shape))
+    {
+        return whole(i, Match::ExporterAlias);
+    }
+    let Some((_, vroid)) = VROID_APPROXIMATIONS.iter().find(|(k, _)| *k == wanted) else {
+        return vec![];
+    };
+    match *vroid {
+        VroidShape::Whole(shape) => {
+            shape_index(shape).map_or_else(Vec::new, |i| whole(i, Match::Approximation))
+        }
+        VroidShape::Halves(left, right) => [(left, Part::LeftHalf), (right, Part::RightHalf)]
+            .into_iter()
+            .filter_map(|(shape, part)| {
+                Some(Resolved {
+                    shape: shape_index(shape)?,
+                    matched: Match::Approximation,
+                    part,
+                })
+            })
+            .collect(),
+    }
 }
 
 /// The closest ARKit name, for "did you mean" help.
@@ -235,21 +344,57 @@ mod tests {
             ("LipsFunnel", "mouthFunnel"),
             ("Fcl_EYE_Close_R", "eyeBlinkRight"),
         ];
+        let shapes = |name: &str, aliases| -> Vec<(&str, Match, Part)> {
+            resolve(name, aliases)
+                .iter()
+                .map(|r| (SHAPE_NAMES[r.shape], r.matched, r.part))
+                .collect()
+        };
         for (name, shape) in cases {
-            assert_eq!(
-                resolve(name, &none).map(|i| SHAPE_NAMES[i]),
-                Some(shape),
-                "{name}"
-            );
+            let found = shapes(name, &none);
+            assert_eq!(found.len(), 1, "{name}");
+            assert_eq!(found[0].0, shape, "{name}");
+            assert_eq!(found[0].2, Part::Whole, "{name}");
         }
-        for name in ["viseme_aa", "Fcl_MTH_A", "eyeLashes", "mouthSmile"] {
-            assert_eq!(resolve(name, &none), None, "{name}");
+        assert_eq!(shapes("eyeBlinkLeft", &none)[0].1, Match::ExactName);
+        assert_eq!(shapes("EyeBlinkLeft", &none)[0].1, Match::AnyCase);
+        assert_eq!(shapes("Eye_Blink_L", &none)[0].1, Match::Words);
+        assert_eq!(shapes("Fcl_EYE_Close_L", &none)[0].1, Match::ExporterAlias);
+        for name in ["viseme_aa", "Fcl_MTH_Close", "eyeLashes", "mouthSmile"] {
+            assert!(resolve(name, &none).is_empty(), "{name}");
         }
-        let own: std::collections::BTreeMap<String, String> =
-            [("Smile_Big".to_owned(), "mouthSmileLeft".to_owned())].into();
+        // VRoid's expressions, approximated: a vowel is one shape, a smile two halves.
         assert_eq!(
-            resolve("Smile_Big", &own).map(|i| SHAPE_NAMES[i]),
-            Some("mouthSmileLeft")
+            shapes("Fcl_MTH_A", &none),
+            [("jawOpen", Match::Approximation, Part::Whole)]
+        );
+        assert_eq!(
+            shapes("Fcl_MTH_Joy", &none),
+            [
+                ("mouthSmileLeft", Match::Approximation, Part::LeftHalf),
+                ("mouthSmileRight", Match::Approximation, Part::RightHalf)
+            ]
+        );
+        for (_, vroid) in VROID_APPROXIMATIONS {
+            let named = match vroid {
+                VroidShape::Whole(a) => vec![*a],
+                VroidShape::Halves(a, b) => vec![*a, *b],
+            };
+            assert!(named.iter().all(|n| shape_index(n).is_some()), "{named:?}");
+        }
+        let own: std::collections::BTreeMap<String, String> = [
+            ("Smile_Big".to_owned(), "mouthSmileLeft".to_owned()),
+            ("Fcl_MTH_A".to_owned(), "mouthFunnel".to_owned()),
+        ]
+        .into();
+        assert_eq!(
+            shapes("Smile_Big", &own),
+            [("mouthSmileLeft", Match::CharacterAlias, Part::Whole)]
+        );
+        // The character's aliases override VRoid's approximations.
+        assert_eq!(
+            shapes("Fcl_MTH_A", &own),
+            [("mouthFunnel", Match::CharacterAlias, Part::Whole)]
         );
         // Every shape's own key is distinct, so word-matching never picks between two.
         let keys: std::collections::BTreeSet<String> = SHAPE_NAMES.iter().map(|n| key(n)).collect();

@@ -414,7 +414,8 @@ pub fn render_protocol(
             None => character::find(cast::PERFORMER, &options.character_dirs)?,
             Some(binding) => cast::character_of(binding, &options.character_dirs)?.1,
         };
-        let (rig, ignored) = crate::rigs::load(&file)?;
+        let (rig, notes) = crate::rigs::load(&file)?;
+        let ignored = notes.not_blendshapes;
         // Every stimulus has landmark tracks; a head without landmarks stops the render here,
         // before anything is written.
         if let Err(why) = rig.landmark_vertices() {
@@ -485,7 +486,7 @@ pub fn render_protocol(
         let (rig, weld) = rigs
             .get(character_name)
             .context("a character's rig was not loaded")?;
-        renderer.set_mesh(&rig.rest);
+        renderer.set_mesh(&rig.rest)?;
         let landmark_vertices = rig.landmark_vertices().map_err(anyhow::Error::msg)?;
         let output = run_method(
             method,

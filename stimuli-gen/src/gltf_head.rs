@@ -2,7 +2,8 @@
 //! placed by its world transform (skinned meshes at the rest pose); morph targets, named in
 //! `mesh.extras.targetNames` (the Blender / three.js convention) after ARKit blendshapes or an
 //! exporter's convention (`arkit::resolve`), become the rig's blendshapes, one weight driving
-//! every mesh that has the target. Colours come from the base-colour texture (through
+//! every mesh that has the target; where a mesh has two targets for one shape, one is chosen
+//! (`targets`), never their sum. Colours come from the base-colour texture (through
 //! `KHR_texture_transform`) times `COLOR_0` or the material's base colour. Buffers, quantized
 //! and sparse accessors, meshopt compression and WebP textures are read by `gltf_read`. The
 //! character file may add the 68 landmark vertices and a scale to head units.
@@ -32,6 +33,16 @@ pub struct ImportedHead {
     pub landmarks: Option<[u32; 68]>,
     /// The skeleton's head joint, where the file has one (a performance turns it).
     pub head: Option<HeadBone>,
+}
+
+/// What an import says about the file's morph targets beyond the head itself.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ImportNotes {
+    /// Morph targets whose names are not blendshapes (visemes, correctives), by name.
+    pub not_blendshapes: Vec<String>,
+    /// Per mesh and shape with more than one target, or an approximated one: which target
+    /// drives it and why the others do not.
+    pub choices: Vec<TargetChoice>,
 }
 
 fn error(path: &Path, message: String, help: Option<String>) -> Diagnostic {
@@ -328,13 +339,13 @@ fn target_names(mesh: &gltf::Mesh<'_>) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// Reads the head of a character whose file has a `[gltf]` section. Morph targets whose names
-/// are not blendshapes are returned by name so the caller can report them.
+/// Reads the head of a character whose file has a `[gltf]` section, with what the caller
+/// reports about its morph targets (those that are not blendshapes, the choices made).
 pub fn load_head(
     gltf: &GltfMesh,
     aliases: &std::collections::BTreeMap<String, String>,
     path: &Path,
-) -> Result<(ImportedHead, Vec<String>), Diagnostic> {
+) -> Result<(ImportedHead, ImportNotes), Diagnostic> {
     refuse_required_extensions(path)?;
     let file = GltfFile::open(path).map_err(|e| {
         error(
@@ -392,8 +403,15 @@ pub fn load_head(
             .map(|v| [v[0], v[1], v[2]])
             .collect())
     };
+    let mut meshes: Vec<targets::MeshTargets> = vec![];
     for instance in &instances {
         let names = target_names(&instance.mesh);
+        let mut mesh_targets = targets::MeshTargets::new(
+            instance
+                .mesh
+                .name()
+                .map_or_else(|| format!("mesh {}", instance.mesh.index()), str::to_owned),
+        );
         // Per skinned vertex its joints' blended matrix; else the node's world matrix.
         let joint_matrices: Option<Vec<Matrix4<f32>>> = match instance.skin.as_ref() {
             None => None,
@@ -557,7 +575,7 @@ pub fn load_head(
                             let layer = match texture_layers.get(&image) {
                                 Some(layer) => *layer,
                                 None => {
-                                    let rgba = file.decode_image(image).map_err(|e| {
+                                    let texture = file.image_texture(image).map_err(|e| {
                                         let help = if e.contains("cannot read") {
                                             "put the texture file where the glTF's URI says, or export a .glb with the textures inside"
                                         } else {
@@ -565,7 +583,7 @@ pub fn load_head(
                                         };
                                         error(path, e, Some(help.into()))
                                     })?;
-                                    rest.textures.push(std::sync::Arc::new(rgba));
+                                    rest.textures.push(std::sync::Arc::new(texture));
                                     let layer = rest.textures.len() as u32;
                                     texture_layers.insert(image, layer);
                                     layer
@@ -616,12 +634,13 @@ pub fn load_head(
                     .get(k)
                     .cloned()
                     .unwrap_or_else(|| format!("target {k}"));
-                let Some(shape) = crate::arkit::resolve(&name, aliases) else {
+                let resolved = crate::arkit::resolve(&name, aliases);
+                if resolved.is_empty() {
                     if !ignored.contains(&name) {
                         ignored.push(name);
                     }
                     continue;
-                };
+                }
                 let moves = match target.positions() {
                     Some(a) => vec3(&a)?,
                     None => vec![],
@@ -630,8 +649,9 @@ pub fn load_head(
                     (Some(a), Some(_)) => vec3(&a)?,
                     _ => vec![],
                 };
-                // One weight drives every mesh that has the target: its deltas join the one
-                // shape, placed as their vertices are.
+                // The target's moves, placed as their vertices are; which target of a shape
+                // drives it is chosen once the whole mesh is read (`targets::choose`).
+                let gathered = mesh_targets.target(&name, resolved);
                 for v in 0..positions.len() {
                     let moved = moves.get(v).map_or_else(Vector3::zeros, |d| {
                         placement[v].transform_vector(&Vector3::from(*d)) * scale
@@ -640,9 +660,9 @@ pub fn load_head(
                         .get(v)
                         .map_or_else(Vector3::zeros, |d| normal_matrices[v] * Vector3::from(*d));
                     if moved.iter().chain(turned.iter()).any(|x| x.abs() > 1e-7) {
-                        targets[shape].vertices.push(base + v as u32);
-                        targets[shape].deltas.push(moved.into());
-                        targets[shape].normal_deltas.push(turned.into());
+                        gathered.vertices.push(base + v as u32);
+                        gathered.deltas.push(moved.into());
+                        gathered.normal_deltas.push(turned.into());
                     }
                 }
             }
@@ -670,43 +690,18 @@ pub fn load_head(
             rest.positions.extend(positions);
             rest.colors.extend(colours);
         }
+        meshes.push(mesh_targets);
     }
-    // Two of a primitive's targets may resolve to one shape (`Fcl_EYE_Close_L` and
-    // `eyeBlinkLeft`): each shape's vertices are sorted (the rig binary-searches them) and a
-    // vertex listed twice gets the sum of its deltas.
-    for target in &mut targets {
-        let has_normals = target.normal_deltas.len() == target.vertices.len();
-        let mut entries: Vec<(u32, [f32; 3], [f32; 3])> = (0..target.vertices.len())
-            .map(|k| {
-                let normal = if has_normals {
-                    target.normal_deltas[k]
-                } else {
-                    [0.0; 3]
-                };
-                (target.vertices[k], target.deltas[k], normal)
-            })
-            .collect();
-        entries.sort_by_key(|e| e.0);
-        let mut merged: Vec<(u32, [f32; 3], [f32; 3])> = Vec::with_capacity(entries.len());
-        for (v, d, n) in entries {
-            match merged.last_mut() {
-                Some(last) if last.0 == v => {
-                    for k in 0..3 {
-                        last.1[k] += d[k];
-                        last.2[k] += n[k];
-                    }
-                }
-                _ => merged.push((v, d, n)),
-            }
-        }
-        target.vertices = merged.iter().map(|e| e.0).collect();
-        target.deltas = merged.iter().map(|e| e.1).collect();
-        target.normal_deltas = if has_normals {
-            merged.iter().map(|e| e.2).collect()
-        } else {
-            vec![]
-        };
-    }
+    crate::texture::check_all(&rest.textures).map_err(|e| {
+        error(
+            path,
+            e,
+            Some(
+                "re-export the texture as PNG, JPEG or WebP of at most 16384 pixels a side".into(),
+            ),
+        )
+    })?;
+    let choices = targets::choose(meshes, &rest.positions, &mut targets);
     if !every_primitive_has_normals {
         rest.normals.clear();
         for target in &mut targets {
@@ -768,9 +763,16 @@ pub fn load_head(
             targets,
             landmarks: gltf.landmark_vertices.is_some().then_some(landmarks),
         },
-        ignored,
+        ImportNotes {
+            not_blendshapes: ignored,
+            choices,
+        },
     ))
 }
 
 #[cfg(test)]
 mod tests;
+
+mod targets;
+
+pub use targets::{PassedOver, TargetChoice};

@@ -6,7 +6,8 @@
 //!   reference decoders), so accessors read it as if it had never been compressed;
 //! - accessors of any component type, normalized or not (`KHR_mesh_quantization`), with
 //!   sparse substitution (glTF 2.0 §3.6.2.3, §5.1.6);
-//! - images as PNG, JPEG or WebP (`EXT_texture_webp`), decoded within size limits.
+//! - images as PNG, JPEG or WebP (`EXT_texture_webp`), as `texture::Texture`s checked to
+//!   decode within size limits.
 //!
 //! Every index and length the file gives is checked against the data before it is used: a
 //! malformed file is an error, never a panic.
@@ -24,9 +25,6 @@ pub const SUPPORTED_REQUIRED: &[&str] = &[
     "EXT_texture_webp",
 ];
 
-/// The largest texture side the import decodes, and the most bytes a decoded texture may take.
-pub const MAX_TEXTURE_SIDE: u32 = 16_384;
-const MAX_TEXTURE_BYTES: u64 = 1 << 30;
 /// The most components a sparse accessor without a bufferView may claim (its zeros are allocated
 /// before its few values are substituted).
 const MAX_UNBACKED_VALUES: u64 = 1 << 26;
@@ -298,10 +296,9 @@ impl GltfFile {
         }
     }
 
-    /// Image `index` as sRGB RGBA8, decoded (PNG, JPEG or WebP, told by its bytes) within
-    /// [`MAX_TEXTURE_SIDE`] pixels a side and a gigabyte, so a header claiming 50,000² is
-    /// refused before any pixel is decoded.
-    pub fn decode_image(&self, index: usize) -> Result<image::RgbaImage, String> {
+    /// Image `index` as a texture (PNG, JPEG or WebP, told by its bytes; `texture::Texture`
+    /// checks it decodes within its limits and keeps it encoded).
+    pub fn image_texture(&self, index: usize) -> Result<crate::texture::Texture, String> {
         let image =
             self.document.images().nth(index).ok_or_else(|| {
                 format!("a texture names image {index}, which is not in the file")
@@ -310,30 +307,15 @@ impl GltfFile {
             "image {index}{}",
             image.name().map(|n| format!(" `{n}`")).unwrap_or_default()
         );
-        let bytes: std::borrow::Cow<'_, [u8]> = match image.source() {
-            gltf::image::Source::View { view, .. } => self.view_bytes(&view)?.into(),
+        let bytes: Vec<u8> = match image.source() {
+            gltf::image::Source::View { view, .. } => self.view_bytes(&view)?.to_vec(),
             gltf::image::Source::Uri { uri, .. } => {
                 gltf::buffer::Data::from_source(gltf::buffer::Source::Uri(uri), Some(&self.base))
                     .map_err(|e| format!("{place}: cannot read `{uri}`: {e}"))?
                     .0
-                    .into()
             }
         };
-        let mut reader = image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
-            .with_guessed_format()
-            .map_err(|e| format!("{place}: {e}"))?;
-        let mut limits = image::Limits::default();
-        limits.max_image_width = Some(MAX_TEXTURE_SIDE);
-        limits.max_image_height = Some(MAX_TEXTURE_SIDE);
-        limits.max_alloc = Some(MAX_TEXTURE_BYTES);
-        reader.limits(limits);
-        let decoded = reader.decode().map_err(|e| match e {
-            image::ImageError::Limits(_) => format!(
-                "{place} is larger than a texture may be ({MAX_TEXTURE_SIDE} pixels a side, 1 GiB decoded): {e}; scale it down in an image editor and export again"
-            ),
-            e => format!("{place} cannot be decoded: {e}"),
-        })?;
-        Ok(decoded.to_rgba8())
+        crate::texture::Texture::encoded(bytes, place)
     }
 }
 

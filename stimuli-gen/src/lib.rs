@@ -24,4 +24,5 @@ pub mod performance;
 pub mod render;
 pub mod rig;
 pub mod rigs;
+pub mod texture;
 pub mod video;

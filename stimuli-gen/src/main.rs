@@ -177,7 +177,7 @@ fn render_pose(
     stimuli_gen::camera::Camera,
 )> {
     let mut renderer = render::Renderer::new(size)?;
-    renderer.set_mesh(&rig.rest);
+    renderer.set_mesh(&rig.rest)?;
     let posed = rig.posed(weights, head);
     let normals = match &posed.normals {
         Some(normals) => normals.clone(),
@@ -464,7 +464,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             characters,
         } => {
             let file = character::find(&name, &characters)?;
-            let (rig, ignored) = stimuli_gen::rigs::load(&file)?;
+            let (rig, notes) = stimuli_gen::rigs::load(&file)?;
+            let ignored = &notes.not_blendshapes;
             let (mut present, mut missing) = (Vec::new(), Vec::new());
             for (i, shape) in arkit::NAMES.iter().enumerate() {
                 let moves = rig.targets.get(i).is_some_and(|t| !t.vertices.is_empty());
@@ -491,6 +492,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "  morph targets that are not blendshapes (not driven; name them in [aliases] if they are): {}",
                     ignored.join(", ")
                 );
+            }
+            if !notes.choices.is_empty() {
+                println!("  targets chosen where a shape had a choice:");
+                for choice in &notes.choices {
+                    println!("    {}", describe_choice(choice));
+                }
             }
             Ok(())
         }
@@ -541,4 +548,42 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+/// One line of `characters --check` on how a shape's target was chosen.
+fn describe_choice(choice: &stimuli_gen::gltf_head::TargetChoice) -> String {
+    use stimuli_gen::arkit::{Match, Part};
+    use stimuli_gen::gltf_head::PassedOver;
+    let chosen = match &choice.chosen {
+        None => "nothing (no target of it moves a vertex)".to_owned(),
+        Some((name, matched, part)) => {
+            let part = match part {
+                Part::Whole => "",
+                Part::LeftHalf => "the left half of ",
+                Part::RightHalf => "the right half of ",
+            };
+            let how = match matched {
+                Match::CharacterAlias => " (the character file's [aliases])",
+                Match::Approximation => {
+                    " (VRoid's shape, an approximation; [aliases] overrides it)"
+                }
+                _ => "",
+            };
+            format!("{part}`{name}`{how}")
+        }
+    };
+    let others: Vec<String> = choice
+        .passed_over
+        .iter()
+        .map(|(name, why)| match why {
+            PassedOver::MovesNothing => format!("`{name}` moves no vertex"),
+            PassedOver::AnotherVersion => format!("`{name}` is another version, not added"),
+        })
+        .collect();
+    let others = if others.is_empty() {
+        String::new()
+    } else {
+        format!("; {}", others.join(", "))
+    };
+    format!("{} ({}): {chosen}{others}", choice.shape, choice.mesh)
 }

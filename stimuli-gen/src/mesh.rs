@@ -15,9 +15,9 @@ pub struct Mesh {
     pub uvs: Vec<[f32; 2]>,
     /// Per vertex, 1 + the index in `textures` of its base-colour texture, or 0 for none.
     pub texture_of: Vec<u32>,
-    /// Base-colour textures (sRGB RGBA8), multiplied with the vertex colours; shared by
-    /// clones of the mesh.
-    pub textures: Vec<std::sync::Arc<image::RgbaImage>>,
+    /// Base-colour textures (sRGB RGBA8 once decoded), multiplied with the vertex colours;
+    /// shared by clones of the mesh.
+    pub textures: Vec<std::sync::Arc<crate::texture::Texture>>,
     /// Per vertex, how its material's alpha is used (glTF `alphaMode`); empty: all opaque.
     pub alpha_of: Vec<Alpha>,
 }

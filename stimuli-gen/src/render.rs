@@ -5,6 +5,7 @@
 use nalgebra::Matrix4;
 
 use crate::camera::Camera;
+use crate::texture::Texture;
 use wgpu::util::DeviceExt;
 
 #[repr(C)]
@@ -77,7 +78,9 @@ fn fs(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
                 + vec3<f32>(0.75, 0.82, 1.0) * 0.28 * max(dot(n, fill), 0.0);
     let h = normalize(key + to_eye);
     let specular = in.color.a * pow(max(dot(n, h), 0.0), 48.0);
-    let texel = textureSample(base_color, base_sampler, in.uv, i32(round(in.layer)));
+    // `layer` is 1 + the texture's array layer; 0 is untextured (white).
+    let sampled = textureSample(base_color, base_sampler, in.uv, max(i32(round(in.layer)) - 1, 0));
+    let texel = select(sampled, vec4<f32>(1.0), in.layer < 0.5);
     let alpha = in.opacity * texel.a;
     if (in.cutoff > 0.0 && alpha < in.cutoff) { discard; }
     let rgb = in.color.rgb * texel.rgb * (ambient + diffuse) + vec3<f32>(specular);
@@ -100,6 +103,8 @@ pub enum RenderError {
     Readback(String),
     #[error("image size {0} must be an even number from 16 to 4096")]
     Size(u32),
+    #[error("a texture cannot be used: {0}")]
+    Texture(String),
 }
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
@@ -122,7 +127,7 @@ pub struct Renderer {
     bind_group: wgpu::BindGroup,
     /// The textures `bind_group` holds: `set_mesh` runs once per stimulus, and the same
     /// character's textures (shared `Arc`s) are not resized and mipmapped again.
-    textures: Vec<std::sync::Arc<image::RgbaImage>>,
+    textures: Vec<std::sync::Arc<Texture>>,
     /// Per vertex of the current mesh: texture coordinates, array layer, opacity, cutoff.
     surface: Vec<([f32; 2], f32, f32, f32)>,
     msaa: wgpu::TextureView,
@@ -215,7 +220,7 @@ impl Renderer {
             mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
-        let bind_group = textures_bind_group(&device, &queue, &layout, &uniforms, &sampler, &[]);
+        let bind_group = textures_bind_group(&device, &queue, &layout, &uniforms, &sampler, &[])?;
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("face"),
             bind_group_layouts: &[Some(&layout)],
@@ -346,8 +351,8 @@ impl Renderer {
 
     /// Sets the mesh the following [`Renderer::render`] calls draw: its triangles, texture
     /// coordinates and base-colour textures (the vertex positions, normals and colours come
-    /// with each frame).
-    pub fn set_mesh(&mut self, mesh: &crate::mesh::Mesh) {
+    /// with each frame). Fails where a texture cannot be decoded.
+    pub fn set_mesh(&mut self, mesh: &crate::mesh::Mesh) -> Result<(), RenderError> {
         use crate::mesh::Alpha;
         let alpha = |v: u32| mesh.alpha_of.get(v as usize).copied().unwrap_or_default();
         // Opaque and cut-out triangles are drawn first, in one call; blended ones after.
@@ -393,9 +398,10 @@ impl Renderer {
                 &self.uniforms,
                 &self.sampler,
                 &mesh.textures,
-            );
+            )?;
             self.textures = mesh.textures.clone();
         }
+        Ok(())
     }
 
     /// Renders one frame and returns it as tightly packed RGB8, top row first.
@@ -569,31 +575,30 @@ impl Renderer {
 /// The largest side a base-colour texture keeps (the downlevel limit of every adapter).
 const MAX_TEXTURE_SIDE: u32 = 2048;
 
-/// The bind group of the uniforms and a texture array of `textures` after a white layer 0
-/// (untextured vertices), every layer resized to the largest texture's size.
+/// The bind group of the uniforms and a texture array of `textures` (a vertex's `texture_of`
+/// less 1 is its layer; the shader reads 0, untextured, as white), every layer resized to the
+/// largest texture's size. Each texture is decoded here, one at a time, and its pixels dropped once
+/// uploaded.
 fn textures_bind_group(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
     layout: &wgpu::BindGroupLayout,
     uniforms: &wgpu::Buffer,
     sampler: &wgpu::Sampler,
-    textures: &[std::sync::Arc<image::RgbaImage>],
-) -> wgpu::BindGroup {
-    let side = |f: fn(&image::RgbaImage) -> u32| {
+    textures: &[std::sync::Arc<Texture>],
+) -> Result<wgpu::BindGroup, RenderError> {
+    let side = |f: fn((u32, u32)) -> u32| {
         textures
             .iter()
-            .map(|t| f(t))
+            .map(|t| f(t.dimensions()))
             .max()
             .unwrap_or(1)
             .clamp(1, MAX_TEXTURE_SIDE)
     };
-    let (width, height) = (
-        side(image::RgbaImage::width),
-        side(image::RgbaImage::height),
-    );
+    let (width, height) = (side(|d| d.0), side(|d| d.1));
     // At least two layers: wgpu's GL backend makes a one-layer texture a plain 2D texture,
-    // which a 2D-array view then samples as black (an untextured mesh rendered black there).
-    let layers = (textures.len() as u32 + 1).max(2);
+    // which a 2D-array view then samples as black.
+    let layers = (textures.len() as u32).max(2);
     let mip_levels = 32 - width.max(height).leading_zeros();
     let texture = device.create_texture(&wgpu::TextureDescriptor {
         label: Some("base colour"),
@@ -609,55 +614,77 @@ fn textures_bind_group(
         usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
         view_formats: &[],
     });
-    let white = image::RgbaImage::from_pixel(width, height, image::Rgba([255; 4]));
-    for layer in 0..layers {
-        let source: &image::RgbaImage = match layer {
-            0 => &white,
-            k => textures.get(k as usize - 1).map_or(&white, |t| t.as_ref()),
-        };
-        let mut level = if source.dimensions() == (width, height) {
-            source.clone()
-        } else {
-            image::imageops::resize(source, width, height, image::imageops::FilterType::Triangle)
-        };
-        // Each mip level halves the one above (a triangle filter on the sRGB values: a
-        // slight darkening at sharp edges, which the tests and the eye do not see at 512 px).
-        for mip in 0..mip_levels {
-            if mip > 0 {
-                let (w, h) = ((width >> mip).max(1), (height >> mip).max(1));
-                level =
-                    image::imageops::resize(&level, w, h, image::imageops::FilterType::Triangle);
+    // A second thread decodes the textures one ahead of the upload: a 2048² WebP takes about
+    // as long to decode as its mip chain takes to make and upload.
+    std::thread::scope(|scope| -> Result<(), RenderError> {
+        let (sender, decoded) = std::sync::mpsc::sync_channel(1);
+        scope.spawn(move || {
+            for image in textures {
+                let pixels = image.pixels().map(std::borrow::Cow::into_owned);
+                if sender.send(pixels).is_err() {
+                    break;
+                }
             }
-            queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &texture,
-                    mip_level: mip,
-                    origin: wgpu::Origin3d {
-                        x: 0,
-                        y: 0,
-                        z: layer,
+        });
+        for (k, source) in decoded.into_iter().enumerate() {
+            let layer = k as u32;
+            let source = source.map_err(RenderError::Texture)?;
+            let mut level = if source.dimensions() == (width, height) {
+                source
+            } else {
+                image::imageops::resize(
+                    &source,
+                    width,
+                    height,
+                    image::imageops::FilterType::Triangle,
+                )
+            };
+            // Each mip level halves the one above (`halved`): a box filter on the sRGB
+            // values, a slight darkening at sharp edges, which the tests and the eye do not
+            // see at 512 px.
+            for mip in 0..mip_levels {
+                if mip > 0 {
+                    level = halved(&level);
+                }
+                queue.write_texture(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &texture,
+                        mip_level: mip,
+                        origin: wgpu::Origin3d {
+                            x: 0,
+                            y: 0,
+                            z: layer,
+                        },
+                        aspect: wgpu::TextureAspect::All,
                     },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                level.as_raw(),
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(4 * level.width()),
-                    rows_per_image: Some(level.height()),
-                },
-                wgpu::Extent3d {
-                    width: level.width(),
-                    height: level.height(),
-                    depth_or_array_layers: 1,
-                },
-            );
+                    level.as_raw(),
+                    wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(4 * level.width()),
+                        rows_per_image: Some(level.height()),
+                    },
+                    wgpu::Extent3d {
+                        width: level.width(),
+                        height: level.height(),
+                        depth_or_array_layers: 1,
+                    },
+                );
+            }
+            // Each write is staged in a buffer until a submission completes: flushing per layer
+            // holds one layer's mip chain staged, not every layer's (268 MB of the nine 2048²
+            // textures of a VRoid avatar).
+            queue.submit([]);
+            device
+                .poll(wgpu::PollType::wait_indefinitely())
+                .map_err(|e| RenderError::Device(e.to_string()))?;
         }
-    }
+        Ok(())
+    })?;
     let view = texture.create_view(&wgpu::TextureViewDescriptor {
         dimension: Some(wgpu::TextureViewDimension::D2Array),
         ..Default::default()
     });
-    device.create_bind_group(&wgpu::BindGroupDescriptor {
+    Ok(device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("uniforms and textures"),
         layout,
         entries: &[
@@ -674,7 +701,33 @@ fn textures_bind_group(
                 resource: wgpu::BindingResource::Sampler(sampler),
             },
         ],
-    })
+    }))
+}
+
+/// The next mip level of `level`: each texel the mean of the 2 × 2 texels above it (of a side
+/// of odd length, the last texel counts twice), rounded. Written out because `image`'s
+/// resize filters, general-purpose, took half of a VRoid avatar's pose (nine 2048² textures).
+fn halved(level: &image::RgbaImage) -> image::RgbaImage {
+    let (w, h) = (level.width() as usize, level.height() as usize);
+    let (half_w, half_h) = ((w / 2).max(1), (h / 2).max(1));
+    let source = level.as_raw();
+    let mut out = vec![0u8; 4 * half_w * half_h];
+    for (y, row) in out.chunks_exact_mut(4 * half_w).enumerate() {
+        let above = &source[4 * w * (2 * y).min(h - 1)..][..4 * w];
+        let below = &source[4 * w * (2 * y + 1).min(h - 1)..][..4 * w];
+        for (x, texel) in row.chunks_exact_mut(4).enumerate() {
+            let (left, right) = (4 * (2 * x).min(w - 1), 4 * (2 * x + 1).min(w - 1));
+            for c in 0..4 {
+                let sum = above[left + c] as u32
+                    + above[right + c] as u32
+                    + below[left + c] as u32
+                    + below[right + c] as u32;
+                texel[c] = ((sum + 2) / 4) as u8;
+            }
+        }
+    }
+    image::RgbaImage::from_raw(half_w as u32, half_h as u32, out)
+        .expect("the buffer is sized for the image")
 }
 
 fn column_major(m: &Matrix4<f32>) -> [f32; 16] {

@@ -10,12 +10,12 @@ use crate::mesh::{Mesh, MorphTarget};
 use crate::rig::Rig;
 
 /// The rig of a character file: its glTF head when it names one (relative to the file), else
-/// the procedural head. Also returns glTF morph targets that are not blendshapes.
-pub fn load(file: &CharacterFile) -> Result<(Rig, Vec<String>), Diagnostic> {
+/// the procedural head. Also returns what the glTF import noted about the file's morph targets.
+pub fn load(file: &CharacterFile) -> Result<(Rig, crate::gltf_head::ImportNotes), Diagnostic> {
     match &file.spec.gltf {
         Some(gltf) => {
             let base = file.path.parent().unwrap_or(std::path::Path::new("."));
-            let (mut head, ignored) =
+            let (mut head, notes) =
                 crate::gltf_head::load_head(gltf, &file.spec.aliases, &base.join(&gltf.file))?;
             if gltf.scale.is_none() {
                 let pivot = head.head.as_mut().map(|h| &mut h.pivot);
@@ -23,9 +23,9 @@ pub fn load(file: &CharacterFile) -> Result<(Rig, Vec<String>), Diagnostic> {
             }
             let mut rig = Rig::from_parts(&file.spec, head.rest, head.targets, head.landmarks);
             rig.head_bone = head.head;
-            Ok((rig, ignored))
+            Ok((rig, notes))
         }
-        None => Ok((Rig::procedural(&file.spec), vec![])),
+        None => Ok((Rig::procedural(&file.spec), Default::default())),
     }
 }
 

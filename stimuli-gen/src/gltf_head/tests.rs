@@ -10,10 +10,10 @@ fn load_rig(
     gltf: &GltfMesh,
     path: &Path,
 ) -> Result<(Rig, Vec<String>), Diagnostic> {
-    load_head(gltf, &spec.aliases, path).map(|(head, ignored)| {
+    load_head(gltf, &spec.aliases, path).map(|(head, notes)| {
         (
             Rig::from_parts(spec, head.rest, head.targets, head.landmarks),
-            ignored,
+            notes.not_blendshapes,
         )
     })
 }
@@ -183,10 +183,10 @@ fn exporters_names_and_the_characters_aliases_are_matched() {
 }
 
 /// Two targets of one mesh that resolve to the same shape (a VRoid file's
-/// `Fcl_EYE_Close_L` beside its `eyeBlinkLeft`) make one shape: its vertices sorted and
-/// listed once, each with the sum of both deltas.
+/// `Fcl_EYE_Close_L` beside its `eyeBlinkLeft`): the exact name is the shape, the other is
+/// passed over and said to be, and nothing is summed.
 #[test]
-fn two_targets_of_one_shape_are_merged_in_vertex_order() {
+fn of_two_versions_of_one_shape_the_exact_name_is_the_shape() {
     let (spec, rig, glb) = juno_glb();
     let twice = edited(&glb, |json| {
         let names = json["meshes"][0]["extras"]["targetNames"]
@@ -199,32 +199,25 @@ fn two_targets_of_one_shape_are_merged_in_vertex_order() {
         }
     });
     let (dir, path, gltf) = written("mien-gltf-twice", &twice, &rig);
-    let (back, _) = load_rig(&spec, &gltf, &path).unwrap();
-    let blink = &back.targets[crate::arkit::shape_index("eyeBlinkLeft").unwrap()];
-    assert!(
-        blink.vertices.windows(2).all(|w| w[0] < w[1]),
-        "sorted, once each"
+    let (head, notes) = load_head(&gltf, &spec.aliases, &path).unwrap();
+    let blink = crate::arkit::shape_index("eyeBlinkLeft").unwrap();
+    assert_eq!(
+        head.targets[blink], rig.targets[blink],
+        "one target, not a sum"
     );
-    let dense = |t: &MorphTarget| -> std::collections::BTreeMap<u32, [f32; 3]> {
-        t.vertices
-            .iter()
-            .copied()
-            .zip(t.deltas.iter().copied())
-            .collect()
-    };
-    let (a, b) = (
-        dense(&rig.targets[crate::arkit::shape_index("eyeBlinkLeft").unwrap()]),
-        dense(&rig.targets[crate::arkit::shape_index("eyeLookDownLeft").unwrap()]),
+    let choice = notes
+        .choices
+        .iter()
+        .find(|c| c.shape == "eyeBlinkLeft")
+        .expect("the choice is reported");
+    assert_eq!(
+        choice.chosen.as_ref().map(|c| c.0.as_str()),
+        Some("eyeBlinkLeft")
     );
-    for (v, d) in blink.vertices.iter().zip(&blink.deltas) {
-        let want: Vec<f32> = (0..3)
-            .map(|k| a.get(v).map_or(0.0, |x| x[k]) + b.get(v).map_or(0.0, |x| x[k]))
-            .collect();
-        assert!(
-            (0..3).all(|k| (d[k] - want[k]).abs() < 1e-5),
-            "{v}: {d:?} for {want:?}"
-        );
-    }
+    assert_eq!(
+        choice.passed_over,
+        [("Fcl_EYE_Close_L".to_owned(), PassedOver::AnotherVersion)]
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -335,8 +328,8 @@ fn every_mesh_of_the_scene_is_placed_by_its_nodes_and_skin() {
         max_vertices: None,
         head_joint: None,
     };
-    let (head, ignored) = load_head(&gltf, &Default::default(), &path).unwrap();
-    assert!(ignored.is_empty());
+    let (head, notes) = load_head(&gltf, &Default::default(), &path).unwrap();
+    assert!(notes.not_blendshapes.is_empty());
     let close = |a: [f32; 3], b: [f32; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5);
     let expected = [
         // static: translated (0, 0, −1) + (2, 0, 0), scaled 2
@@ -442,7 +435,10 @@ fn every_mesh_of_the_scene_is_placed_by_its_nodes_and_skin() {
     );
     assert_eq!(head.rest.textures.len(), 1);
     assert_eq!(head.rest.textures[0].dimensions(), (2, 1));
-    assert_eq!(head.rest.textures[0].get_pixel(1, 0).0, [0, 0, 255, 255]);
+    assert_eq!(
+        head.rest.textures[0].pixels().unwrap().get_pixel(1, 0).0,
+        [0, 0, 255, 255]
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -499,9 +495,9 @@ fn web_avatar(name: &str) -> (ImportedHead, Vec<String>, serde_json::Value) {
         max_vertices: None,
         head_joint: None,
     };
-    let (head, ignored) =
+    let (head, notes) =
         load_head(&gltf, &Default::default(), &path).unwrap_or_else(|e| panic!("{e}"));
-    (head, ignored, glb_json(&path))
+    (head, notes.not_blendshapes, glb_json(&path))
 }
 
 /// The web-avatar fixtures (`tests/data/web-avatar/make.sh`: juno exported, textured
@@ -632,7 +628,8 @@ fn quantized_sparse_meshopt_and_webp_files_read_as_their_source() {
         assert!(worst[2] < 0.01, "{name}: {worst:?}");
         assert_eq!(head.rest.textures.len(), 1, "{name}");
         assert_eq!(
-            head.rest.textures[0], source.rest.textures[0],
+            head.rest.textures[0].pixels().unwrap(),
+            source.rest.textures[0].pixels().unwrap(),
             "{name}: lossless"
         );
     }

@@ -3,7 +3,7 @@ use super::*;
 /// `mesh` rendered at 64 px facing the camera (flat normals), as a pixel reader.
 fn rendered(mesh: &crate::mesh::Mesh) -> impl Fn(usize, usize) -> [u8; 3] + use<> {
     let mut renderer = Renderer::new(64).unwrap();
-    renderer.set_mesh(mesh);
+    renderer.set_mesh(mesh).unwrap();
     let normals = vec![[0.0, 0.0, 1.0]; mesh.positions.len()];
     let rgb = renderer
         .render(
@@ -42,7 +42,7 @@ fn a_textured_mesh_shows_its_texture() {
         indices: vec![0, 1, 2, 0, 2, 3],
         uvs: vec![[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]],
         texture_of: vec![1; 4],
-        textures: vec![std::sync::Arc::new(texture)],
+        textures: vec![std::sync::Arc::new(texture.into())],
         alpha_of: vec![],
     };
     let pixel = rendered(&mesh);
@@ -84,8 +84,8 @@ fn blended_surfaces_are_drawn_far_to_near_and_masks_cut_out() {
         }
         mesh.indices.extend([0, 1, 2, 0, 2, 3].map(|i| i + base));
     };
-    let opaque_white =
-        std::sync::Arc::new(image::RgbaImage::from_pixel(2, 1, image::Rgba([255; 4])));
+    let opaque_white: std::sync::Arc<crate::texture::Texture> =
+        std::sync::Arc::new(image::RgbaImage::from_pixel(2, 1, image::Rgba([255; 4])).into());
     let half = Alpha::Blend { opacity: 0.5 };
     let mut blended = Mesh {
         textures: vec![opaque_white.clone()],
@@ -97,9 +97,12 @@ fn blended_surfaces_are_drawn_far_to_near_and_masks_cut_out() {
     assert!(centre[1] > centre[2] + 20, "green over blue: {centre:?}");
 
     // A mask: the texture's left texel is transparent, so the red quad behind shows there.
-    let cut = std::sync::Arc::new(image::RgbaImage::from_fn(2, 1, |x, _| {
-        image::Rgba(if x == 0 { [255, 255, 255, 0] } else { [255; 4] })
-    }));
+    let cut = std::sync::Arc::new(
+        image::RgbaImage::from_fn(2, 1, |x, _| {
+            image::Rgba(if x == 0 { [255, 255, 255, 0] } else { [255; 4] })
+        })
+        .into(),
+    );
     let mut masked = Mesh {
         textures: vec![cut],
         ..Mesh::default()
@@ -124,4 +127,18 @@ fn blended_surfaces_are_drawn_far_to_near_and_masks_cut_out() {
         right[2] > 100 && right[0] < 40,
         "kept: the blue mask, {right:?}"
     );
+}
+
+#[test]
+fn a_mip_level_is_the_mean_of_each_two_by_two() {
+    let level = image::RgbaImage::from_fn(3, 2, |x, y| {
+        image::Rgba([10 * x as u8, 100 * y as u8, 3, 255 - x as u8])
+    });
+    let half = halved(&level);
+    // An odd side's last column is left to the level below it, as a 2 × 2 box drops it.
+    assert_eq!(half.dimensions(), (1, 1));
+    // (0 + 10 + 0 + 10) / 4, (0 + 0 + 100 + 100) / 4, 3, (255 + 254 + 255 + 254) / 4 rounded.
+    assert_eq!(half.get_pixel(0, 0).0, [5, 50, 3, 255]);
+    let one = image::RgbaImage::from_pixel(1, 1, image::Rgba([7; 4]));
+    assert_eq!(halved(&one).get_pixel(0, 0).0, [7; 4]);
 }
