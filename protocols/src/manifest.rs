@@ -57,6 +57,25 @@ pub struct StimulusEntry {
     pub fps: Option<f64>,
     pub duration_s: Option<f64>,
     pub apex_frame: Option<u32>,
+    /// A clip's sound track, where the render muxed the performer's voice into it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub audio: Option<ClipAudio>,
+}
+
+/// The sound of a rendered clip: where it came from and how it is coded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipAudio {
+    /// The recording, as the render found it beside the performance.
+    pub source: String,
+    /// `aac-lc`.
+    pub codec: String,
+    pub sample_rate: u32,
+    pub channels: u16,
+    /// Where in the recording the clip's first frame is, and how long the span is (the
+    /// clip's own duration).
+    pub start_s: f64,
+    pub duration_s: f64,
 }
 
 impl Manifest {

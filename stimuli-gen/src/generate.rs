@@ -216,6 +216,7 @@ fn performance_for(
             let mut p = performance::load(&path, options.fps)?;
             p.frames.truncate(options.frames.max(1));
             p.apex_frame = p.apex_frame.min(p.frames.len() - 1);
+            p.voice = crate::audio::voice_of(&path, p.frames.len() as f64 / options.fps)?;
             p
         }
         (None, source) => {
@@ -580,11 +581,16 @@ pub fn render_protocol(
                 (png(&apex_rgb, options.size)?, 1, None, None)
             } else if file.ends_with(".mp4") {
                 let n = rgb_frames.len();
+                let duration = n as f64 / options.fps;
+                let sound = match &performance.voice {
+                    Some(voice) => Some(voice.clip_track(duration)?),
+                    None => None,
+                };
                 (
-                    video::encode_mp4(&rgb_frames, options.size, options.fps)?,
+                    video::encode_mp4(&rgb_frames, options.size, options.fps, sound.as_ref())?,
                     n as u32,
                     Some(options.fps),
-                    Some(n as f64 / options.fps),
+                    Some(duration),
                 )
             } else {
                 bail!("stimulus file `{file}`: stimuli-gen writes .png images and .mp4 clips");
@@ -599,6 +605,9 @@ pub fn render_protocol(
                 fps,
                 duration_s: duration,
                 apex_frame: Some(performance.apex_frame as u32),
+                audio: (performance.voice.as_ref())
+                    .filter(|_| file.ends_with(".mp4"))
+                    .map(|voice| voice.clip_audio(frames as f64 / options.fps)),
             });
         }
         sheet.push(contact_sheet::Tile {

@@ -6,6 +6,7 @@
 //! data; [`render`], [`video`] and [`generate`] are the GPU and disk shells.
 
 pub mod arkit;
+pub mod audio;
 pub mod auto_landmarks;
 pub mod camera;
 pub mod cast;

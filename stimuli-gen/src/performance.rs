@@ -29,6 +29,9 @@ pub struct Performance {
     pub frames: Vec<PerformanceFrame>,
     /// The frame an image stimulus shows: the expression's apex.
     pub apex_frame: usize,
+    /// The performer's voice, from the first frame on (`audio::beside` the performance's
+    /// file); `None` for a silent one, as every built-in is.
+    pub voice: Option<std::sync::Arc<crate::audio::Recording>>,
 }
 
 /// The seven emotions of the reference study, in protocol order.
@@ -477,6 +480,7 @@ pub fn synthesize(
         fps,
         frames: out,
         apex_frame,
+        voice: None,
     })
 }
 
@@ -729,6 +733,7 @@ pub fn from_csv(path: &Path, text: &str, fps: f64) -> Result<Performance, Diagno
         fps,
         frames,
         apex_frame,
+        voice: None,
     })
 }
 

@@ -1,7 +1,8 @@
 //! H.264 MP4 clips: openh264 (Cisco's encoder, built from source) and muxide (a pure-Rust MP4
-//! muxer). One coded frame per rendered frame, constant frame rate, yuv420p.
+//! muxer). One coded frame per rendered frame, constant frame rate, yuv420p; with a
+//! performance's voice, an AAC-LC track (`audio`) starting with the first frame.
 
-use muxide::api::{MuxerBuilder, VideoCodec};
+use muxide::api::{AacProfile, AudioCodec, MuxerBuilder, VideoCodec};
 use openh264::OpenH264API;
 use openh264::encoder::{
     BitRate, Encoder, EncoderConfig, FrameRate, FrameType, IntraFramePeriod, RateControlMode,
@@ -23,8 +24,13 @@ pub enum VideoError {
     },
 }
 
-/// Encodes RGB8 frames (`size`², even) to an MP4 in memory.
-pub fn encode_mp4(frames: &[Vec<u8>], size: u32, fps: f64) -> Result<Vec<u8>, VideoError> {
+/// Encodes RGB8 frames (`size`², even) to an MP4 in memory, with `audio` as its sound track.
+pub fn encode_mp4(
+    frames: &[Vec<u8>],
+    size: u32,
+    fps: f64,
+    audio: Option<&crate::audio::AacTrack>,
+) -> Result<Vec<u8>, VideoError> {
     let config = EncoderConfig::new()
         .bitrate(BitRate::from_bps(2_000_000))
         .max_frame_rate(FrameRate::from_hz(fps as f32))
@@ -33,10 +39,29 @@ pub fn encode_mp4(frames: &[Vec<u8>], size: u32, fps: f64) -> Result<Vec<u8>, Vi
         .intra_frame_period(IntraFramePeriod::from_num_frames(fps.round() as u32));
     let mut encoder = Encoder::with_api_config(OpenH264API::from_source(), config)
         .map_err(|e| VideoError::Encode(e.to_string()))?;
-    let mut muxer = MuxerBuilder::new(Vec::<u8>::new())
-        .video(VideoCodec::H264, size, size, fps)
+    let mut builder = MuxerBuilder::new(Vec::<u8>::new()).video(VideoCodec::H264, size, size, fps);
+    if let Some(track) = audio {
+        builder = builder.audio(
+            AudioCodec::Aac(AacProfile::Lc),
+            track.sample_rate,
+            track.channels,
+        );
+    }
+    let mut muxer = builder
         .build()
         .map_err(|e| VideoError::Mux(e.to_string()))?;
+    // Sound frames are written as the video reaches them, interleaved.
+    let mut sound = audio
+        .map(|t| {
+            let frame_s = crate::audio::AAC_FRAME as f64 / t.sample_rate as f64;
+            t.frames
+                .iter()
+                .enumerate()
+                .map(move |(k, f)| (k as f64 * frame_s, f))
+        })
+        .into_iter()
+        .flatten()
+        .peekable();
     let side = size as usize;
     let mut yuv = YUVBuffer::new(side, side);
     for (index, rgb) in frames.iter().enumerate() {
@@ -60,8 +85,19 @@ pub fn encode_mp4(frames: &[Vec<u8>], size: u32, fps: f64) -> Result<Vec<u8>, Vi
                 "frame {index} produced no data"
             )));
         }
+        let pts = index as f64 / fps;
         muxer
-            .write_video(index as f64 / fps, &access_unit, keyframe)
+            .write_video(pts, &access_unit, keyframe)
+            .map_err(|e| VideoError::Mux(e.to_string()))?;
+        while let Some((at, frame)) = sound.next_if(|(at, _)| *at < pts + 1.0 / fps) {
+            muxer
+                .write_audio(at, frame)
+                .map_err(|e| VideoError::Mux(e.to_string()))?;
+        }
+    }
+    for (at, frame) in sound {
+        muxer
+            .write_audio(at, frame)
             .map_err(|e| VideoError::Mux(e.to_string()))?;
     }
     muxer
@@ -146,10 +182,10 @@ mod tests {
                     .collect()
             })
             .collect();
-        let mp4_bytes = encode_mp4(&frames, size, 24.0).unwrap();
+        let mp4_bytes = encode_mp4(&frames, size, 24.0, None).unwrap();
         assert_eq!(
             mp4_bytes,
-            encode_mp4(&frames, size, 24.0).unwrap(),
+            encode_mp4(&frames, size, 24.0, None).unwrap(),
             "deterministic"
         );
         let (w, h, fps, decoded) = decode(&mp4_bytes);
@@ -168,7 +204,7 @@ mod tests {
 
     #[test]
     fn a_wrong_sized_frame_is_refused() {
-        let err = encode_mp4(&[vec![0; 10]], 16, 24.0).unwrap_err();
+        let err = encode_mp4(&[vec![0; 10]], 16, 24.0, None).unwrap_err();
         assert!(matches!(err, VideoError::FrameSize { index: 0, .. }));
     }
 }

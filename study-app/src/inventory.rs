@@ -308,6 +308,7 @@ fn look_at(
                 fps,
                 duration_s,
                 apex_frame: None,
+                audio: None,
             });
         }
         (Err(message), _) | (_, Err(message)) => {

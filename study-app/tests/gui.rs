@@ -55,6 +55,7 @@ fn write_stimuli(dir: &std::path::Path, protocol: &protocols::Protocol) {
             fps: None,
             duration_s: None,
             apex_frame: None,
+            audio: None,
         });
     }
     write_manifest(dir, protocol, stimuli);
@@ -467,7 +468,7 @@ fn write_clips(
         let frames: Vec<Vec<u8>> = (0..12u8).map(|f| vec![f * 20; 32 * 32 * 3]).collect();
         std::fs::write(
             &path,
-            stimuli_gen::video::encode_mp4(&frames, 32, 24.0).unwrap(),
+            stimuli_gen::video::encode_mp4(&frames, 32, 24.0, None).unwrap(),
         )
         .unwrap();
         stimuli.push(protocols::manifest::StimulusEntry {
@@ -479,6 +480,7 @@ fn write_clips(
             fps: Some(24.0),
             duration_s: Some(0.5),
             apex_frame: Some(6),
+            audio: None,
         });
     }
     write_manifest(dir, protocol, stimuli);

@@ -40,7 +40,7 @@ fn write_clips(dir: &Path, protocol: &protocols::Protocol) {
             let frames: Vec<Vec<u8>> = (0..12u8).map(|f| vec![shade + f; 32 * 32 * 3]).collect();
             std::fs::write(
                 &path,
-                stimuli_gen::video::encode_mp4(&frames, 32, 24.0).unwrap(),
+                stimuli_gen::video::encode_mp4(&frames, 32, 24.0, None).unwrap(),
             )
             .unwrap();
             stimuli.push(protocols::manifest::StimulusEntry {
@@ -52,6 +52,7 @@ fn write_clips(dir: &Path, protocol: &protocols::Protocol) {
                 fps: Some(24.0),
                 duration_s: Some(0.5),
                 apex_frame: Some(6),
+                audio: None,
             });
         }
     }

@@ -174,6 +174,7 @@ fn base() -> Base {
                     fps: None,
                     duration_s: None,
                     apex_frame: None,
+                    audio: None,
                 },
             );
         }
