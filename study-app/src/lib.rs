@@ -12,6 +12,7 @@ pub mod hash;
 pub mod inventory;
 pub mod launch;
 pub mod media;
+pub mod online;
 pub mod runner;
 pub mod sequence;
 pub mod session;

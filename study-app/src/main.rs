@@ -102,6 +102,19 @@ enum Command {
         #[arg(long)]
         check: bool,
     },
+    /// Run the study online: an HTTP server whose participant page runs the protocol in
+    /// participants' browsers, every trial stored in SQLite before the page hears back.
+    Serve(study_app::online::cli::ServeArgs),
+    /// Write an online study's database as the lab's results layout (sub-*/…_trials.csv,
+    /// sidecars, participants.tsv), so `analysis report` reads it as lab data.
+    Export {
+        /// The study database `serve` wrote.
+        #[arg(long)]
+        db: PathBuf,
+        /// Results folder (sessions go to <out>/<study>/sub-<id>/).
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+    },
     /// Rebuild <results>/<study>/participants.tsv from every session's questionnaire answers
     /// (after merging folders from several computers).
     Participants {
@@ -165,6 +178,8 @@ fn run(cli: Cli) -> Result<(), String> {
             csv,
         }) => plan(&protocol, participants, seed, json, csv),
         Some(Command::Stimuli { stimuli, check }) => stimuli_command(&protocol, &stimuli, check),
+        Some(Command::Serve(args)) => study_app::online::cli::serve(protocol, args),
+        Some(Command::Export { db, out }) => study_app::online::cli::export(&protocol, &db, &out),
         Some(Command::Participants { results }) => {
             let written = study_app::storage::questionnaires::write_participants_tsv(
                 &results.join(&protocol.study.id),

@@ -1,0 +1,113 @@
+//! `study-app export`: the study database as the lab's results. Each web session is written
+//! through the lab's own storage (`storage::open_with`, `Store::append`, …), so its
+//! `sub-<id>/…_trials.csv`, sidecar, session file and questionnaire file are exactly what a
+//! lab session of the protocol writes and `analysis report` reads them alike; beside them
+//! `online_sessions.tsv` says which participants took part online, their session's state and
+//! their study link's parameters. An export again adds only what is new: a session exported
+//! whole is left alone, one exported in part gets its later rows.
+
+use std::path::{Path, PathBuf};
+
+use protocols::Protocol;
+use protocols::questionnaire::Answer;
+
+use super::db::Database;
+use crate::runner::store::SessionStore;
+use crate::storage::{self, Consent, SessionFile};
+
+/// What an export wrote.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Exported {
+    /// Sessions written or brought up to date, and rows added.
+    pub sessions: usize,
+    pub rows: usize,
+    /// Sessions with nothing to export (declined before the consent).
+    pub empty: usize,
+    pub table: PathBuf,
+}
+
+/// Writes every session of `db` under `results/<study>/`.
+pub fn export(db: &Database, protocol: &Protocol, results: &Path) -> Result<Exported, String> {
+    let mut exported = Exported::default();
+    let study_dir = results.join(&protocol.study.id);
+    let mut table = String::from("participant_id\tonline\tstate\tcreated_utc\tslot\tlink\n");
+    for token in db.tokens().map_err(|e| e.to_string())? {
+        let Some(row) = db.session(&token).map_err(|e| e.to_string())? else {
+            continue;
+        };
+        let link = serde_json::to_string(&row.link).unwrap_or_default();
+        table.push_str(&format!(
+            "{}\t1\t{}\t{}\t{}\t{}\n",
+            row.participant_id,
+            row.state.as_str(),
+            row.created_utc,
+            row.slot,
+            link.replace('\t', " ")
+        ));
+        let Some((given_utc, text_sha256)) = row.consent.clone() else {
+            exported.empty += 1;
+            continue;
+        };
+        let trials = db.trials(&token).map_err(|e| e.to_string())?;
+        let questionnaires = db.questionnaires(&token).map_err(|e| e.to_string())?;
+        let complete = trials.len() >= row.schedule.trials.len();
+        // Exported whole already: left alone (a complete session is never reopened).
+        if complete
+            && storage::recorded_rows(results, &protocol.study.id, &row.participant_id, "1")
+                .is_some_and(|n| n >= trials.len())
+        {
+            continue;
+        }
+        let file = SessionFile {
+            study_id: protocol.study.id.clone(),
+            protocol_sha256: protocol.sha256.clone(),
+            app_version: crate::APP_VERSION.into(),
+            participant_id: row.participant_id.clone(),
+            session_id: "1".into(),
+            created_utc: row.created_utc.clone(),
+            condition_override: None,
+            pilot: false,
+            schedule: row.schedule.clone(),
+            consent: Some(Consent {
+                given_utc,
+                text_sha256,
+            }),
+            display: None,
+        };
+        let mut store = storage::open_with(results, protocol, file, true)
+            .map_err(|e| format!("participant {}: {e}", row.participant_id))?;
+        let answered = store.answered_questionnaires().map_err(|e| e.to_string())?;
+        for stored in &questionnaires {
+            if answered.contains(&stored.id) {
+                continue;
+            }
+            let Some(questionnaire) = protocol.questionnaires.iter().find(|q| q.id == stored.id)
+            else {
+                continue;
+            };
+            // The stored cells, as the lab's file writes each answer (`Answer::to_cell`).
+            let answers: Vec<Option<Answer>> = stored
+                .cells
+                .iter()
+                .map(|c| c.clone().map(Answer::Text))
+                .collect();
+            store
+                .record_questionnaire(protocol, questionnaire, &answers, &stored.completed_utc)
+                .map_err(|e| e.to_string())?;
+        }
+        for record in trials.iter().skip(store.recorded_trials()) {
+            store.append(record).map_err(|e| e.to_string())?;
+            exported.rows += 1;
+        }
+        exported.sessions += 1;
+    }
+    std::fs::create_dir_all(&study_dir).map_err(|e| format!("{}: {e}", study_dir.display()))?;
+    let table_path = study_dir.join("online_sessions.tsv");
+    std::fs::write(&table_path, table).map_err(|e| format!("{}: {e}", table_path.display()))?;
+    if !protocol.questionnaires.is_empty() {
+        storage::questionnaires::write_participants_tsv(&study_dir, protocol)
+            .map_err(|e| e.to_string())?;
+    }
+    exported.table = table_path;
+    Ok(exported)
+}

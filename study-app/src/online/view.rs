@@ -1,0 +1,176 @@
+//! What the participant page is told, as JSON: the study once (the protocol's texts,
+//! questions, questionnaires and timeline, as the protocol file gave them) and, after every
+//! event, the session's screen — for a trial its stimuli's addresses and this participant's
+//! option orders — with how many trials the server holds. Pure.
+
+use std::collections::BTreeMap;
+
+use protocols::Protocol;
+use serde::Serialize;
+
+use crate::session::{Screen, Session};
+
+/// The study as the page runs it.
+#[derive(Debug, Serialize)]
+pub struct StudyView<'p> {
+    pub study_id: &'p str,
+    pub title: &'p str,
+    pub texts: &'p protocols::texts::Texts,
+    pub questions: &'p [protocols::model::Question],
+    pub questionnaires: &'p [protocols::questionnaire::Questionnaire],
+    pub timeline: &'p protocols::texts::Timeline,
+    pub break_message: Option<&'p str>,
+    /// How many font files the protocol names (served as `/fonts/0`, `/fonts/1`, …).
+    pub fonts: usize,
+}
+
+impl<'p> StudyView<'p> {
+    pub fn of(protocol: &'p Protocol) -> Self {
+        Self {
+            study_id: &protocol.study.id,
+            title: &protocol.study.title,
+            texts: &protocol.texts,
+            questions: &protocol.questions,
+            questionnaires: &protocol.questionnaires,
+            timeline: &protocol.timeline,
+            break_message: protocol.breaks.as_ref().map(|b| b.message.as_str()),
+            fonts: protocol.texts.fonts.len(),
+        }
+    }
+}
+
+/// One stimulus of a trial: its address on the server and whether it is a clip.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StimulusView {
+    pub url: String,
+    pub clip: bool,
+}
+
+/// The session's screen.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "screen", rename_all = "snake_case")]
+pub enum ScreenView {
+    Consent,
+    Instructions {
+        page: usize,
+        last: bool,
+    },
+    Questionnaire {
+        index: usize,
+    },
+    Trial {
+        index: usize,
+        /// Its number within its phase, and the phase's length.
+        number: usize,
+        of: usize,
+        practice: bool,
+        stimuli: Vec<StimulusView>,
+        /// Question id → this participant's on-screen option order.
+        option_orders: BTreeMap<String, Vec<String>>,
+    },
+    AfterPractice,
+    Break {
+        done: usize,
+        total: usize,
+    },
+    End,
+    /// The participant declined, or the session was ended.
+    Closed,
+}
+
+/// The state the page draws.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SessionView {
+    #[serde(flatten)]
+    pub screen: ScreenView,
+    /// Trials the server holds, and the session's total.
+    pub stored: usize,
+    pub trials: usize,
+    /// Where the page sends the participant once the session is over: only when every row
+    /// is stored (the study link's completion address, its codes filled in).
+    pub redirect: Option<String>,
+    /// A questionnaire page's problems by field, in the participant's words.
+    pub problems: Vec<(usize, String)>,
+}
+
+/// The address of a stimulus file (relative to the stimulus folder): each path segment
+/// percent-encoded under `/media/`.
+pub fn media_url(file: &str) -> String {
+    let mut url = String::from("/media");
+    for segment in file.split('/') {
+        url.push('/');
+        for b in segment.bytes() {
+            if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
+                url.push(b as char);
+            } else {
+                url.push_str(&format!("%{b:02X}"));
+            }
+        }
+    }
+    url
+}
+
+/// The screen of `session` (closed once `withdrawn`).
+pub fn screen_view(session: &Session, withdrawn: bool) -> ScreenView {
+    if withdrawn {
+        return ScreenView::Closed;
+    }
+    let schedule = session.schedule();
+    match session.screen() {
+        Screen::Consent => ScreenView::Consent,
+        Screen::Instructions => {
+            let page = session.instruction_page();
+            ScreenView::Instructions {
+                page,
+                last: page + 1 >= session.protocol().texts.instructions.len(),
+            }
+        }
+        Screen::Questionnaire { index } => ScreenView::Questionnaire { index: *index },
+        Screen::Trial { index } => {
+            let trial = &schedule.trials[*index];
+            let of = schedule
+                .trials
+                .iter()
+                .filter(|t| t.is_practice == trial.is_practice)
+                .count();
+            ScreenView::Trial {
+                index: *index,
+                number: trial.trial_number,
+                of,
+                practice: trial.is_practice,
+                stimuli: trial
+                    .files()
+                    .into_iter()
+                    .map(|file| StimulusView {
+                        url: media_url(file),
+                        clip: crate::media::kind_of(file) == Some(crate::media::MediaKind::Clip),
+                    })
+                    .collect(),
+                option_orders: schedule.option_orders.clone(),
+            }
+        }
+        Screen::AfterPractice { .. } => ScreenView::AfterPractice,
+        Screen::Break { after_main, .. } => ScreenView::Break {
+            done: *after_main,
+            total: schedule.trials.iter().filter(|t| !t.is_practice).count(),
+        },
+        Screen::End => ScreenView::End,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stimulus_address_encodes_each_segment() {
+        assert_eq!(
+            media_url("clips/mira anger.mp4"),
+            "/media/clips/mira%20anger.mp4"
+        );
+        assert_eq!(
+            media_url("images/表情.png"),
+            "/media/images/%E8%A1%A8%E6%83%85.png"
+        );
+    }
+}

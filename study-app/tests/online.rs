@@ -1,0 +1,240 @@
+//! The study server over HTTP, driven as the participant page drives it (no browser): a
+//! session of the reference protocol from a Prolific-style link through consent,
+//! questionnaires, practice, breaks and every trial to the completion redirect; a retried
+//! trial stored once, a reload continuing where it was; the export written as the lab writes
+//! it; stimuli outside the folder and the progress view without its token refused.
+#![allow(clippy::unwrap_used)] // Test code: a failed unwrap is a failed test.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde_json::{Value, json};
+
+struct Client {
+    agent: ureq::Agent,
+    base: String,
+}
+
+impl Client {
+    fn new(base: &str) -> Self {
+        Self {
+            agent: ureq::Agent::config_builder()
+                .http_status_as_error(false)
+                .build()
+                .into(),
+            base: base.to_owned(),
+        }
+    }
+
+    fn get(&self, path: &str) -> (u16, String) {
+        let mut response = self
+            .agent
+            .get(format!("{}{path}", self.base))
+            .call()
+            .unwrap();
+        (
+            response.status().as_u16(),
+            response.body_mut().read_to_string().unwrap_or_default(),
+        )
+    }
+
+    fn post(&self, path: &str, body: &Value) -> (u16, Value) {
+        let mut response = self
+            .agent
+            .post(format!("{}{path}", self.base))
+            .send_json(body)
+            .unwrap();
+        let status = response.status().as_u16();
+        (
+            status,
+            response.body_mut().read_json().unwrap_or(Value::Null),
+        )
+    }
+}
+
+/// The page's answer to one trial: every question answered (a choice's first shown option, a
+/// scale's lowest point, a slider's middle) from 600 ms on, Continue at 1.5 s.
+fn answers(study: &Value, view: &Value) -> Value {
+    let inputs: Vec<Value> = study["questions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let value = match q["kind"].as_str().unwrap() {
+                "choice" => {
+                    let order = &view["option_orders"][q["id"].as_str().unwrap()];
+                    let first = order
+                        .get(0)
+                        .cloned()
+                        .unwrap_or_else(|| q["options"][0]["name"].clone());
+                    json!({ "option": first })
+                }
+                "scale" => json!({ "point": q["min"] }),
+                _ => json!({ "position": (q["min"].as_f64().unwrap() + q["max"].as_f64().unwrap()) / 2.0 }),
+            };
+            json!({ "kind": "answer", "question": i, "value": value, "at_ms": 600.0 + 100.0 * i as f64 })
+        })
+        .collect();
+    json!({ "event": "trial", "index": view["index"], "inputs": inputs, "end": { "kind": "continue", "at_ms": 1500.0 } })
+}
+
+/// The page's entries for a questionnaire: each field's first option, its lowest number, a
+/// word.
+fn entries(study: &Value, index: usize) -> Value {
+    let fields = study["questionnaires"][index]["fields"].as_array().unwrap();
+    Value::Array(
+        fields
+            .iter()
+            .map(|f| match f["kind"]["kind"].as_str().unwrap() {
+                "choice" => json!({ "choice": f["kind"]["options"][0]["name"] }),
+                "multiple" => json!({ "multiple": [f["kind"]["options"][0]["name"]] }),
+                "number" => {
+                    json!({ "text": f["kind"]["min"].as_f64().unwrap().ceil().to_string() })
+                }
+                _ => json!({ "text": "online" }),
+            })
+            .collect(),
+    )
+}
+
+#[test]
+fn a_reference_session_online_stores_every_row_once_and_exports_as_the_lab() {
+    let dir = common::temp("reference");
+    let protocol = protocols::miencap().unwrap();
+    common::write_stimuli(&dir.join("stimuli"), &protocol, 2);
+    let base = common::serve(
+        protocol.clone(),
+        &dir.join("stimuli"),
+        &dir.join("study.sqlite"),
+        "https://app.prolific.test/done?cc={code}&pid={PROLIFIC_PID}",
+    );
+    let client = Client::new(&base);
+    let (status, page) = client.get("/?PROLIFIC_PID=p1&STUDY_ID=s&SESSION_ID=x");
+    assert_eq!(status, 200);
+    assert!(page.contains("/app.js"), "{page}");
+    let study: Value = serde_json::from_str(&client.get("/api/study").1).unwrap();
+    let link = json!({ "link": { "PROLIFIC_PID": "p1", "STUDY_ID": "s", "SESSION_ID": "x" } });
+    let (status, mut view) = client.post("/api/sessions", &link);
+    assert_eq!(status, 200, "{view}");
+    let token = view["token"].as_str().unwrap().to_owned();
+    assert_eq!(token.len(), 32);
+    assert_eq!(view["screen"], "consent");
+    // The same participant's link again finds their session.
+    let (_, again) = client.post("/api/sessions", &link);
+    assert_eq!(again["token"], token.as_str());
+    let events = format!("/api/sessions/{token}/events");
+    let total = view["trials"].as_u64().unwrap() as usize;
+    let mut screens = BTreeMap::<String, usize>::new();
+    let mut steps = 0;
+    while view["screen"] != "end" {
+        steps += 1;
+        assert!(steps < 1000, "stuck on {view}");
+        *screens
+            .entry(view["screen"].as_str().unwrap().to_owned())
+            .or_default() += 1;
+        let event = match view["screen"].as_str().unwrap() {
+            "questionnaire" => {
+                json!({ "event": "questionnaire", "index": view["index"], "entries": entries(&study, view["index"].as_u64().unwrap() as usize) })
+            }
+            "trial" => answers(&study, &view),
+            _ => json!({ "event": "continue" }),
+        };
+        let (status, next) = client.post(&events, &event);
+        assert_eq!(status, 200, "{event} → {next}");
+        if view["screen"] == "trial" {
+            let index = view["index"].as_u64().unwrap();
+            assert_eq!(
+                next["stored"].as_u64().unwrap(),
+                index + 1,
+                "the row is stored before the answer"
+            );
+            if index == 5 {
+                // The same trial sent again (a retry after a lost answer): acknowledged, stored once.
+                let (status, retried) = client.post(&events, &event);
+                assert_eq!(status, 200);
+                assert_eq!(retried["stored"], next["stored"]);
+                // A reload: the page continues at the same trial.
+                let (status, resumed) = client.get(&format!("/api/sessions/{token}"));
+                assert_eq!(status, 200);
+                let resumed: Value = serde_json::from_str(&resumed).unwrap();
+                assert_eq!(resumed["screen"], next["screen"]);
+                assert_eq!(resumed["index"], next["index"]);
+            }
+        }
+        view = next;
+    }
+    assert_eq!(view["stored"].as_u64().unwrap() as usize, total);
+    assert_eq!(screens["trial"], total);
+    assert_eq!(
+        view["redirect"], "https://app.prolific.test/done?cc=C0MPLETE&pid=p1",
+        "the redirect, once every row is held"
+    );
+
+    // The experimenter's view needs its token.
+    let (status, _) = client.get("/api/progress");
+    assert_eq!(status, 401);
+    let mut progress = client
+        .agent
+        .get(format!("{base}/api/progress"))
+        .header("Authorization", "Bearer experimenter-token")
+        .call()
+        .unwrap();
+    let counts: Value = progress.body_mut().read_json().unwrap();
+    assert_eq!(counts["completed"], 1, "{counts}");
+
+    // Stimuli: served from the folder, nothing outside it.
+    let schedule_file = protocols::schedule(&protocol, protocol.randomization.seed, 0)
+        .unwrap()
+        .trials[0]
+        .stim_file
+        .clone();
+    assert_eq!(client.get(&format!("/media/{schedule_file}")).0, 200);
+    for path in [
+        "/media/../study.sqlite",
+        "/media/%2e%2e/study.sqlite",
+        "/media/manifest.json",
+        "/media/..%2fstudy.sqlite",
+    ] {
+        assert_eq!(client.get(path).0, 404, "{path}");
+    }
+
+    // The export: the lab's layout, the lab's header, every row once.
+    let results = dir.join("results");
+    let db = study_app::online::db::Database::open(&dir.join("study.sqlite"), &protocol).unwrap();
+    let exported = study_app::online::export::export(&db, &protocol, &results).unwrap();
+    assert_eq!((exported.sessions, exported.rows), (1, total));
+    let lab = dir.join("lab");
+    study_app::simulate::simulate(
+        &protocol,
+        &lab,
+        1,
+        protocol.randomization.seed,
+        std::time::Duration::ZERO,
+        None,
+    )
+    .unwrap();
+    let trials_csv = |root: &Path, id: &str| {
+        root.join(&protocol.study.id)
+            .join(format!("sub-{id}"))
+            .join(format!("sub-{id}_ses-1_trials.csv"))
+    };
+    let online_csv = std::fs::read_to_string(trials_csv(&results, "W0001")).unwrap();
+    let lab_csv = std::fs::read_to_string(trials_csv(&lab, "S01")).unwrap();
+    assert_eq!(
+        online_csv.lines().next(),
+        lab_csv.lines().next(),
+        "the lab's header"
+    );
+    let rows = protocols::record::rows_by_column(&online_csv).unwrap();
+    assert_eq!(rows.len(), total);
+    assert!(rows.iter().all(|r| r["participant_id"] == "W0001"));
+    let table = std::fs::read_to_string(&exported.table).unwrap();
+    assert!(table.contains("W0001\t1\tcompleted"), "{table}");
+    // Exported again: nothing new, nothing written twice.
+    let again = study_app::online::export::export(&db, &protocol, &results).unwrap();
+    assert_eq!((again.sessions, again.rows), (0, 0));
+    let _ = std::fs::remove_dir_all(&dir);
+}
