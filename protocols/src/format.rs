@@ -389,6 +389,7 @@ pub struct RawTexts {
     pub consent_title: Option<Str>,
     pub consent: Option<Str>,
     pub agree: Option<Str>,
+    pub decline: Option<Str>,
     pub instructions_title: Option<Str>,
     pub instructions: Option<Spanned<Vec<Str>>>,
     pub next: Option<Str>,

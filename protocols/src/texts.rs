@@ -18,6 +18,9 @@ pub struct Texts {
     pub consent: String,
     /// The consent button: what the participant agrees to.
     pub agree: String,
+    /// The button that does not agree (the participant page shows it where given; the study
+    /// server then sends the participant back with the declined code); `None`: no such button.
+    pub decline: Option<String>,
     pub instructions_title: String,
     /// One or more pages.
     pub instructions: Vec<String>,
@@ -99,6 +102,7 @@ impl Default for Texts {
             next: "Next".into(),
             begin: "Begin".into(),
             after_practice: None,
+            decline: None,
             continue_label: "Continue".into(),
             practice_label: "Practice trial".into(),
             optional_label: "(optional)".into(),

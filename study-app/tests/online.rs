@@ -238,3 +238,144 @@ fn a_reference_session_online_stores_every_row_once_and_exports_as_the_lab() {
     assert_eq!((again.sessions, again.rows), (0, 0));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Every screen of a session through the API, as the page answers them, from `view` to the
+/// end.
+fn complete(client: &Client, study: &Value, token: &str, mut view: Value) -> Value {
+    let events = format!("/api/sessions/{token}/events");
+    for _ in 0..1000 {
+        let event = match view["screen"].as_str().unwrap() {
+            "end" => return view,
+            "questionnaire" => {
+                json!({ "event": "questionnaire", "index": view["index"], "entries": entries(study, view["index"].as_u64().unwrap() as usize) })
+            }
+            "trial" => answers(study, &view),
+            _ => json!({ "event": "continue" }),
+        };
+        let (status, next) = client.post(&events, &event);
+        assert_eq!(status, 200, "{event} → {next}");
+        view = next;
+    }
+    panic!("the session did not end: {view}");
+}
+
+#[test]
+fn a_declined_consent_gets_its_code_and_questionnaires_reach_participants_tsv() {
+    let dir = common::temp("questionnaires");
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples");
+    let text = std::fs::read_to_string(examples.join("style-questionnaires.toml")).unwrap();
+    // The protocol's own decline button (in its language; none by default).
+    let text = text.replacen("[texts]\n", "[texts]\ndecline = \"No, thank you\"\n", 1);
+    std::fs::write(dir.join("protocol.toml"), text).unwrap();
+    let protocol = protocols::load(&dir.join("protocol.toml")).unwrap();
+    assert_eq!(protocol.texts.decline.as_deref(), Some("No, thank you"));
+    common::write_stimuli(&dir.join("stimuli"), &protocol, 2);
+    let base = common::serve(
+        protocol.clone(),
+        &dir.join("stimuli"),
+        &dir.join("study.sqlite"),
+        "https://app.prolific.test/done?cc={code}",
+    );
+    let client = Client::new(&base);
+    let study: Value = serde_json::from_str(&client.get("/api/study").1).unwrap();
+    assert_eq!(study["texts"]["decline"], "No, thank you");
+    // One participant declines: nothing stored, the declined code.
+    let (_, view) = client.post(
+        "/api/sessions",
+        &json!({ "link": { "PROLIFIC_PID": "no" } }),
+    );
+    let declined = view["token"].as_str().unwrap().to_owned();
+    let (status, closed) = client.post(
+        &format!("/api/sessions/{declined}/events"),
+        &json!({ "event": "decline" }),
+    );
+    assert_eq!(status, 200, "{closed}");
+    assert_eq!(closed["screen"], "closed");
+    assert_eq!(
+        closed["redirect"],
+        "https://app.prolific.test/done?cc=D3CLINED"
+    );
+    // Another takes part, questionnaires and all.
+    let (_, view) = client.post(
+        "/api/sessions",
+        &json!({ "link": { "PROLIFIC_PID": "yes" } }),
+    );
+    let token = view["token"].as_str().unwrap().to_owned();
+    let end = complete(&client, &study, &token, view);
+    assert_eq!(
+        end["redirect"],
+        "https://app.prolific.test/done?cc=C0MPLETE"
+    );
+    let db = study_app::online::db::Database::open(&dir.join("study.sqlite"), &protocol).unwrap();
+    let results = dir.join("results");
+    let exported = study_app::online::export::export(&db, &protocol, &results).unwrap();
+    assert_eq!((exported.sessions, exported.empty), (1, 1));
+    let participants =
+        std::fs::read_to_string(results.join(&protocol.study.id).join("participants.tsv")).unwrap();
+    let header: Vec<&str> = participants.lines().next().unwrap().split('\t').collect();
+    assert_eq!(header.last(), Some(&"online"), "{participants}");
+    let row = participants
+        .lines()
+        .find(|l| l.starts_with("sub-W0002"))
+        .unwrap();
+    assert!(row.ends_with("\t1"), "{row}");
+    let table = std::fs::read_to_string(&exported.table).unwrap();
+    assert!(table.contains("W0001\t1\tdeclined"), "{table}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_session_failing_the_attention_checks_gets_the_failed_code() {
+    let dir = common::temp("attention");
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples");
+    let protocol = protocols::load(&examples.join("catch-trials.toml")).unwrap();
+    let rule = protocol.report.exclusions.attention.clone().unwrap();
+    common::write_stimuli(&dir.join("stimuli"), &protocol, 2);
+    let base = common::serve(
+        protocol.clone(),
+        &dir.join("stimuli"),
+        &dir.join("study.sqlite"),
+        "https://app.prolific.test/done?cc={code}",
+    );
+    let client = Client::new(&base);
+    let db = study_app::online::db::Database::open(&dir.join("study.sqlite"), &protocol).unwrap();
+    let q = protocol
+        .questions
+        .iter()
+        .position(|q| q.id == rule.question)
+        .unwrap();
+    let options = protocol.questions[q].option_names();
+    // Attentive answers the checks right, inattentive always wrong; every other answer as the page.
+    for (pid, attentive, code) in [("a", true, "C0MPLETE"), ("b", false, "FA1LED")] {
+        let (_, mut view) =
+            client.post("/api/sessions", &json!({ "link": { "PROLIFIC_PID": pid } }));
+        let token = view["token"].as_str().unwrap().to_owned();
+        let schedule = db.session(&token).unwrap().unwrap().schedule;
+        let study: Value = serde_json::from_str(&client.get("/api/study").1).unwrap();
+        while view["screen"] != "end" {
+            let mut event = match view["screen"].as_str().unwrap() {
+                "trial" => answers(&study, &view),
+                "questionnaire" => {
+                    json!({ "event": "questionnaire", "index": view["index"], "entries": entries(&study, view["index"].as_u64().unwrap() as usize) })
+                }
+                _ => json!({ "event": "continue" }),
+            };
+            if view["screen"] == "trial" {
+                let trial = &schedule.trials[view["index"].as_u64().unwrap() as usize];
+                let right = trial.levels.get("emotion").cloned().unwrap_or_default();
+                let wrong = options.iter().find(|o| **o != right).unwrap().clone();
+                event["inputs"][q]["value"] =
+                    json!({ "option": if attentive { right } else { wrong } });
+            }
+            let (status, next) = client.post(&format!("/api/sessions/{token}/events"), &event);
+            assert_eq!(status, 200, "{next}");
+            view = next;
+        }
+        assert_eq!(
+            view["redirect"],
+            format!("https://app.prolific.test/done?cc={code}"),
+            "{pid}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

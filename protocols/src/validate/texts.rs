@@ -111,7 +111,17 @@ impl Validator<'_> {
             }
             texts.after_practice = Some(after.get_ref().clone());
         }
-        for button in [&t.agree, &t.next, &t.begin, &t.continue_label, &t.resume] {
+        if let Some(decline) = &t.decline {
+            texts.decline = Some(decline.get_ref().clone());
+        }
+        for button in [
+            &t.agree,
+            &t.decline,
+            &t.next,
+            &t.begin,
+            &t.continue_label,
+            &t.resume,
+        ] {
             if let Some(b) = button.as_ref().filter(|b| b.get_ref().trim().is_empty()) {
                 self.error(
                     b.span(),

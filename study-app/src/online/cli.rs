@@ -27,6 +27,14 @@ pub struct ServeArgs {
     /// The completion code `{code}` stands for.
     #[arg(long, default_value = "COMPLETED")]
     pub completed_code: String,
+    /// The code `{code}` stands for when a participant does not agree to the consent (the
+    /// page offers that where the protocol's `[texts] decline` is given).
+    #[arg(long, default_value = "DECLINED")]
+    pub declined_code: String,
+    /// The code when a finished session fails the protocol's attention checks
+    /// (`[exclusions] attention`).
+    #[arg(long, default_value = "FAILED_CHECKS")]
+    pub failed_code: String,
     /// The link parameter that names a participant (a second start resumes their session);
     /// `none`: every visit starts a new session.
     #[arg(long, default_value = "PROLIFIC_PID")]
@@ -62,6 +70,8 @@ pub fn serve(protocol: Protocol, args: ServeArgs) -> Result<(), String> {
         database: args.db,
         completion_url: args.completion_url,
         completed_code: args.completed_code,
+        declined_code: args.declined_code,
+        failed_code: args.failed_code,
         participant_parameter: (args.participant_parameter != "none")
             .then_some(args.participant_parameter),
         resume,

@@ -75,6 +75,8 @@ pub struct SessionRow {
 pub enum SessionState {
     Active,
     Completed,
+    /// The participant did not agree to the consent.
+    Declined,
     /// No heartbeat for longer than the slot's time: its slot went to someone else.
     Returned,
 }
@@ -84,6 +86,7 @@ impl SessionState {
         match self {
             SessionState::Active => "active",
             SessionState::Completed => "completed",
+            SessionState::Declined => "declined",
             SessionState::Returned => "returned",
         }
     }
@@ -91,6 +94,7 @@ impl SessionState {
     fn parse(text: &str) -> Self {
         match text {
             "completed" => SessionState::Completed,
+            "declined" => SessionState::Declined,
             "returned" => SessionState::Returned,
             _ => SessionState::Active,
         }

@@ -21,6 +21,8 @@ use crate::session::{SCREEN_ENTER_DELAY_S, Screen};
 pub enum PageEvent {
     /// The screen's button (agree, next, begin, continue after a break).
     Continue,
+    /// The consent's decline button: the session ends with nothing stored.
+    Decline,
     /// Questionnaire `index`'s page, submitted.
     Questionnaire {
         index: usize,
@@ -124,6 +126,13 @@ impl<S: SessionStore> Driven<S> {
                 }
                 self.at(self.now_s + SCREEN_ENTER_DELAY_S + 0.1)?;
                 self.runner.handle(Event::Continue)?;
+                Ok(())
+            }
+            PageEvent::Decline => {
+                if screen != Screen::Consent {
+                    return Err(DriveError::OtherScreen(screen_name(&screen)));
+                }
+                self.runner.handle(Event::Withdraw)?;
                 Ok(())
             }
             PageEvent::Questionnaire { index, entries } => match screen {

@@ -102,7 +102,7 @@ pub fn export(db: &Database, protocol: &Protocol, results: &Path) -> Result<Expo
         exported.sessions += 1;
     }
     std::fs::create_dir_all(&study_dir).map_err(|e| format!("{}: {e}", study_dir.display()))?;
-    let table_path = study_dir.join("online_sessions.tsv");
+    let table_path = study_dir.join(storage::questionnaires::ONLINE_SESSIONS);
     std::fs::write(&table_path, table).map_err(|e| format!("{}: {e}", table_path.display()))?;
     if !protocol.questionnaires.is_empty() {
         storage::questionnaires::write_participants_tsv(&study_dir, protocol)

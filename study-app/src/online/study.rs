@@ -25,6 +25,11 @@ pub struct ServeOptions {
     /// The completion address, with `{code}` and any `{PARAMETER}` of the study link.
     pub completion_url: Option<String>,
     pub completed_code: String,
+    /// The code of a participant who did not agree to the consent.
+    pub declined_code: String,
+    /// The code of a participant whose finished session fails the protocol's attention
+    /// checks (`[exclusions] attention`, as `analysis report` will exclude them).
+    pub failed_code: String,
     /// The link parameter naming the participant (`PROLIFIC_PID`): a second start with the
     /// same value resumes their session (single-use links); `None`: every start is new.
     pub participant_parameter: Option<String>,
@@ -254,7 +259,17 @@ impl Study {
                 if row.state != SessionState::Completed {
                     self.db.set_state(&row.token, SessionState::Completed)?;
                 }
-                Some(&self.options.completed_code)
+                if failed_attention(&self.protocol, &self.db.trials(&row.token)?) {
+                    Some(&self.options.failed_code)
+                } else {
+                    Some(&self.options.completed_code)
+                }
+            }
+            ScreenView::Closed if !session.consent_given() => {
+                if row.state != SessionState::Declined {
+                    self.db.set_state(&row.token, SessionState::Declined)?;
+                }
+                Some(&self.options.declined_code)
             }
             _ => None,
         };
@@ -278,6 +293,45 @@ impl Study {
     pub fn apply(&self, token: &str, event: PageEvent) -> Result<SessionView, StudyError> {
         self.with_session(token, false, |driven| driven.apply(event))
     }
+}
+
+/// Whether a session's rows fail the protocol's attention checks: of its main trials of the
+/// check sets, the share whose choice is the correct factor's level (an unanswered one
+/// counts as failed) below the rule's minimum — as `analysis report`'s exclusions score it.
+pub fn failed_attention(protocol: &Protocol, rows: &[protocols::record::TrialRecord]) -> bool {
+    use protocols::model::QuestionKind;
+    use protocols::record::ResponseValue;
+    let Some(rule) = &protocol.report.exclusions.attention else {
+        return false;
+    };
+    let Some((q, question)) = protocol
+        .questions
+        .iter()
+        .enumerate()
+        .find(|(_, q)| q.id == rule.question)
+    else {
+        return false;
+    };
+    let QuestionKind::Choice {
+        correct_factor: Some(factor),
+        ..
+    } = &question.kind
+    else {
+        return false;
+    };
+    let checks: Vec<bool> = rows
+        .iter()
+        .filter(|r| !r.is_practice && rule.sets.contains(&r.stimulus_set))
+        .map(|r| match r.responses.get(q) {
+            Some(Some(response)) => match &response.value {
+                ResponseValue::Option(chosen) => r.levels.get(factor) == Some(chosen),
+                _ => false,
+            },
+            _ => false,
+        })
+        .collect();
+    let right = checks.iter().filter(|c| **c).count();
+    !checks.is_empty() && (right as f64 / checks.len() as f64) < rule.min_accuracy
 }
 
 /// Unix seconds of an RFC 3339 time (0 when unreadable).

@@ -97,11 +97,15 @@ pub fn answered_questionnaires(paths: &SessionPaths) -> Result<Vec<String>, Stor
     Ok(ids)
 }
 
+/// The table of online sessions `study-app export` writes beside the participants.
+pub const ONLINE_SESSIONS: &str = "online_sessions.tsv";
+
 /// Rewrites `<study results>/participants.tsv` (BIDS: `participant_id` as `sub-<id>`, one
 /// row per participant, one column per questionnaire field; a field answered in several
 /// sessions shows its latest session's answer) and `participants.json`, from every session's
 /// questionnaire CSV (withdrawn participants' are not read). Written whole under a temporary
-/// name and renamed; the sessions' own files are the data, this is their summary.
+/// name and renamed; the sessions' own files are the data, this is their summary. Where
+/// [`ONLINE_SESSIONS`] lists online sessions, a last column `online` says 1 or 0.
 pub fn write_participants_tsv(
     study_results: &Path,
     protocol: &Protocol,
@@ -171,9 +175,20 @@ pub fn write_participants_tsv(
         }
     }
     std::fs::create_dir_all(study_results).map_err(io(study_results))?;
+    // Where `study-app export` wrote online sessions, a column says who took part online.
+    let online: Option<std::collections::BTreeSet<String>> =
+        std::fs::read_to_string(study_results.join(ONLINE_SESSIONS))
+            .ok()
+            .map(|text| {
+                text.lines()
+                    .skip(1)
+                    .filter_map(|l| l.split('\t').next().map(str::to_owned))
+                    .collect()
+            });
     let tsv = study_results.join("participants.tsv");
     let mut text = std::iter::once("participant_id".to_owned())
         .chain(fields.iter().cloned())
+        .chain(online.as_ref().map(|_| "online".to_owned()))
         .collect::<Vec<_>>()
         .join("\t");
     text.push('\n');
@@ -182,6 +197,13 @@ pub fn write_participants_tsv(
         for value in values {
             text.push('\t');
             text.push_str(&value.replace(['\t', '\n', '\r'], " "));
+        }
+        if let Some(online) = &online {
+            text.push_str(if online.contains(participant) {
+                "\t1"
+            } else {
+                "\t0"
+            });
         }
         text.push('\n');
     }
@@ -192,6 +214,12 @@ pub fn write_participants_tsv(
             "participant_id".into(),
             serde_json::json!({"Description": "The participant's id, as sub-<id>"}),
         );
+        if online.is_some() {
+            map.insert(
+                "online".into(),
+                serde_json::json!({"Description": "1: the session ran in the participant's browser (study-app serve); 0: in the lab"}),
+            );
+        }
     }
     replace_file(
         &study_results.join("participants.json"),

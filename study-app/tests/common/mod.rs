@@ -79,6 +79,8 @@ pub fn serve(
         database: db.to_path_buf(),
         completion_url: Some(completion_url.into()),
         completed_code: "C0MPLETE".into(),
+        declined_code: "D3CLINED".into(),
+        failed_code: "FA1LED".into(),
         participant_parameter: Some("PROLIFIC_PID".into()),
         resume: ResumePolicy::Allow,
         slot_timeout_s: 1800.0,

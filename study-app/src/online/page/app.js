@@ -93,8 +93,12 @@ function draw(view) {
   document.body.dataset.index = view.index === undefined ? '' : String(view.index);
   const t = study.texts;
   switch (view.screen) {
-    case 'consent':
-      return buttonScreen([el('h1', {}, t.consent_title), ...paragraphs(t.consent)], t.agree);
+    case 'consent': {
+      buttonScreen([el('h1', {}, t.consent_title), ...paragraphs(t.consent)], t.agree);
+      // The protocol's decline button, where it gives one: nothing is stored.
+      if (t.decline) screen.append(button(t.decline, async () => { keyHandler = null; draw(await send({ event: 'decline' })); }));
+      return undefined;
+    }
     case 'instructions':
       return buttonScreen([el('h1', {}, t.instructions_title), ...paragraphs(t.instructions[view.page])],
         view.last ? t.begin : t.next);
