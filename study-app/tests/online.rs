@@ -239,12 +239,18 @@ fn a_reference_session_online_stores_every_row_once_and_exports_as_the_lab() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Every screen of a session through the API, as the page answers them, from `view` to the
-/// end.
-fn complete(client: &Client, study: &Value, token: &str, mut view: Value) -> Value {
+/// Every screen of a session through the API, as the page answers them (each event through
+/// `edit` first), from `view` to the end.
+fn complete_with(
+    client: &Client,
+    study: &Value,
+    token: &str,
+    mut view: Value,
+    mut edit: impl FnMut(&Value, &mut Value),
+) -> Value {
     let events = format!("/api/sessions/{token}/events");
     for _ in 0..1000 {
-        let event = match view["screen"].as_str().unwrap() {
+        let mut event = match view["screen"].as_str().unwrap() {
             "end" => return view,
             "questionnaire" => {
                 json!({ "event": "questionnaire", "index": view["index"], "entries": entries(study, view["index"].as_u64().unwrap() as usize) })
@@ -252,11 +258,16 @@ fn complete(client: &Client, study: &Value, token: &str, mut view: Value) -> Val
             "trial" => answers(study, &view),
             _ => json!({ "event": "continue" }),
         };
+        edit(&view, &mut event);
         let (status, next) = client.post(&events, &event);
         assert_eq!(status, 200, "{event} → {next}");
         view = next;
     }
     panic!("the session did not end: {view}");
+}
+
+fn complete(client: &Client, study: &Value, token: &str, view: Value) -> Value {
+    complete_with(client, study, token, view, |_, _| {})
 }
 
 #[test]
@@ -347,19 +358,11 @@ fn a_session_failing_the_attention_checks_gets_the_failed_code() {
     let options = protocol.questions[q].option_names();
     // Attentive answers the checks right, inattentive always wrong; every other answer as the page.
     for (pid, attentive, code) in [("a", true, "C0MPLETE"), ("b", false, "FA1LED")] {
-        let (_, mut view) =
-            client.post("/api/sessions", &json!({ "link": { "PROLIFIC_PID": pid } }));
+        let (_, view) = client.post("/api/sessions", &json!({ "link": { "PROLIFIC_PID": pid } }));
         let token = view["token"].as_str().unwrap().to_owned();
         let schedule = db.session(&token).unwrap().unwrap().schedule;
         let study: Value = serde_json::from_str(&client.get("/api/study").1).unwrap();
-        while view["screen"] != "end" {
-            let mut event = match view["screen"].as_str().unwrap() {
-                "trial" => answers(&study, &view),
-                "questionnaire" => {
-                    json!({ "event": "questionnaire", "index": view["index"], "entries": entries(&study, view["index"].as_u64().unwrap() as usize) })
-                }
-                _ => json!({ "event": "continue" }),
-            };
+        let view = complete_with(&client, &study, &token, view, |view, event| {
             if view["screen"] == "trial" {
                 let trial = &schedule.trials[view["index"].as_u64().unwrap() as usize];
                 let right = trial.levels.get("emotion").cloned().unwrap_or_default();
@@ -367,10 +370,7 @@ fn a_session_failing_the_attention_checks_gets_the_failed_code() {
                 event["inputs"][q]["value"] =
                     json!({ "option": if attentive { right } else { wrong } });
             }
-            let (status, next) = client.post(&format!("/api/sessions/{token}/events"), &event);
-            assert_eq!(status, 200, "{next}");
-            view = next;
-        }
+        });
         assert_eq!(
             view["redirect"],
             format!("https://app.prolific.test/done?cc={code}"),
