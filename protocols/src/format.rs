@@ -412,6 +412,8 @@ pub struct RawTexts {
     pub whole_number: Option<Str>,
     pub number_range: Option<Str>,
     pub too_long: Option<Str>,
+    pub preloading: Option<Str>,
+    pub slow_preload: Option<Str>,
     /// Font files relative to the protocol, drawing these texts.
     pub fonts: Option<Spanned<Vec<Str>>>,
 }
@@ -433,6 +435,10 @@ pub struct RawTimeline {
     /// The stimulus area's side in degrees of visual angle (the lab machine's display profile
     /// converts it to pixels).
     pub stimulus_degrees: Option<Spanned<f64>>,
+    /// Online: how long the page may take to load the session's stimuli before the trials.
+    pub preload_budget_ms: Option<Spanned<i64>>,
+    /// Online, past that budget: `wait` (and say so) or `end` (the session, with its code).
+    pub slow_preload: Option<Str>,
 }
 
 /// `[[questionnaires]]`.

@@ -59,6 +59,10 @@ pub struct Texts {
     pub number_range: String,
     /// Longer than `{max}` characters (it has `{length}`).
     pub too_long: String,
+    /// Online, while the stimuli load before the trials; `{percent}` is how far.
+    pub preloading: String,
+    /// Online, when loading takes longer than the protocol's budget and it waits.
+    pub slow_preload: String,
     /// Font files (absolute paths, resolved next to the protocol) drawing these texts, in
     /// fallback order after the built-in fonts.
     pub fonts: Vec<FontFile>,
@@ -119,6 +123,8 @@ impl Default for Texts {
             whole_number: "Please enter a whole number.".into(),
             number_range: "Please enter a number from {min} to {max}.".into(),
             too_long: "Please shorten this to {max} characters (it has {length}).".into(),
+            preloading: "Loading the study: {percent} %".into(),
+            slow_preload: "Loading takes longer than it should; please keep this page open.".into(),
             fonts: Vec::new(),
         }
     }
@@ -161,6 +167,20 @@ pub struct Timeline {
     pub progress: Progress,
     /// How large the (square) stimulus area is on screen.
     pub stimulus_size: StimulusSize,
+    /// Online: seconds the page may take to load the session's stimuli before the trials,
+    /// and what happens past them.
+    pub preload_budget_s: f64,
+    pub slow_preload: SlowPreload,
+}
+
+/// What an online session does when its stimuli take longer than the budget to load.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SlowPreload {
+    /// Keep loading, saying so.
+    Wait,
+    /// End the session, sending the participant back with the server's code for it.
+    End,
 }
 
 /// The side of the square area a stimulus is fitted into (letterboxed, never stretched).
@@ -186,6 +206,8 @@ impl Default for Timeline {
             timeout_s: None,
             progress: Progress::None,
             stimulus_size: StimulusSize::Screen,
+            preload_budget_s: 120.0,
+            slow_preload: SlowPreload::Wait,
         }
     }
 }

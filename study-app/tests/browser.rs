@@ -80,6 +80,7 @@ impl Browser {
         let url = format!("{}{path}", self.url);
         let mut response = match method {
             "GET" => self.agent.get(url).call().unwrap(),
+            "DELETE_WINDOW" => self.agent.delete(url).call().unwrap(),
             _ => self.agent.post(url).send_json(&body).unwrap(),
         };
         let body: Value = response.body_mut().read_json().unwrap_or(Value::Null);
@@ -153,6 +154,24 @@ impl Browser {
             .decode(data.as_str().unwrap())
             .unwrap();
         std::fs::write(path, png).unwrap();
+    }
+
+    /// Opens a new tab, shows it a moment, closes it and comes back.
+    fn switch_tab_and_back(&self) {
+        let original = self.command("GET", "/window", json!(null));
+        let tab = self.command("POST", "/window/new", json!({ "type": "tab" }));
+        self.command("POST", "/window", json!({ "handle": tab["handle"] }));
+        std::thread::sleep(Duration::from_millis(300));
+        self.command("DELETE_WINDOW", "/window", json!(null));
+        self.command("POST", "/window", json!({ "handle": original }));
+        std::thread::sleep(Duration::from_millis(100));
+    }
+
+    fn current_href(&self) -> String {
+        self.script("return location.href")
+            .as_str()
+            .unwrap_or_default()
+            .to_owned()
     }
 
     fn refresh(&self) {
@@ -291,6 +310,15 @@ fn run_session(
                 {
                     browser.screenshot(&dir.join("trial.png"));
                 }
+                // A clip's first pass (the stand-ins' 8 frames) before answering, so its frame
+                // log covers it; on trial 4 the participant switches to another tab and back.
+                if browser.script("return !!document.querySelector('.stage video')") == json!(true)
+                {
+                    std::thread::sleep(Duration::from_millis(450));
+                }
+                if index == 4 {
+                    browser.switch_tab_and_back();
+                }
                 if index == reload_at && !reloaded {
                     reloaded = true;
                     browser.refresh();
@@ -398,7 +426,100 @@ fn the_page_runs_three_protocols_in_chromium_from_link_to_redirect() {
             (0..rows.len()).collect::<Vec<_>>(),
             "{name}: each once, in order"
         );
+        // The clips' rows carry the browser's frame log: the stand-ins' 8 frames, presented.
+        for row in rows.iter().filter(|r| r.stim_file.ends_with(".mp4")) {
+            assert_eq!(row.frames_expected, 8, "{name}: trial {}", row.trial_index);
+            let presented = row.frames_presented.unwrap_or(0);
+            assert!(
+                (1..=8).contains(&presented),
+                "{name}: trial {}: {presented} frames",
+                row.trial_index
+            );
+        }
+        // The tab switch on trial 4 is in that trial's page events.
+        let logs = db.trial_logs(&token).unwrap();
+        let switched = logs.iter().find(|l| l.index == 4).unwrap();
+        assert!(
+            switched.page_events.iter().any(|e| e.kind == "hidden"),
+            "{name}: {:?}",
+            switched.page_events
+        );
+        if name == "zh" {
+            let frames: usize = logs
+                .iter()
+                .filter_map(|l| l.frames.as_ref())
+                .map(|f| f.log.len())
+                .sum();
+            eprintln!(
+                "zh: {frames} clip frames logged over {} clip trials",
+                rows.len()
+            );
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
+    // A stimulus that does not load within the protocol's budget: its outcome (here "end",
+    // after 1.5 s), the participant sent back with the server's code, not a page that hangs.
+    let dir = common::temp("browser-slow");
+    let text = std::fs::read_to_string(examples.join("zh-expression.toml")).unwrap();
+    let text = text.replacen(
+        "[timeline]\n",
+        "[timeline]\npreload_budget_ms = 1500\nslow_preload = \"end\"\n",
+        1,
+    );
+    std::fs::create_dir_all(dir.join("fonts")).unwrap();
+    for font in std::fs::read_dir(examples.join("fonts")).unwrap() {
+        let font = font.unwrap().path();
+        std::fs::copy(&font, dir.join("fonts").join(font.file_name().unwrap())).unwrap();
+    }
+    std::fs::write(dir.join("protocol.toml"), text).unwrap();
+    let protocol = protocols::load(&dir.join("protocol.toml")).unwrap();
+    common::write_stimuli(&dir.join("stimuli"), &protocol, 2);
+    let base = common::serve(
+        protocol.clone(),
+        &dir.join("stimuli"),
+        &dir.join("study.sqlite"),
+        "/api/study?cc={code}",
+    );
+    browser.open(&format!("{base}/?PROLIFIC_PID=slow"));
+    browser.until(
+        "return document.body.dataset.screen === 'consent'",
+        "the consent",
+    );
+    // The session has started (its stimuli checked); now a clip goes missing.
+    let missing = protocols::schedule(&protocol, protocol.randomization.seed, 0)
+        .unwrap()
+        .trials[0]
+        .stim_file
+        .clone();
+    std::fs::remove_file(dir.join("stimuli").join(&missing)).unwrap();
+    let started = Instant::now();
+    while !browser.current_href().contains("cc=") {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the page hung: {}",
+            browser.script("return document.body.innerText")
+        );
+        if matches!(
+            browser
+                .script("return document.body.dataset.screen")
+                .as_str(),
+            Some("consent" | "instructions")
+        ) {
+            browser.click("main button", 0);
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    assert!(
+        browser.current_href().contains("cc=N0TL0ADED"),
+        "{}",
+        browser.current_href()
+    );
+    let db = study_app::online::db::Database::open(&dir.join("study.sqlite"), &protocol).unwrap();
+    let token = db.tokens().unwrap()[0].clone();
+    assert_eq!(
+        db.session(&token).unwrap().unwrap().state.as_str(),
+        "preload_failed"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
     eprintln!("screenshots in {}", shots.display());
 }

@@ -102,13 +102,10 @@ fn entries(study: &Value, index: usize) -> Value {
 
 #[test]
 fn a_reference_session_online_stores_every_row_once_and_exports_as_the_lab() {
-    let dir = common::temp("reference");
     let protocol = protocols::miencap().unwrap();
-    common::write_stimuli(&dir.join("stimuli"), &protocol, 2);
-    let base = common::serve(
-        protocol.clone(),
-        &dir.join("stimuli"),
-        &dir.join("study.sqlite"),
+    let (dir, base) = common::study(
+        "reference",
+        &protocol,
         "https://app.prolific.test/done?cc={code}&pid={PROLIFIC_PID}",
     );
     let client = Client::new(&base);
@@ -377,5 +374,117 @@ fn a_session_failing_the_attention_checks_gets_the_failed_code() {
             "{pid}"
         );
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn stimuli_are_served_in_ranges_with_etags_and_every_response_is_isolated() {
+    let protocol = protocols::miencap().unwrap();
+    let (dir, base) = common::study("media", &protocol, "https://x.test/?cc={code}");
+    let client = Client::new(&base);
+    // Cross-origin isolation (a 5 µs clock on the page) and a content security policy.
+    let page = client.agent.get(format!("{base}/")).call().unwrap();
+    for (name, value) in [
+        ("cross-origin-opener-policy", "same-origin"),
+        ("cross-origin-embedder-policy", "require-corp"),
+    ] {
+        assert_eq!(page.headers()[name], value);
+    }
+    assert!(
+        page.headers()["content-security-policy"]
+            .to_str()
+            .unwrap()
+            .contains("default-src 'self'")
+    );
+    // A clip in a range: 206, the right bytes, its length; its manifest hash as the ETag.
+    let schedule = protocols::schedule(&protocol, protocol.randomization.seed, 1).unwrap();
+    let clip = schedule
+        .trials
+        .iter()
+        .find(|t| t.stim_file.ends_with(".mp4"))
+        .unwrap()
+        .stim_file
+        .clone();
+    let bytes = std::fs::read(dir.join("stimuli").join(&clip)).unwrap();
+    let mut part = client
+        .agent
+        .get(format!("{base}/media/{clip}"))
+        .header("Range", "bytes=100-199")
+        .call()
+        .unwrap();
+    assert_eq!(part.status().as_u16(), 206);
+    assert_eq!(
+        part.headers()["content-range"].to_str().unwrap(),
+        format!("bytes 100-199/{}", bytes.len())
+    );
+    let etag = part.headers()["etag"].to_str().unwrap().to_owned();
+    assert_eq!(
+        etag,
+        format!(
+            "\"{}\"",
+            study_app::hash::sha256_file(&dir.join("stimuli").join(&clip)).unwrap()
+        )
+    );
+    let body = part.body_mut().read_to_vec().unwrap();
+    assert_eq!(body, bytes[100..200]);
+    let beyond = client
+        .agent
+        .get(format!("{base}/media/{clip}"))
+        .header("Range", format!("bytes={}-", bytes.len()))
+        .call()
+        .unwrap();
+    assert_eq!(beyond.status().as_u16(), 416);
+    let cached = client
+        .agent
+        .get(format!("{base}/media/{clip}"))
+        .header("If-None-Match", &etag)
+        .call()
+        .unwrap();
+    assert_eq!(cached.status().as_u16(), 304);
+    // A clip trial's frame log (as the page reports it) fills the row's frame columns, and the
+    // export lists its frames and what happened to the page.
+    // The first participant takes slot 0 (images); the second, slot 1, sees clips.
+    client.post("/api/sessions", &json!({ "link": { "PROLIFIC_PID": "a" } }));
+    let (_, view) = client.post("/api/sessions", &json!({ "link": { "PROLIFIC_PID": "b" } }));
+    let video = view["token"].as_str().unwrap().to_owned();
+    let (status, to_load) = client.get(&format!("/api/sessions/{video}/stimuli"));
+    assert_eq!(status, 200);
+    let to_load: Vec<String> = serde_json::from_str(&to_load).unwrap();
+    assert!(to_load.iter().any(|u| u.ends_with(".mp4")), "{to_load:?}");
+    let study: Value = serde_json::from_str(&client.get("/api/study").1).unwrap();
+    let (status, _) = client.post(
+        &format!("/api/sessions/{video}/environment"),
+        &json!({ "user_agent": "test", "refresh_hz": 60.0 }),
+    );
+    assert_eq!(status, 204);
+    complete_with(&client, &study, &video, view, |view, event| {
+        if view["screen"] == "trial" && view["stimuli"][0]["clip"] == true {
+            assert_eq!(view["stimuli"][0]["frames"], 8);
+            event["frames"] =
+                json!({ "expected": 8, "presented": 7, "log": [[0, 16.7, 0.0], [1, 58.3, 41.7]] });
+            event["page_events"] = json!([{ "kind": "hidden", "at_ms": 700.0 }, { "kind": "visible", "at_ms": 900.0 }]);
+        }
+    });
+    let db = study_app::online::db::Database::open(&dir.join("study.sqlite"), &protocol).unwrap();
+    let rows = db.trials(&video).unwrap();
+    let main_clip = rows.iter().find(|r| r.stim_file.ends_with(".mp4")).unwrap();
+    assert_eq!(
+        (main_clip.frames_expected, main_clip.frames_presented),
+        (8, Some(7))
+    );
+    let results = dir.join("results");
+    study_app::online::export::export(&db, &protocol, &results).unwrap();
+    let study_dir = results.join(&protocol.study.id);
+    let frames = std::fs::read_to_string(study_dir.join("online_frames.tsv")).unwrap();
+    assert!(
+        frames
+            .lines()
+            .any(|l| l.starts_with("W0002\t") && l.ends_with("\t1\t58.300\t41.700\t16.600")),
+        "{frames}"
+    );
+    let happenings = std::fs::read_to_string(study_dir.join("online_events.tsv")).unwrap();
+    assert!(happenings.contains("\thidden\t700.000"), "{happenings}");
+    let sessions = std::fs::read_to_string(study_dir.join("online_sessions.tsv")).unwrap();
+    assert!(sessions.contains("\"refresh_hz\":60.0"), "{sessions}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -127,6 +127,7 @@ fn online_sessions_exported_are_reported_like_lab_sessions() {
         completed_code: "DONE".into(),
         declined_code: "NO".into(),
         failed_code: "FAILED".into(),
+        preload_code: "SLOW".into(),
         participant_parameter: Some("PROLIFIC_PID".into()),
         resume: study_app::online::ResumePolicy::Allow,
         slot_timeout_s: 1800.0,

@@ -6,7 +6,7 @@ use std::path::{Component, Path};
 use toml::Spanned;
 
 use crate::format::{RawTexts, RawTimeline, Str};
-use crate::texts::{ClipPlayback, FontFile, Progress, StimulusSize, Texts, Timeline};
+use crate::texts::{ClipPlayback, FontFile, Progress, SlowPreload, StimulusSize, Texts, Timeline};
 
 use super::Validator;
 
@@ -75,6 +75,8 @@ impl Validator<'_> {
         set(&mut texts.whole_number, &t.whole_number);
         set(&mut texts.number_range, &t.number_range);
         set(&mut texts.too_long, &t.too_long);
+        set(&mut texts.preloading, &t.preloading);
+        set(&mut texts.slow_preload, &t.slow_preload);
         for (value, allowed) in [
             (&t.break_title, &["done", "total"][..]),
             (&t.progress, &["k", "n"][..]),
@@ -82,6 +84,7 @@ impl Validator<'_> {
             (&t.not_a_number, &["value"][..]),
             (&t.number_range, &["min", "max"][..]),
             (&t.too_long, &["max", "length"][..]),
+            (&t.preloading, &["percent"][..]),
         ] {
             if let Some(value) = value {
                 self.placeholders(value, allowed);
@@ -238,6 +241,23 @@ impl Validator<'_> {
         timeline.fixation_s = ms(&t.fixation_ms, "fixation_ms", true).unwrap_or(0.0);
         timeline.stimulus_s = ms(&t.stimulus_ms, "stimulus_ms", false);
         timeline.timeout_s = ms(&t.timeout_ms, "timeout_ms", false);
+        if let Some(budget) = ms(&t.preload_budget_ms, "preload_budget_ms", false) {
+            timeline.preload_budget_s = budget;
+        }
+        if let Some(slow) = &t.slow_preload {
+            timeline.slow_preload = match slow.get_ref().as_str() {
+                "wait" => SlowPreload::Wait,
+                "end" => SlowPreload::End,
+                other => {
+                    self.error(
+                        slow.span(),
+                        format!("unknown slow_preload `{other}`"),
+                        Some(crate::diagnostic::suggestion_help(other, &["wait", "end"])),
+                    );
+                    SlowPreload::Wait
+                }
+            };
+        }
         if let Some(clip) = &t.clip {
             timeline.clip = match clip.get_ref().as_str() {
                 "once" => ClipPlayback::Once,

@@ -35,6 +35,10 @@ pub struct ServeArgs {
     /// (`[exclusions] attention`).
     #[arg(long, default_value = "FAILED_CHECKS")]
     pub failed_code: String,
+    /// The code when the stimuli do not load within the protocol's budget and it says
+    /// `slow_preload = "end"`.
+    #[arg(long, default_value = "NOT_LOADED")]
+    pub preload_code: String,
     /// The link parameter that names a participant (a second start resumes their session);
     /// `none`: every visit starts a new session.
     #[arg(long, default_value = "PROLIFIC_PID")]
@@ -72,6 +76,7 @@ pub fn serve(protocol: Protocol, args: ServeArgs) -> Result<(), String> {
         completed_code: args.completed_code,
         declined_code: args.declined_code,
         failed_code: args.failed_code,
+        preload_code: args.preload_code,
         participant_parameter: (args.participant_parameter != "none")
             .then_some(args.participant_parameter),
         resume,

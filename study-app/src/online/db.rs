@@ -77,6 +77,8 @@ pub enum SessionState {
     Completed,
     /// The participant did not agree to the consent.
     Declined,
+    /// The stimuli did not load within the protocol's budget (`slow_preload = "end"`).
+    PreloadFailed,
     /// No heartbeat for longer than the slot's time: its slot went to someone else.
     Returned,
 }
@@ -87,6 +89,7 @@ impl SessionState {
             SessionState::Active => "active",
             SessionState::Completed => "completed",
             SessionState::Declined => "declined",
+            SessionState::PreloadFailed => "preload_failed",
             SessionState::Returned => "returned",
         }
     }
@@ -95,6 +98,7 @@ impl SessionState {
         match text {
             "completed" => SessionState::Completed,
             "declined" => SessionState::Declined,
+            "preload_failed" => SessionState::PreloadFailed,
             "returned" => SessionState::Returned,
             _ => SessionState::Active,
         }
@@ -129,6 +133,16 @@ impl Database {
                  trial_index INTEGER NOT NULL,
                  record TEXT NOT NULL,
                  PRIMARY KEY (token, trial_index));
+             CREATE TABLE IF NOT EXISTS trial_logs (
+                 token TEXT NOT NULL,
+                 trial_index INTEGER NOT NULL,
+                 frames TEXT,
+                 page_events TEXT NOT NULL,
+                 PRIMARY KEY (token, trial_index));
+             CREATE TABLE IF NOT EXISTS environments (
+                 token TEXT NOT NULL,
+                 at_utc TEXT NOT NULL,
+                 environment TEXT NOT NULL);
              CREATE TABLE IF NOT EXISTS questionnaires (
                  token TEXT NOT NULL,
                  questionnaire TEXT NOT NULL,
@@ -326,6 +340,80 @@ impl Database {
         })
     }
 
+    /// A trial's frame log and page events, once (a retried trial keeps the first).
+    pub fn insert_trial_log(
+        &self,
+        token: &str,
+        index: usize,
+        frames: Option<&super::drive::FrameLog>,
+        page_events: &[super::drive::PageHappening],
+    ) -> Result<(), DbError> {
+        let frames = frames
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(|e| DbError::Sql(e.to_string()))?;
+        let page_events =
+            serde_json::to_string(page_events).map_err(|e| DbError::Sql(e.to_string()))?;
+        self.with(|c| {
+            c.execute(
+                "INSERT OR IGNORE INTO trial_logs (token, trial_index, frames, page_events) VALUES (?1, ?2, ?3, ?4)",
+                params![token, index, frames, page_events],
+            )?;
+            Ok(())
+        })
+    }
+
+    /// A session's trial logs: (trial index, frame log, page events), in trial order.
+    pub fn trial_logs(&self, token: &str) -> Result<Vec<TrialLog>, DbError> {
+        self.with(|c| {
+            let mut statement = c.prepare(
+                "SELECT trial_index, frames, page_events FROM trial_logs WHERE token = ?1 ORDER BY trial_index",
+            )?;
+            let rows: Vec<(usize, Option<String>, String)> = statement
+                .query_map(params![token], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?
+                .collect::<Result<_, _>>()?;
+            rows.into_iter()
+                .map(|(index, frames, events)| {
+                    let json = |e: serde_json::Error| DbError::Sql(e.to_string());
+                    Ok(TrialLog {
+                        index,
+                        frames: frames.map(|f| serde_json::from_str(&f)).transpose().map_err(json)?,
+                        page_events: serde_json::from_str(&events).map_err(json)?,
+                    })
+                })
+                .collect()
+        })
+    }
+
+    /// Appends what a page load said of its browser (a reload adds another).
+    pub fn insert_environment(
+        &self,
+        token: &str,
+        at_utc: &str,
+        environment: &str,
+    ) -> Result<(), DbError> {
+        self.with(|c| {
+            c.execute(
+                "INSERT INTO environments (token, at_utc, environment) VALUES (?1, ?2, ?3)",
+                params![token, at_utc, environment],
+            )?;
+            Ok(())
+        })
+    }
+
+    /// A session's environments: (UTC, JSON), in the order the page loads sent them.
+    pub fn environments(&self, token: &str) -> Result<Vec<(String, String)>, DbError> {
+        self.with(|c| {
+            let mut statement = c.prepare(
+                "SELECT at_utc, environment FROM environments WHERE token = ?1 ORDER BY rowid",
+            )?;
+            let rows = statement
+                .query_map(params![token], |r| Ok((r.get(0)?, r.get(1)?)))?
+                .collect::<Result<_, _>>()?;
+            Ok(rows)
+        })
+    }
+
     /// A session's stored trials, in trial order.
     pub fn trials(&self, token: &str) -> Result<Vec<TrialRecord>, DbError> {
         self.with(|c| {
@@ -361,6 +449,14 @@ impl Database {
                 .collect()
         })
     }
+}
+
+/// A trial's frame log and page events as stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialLog {
+    pub index: usize,
+    pub frames: Option<super::drive::FrameLog>,
+    pub page_events: Vec<super::drive::PageHappening>,
 }
 
 /// A questionnaire's answers as stored: per field its CSV cell (`Answer::to_cell`).

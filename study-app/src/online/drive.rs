@@ -23,16 +23,24 @@ pub enum PageEvent {
     Continue,
     /// The consent's decline button: the session ends with nothing stored.
     Decline,
+    /// The stimuli did not load within the protocol's budget and it says `slow_preload =
+    /// "end"`: the session ends, keeping what was stored.
+    PreloadFailed,
     /// Questionnaire `index`'s page, submitted.
     Questionnaire {
         index: usize,
         entries: Vec<PageEntry>,
     },
-    /// Trial `index`, done: its keys and clicks from the onset, and how it ended.
+    /// Trial `index`, done: its keys and clicks from the onset, how it ended, the clip's
+    /// frame log and what happened to the page meanwhile.
     Trial {
         index: usize,
         inputs: Vec<TrialInput>,
         end: TrialEnd,
+        #[serde(default)]
+        frames: Option<FrameLog>,
+        #[serde(default)]
+        page_events: Vec<PageHappening>,
     },
 }
 
@@ -68,6 +76,25 @@ pub enum TrialInput {
         value: ResponseValue,
         at_ms: f64,
     },
+}
+
+/// A clip's presentation as the browser reported it (`requestVideoFrameCallback`): the frames
+/// the clip has, the distinct frames presented in its first pass, and per presented frame its
+/// number, when the compositor presented it and when it was due (ms from the onset).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, Deserialize)]
+pub struct FrameLog {
+    pub expected: u32,
+    pub presented: u32,
+    #[serde(default)]
+    pub log: Vec<(u32, f64, f64)>,
+}
+
+/// Something that happened to the page during a trial: `blur`, `focus`, `hidden`, `visible`,
+/// `fullscreen_exit`, at ms from the trial's start.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, Deserialize)]
+pub struct PageHappening {
+    pub kind: String,
+    pub at_ms: f64,
 }
 
 /// How a trial ended, at milliseconds from the onset.
@@ -135,6 +162,14 @@ impl<S: SessionStore> Driven<S> {
                 self.runner.handle(Event::Withdraw)?;
                 Ok(())
             }
+            PageEvent::PreloadFailed => {
+                let protocol = self.runner.session().protocol();
+                if protocol.timeline.slow_preload != protocols::texts::SlowPreload::End {
+                    return Err(DriveError::Refused(Refusal::NotNow));
+                }
+                self.runner.handle(Event::Withdraw)?;
+                Ok(())
+            }
             PageEvent::Questionnaire { index, entries } => match screen {
                 Screen::Questionnaire { index: current } if current == index => {
                     self.at(self.now_s + 1.0)?;
@@ -150,9 +185,15 @@ impl<S: SessionStore> Driven<S> {
                 _ if self.questionnaire_done(index) => Ok(()),
                 other => Err(DriveError::OtherScreen(screen_name(&other))),
             },
-            PageEvent::Trial { index, inputs, end } => match screen {
+            PageEvent::Trial {
+                index,
+                inputs,
+                end,
+                frames,
+                ..
+            } => match screen {
                 Screen::Trial { index: current } if current == index => {
-                    self.trial(inputs, end)?;
+                    self.trial(inputs, end, frames.as_ref())?;
                     if let Some(error) = self.runner.session().write_error() {
                         return Err(DriveError::NotStored(error.to_owned()));
                     }
@@ -176,8 +217,14 @@ impl<S: SessionStore> Driven<S> {
 
     /// One trial, as the simulator gives it (`simulate::simulated_trial`): its first tick,
     /// the protocol's interval and fixation to the onset (a sequential pair's first member
-    /// and gap too), the inputs at the page's times from the onset, then the end.
-    fn trial(&mut self, inputs: Vec<TrialInput>, end: TrialEnd) -> Result<(), Refusal> {
+    /// and gap too), the page's frame counts, the inputs at the page's times from the onset,
+    /// then the end.
+    fn trial(
+        &mut self,
+        inputs: Vec<TrialInput>,
+        end: TrialEnd,
+        frames: Option<&FrameLog>,
+    ) -> Result<(), Refusal> {
         self.at(self.now_s + 0.001)?;
         if let Some(due) = self.runner.session().stimulus_due_s() {
             self.at(due)?;
@@ -191,6 +238,10 @@ impl<S: SessionStore> Driven<S> {
         let Some(onset) = self.runner.session().onset_s() else {
             return Err(Refusal::NotNow);
         };
+        // The page played the clip itself: its frame counts go into the row.
+        if let Some(frames) = frames {
+            self.runner.report_frames(frames.expected, frames.presented);
+        }
         let closes = self
             .runner
             .session()

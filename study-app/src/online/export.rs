@@ -2,8 +2,10 @@
 //! through the lab's own storage (`storage::open_with`, `Store::append`, …), so its
 //! `sub-<id>/…_trials.csv`, sidecar, session file and questionnaire file are exactly what a
 //! lab session of the protocol writes and `analysis report` reads them alike; beside them
-//! `online_sessions.tsv` says which participants took part online, their session's state and
-//! their study link's parameters. An export again adds only what is new: a session exported
+//! `online_sessions.tsv` says which participants took part online, their session's state,
+//! their study link's parameters and their browser (its last page load), `online_frames.tsv`
+//! each clip frame the browser presented (presented, due and late ms from the onset) and
+//! `online_events.tsv` what happened to the page during each trial (blur, hidden, …). An export again adds only what is new: a session exported
 //! whole is left alone, one exported in part gets its later rows.
 
 use std::path::{Path, PathBuf};
@@ -30,20 +32,51 @@ pub struct Exported {
 pub fn export(db: &Database, protocol: &Protocol, results: &Path) -> Result<Exported, String> {
     let mut exported = Exported::default();
     let study_dir = results.join(&protocol.study.id);
-    let mut table = String::from("participant_id\tonline\tstate\tcreated_utc\tslot\tlink\n");
+    let mut table =
+        String::from("participant_id\tonline\tstate\tcreated_utc\tslot\tlink\tenvironment\n");
+    let mut frames =
+        String::from("participant_id\ttrial_index\tframe\tpresented_ms\tdue_ms\tlate_ms\n");
+    let mut happenings = String::from("participant_id\ttrial_index\tevent\tat_ms\n");
     for token in db.tokens().map_err(|e| e.to_string())? {
         let Some(row) = db.session(&token).map_err(|e| e.to_string())? else {
             continue;
         };
         let link = serde_json::to_string(&row.link).unwrap_or_default();
+        // The browser of the session's last page load.
+        let environment = db
+            .environments(&token)
+            .map_err(|e| e.to_string())?
+            .pop()
+            .map(|(_, json)| json)
+            .unwrap_or_default();
         table.push_str(&format!(
-            "{}\t1\t{}\t{}\t{}\t{}\n",
+            "{}\t1\t{}\t{}\t{}\t{}\t{}\n",
             row.participant_id,
             row.state.as_str(),
             row.created_utc,
             row.slot,
-            link.replace('\t', " ")
+            link.replace('\t', " "),
+            environment.replace('\t', " ")
         ));
+        for log in db.trial_logs(&token).map_err(|e| e.to_string())? {
+            for (frame, presented, due) in log.frames.iter().flat_map(|f| &f.log) {
+                frames.push_str(&format!(
+                    "{}\t{}\t{frame}\t{presented:.3}\t{due:.3}\t{:.3}\n",
+                    row.participant_id,
+                    log.index,
+                    presented - due
+                ));
+            }
+            for happening in &log.page_events {
+                happenings.push_str(&format!(
+                    "{}\t{}\t{}\t{:.3}\n",
+                    row.participant_id,
+                    log.index,
+                    happening.kind.replace(['\t', '\n'], " "),
+                    happening.at_ms
+                ));
+            }
+        }
         let Some((given_utc, text_sha256)) = row.consent.clone() else {
             exported.empty += 1;
             continue;
@@ -104,6 +137,13 @@ pub fn export(db: &Database, protocol: &Protocol, results: &Path) -> Result<Expo
     std::fs::create_dir_all(&study_dir).map_err(|e| format!("{}: {e}", study_dir.display()))?;
     let table_path = study_dir.join(storage::questionnaires::ONLINE_SESSIONS);
     std::fs::write(&table_path, table).map_err(|e| format!("{}: {e}", table_path.display()))?;
+    for (name, text) in [
+        ("online_frames.tsv", frames),
+        ("online_events.tsv", happenings),
+    ] {
+        let path = study_dir.join(name);
+        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
     if !protocol.questionnaires.is_empty() {
         storage::questionnaires::write_participants_tsv(&study_dir, protocol)
             .map_err(|e| e.to_string())?;

@@ -12,7 +12,11 @@
 //! - `POST /api/sessions/{token}/events`: one page event ([`super::drive::PageEvent`]); the
 //!   answer, after the row is durable, is the next view.
 //! - `POST /api/sessions/{token}/heartbeat`: keeps the session's slot.
-//! - `GET /media/{file}`: a stimulus file, from the stimulus folder only.
+//! - `GET /api/sessions/{token}/stimuli`: the addresses the page preloads before the trials.
+//! - `POST /api/sessions/{token}/environment`: the browser, OS, window, screen and refresh
+//!   rate of a page load (each load adds one).
+//! - `GET /media/{file}`: a stimulus file, from the stimulus folder only; its manifest SHA-256
+//!   as ETag (`If-None-Match` → 304), one byte range (`Range` → 206).
 //! - `GET /fonts/{index}`: the protocol's font files, which draw its texts on the page too.
 //! - `GET /api/progress` with `Authorization: Bearer <admin token>`: sessions by state.
 
@@ -46,11 +50,14 @@ pub fn router(study: Arc<Study>) -> Router {
         .route("/api/sessions/{token}", get(resume))
         .route("/api/sessions/{token}/events", post(event))
         .route("/api/sessions/{token}/heartbeat", post(heartbeat))
+        .route("/api/sessions/{token}/environment", post(environment))
+        .route("/api/sessions/{token}/stimuli", get(stimuli_to_load))
         .route("/api/progress", get(progress))
         .route("/media/{*file}", get(media))
         .route("/fonts/{index}", get(font))
         .fallback(get(page))
         .layer(axum::extract::DefaultBodyLimit::max(256 * 1024))
+        .layer(axum::middleware::from_fn(isolation))
         .with_state(study)
 }
 
@@ -97,6 +104,24 @@ fn refused(error: StudyError) -> Response {
 
 async fn study_view(State(study): State<Arc<Study>>) -> Response {
     Json(StudyView::of(&study.protocol)).into_response()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::byte_range;
+
+    #[test]
+    fn byte_ranges_are_read_as_rfc_9110_gives_them() {
+        assert_eq!(byte_range("bytes=0-99", 1000), Some((0, 99)));
+        assert_eq!(byte_range("bytes=500-", 1000), Some((500, 999)));
+        assert_eq!(byte_range("bytes=-100", 1000), Some((900, 999)));
+        assert_eq!(byte_range("bytes=900-5000", 1000), Some((900, 999)));
+        assert_eq!(byte_range("bytes=0-0, 5-9", 1000), Some((0, 0)));
+        assert_eq!(byte_range("bytes=1000-", 1000), None);
+        assert_eq!(byte_range("bytes=9-3", 1000), None);
+        assert_eq!(byte_range("items=0-1", 1000), None);
+        assert_eq!(byte_range("bytes=-5", 0), None);
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -169,6 +194,44 @@ async fn heartbeat(State(study): State<Arc<Study>>, Path(token): Path<String>) -
     }
 }
 
+async fn stimuli_to_load(State(study): State<Arc<Study>>, Path(token): Path<String>) -> Response {
+    if !valid_token(&token) {
+        return refused(StudyError::UnknownSession);
+    }
+    match study.stimuli_to_load(&token) {
+        Ok(urls) => Json(urls).into_response(),
+        Err(e) => refused(e),
+    }
+}
+
+async fn environment(
+    State(study): State<Arc<Study>>,
+    Path(token): Path<String>,
+    Json(environment): Json<serde_json::Map<String, serde_json::Value>>,
+) -> Response {
+    if !valid_token(&token) {
+        return refused(StudyError::UnknownSession);
+    }
+    let text = serde_json::Value::Object(environment).to_string();
+    if text.len() > 4096 {
+        return refused(StudyError::Refused(
+            "the environment report is too long".into(),
+        ));
+    }
+    match study.db.session(&token) {
+        Ok(Some(_)) => {}
+        Ok(None) => return refused(StudyError::UnknownSession),
+        Err(e) => return refused(e.into()),
+    }
+    match study
+        .db
+        .insert_environment(&token, &crate::storage::utc_now(), &text)
+    {
+        Ok(()) => StatusCode::NO_CONTENT.into_response(),
+        Err(e) => refused(e.into()),
+    }
+}
+
 async fn progress(State(study): State<Arc<Study>>, headers: HeaderMap) -> Response {
     let given = headers
         .get(header::AUTHORIZATION)
@@ -212,7 +275,11 @@ async fn font(State(study): State<Arc<Study>>, Path(index): Path<usize>) -> Resp
 
 /// A stimulus file: a path inside the stimulus folder (no `..`, no absolute or hidden part,
 /// no symbolic link out of it), of a kind the page shows.
-async fn media(State(study): State<Arc<Study>>, Path(file): Path<String>) -> Response {
+async fn media(
+    State(study): State<Arc<Study>>,
+    Path(file): Path<String>,
+    request_headers: HeaderMap,
+) -> Response {
     let not_found = || (StatusCode::NOT_FOUND, "no such stimulus").into_response();
     let parts: Vec<&str> = file.split('/').collect();
     if parts
@@ -242,18 +309,101 @@ async fn media(State(study): State<Arc<Study>>, Path(file): Path<String>) -> Res
         Ok(p) if p.starts_with(&folder) => p,
         _ => return not_found(),
     };
-    match tokio::fs::read(&path).await {
-        Ok(bytes) => (
-            [
-                (header::CONTENT_TYPE, HeaderValue::from_static(content_type)),
-                (
-                    header::CACHE_CONTROL,
-                    HeaderValue::from_static("private, max-age=3600"),
-                ),
-            ],
-            bytes,
-        )
-            .into_response(),
-        Err(_) => not_found(),
+    let Ok(bytes) = tokio::fs::read(&path).await else {
+        return not_found();
+    };
+    // The manifest's SHA-256 is the file's ETag (a stimulus changes only with its hash).
+    let etag = study
+        .stimulus_hash(&file)
+        .map(|h| format!("\"{h}\""))
+        .unwrap_or_else(|| format!("\"{}\"", protocols::hex_sha256(&bytes)));
+    let etag_value = HeaderValue::from_str(&etag).unwrap_or(HeaderValue::from_static("\"\""));
+    let mut headers = vec![
+        (header::CONTENT_TYPE, HeaderValue::from_static(content_type)),
+        (
+            header::CACHE_CONTROL,
+            HeaderValue::from_static("private, max-age=3600"),
+        ),
+        (header::ACCEPT_RANGES, HeaderValue::from_static("bytes")),
+        (header::ETAG, etag_value),
+    ];
+    if request_headers
+        .get(header::IF_NONE_MATCH)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.split(',').any(|t| t.trim() == etag || t.trim() == "*"))
+    {
+        return (StatusCode::NOT_MODIFIED, headers_map(headers)).into_response();
     }
+    let range = request_headers
+        .get(header::RANGE)
+        .and_then(|v| v.to_str().ok())
+        .map(|v| byte_range(v, bytes.len() as u64));
+    match range {
+        None => (headers_map(headers), bytes).into_response(),
+        Some(Some((start, end))) => {
+            let content_range = format!("bytes {start}-{end}/{}", bytes.len());
+            if let Ok(v) = HeaderValue::from_str(&content_range) {
+                headers.push((header::CONTENT_RANGE, v));
+            }
+            let part = bytes[start as usize..=end as usize].to_vec();
+            (StatusCode::PARTIAL_CONTENT, headers_map(headers), part).into_response()
+        }
+        Some(None) => {
+            let unsatisfied = format!("bytes */{}", bytes.len());
+            if let Ok(v) = HeaderValue::from_str(&unsatisfied) {
+                headers.push((header::CONTENT_RANGE, v));
+            }
+            (StatusCode::RANGE_NOT_SATISFIABLE, headers_map(headers)).into_response()
+        }
+    }
+}
+
+fn headers_map(headers: Vec<(header::HeaderName, HeaderValue)>) -> HeaderMap {
+    headers.into_iter().collect()
+}
+
+/// The one byte range of a `Range: bytes=…` header (`a-b`, `a-`, `-n`), inclusive, within a
+/// body of `length` bytes; `None`: not satisfiable. Several ranges are answered with the
+/// first (browsers ask for one).
+pub fn byte_range(header: &str, length: u64) -> Option<(u64, u64)> {
+    let spec = header
+        .trim()
+        .strip_prefix("bytes=")?
+        .split(',')
+        .next()?
+        .trim();
+    let (from, to) = spec.split_once('-')?;
+    let (start, end) = match (from.trim(), to.trim()) {
+        ("", n) => {
+            let n: u64 = n.parse().ok()?;
+            (length.checked_sub(n.min(length))?, length.checked_sub(1)?)
+        }
+        (a, "") => (a.parse().ok()?, length.checked_sub(1)?),
+        (a, b) => (
+            a.parse().ok()?,
+            b.parse::<u64>().ok()?.min(length.checked_sub(1)?),
+        ),
+    };
+    (start <= end && end < length).then_some((start, end))
+}
+
+/// The headers every response carries: cross-origin isolation (so the page's clock resolves
+/// 5 µs), a content security policy allowing only the server's own page, scripts and media,
+/// and no sniffing.
+pub async fn isolation(request: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    let mut response = next.run(request).await;
+    let headers = response.headers_mut();
+    for (name, value) in [
+        ("cross-origin-opener-policy", "same-origin"),
+        ("cross-origin-embedder-policy", "require-corp"),
+        ("cross-origin-resource-policy", "same-origin"),
+        ("x-content-type-options", "nosniff"),
+        (
+            "content-security-policy",
+            "default-src 'self'; img-src 'self' blob:; media-src 'self' blob:; style-src 'self' 'unsafe-inline'; font-src 'self'; object-src 'none'; base-uri 'none'; frame-ancestors 'none'",
+        ),
+    ] {
+        headers.insert(name, HeaderValue::from_static(value));
+    }
+    response
 }

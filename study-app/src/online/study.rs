@@ -27,6 +27,8 @@ pub struct ServeOptions {
     pub completed_code: String,
     /// The code of a participant who did not agree to the consent.
     pub declined_code: String,
+    /// The code of a participant whose stimuli did not load in time (`slow_preload = "end"`).
+    pub preload_code: String,
     /// The code of a participant whose finished session fails the protocol's attention
     /// checks (`[exclusions] attention`, as `analysis report` will exclude them).
     pub failed_code: String,
@@ -251,7 +253,9 @@ impl Study {
     fn view(&self, row: &SessionRow, driven: &Live) -> Result<SessionView, StudyError> {
         let runner = &driven.runner;
         let session = runner.session();
-        let screen = screen_view(session, runner.withdrawn());
+        let screen = screen_view(session, runner.withdrawn(), &|file| {
+            self.stimulus_frames(file)
+        });
         let stored = runner.recorded_trials();
         let trials = session.schedule().trials.len();
         let code = match &screen {
@@ -264,6 +268,9 @@ impl Study {
                 } else {
                     Some(&self.options.completed_code)
                 }
+            }
+            ScreenView::Closed if row.state == SessionState::PreloadFailed => {
+                Some(&self.options.preload_code)
             }
             ScreenView::Closed if !session.consent_given() => {
                 if row.state != SessionState::Declined {
@@ -289,9 +296,69 @@ impl Study {
         })
     }
 
-    /// Applies a page event to session `token`.
+    /// The addresses of the stimuli of session `token`'s trials not yet stored (for the
+    /// page's preload), each once.
+    pub fn stimuli_to_load(&self, token: &str) -> Result<Vec<String>, StudyError> {
+        let row = self.db.session(token)?.ok_or(StudyError::UnknownSession)?;
+        let stored = self.db.trials(token)?.len();
+        let mut urls: Vec<String> = Vec::new();
+        for trial in row.schedule.trials.iter().skip(stored) {
+            for file in trial.files() {
+                let url = super::view::media_url(file);
+                if !urls.contains(&url) {
+                    urls.push(url);
+                }
+            }
+        }
+        Ok(urls)
+    }
+
+    /// The manifest's SHA-256 of a stimulus file.
+    pub fn stimulus_hash(&self, file: &str) -> Option<&str> {
+        self.manifest
+            .stimuli
+            .iter()
+            .find(|s| s.file == file)
+            .map(|s| s.sha256.as_str())
+    }
+
+    /// A stimulus file's frames and frame rate, as its manifest lists them.
+    pub fn stimulus_frames(&self, file: &str) -> Option<super::view::ClipTiming> {
+        self.manifest
+            .stimuli
+            .iter()
+            .find(|s| s.file == file)
+            .map(|s| super::view::ClipTiming {
+                frames: s.frames,
+                fps: s.fps,
+            })
+    }
+
+    /// Applies a page event to session `token`; a trial's frame log and page events are
+    /// stored with its row, before the answer.
     pub fn apply(&self, token: &str, event: PageEvent) -> Result<SessionView, StudyError> {
-        self.with_session(token, false, |driven| driven.apply(event))
+        if event == PageEvent::PreloadFailed
+            && self.protocol.timeline.slow_preload == protocols::texts::SlowPreload::End
+        {
+            self.db.set_state(token, SessionState::PreloadFailed)?;
+        }
+        let log = match &event {
+            PageEvent::Trial {
+                index,
+                frames,
+                page_events,
+                ..
+            } => Some((*index, frames.clone(), page_events.clone())),
+            _ => None,
+        };
+        let view = self.with_session(token, false, |driven| driven.apply(event))?;
+        if let Some((index, frames, page_events)) = log
+            && index < view.stored
+        {
+            self.db
+                .insert_trial_log(token, index, frames.as_ref(), &page_events)?;
+        }
+        Ok(view)
     }
 }
 

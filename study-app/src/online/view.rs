@@ -39,11 +39,21 @@ impl<'p> StudyView<'p> {
     }
 }
 
-/// One stimulus of a trial: its address on the server and whether it is a clip.
+/// One stimulus of a trial: its address on the server, whether it is a clip, and a clip's
+/// frames and frame rate as its manifest lists them (for the page's frame log).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StimulusView {
     pub url: String,
     pub clip: bool,
+    pub frames: u32,
+    pub fps: Option<f64>,
+}
+
+/// A stimulus file's frames and frame rate, as its manifest lists them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClipTiming {
+    pub frames: u32,
+    pub fps: Option<f64>,
 }
 
 /// The session's screen.
@@ -110,8 +120,13 @@ pub fn media_url(file: &str) -> String {
     url
 }
 
-/// The screen of `session` (closed once `withdrawn`).
-pub fn screen_view(session: &Session, withdrawn: bool) -> ScreenView {
+/// The screen of `session` (closed once `withdrawn`); `frames_of` gives a stimulus file's
+/// frames and frame rate.
+pub fn screen_view(
+    session: &Session,
+    withdrawn: bool,
+    frames_of: &dyn Fn(&str) -> Option<ClipTiming>,
+) -> ScreenView {
     if withdrawn {
         return ScreenView::Closed;
     }
@@ -141,9 +156,18 @@ pub fn screen_view(session: &Session, withdrawn: bool) -> ScreenView {
                 stimuli: trial
                     .files()
                     .into_iter()
-                    .map(|file| StimulusView {
-                        url: media_url(file),
-                        clip: crate::media::kind_of(file) == Some(crate::media::MediaKind::Clip),
+                    .map(|file| {
+                        let ClipTiming { frames, fps } = frames_of(file).unwrap_or(ClipTiming {
+                            frames: 1,
+                            fps: None,
+                        });
+                        StimulusView {
+                            url: media_url(file),
+                            clip: crate::media::kind_of(file)
+                                == Some(crate::media::MediaKind::Clip),
+                            frames,
+                            fps,
+                        }
                     })
                     .collect(),
                 option_orders: schedule.option_orders.clone(),

@@ -6,16 +6,15 @@
 //! stimulus area ([`Runner::stimulus_area`], a list of stimuli: one, or a pair's two side by
 //! side, whose clips start on the same tick).
 //!
-//! The lab window (`gui`) draws its state and sends it events; `simulate` drives it with a
-//! simulated participant on a [`clock::ManualClock`]. No front end stores anything itself: the
-//! runner stores each answer before the session moves on (one call site), records the
-//! consent before any trial, and keeps a record whose write failed to store it again.
+//! The lab window (`gui`) draws its state and sends it events; `simulate` and the study server
+//! (`online`) drive it on a [`clock::ManualClock`]. No front end stores anything itself: the
+//! runner stores each answer before the session moves on (one call site), records the consent
+//! before any trial, and keeps a record whose write failed to store it again.
 
 pub mod clock;
 mod playback;
 mod sequential;
 pub mod store;
-
 use std::path::{Path, PathBuf};
 
 use protocols::questionnaire::Entry;
@@ -260,6 +259,12 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
             &self.questionnaire_problems,
             self.questionnaire_error.as_deref(),
         )
+    }
+
+    /// A clip's frames as a front end playing it itself (the web page) measured them.
+    pub fn report_frames(&mut self, expected: u32, presented: u32) {
+        self.session.frames_expected(expected);
+        self.session.frames_presented(presented);
     }
 
     /// Trials stored so far.

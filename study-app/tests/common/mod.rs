@@ -81,6 +81,7 @@ pub fn serve(
         completed_code: "C0MPLETE".into(),
         declined_code: "D3CLINED".into(),
         failed_code: "FA1LED".into(),
+        preload_code: "N0TL0ADED".into(),
         participant_parameter: Some("PROLIFIC_PID".into()),
         resume: ResumePolicy::Allow,
         slot_timeout_s: 1800.0,
@@ -95,4 +96,22 @@ pub fn serve(
         .unwrap();
     });
     format!("http://{}", receiver.recv().unwrap())
+}
+
+/// A temporary folder `name` with stand-in stimuli for `protocol`'s first two slots, and a
+/// server of it: the folder and the server's address.
+pub fn study(
+    name: &str,
+    protocol: &protocols::Protocol,
+    completion_url: &str,
+) -> (PathBuf, String) {
+    let dir = temp(name);
+    write_stimuli(&dir.join("stimuli"), protocol, 2);
+    let base = serve(
+        protocol.clone(),
+        &dir.join("stimuli"),
+        &dir.join("study.sqlite"),
+        completion_url,
+    );
+    (dir, base)
 }

@@ -13,6 +13,14 @@ let study = null;
 let token = null;
 let firstTrial = true;
 let keyHandler = null;
+// What happens to the page during a trial (tab switches, focus, fullscreen), from its start.
+let happenings = null;
+let trialStart = 0;
+const happened = (kind) => { if (happenings) happenings.push({ kind, at_ms: performance.now() - trialStart }); };
+document.addEventListener('visibilitychange', () => happened(document.hidden ? 'hidden' : 'visible'));
+window.addEventListener('blur', () => happened('blur'));
+window.addEventListener('focus', () => happened('focus'));
+document.addEventListener('fullscreenchange', () => { if (!document.fullscreenElement) happened('fullscreen_exit'); });
 
 const el = (tag, attrs = {}, ...children) => {
   const node = document.createElement(tag);
@@ -110,6 +118,10 @@ function draw(view) {
     case 'questionnaire':
       return questionnaire(view);
     case 'trial':
+      if (!loaded) {
+        preload().then((ok) => { if (ok) trial(view); }).catch((e) => failed(String(e)));
+        return undefined;
+      }
       return trial(view);
     case 'end':
     case 'closed':
@@ -159,6 +171,81 @@ function questionnaire(view) {
 // Whether digits answer a question by default (`Question::takes_default_digits`).
 const takesDigits = (q) => (q.kind === 'choice' ? Object.keys(q.keys).length === 0 || q.preference
   : q.kind === 'scale' ? Object.keys(q.keys).length === 0 && q.min === 1 && q.max <= 9 : false);
+
+// The session's stimuli, loaded before the first trial it shows (as object URLs, so a trial
+// never waits on the network): progress in the protocol's words, and past its budget its
+// choice — say so and keep loading, or end the session (the server sends the code).
+let loaded = null;
+async function preload() {
+  const t = study.texts;
+  const budget = 1000 * study.timeline.preload_budget_s;
+  const urls = (await call('GET', `/api/sessions/${token}/stimuli`)).data;
+  const progress = el('p', {}, fill(t.preloading, { percent: 0 }));
+  show(progress);
+  const started = performance.now();
+  const objects = new Map();
+  let done = 0;
+  const ending = study.timeline.slow_preload === 'end';
+  // One file, tried again each second (a failed or missing one too) while the budget lasts
+  // (when the protocol waits, for as long as it takes).
+  const one = async (url) => {
+    for (;;) {
+      try {
+        const response = await fetch(url);
+        if (response.ok) {
+          objects.set(url, URL.createObjectURL(await response.blob()));
+          done += 1;
+          progress.textContent = fill(t.preloading, { percent: Math.round((100 * done) / urls.length) });
+          return true;
+        }
+      } catch (e) { /* the network: tried again */ }
+      if (ending && performance.now() - started > budget) return false;
+      await new Promise((r) => setTimeout(r, 1000));
+    }
+  };
+  const all = Promise.all(urls.map(one)).then((results) => results.every((r) => r));
+  const slow = new Promise((r) => setTimeout(() => r('slow'), budget));
+  let outcome = await Promise.race([all, slow]);
+  if (outcome === 'slow' && ending) outcome = false;
+  if (outcome === 'slow') {
+    show(el('p', {}, t.slow_preload), progress);
+    outcome = await all;
+  }
+  if (!outcome) {
+    draw(await send({ event: 'preload_failed' }));
+    return false;
+  }
+  loaded = objects;
+  return true;
+}
+
+// A clip's frame log (`requestVideoFrameCallback`): each distinct frame of its first pass,
+// when the compositor presented it and when it was due, both in ms from the onset. It
+// measures what the browser handed to the compositor, not the photons.
+function frameLog(stimulus) {
+  const seen = new Map();
+  let wrapped = false;
+  let last = -1;
+  return {
+    watch(video) {
+      if (!('requestVideoFrameCallback' in video) || !stimulus.fps) return;
+      const onFrame = (now, meta) => {
+        const frame = Math.round(meta.mediaTime * stimulus.fps);
+        if (frame < last) wrapped = true;
+        last = frame;
+        if (!wrapped && !seen.has(frame) && frame < stimulus.frames) seen.set(frame, meta.presentationTime || now);
+        if (!wrapped) video.requestVideoFrameCallback(onFrame);
+      };
+      video.requestVideoFrameCallback(onFrame);
+    },
+    report(onset) {
+      if (!stimulus || !stimulus.clip) return null;
+      const log = [...seen.entries()].sort((a, b) => a[0] - b[0])
+        .map(([frame, at]) => [frame, at - onset, (1000 * frame) / stimulus.fps]);
+      return { expected: stimulus.frames, presented: seen.size, log };
+    },
+  };
+}
 
 function trial(view) {
   const t = study.texts;
@@ -218,12 +305,18 @@ function trial(view) {
     return el('div', { class: 'question' }, prompt, slider,
       el('div', { class: 'scale-ends' }, el('span', {}, q.min_label), el('span', {}, q.max_label)));
   });
+  happenings = [];
+  trialStart = performance.now();
+  const log = frameLog(view.stimuli[0]);
   const finish = async (end) => {
     if (ended) return;
     ended = true;
     keyHandler = null;
+    const frames = log.report(onset);
+    const pageEvents = happenings;
+    happenings = null;
     stage.replaceChildren();
-    draw(await send({ event: 'trial', index: view.index, inputs, end }));
+    draw(await send({ event: 'trial', index: view.index, inputs, end, frames, page_events: pageEvents }));
   };
   const done = el('button', { onclick: () => finish({ kind: 'continue', at_ms: since() }) }, t.continue_label);
   done.disabled = true;
@@ -263,9 +356,10 @@ function trial(view) {
   });
 
   // The timeline: the interval (not before the session's first trial), the fixation, the onset.
+  const source = (s) => (loaded && loaded.get(s.url)) || s.url;
   const stimuli = view.stimuli.map((s) => (s.clip
-    ? el('video', { src: s.url, muted: '', playsinline: '', preload: 'auto' })
-    : el('img', { src: s.url, alt: '' })));
+    ? el('video', { src: source(s), muted: '', playsinline: '', preload: 'auto' })
+    : el('img', { src: source(s), alt: '' })));
   for (const v of stimuli) if (v.tagName === 'VIDEO') { v.muted = true; v.loop = timeline.clip === 'loop'; }
   const ready = Promise.all(stimuli.map((s) => new Promise((resolve) => {
     if (s.tagName === 'VIDEO') { if (s.readyState >= 3) resolve(); else s.addEventListener('canplaythrough', resolve, { once: true }); s.addEventListener('error', resolve, { once: true }); }
@@ -286,6 +380,7 @@ function trial(view) {
     await new Promise((r) => requestAnimationFrame(() => r()));
     for (const v of stimuli) if (v.tagName === 'VIDEO') v.play().catch(() => {});
     onset = performance.now();
+    if (stimuli[0] && stimuli[0].tagName === 'VIDEO') log.watch(stimuli[0]);
     panel.style.visibility = 'visible';
     document.body.dataset.phase = 'answer';
     if (timeline.stimulus_s !== null && !view.stimuli.some((s) => s.clip)) {
@@ -293,6 +388,38 @@ function trial(view) {
     }
     if (timeline.timeout_s !== null) setTimeout(() => finish({ kind: 'timeout' }), 1000 * timeline.timeout_s);
   })();
+}
+
+// The display's refresh rate: the median interval of 30 animation frames.
+function refreshRate() {
+  return new Promise((resolve) => {
+    const times = [];
+    const step = (t) => {
+      times.push(t);
+      if (times.length < 31) requestAnimationFrame(step);
+      else {
+        const gaps = times.slice(1).map((x, i) => x - times[i]).sort((a, b) => a - b);
+        resolve(1000 / gaps[15]);
+      }
+    };
+    requestAnimationFrame(step);
+  });
+}
+
+// What this page load runs on, for the session's record.
+async function reportEnvironment() {
+  const hz = await refreshRate();
+  const environment = {
+    user_agent: navigator.userAgent,
+    platform: (navigator.userAgentData && navigator.userAgentData.platform) || navigator.platform,
+    language: navigator.language,
+    window: [window.innerWidth, window.innerHeight],
+    screen: [window.screen.width, window.screen.height],
+    pixel_ratio: window.devicePixelRatio,
+    refresh_hz: Math.round(hz * 10) / 10,
+    cross_origin_isolated: window.crossOriginIsolated === true,
+  };
+  call('POST', `/api/sessions/${token}/environment`, environment).catch(() => {});
 }
 
 async function boot() {
@@ -320,6 +447,7 @@ async function boot() {
     localStorage.setItem(linkKey, token);
     view = started.data;
   }
+  reportEnvironment();
   const pending = localStorage.getItem(outboxKey);
   if (pending) view = await send(JSON.parse(pending));
   firstTrial = true;
