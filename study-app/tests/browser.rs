@@ -5,7 +5,8 @@
 //! screen, by keyboard and by mouse, to the completion redirect; a reload mid-study continues
 //! at the same trial. The exported rows are then those of the lab (`online.rs` checks the
 //! export's header); here every trial is stored once. Screenshots of the consent, a trial and
-//! the Chinese page go to `<temp>/mien-browser-shots/`.
+//! the Chinese page go to `<temp>/mien-browser-shots/`. An A/B preference protocol (clips
+//! side by side, and one after the other; a preference with ties) runs the same way.
 //!
 //! Needs `/usr/bin/chromium` and `/usr/bin/chromedriver` when the tests are built; without
 //! them the test is ignored, and says why.
@@ -213,7 +214,7 @@ fn run_session(
     base: &str,
     pid: &str,
     reload_at: usize,
-    shots: Option<&Path>,
+    shots: Option<(&Path, &str)>,
 ) -> usize {
     browser.open(&format!(
         "{base}/?PROLIFIC_PID={pid}&STUDY_ID=study1&SESSION_ID=s{pid}"
@@ -246,7 +247,7 @@ fn run_session(
                 if screen == "consent"
                     && let Some(dir) = shots
                 {
-                    browser.screenshot(&dir.join("consent.png"));
+                    browser.screenshot(&dir.0.join(format!("{}consent.png", dir.1)));
                 }
                 let before = browser.script("return document.querySelector('main').innerText");
                 if turn.is_multiple_of(2) {
@@ -308,7 +309,7 @@ fn run_session(
                 if index == 1
                     && let Some(dir) = shots
                 {
-                    browser.screenshot(&dir.join("trial.png"));
+                    browser.screenshot(&dir.0.join(format!("{}trial.png", dir.1)));
                 }
                 // A clip's first pass (the stand-ins' 8 frames) before answering, so its frame
                 // log covers it; on trial 4 the participant switches to another tab and back.
@@ -339,7 +340,16 @@ fn run_session(
                         Some(button) => {
                             let key = button[1].as_str().unwrap().trim_matches(['[', ']']);
                             if index.is_multiple_of(2) && !key.is_empty() {
-                                browser.keys(key);
+                                // Key names as WebDriver types them (arrows are codes).
+                                let typed = match key {
+                                    "left" => "\u{E012}",
+                                    "right" => "\u{E014}",
+                                    "up" => "\u{E013}",
+                                    "down" => "\u{E015}",
+                                    "space" => " ",
+                                    other => other,
+                                };
+                                browser.keys(typed);
                             } else {
                                 browser.click(
                                     ".question button",
@@ -383,6 +393,24 @@ fn the_page_runs_three_protocols_in_chromium_from_link_to_redirect() {
             protocols::load(&examples.join("style-questionnaires.toml")).unwrap(),
             2,
         ),
+        (
+            "pairs",
+            protocols::load(&examples.join("ab-preference.toml")).unwrap(),
+            2,
+        ),
+        (
+            "sequential",
+            {
+                let dir = common::temp("browser-sequential-protocol");
+                std::fs::write(
+                    dir.join("protocol.toml"),
+                    common::sequential_ab_preference(),
+                )
+                .unwrap();
+                protocols::load(&dir.join("protocol.toml")).unwrap()
+            },
+            2,
+        ),
     ] {
         let dir = common::temp(&format!("browser-{name}"));
         common::write_stimuli(&dir.join("stimuli"), &protocol, 2);
@@ -398,7 +426,11 @@ fn the_page_runs_three_protocols_in_chromium_from_link_to_redirect() {
             &base,
             &format!("{name}1"),
             reload_at,
-            (name == "reference").then_some(shots.as_path()),
+            match name {
+                "reference" => Some((shots.as_path(), "")),
+                "pairs" | "sequential" => Some((shots.as_path(), name)),
+                _ => None,
+            },
         );
         if name == "zh" {
             // The Chinese page, in the protocol's own font.
@@ -435,6 +467,21 @@ fn the_page_runs_three_protocols_in_chromium_from_link_to_redirect() {
                 "{name}: trial {}: {presented} frames",
                 row.trial_index
             );
+        }
+        // Side by side, the clips' onset difference is measured, as in the lab (a few ms).
+        if name == "pairs" {
+            let differences: Vec<f64> = rows
+                .iter()
+                .filter_map(|r| r.pair.as_ref().and_then(|p| p.onset_difference_ms))
+                .collect();
+            assert_eq!(
+                differences.len(),
+                rows.len(),
+                "every pair's onset difference"
+            );
+            let worst = differences.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+            eprintln!("pairs: onset differences up to {worst:.1} ms");
+            assert!(worst < 100.0, "{differences:?}");
         }
         // The tab switch on trial 4 is in that trial's page events.
         let logs = db.trial_logs(&token).unwrap();

@@ -488,3 +488,64 @@ fn stimuli_are_served_in_ranges_with_etags_and_every_response_is_isolated() {
     assert!(sessions.contains("\"refresh_hz\":60.0"), "{sessions}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn paired_trials_run_online_side_by_side_and_one_after_the_other() {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples");
+    let text = std::fs::read_to_string(examples.join("ab-preference.toml")).unwrap();
+    let sequential = common::sequential_ab_preference();
+    for (name, text, gap) in [
+        ("side", text.clone(), None),
+        ("sequential", sequential, Some(0.3)),
+    ] {
+        let dir = common::temp(&format!("pairs-{name}"));
+        std::fs::write(dir.join("protocol.toml"), &text).unwrap();
+        let protocol = protocols::load(&dir.join("protocol.toml")).unwrap();
+        common::write_stimuli(&dir.join("stimuli"), &protocol, 2);
+        let base = common::serve(
+            protocol.clone(),
+            &dir.join("stimuli"),
+            &dir.join("study.sqlite"),
+            "https://x.test/?cc={code}",
+        );
+        let client = Client::new(&base);
+        let study: Value = serde_json::from_str(&client.get("/api/study").1).unwrap();
+        let (_, view) = client.post(
+            "/api/sessions",
+            &json!({ "link": { "PROLIFIC_PID": name } }),
+        );
+        let token = view["token"].as_str().unwrap().to_owned();
+        let mut pairs_seen = 0;
+        let end = complete_with(&client, &study, &token, view, |view, _| {
+            if view["screen"] == "trial" {
+                assert_eq!(
+                    view["stimuli"].as_array().unwrap().len(),
+                    2,
+                    "{name}: both members"
+                );
+                assert_eq!(view["pair"]["sequential_gap_s"], json!(gap), "{name}");
+                pairs_seen += 1;
+            }
+        });
+        assert_eq!(end["stored"], end["trials"]);
+        let db =
+            study_app::online::db::Database::open(&dir.join("study.sqlite"), &protocol).unwrap();
+        let rows = db.trials(&token).unwrap();
+        assert_eq!(rows.len(), pairs_seen);
+        assert!(
+            rows.iter().all(|r| r.pair.is_some()),
+            "{name}: every row a pair's"
+        );
+        // The preference is stored as the place chosen, as in the lab.
+        let preference = protocol
+            .questions
+            .iter()
+            .position(|q| q.preference.is_some())
+            .unwrap();
+        assert!(
+            rows.iter().all(|r| r.responses[preference].is_some()),
+            "{name}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

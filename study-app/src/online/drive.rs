@@ -87,6 +87,9 @@ pub struct FrameLog {
     pub presented: u32,
     #[serde(default)]
     pub log: Vec<(u32, f64, f64)>,
+    /// Side by side: how much later (ms) place `b`'s first frame was presented than `a`'s.
+    #[serde(default)]
+    pub pair_onset_difference_ms: Option<f64>,
 }
 
 /// Something that happened to the page during a trial: `blur`, `focus`, `hidden`, `visible`,
@@ -240,7 +243,11 @@ impl<S: SessionStore> Driven<S> {
         };
         // The page played the clip itself: its frame counts go into the row.
         if let Some(frames) = frames {
-            self.runner.report_frames(frames.expected, frames.presented);
+            self.runner.report_frames(
+                frames.expected,
+                frames.presented,
+                frames.pair_onset_difference_ms,
+            );
         }
         let closes = self
             .runner

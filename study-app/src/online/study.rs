@@ -102,12 +102,8 @@ pub fn new_token() -> Result<String, String> {
 }
 
 impl Study {
-    /// Opens the study: its database and stimulus manifest. A protocol the page cannot run
-    /// yet is refused with why.
+    /// Opens the study: its database and stimulus manifest.
     pub fn open(protocol: Protocol, options: ServeOptions) -> Result<Self, String> {
-        if protocol.stimulus_sets.iter().any(|s| s.pairs.is_some()) {
-            return Err("the protocol has paired trials, which the participant page does not show yet (online paired trials come with `Online studies II`); run it in the lab window".into());
-        }
         let db = Database::open(&options.database, &protocol).map_err(|e| e.to_string())?;
         let manifest = crate::stimuli::read_manifest(&options.stimuli)?;
         Ok(Self {

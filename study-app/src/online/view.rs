@@ -56,6 +56,15 @@ pub struct ClipTiming {
     pub fps: Option<f64>,
 }
 
+/// How a paired trial shows its two members (`stimuli` holds them in place order, `a` first).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairView {
+    /// The preference question's labels of the places (`A`, `B` where it has none).
+    pub labels: [String; 2],
+    /// Seconds of blank between `a` and `b` shown one after the other; `None`: side by side.
+    pub sequential_gap_s: Option<f64>,
+}
+
 /// The session's screen.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "screen", rename_all = "snake_case")]
@@ -77,6 +86,9 @@ pub enum ScreenView {
         stimuli: Vec<StimulusView>,
         /// Question id → this participant's on-screen option order.
         option_orders: BTreeMap<String, Vec<String>>,
+        /// A paired trial's layout: its members' place labels and, shown one after the
+        /// other, the gap between them.
+        pair: Option<PairView>,
     },
     AfterPractice,
     Break {
@@ -171,6 +183,10 @@ pub fn screen_view(
                     })
                     .collect(),
                 option_orders: schedule.option_orders.clone(),
+                pair: trial
+                    .pair
+                    .as_ref()
+                    .map(|_| pair_view(session.protocol(), &trial.stimulus_set)),
             }
         }
         Screen::AfterPractice { .. } => ScreenView::AfterPractice,
@@ -179,6 +195,29 @@ pub fn screen_view(
             total: schedule.trials.iter().filter(|t| !t.is_practice).count(),
         },
         Screen::End => ScreenView::End,
+    }
+}
+
+/// A paired set's layout and place labels (the preference question's option labels, as the
+/// lab window draws them).
+fn pair_view(protocol: &Protocol, set: &str) -> PairView {
+    let labels = protocol
+        .questions
+        .iter()
+        .find(|q| q.preference.is_some())
+        .and_then(|q| match &q.kind {
+            protocols::model::QuestionKind::Choice { options, .. } => Some([
+                options.first()?.label.clone(),
+                options.get(1)?.label.clone(),
+            ]),
+            _ => None,
+        })
+        .unwrap_or_else(|| ["A".to_owned(), "B".to_owned()]);
+    PairView {
+        labels,
+        sequential_gap_s: protocol
+            .stimulus_set(set)
+            .and_then(|s| s.sequential_gap_s()),
     }
 }
 

@@ -207,8 +207,7 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
         &mut self.clock
     }
 
-    /// The trials' images by (trial, member), taken once by the front end (a window
-    /// uploads them as textures).
+    /// The trials' images by (trial, member), taken once by the front end (as textures).
     pub fn take_images(&mut self) -> Vec<((usize, usize), image::RgbaImage)> {
         let mut out = Vec::new();
         for (trial, members) in self.images.iter_mut().enumerate() {
@@ -261,10 +260,11 @@ impl<S: SessionStore, C: Clock> Runner<S, C> {
         )
     }
 
-    /// A clip's frames as a front end playing it itself (the web page) measured them.
-    pub fn report_frames(&mut self, expected: u32, presented: u32) {
+    /// Clip frames (and a side-by-side pair's onset difference) as a web page measured them.
+    pub fn report_frames(&mut self, expected: u32, presented: u32, pair_ms: Option<f64>) {
         self.session.frames_expected(expected);
         self.session.frames_presented(presented);
+        pair_ms.inspect(|ms| self.session.pair_onset_difference(*ms));
     }
 
     /// Trials stored so far.

@@ -18,13 +18,18 @@ pub fn write_stimuli(dir: &Path, protocol: &protocols::Protocol, slots: u32) {
     let mut stimuli: Vec<protocols::manifest::StimulusEntry> = Vec::new();
     for slot in 0..slots {
         let schedule = protocols::schedule(protocol, protocol.randomization.seed, slot).unwrap();
-        for trial in &schedule.trials {
-            if stimuli.iter().any(|s| s.file == trial.stim_file) {
+        // Every member of a paired trial too (`files`), each listed once.
+        for (trial, file) in schedule
+            .trials
+            .iter()
+            .flat_map(|t| t.files().into_iter().map(move |f| (t, f.to_owned())))
+        {
+            if stimuli.iter().any(|s| s.file == file) {
                 continue;
             }
-            let path = dir.join(&trial.stim_file);
+            let path = dir.join(&file);
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-            let clip = trial.stim_file.ends_with(".mp4");
+            let clip = file.ends_with(".mp4");
             if clip {
                 let frames: Vec<Vec<u8>> = (0..8)
                     .map(|k| vec![40 + 20 * k as u8; 32 * 32 * 3])
@@ -40,9 +45,9 @@ pub fn write_stimuli(dir: &Path, protocol: &protocols::Protocol, slots: u32) {
                     .unwrap();
             }
             stimuli.push(protocols::manifest::StimulusEntry {
-                stimulus_id: trial.stimulus_id.clone(),
+                stimulus_id: stimulus_id_of(trial, &file),
                 labels: trial.levels.clone(),
-                file: trial.stim_file.clone(),
+                file: file.clone(),
                 sha256: study_app::hash::sha256_file(&path).unwrap(),
                 frames: if clip { 8 } else { 1 },
                 fps: clip.then_some(24.0),
@@ -114,4 +119,33 @@ pub fn study(
         completion_url,
     );
     (dir, base)
+}
+
+/// The stimulus id of one of a trial's files: a pair member's own, else the trial's.
+fn stimulus_id_of(trial: &protocols::schedule::ScheduledTrial, file: &str) -> String {
+    match &trial.pair {
+        Some(pair) if pair.a.stim_file == file => pair.a.stimulus_id.clone(),
+        Some(pair) if pair.b.stim_file == file => pair.b.stimulus_id.clone(),
+        _ => trial.stimulus_id.clone(),
+    }
+}
+
+/// The text of `protocols/examples/ab-preference.toml` with its pairs shown one after the
+/// other, 300 ms apart.
+pub fn sequential_ab_preference() -> String {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples");
+    let text = std::fs::read_to_string(examples.join("ab-preference.toml")).unwrap();
+    text.lines()
+        .map(|l| {
+            match l
+                .strip_prefix("pairs = {")
+                .and_then(|r| r.strip_suffix(" }"))
+            {
+                Some(inner) => {
+                    format!("pairs = {{{inner}, layout = \"sequential\", gap_ms = 300 }}\n")
+                }
+                None => format!("{l}\n"),
+            }
+        })
+        .collect()
 }

@@ -238,11 +238,24 @@ function frameLog(stimulus) {
       };
       video.requestVideoFrameCallback(onFrame);
     },
+    // A side-by-side pair's other clip: its first reported frame and when it was presented
+    // (a clip's frame 0 may already be up before playback starts, so the start is that time
+    // less the frame's place in the clip).
+    watchOther(video) {
+      if (!('requestVideoFrameCallback' in video) || !stimulus.fps) return;
+      video.requestVideoFrameCallback((now, meta) => {
+        this.other = (meta.presentationTime || now) - 1000 * meta.mediaTime;
+      });
+    },
+    other: null,
     report(onset) {
       if (!stimulus || !stimulus.clip) return null;
       const log = [...seen.entries()].sort((a, b) => a[0] - b[0])
         .map(([frame, at]) => [frame, at - onset, (1000 * frame) / stimulus.fps]);
-      return { expected: stimulus.frames, presented: seen.size, log };
+      const [firstFrame, firstAt] = log.length ? [log[0][0], log[0][1] + onset] : [null, null];
+      const start = firstFrame === null ? null : firstAt - (1000 * firstFrame) / stimulus.fps;
+      const pair = this.other !== null && start !== null ? this.other - start : null;
+      return { expected: stimulus.frames, presented: seen.size, log, pair_onset_difference_ms: pair };
     },
   };
 }
@@ -256,7 +269,8 @@ function trial(view) {
   let onset = null;
   let ended = false;
   const side = timeline.stimulus_size.pixels ? `${timeline.stimulus_size.pixels}px` : '45vh';
-  const stage = el('div', { class: 'stage', style: `width:${side};height:${side}` });
+  const pairSide = view.pair && view.pair.sequential_gap_s === null && view.stimuli.length > 1;
+  const stage = el('div', { class: 'stage', style: `width:${pairSide ? `calc(2 * ${side})` : side};height:${side}` });
   const shownOptions = (q) => {
     const order = view.option_orders[q.id];
     return order ? order.map((n) => q.options.find((o) => o.name === n)).filter(Boolean) : q.options;
@@ -376,11 +390,32 @@ function trial(view) {
       stage.replaceChildren(el('div', { class: 'fixation' }, '+'));
       await wait(timeline.fixation_s);
     }
-    stage.replaceChildren(...stimuli);
-    await new Promise((r) => requestAnimationFrame(() => r()));
-    for (const v of stimuli) if (v.tagName === 'VIDEO') v.play().catch(() => {});
+    const labelled = (node, k) => (view.pair ? el('div', { class: 'member' }, node, el('span', { class: 'place' }, view.pair.labels[k])) : node);
+    const play = (v) => { if (v.tagName === 'VIDEO') v.play().catch(() => {}); };
+    if (view.pair && view.pair.sequential_gap_s !== null) {
+      // One after the other: `a` (a clip for its length, an image for stimulus_ms), the gap,
+      // then `b`, whose appearance is the trial's onset.
+      const a = view.stimuli[0];
+      stage.replaceChildren(labelled(stimuli[0], 0));
+      await new Promise((r) => requestAnimationFrame(() => r()));
+      play(stimuli[0]);
+      await wait(a.clip && a.fps ? a.frames / a.fps : timeline.stimulus_s || 0);
+      if (stimuli[0].tagName === 'VIDEO') stimuli[0].pause();
+      stage.replaceChildren();
+      await wait(view.pair.sequential_gap_s);
+      stage.replaceChildren(labelled(stimuli[1], 1));
+      await new Promise((r) => requestAnimationFrame(() => r()));
+      play(stimuli[1]);
+    } else {
+      // One stimulus, or a pair side by side at equal size (clips started on the same frame).
+      stage.classList.toggle('pair', stimuli.length > 1);
+      stage.replaceChildren(...stimuli.map(labelled));
+      await new Promise((r) => requestAnimationFrame(() => r()));
+      stimuli.forEach(play);
+    }
     onset = performance.now();
     if (stimuli[0] && stimuli[0].tagName === 'VIDEO') log.watch(stimuli[0]);
+    if (pairSide && stimuli[1].tagName === 'VIDEO') log.watchOther(stimuli[1]);
     panel.style.visibility = 'visible';
     document.body.dataset.phase = 'answer';
     if (timeline.stimulus_s !== null && !view.stimuli.some((s) => s.clip)) {
