@@ -1,5 +1,5 @@
 //! The participant page in a real headless Chromium (Debian's `chromium` and
-//! `chromium-driver`, through WebDriver): the reference protocol and two protocols of other
+//! `chromium-driver`, through WebDriver): the reference protocol and four protocols of other
 //! shapes — a Chinese one with a fixation cross, looping clips and a response window, and one
 //! with questionnaires before and after — each from a Prolific-style link through every
 //! screen, by keyboard and by mouse, to the completion redirect; a reload mid-study continues
@@ -376,7 +376,7 @@ fn run_session(
     not(chromium),
     ignore = "needs Debian's chromium and chromium-driver (/usr/bin/chromedriver) when the tests are built"
 )]
-fn the_page_runs_three_protocols_in_chromium_from_link_to_redirect() {
+fn the_page_runs_five_protocols_in_chromium_from_link_to_redirect() {
     let shots = std::env::temp_dir().join("mien-browser-shots");
     std::fs::create_dir_all(&shots).unwrap();
     let browser = Browser::start();
@@ -440,6 +440,28 @@ fn the_page_runs_three_protocols_in_chromium_from_link_to_redirect() {
                 "the consent",
             );
             browser.screenshot(&shots.join("chinese.png"));
+        }
+        if name == "zh" {
+            // From inside the page: a clip in a byte range (206, the right length), and a
+            // cross-origin isolated page (its clock resolves 5 µs).
+            let clip = protocols::schedule(&protocol, protocol.randomization.seed, 0)
+                .unwrap()
+                .trials[0]
+                .stim_file
+                .clone();
+            let length = std::fs::metadata(dir.join("stimuli").join(&clip))
+                .unwrap()
+                .len();
+            let script = format!(
+                "return fetch('{}', {{ headers: {{ Range: 'bytes=10-109' }} }}).then(async r => [r.status, r.headers.get('content-range'), (await r.arrayBuffer()).byteLength, crossOriginIsolated])",
+                study_app::online::view::media_url(&clip)
+            );
+            let answer = browser.script(&script);
+            assert_eq!(
+                answer,
+                json!([206, format!("bytes 10-109/{length}"), 100, true]),
+                "{answer}"
+            );
         }
         let db =
             study_app::online::db::Database::open(&dir.join("study.sqlite"), &protocol).unwrap();
