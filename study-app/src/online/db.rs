@@ -308,14 +308,15 @@ impl Database {
         })
     }
 
-    /// Marks a session seen now, and active again if its slot had been returned.
-    pub fn seen(&self, token: &str, now_s: f64) -> Result<(), DbError> {
+    /// Marks a session seen now, and active again if its slot had been returned; `false`:
+    /// there is no such session.
+    pub fn seen(&self, token: &str, now_s: f64) -> Result<bool, DbError> {
         self.with(|c| {
-            c.execute(
+            let changed = c.execute(
                 "UPDATE sessions SET seen_s = ?2, state = CASE state WHEN 'returned' THEN 'active' ELSE state END WHERE token = ?1",
                 params![token, now_s],
             )?;
-            Ok(())
+            Ok(changed > 0)
         })
     }
 

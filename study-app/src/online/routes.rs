@@ -55,7 +55,7 @@ pub fn router(study: Arc<Study>) -> Router {
         .route("/api/progress", get(progress))
         .route("/media/{*file}", get(media))
         .route("/fonts/{index}", get(font))
-        .fallback(get(page))
+        .fallback(get(fallback))
         .layer(axum::extract::DefaultBodyLimit::max(256 * 1024))
         .layer(axum::middleware::from_fn(isolation))
         .with_state(study)
@@ -74,6 +74,20 @@ fn text(content_type: &'static str, body: &'static str) -> Response {
 
 async fn page() -> Response {
     text("text/html; charset=utf-8", PAGE)
+}
+
+/// Any other address: the page (a study link may carry any path), but never for an API or
+/// media address, which are only what they are.
+async fn fallback(uri: axum::http::Uri) -> Response {
+    let path = uri.path();
+    if path.starts_with("/api/")
+        || path == "/api"
+        || path.starts_with("/media/")
+        || path.starts_with("/fonts/")
+    {
+        return (StatusCode::NOT_FOUND, "no such address").into_response();
+    }
+    page().await
 }
 
 async fn script() -> Response {
@@ -189,7 +203,8 @@ async fn heartbeat(State(study): State<Arc<Study>>, Path(token): Path<String>) -
         return refused(StudyError::UnknownSession);
     }
     match study.db.seen(&token, super::study::unix_now()) {
-        Ok(()) => StatusCode::NO_CONTENT.into_response(),
+        Ok(true) => StatusCode::NO_CONTENT.into_response(),
+        Ok(false) => refused(StudyError::UnknownSession),
         Err(e) => refused(e.into()),
     }
 }
