@@ -132,13 +132,7 @@ fn a_reference_session_online_stores_every_row_once_and_exports_as_the_lab() {
         *screens
             .entry(view["screen"].as_str().unwrap().to_owned())
             .or_default() += 1;
-        let event = match view["screen"].as_str().unwrap() {
-            "questionnaire" => {
-                json!({ "event": "questionnaire", "index": view["index"], "entries": entries(&study, view["index"].as_u64().unwrap() as usize) })
-            }
-            "trial" => answers(&study, &view),
-            _ => json!({ "event": "continue" }),
-        };
+        let event = page_event(&study, &view);
         let (status, next) = client.post(&events, &event);
         assert_eq!(status, 200, "{event} → {next}");
         if view["screen"] == "trial" {
@@ -236,6 +230,17 @@ fn a_reference_session_online_stores_every_row_once_and_exports_as_the_lab() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The page's answer to a view: the screen's button, a questionnaire's entries, a trial.
+fn page_event(study: &Value, view: &Value) -> Value {
+    match view["screen"].as_str().unwrap() {
+        "questionnaire" => {
+            json!({ "event": "questionnaire", "index": view["index"], "entries": entries(study, view["index"].as_u64().unwrap() as usize) })
+        }
+        "trial" => answers(study, view),
+        _ => json!({ "event": "continue" }),
+    }
+}
+
 /// Every screen of a session through the API, as the page answers them (each event through
 /// `edit` first), from `view` to the end.
 fn complete_with(
@@ -247,14 +252,10 @@ fn complete_with(
 ) -> Value {
     let events = format!("/api/sessions/{token}/events");
     for _ in 0..1000 {
-        let mut event = match view["screen"].as_str().unwrap() {
-            "end" => return view,
-            "questionnaire" => {
-                json!({ "event": "questionnaire", "index": view["index"], "entries": entries(study, view["index"].as_u64().unwrap() as usize) })
-            }
-            "trial" => answers(study, &view),
-            _ => json!({ "event": "continue" }),
-        };
+        if view["screen"] == "end" {
+            return view;
+        }
+        let mut event = page_event(study, &view);
         edit(&view, &mut event);
         let (status, next) = client.post(&events, &event);
         assert_eq!(status, 200, "{event} → {next}");
@@ -548,4 +549,102 @@ fn paired_trials_run_online_side_by_side_and_one_after_the_other() {
         );
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+#[test]
+fn odd_page_events_do_no_harm() {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples");
+    let protocol = protocols::load(&examples.join("style-questionnaires.toml")).unwrap();
+    let (dir, base) = common::study("odd", &protocol, "https://x.test/?cc={code}");
+    let client = Client::new(&base);
+    let study: Value = serde_json::from_str(&client.get("/api/study").1).unwrap();
+    let (_, view) = client.post(
+        "/api/sessions",
+        &json!({ "link": { "PROLIFIC_PID": "odd" } }),
+    );
+    let token = view["token"].as_str().unwrap().to_owned();
+    let events = format!("/api/sessions/{token}/events");
+    let mut view = view;
+    let mut checked = (false, false);
+    for _ in 0..200 {
+        match view["screen"].as_str().unwrap() {
+            "end" => break,
+            "questionnaire" if !checked.0 => {
+                // A blank page: 200, the form back with a problem per required field.
+                let fields =
+                    study["questionnaires"][view["index"].as_u64().unwrap() as usize]["fields"]
+                        .as_array()
+                        .unwrap()
+                        .len();
+                let blank: Vec<Value> = (0..fields).map(|_| json!({ "text": "" })).collect();
+                let (status, again) = client.post(
+                    &events,
+                    &json!({ "event": "questionnaire", "index": view["index"], "entries": blank }),
+                );
+                assert_eq!(status, 200, "{again}");
+                assert_eq!(again["screen"], "questionnaire");
+                assert!(!again["problems"].as_array().unwrap().is_empty(), "{again}");
+                checked.0 = true;
+                view = again;
+                continue;
+            }
+            "trial" if !checked.1 => {
+                // A time past any date: refused, and the server goes on serving this session.
+                let mut event = answers(&study, &view);
+                event["end"]["at_ms"] = json!(1e15);
+                let (status, _) = client.post(&events, &event);
+                assert_eq!(status, 422);
+                // Escape (the lab's call for the experimenter) does not pause an online trial.
+                let mut event = answers(&study, &view);
+                event["inputs"]
+                    .as_array_mut()
+                    .unwrap()
+                    .insert(0, json!({ "kind": "key", "key": "escape", "at_ms": 100.0 }));
+                let (status, next) = client.post(&events, &event);
+                assert_eq!(status, 200, "{next}");
+                assert_eq!(
+                    next["stored"].as_u64().unwrap(),
+                    view["index"].as_u64().unwrap() + 1
+                );
+                // The page behind (the same continue twice): 409 with the session's screen.
+                let (status, stale) = client.post(&events, &json!({ "event": "continue" }));
+                if next["screen"] == "trial" {
+                    assert_eq!(status, 409);
+                    assert_eq!(stale["view"]["index"], next["index"], "{stale}");
+                }
+                checked.1 = true;
+                view = next;
+                continue;
+            }
+            _ => {}
+        }
+        // Any other screen: one step as the page takes it.
+        let event = page_event(&study, &view);
+        let (status, next) = client.post(&events, &event);
+        assert_eq!(status, 200, "{next}");
+        view = next;
+    }
+    assert!(checked.0 && checked.1);
+    assert_eq!(view["screen"], "end");
+    // A declined session stays closed when a restarted server rebuilds it.
+    let (_, declined) = client.post(
+        "/api/sessions",
+        &json!({ "link": { "PROLIFIC_PID": "no" } }),
+    );
+    let no = declined["token"].as_str().unwrap().to_owned();
+    client.post(
+        &format!("/api/sessions/{no}/events"),
+        &json!({ "event": "decline" }),
+    );
+    let restarted = common::serve(
+        protocol.clone(),
+        &dir.join("stimuli"),
+        &dir.join("study.sqlite"),
+        "https://x.test/?cc={code}",
+    );
+    let (status, after) = Client::new(&restarted).get(&format!("/api/sessions/{no}"));
+    assert_eq!(status, 200);
+    let after: Value = serde_json::from_str(&after).unwrap();
+    assert_eq!(after["screen"], "closed", "{after}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -176,9 +176,13 @@ impl<S: SessionStore> Driven<S> {
             PageEvent::Questionnaire { index, entries } => match screen {
                 Screen::Questionnaire { index: current } if current == index => {
                     self.at(self.now_s + 1.0)?;
-                    self.runner.handle(Event::Questionnaire(
+                    match self.runner.handle(Event::Questionnaire(
                         entries.into_iter().map(Entry::from).collect(),
-                    ))?;
+                    )) {
+                        // The page redraws the form with the problems the view carries.
+                        Err(Refusal::Questionnaire(_)) => return Ok(()),
+                        other => other?,
+                    }
                     if let (_, Some(error)) = self.runner.questionnaire_feedback() {
                         return Err(DriveError::NotStored(error.to_owned()));
                     }
@@ -196,7 +200,14 @@ impl<S: SessionStore> Driven<S> {
                 ..
             } => match screen {
                 Screen::Trial { index: current } if current == index => {
-                    self.trial(inputs, end, frames.as_ref())?;
+                    // A row whose write failed is stored again, not replayed: its answers
+                    // stand (a resend of the same trial after a 503).
+                    if self.runner.session().failed_record().is_some() {
+                        self.runner.handle(Event::Continue)?;
+                    } else {
+                        check_times(&inputs, &end)?;
+                        self.trial(inputs, end, frames.as_ref())?;
+                    }
                     if let Some(error) = self.runner.session().write_error() {
                         return Err(DriveError::NotStored(error.to_owned()));
                     }
@@ -258,6 +269,11 @@ impl<S: SessionStore> Driven<S> {
             .map(|t| onset + t);
         for input in inputs {
             let (at_ms, event) = match input {
+                // Escape asks for the experimenter in the lab; online there is none, and
+                // Enter is the trial's end, which the page sends as such.
+                TrialInput::Key { key, .. } if matches!(key.as_str(), "escape" | "enter") => {
+                    continue;
+                }
                 TrialInput::Key { key, at_ms } => (at_ms, Event::Key(key)),
                 TrialInput::Answer {
                     question,
@@ -293,6 +309,29 @@ impl<S: SessionStore> Driven<S> {
             (TrialEnd::Timeout, None) => Err(Refusal::NotNow),
         }
     }
+}
+
+/// The longest a trial's time may be from its onset (a day): a page's times outside 0 to this
+/// are refused, so no clock is set past what a date can hold.
+const LONGEST_TRIAL_MS: f64 = 86_400_000.0;
+
+/// Refuses a trial whose times are not milliseconds from 0 to [`LONGEST_TRIAL_MS`].
+fn check_times(inputs: &[TrialInput], end: &TrialEnd) -> Result<(), DriveError> {
+    let times = inputs
+        .iter()
+        .map(|i| match i {
+            TrialInput::Key { at_ms, .. } | TrialInput::Answer { at_ms, .. } => *at_ms,
+        })
+        .chain(match end {
+            TrialEnd::Continue { at_ms } => Some(*at_ms),
+            TrialEnd::Timeout => None,
+        });
+    for at_ms in times {
+        if !(0.0..=LONGEST_TRIAL_MS).contains(&at_ms) {
+            return Err(DriveError::Refused(Refusal::NotNow));
+        }
+    }
+    Ok(())
 }
 
 /// A screen's name for messages.

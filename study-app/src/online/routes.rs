@@ -156,11 +156,12 @@ async fn start(State(study): State<Arc<Study>>, Json(request): Json<StartRequest
             "the study link's parameters are too long".into(),
         ));
     }
-    let token = match study.start(request.link) {
-        Ok(token) => token,
+    let (token, existed) = match study.start(request.link) {
+        Ok(started) => started,
         Err(e) => return refused(e),
     };
-    match study.with_session(&token, false, |_| Ok(())) {
+    // The participant's existing session: a resume, under the resume policy.
+    match study.with_session(&token, existed, |_| Ok(())) {
         Ok(view) => {
             let mut body = serde_json::to_value(view).unwrap_or_default();
             body["token"] = serde_json::Value::String(token);
@@ -194,6 +195,17 @@ async fn event(
     }
     match study.apply(&token, event) {
         Ok(view) => Json(view).into_response(),
+        // The page is behind: the session's screen comes with the refusal.
+        Err(e @ StudyError::Drive(super::drive::DriveError::OtherScreen(_))) => {
+            match study.with_session(&token, false, |_| Ok(())) {
+                Ok(view) => (
+                    StatusCode::CONFLICT,
+                    Json(serde_json::json!({ "error": e.to_string(), "view": view })),
+                )
+                    .into_response(),
+                Err(e) => refused(e),
+            }
+        }
         Err(e) => refused(e),
     }
 }

@@ -117,9 +117,10 @@ impl Study {
         })
     }
 
+    /// A lock, taken even after a request failed while holding it: what it guards is
+    /// consistent between statements (the database is the record; a runner is rebuilt).
     fn lock<'a, T>(&self, m: &'a Mutex<T>) -> Result<std::sync::MutexGuard<'a, T>, StudyError> {
-        m.lock()
-            .map_err(|_| StudyError::Refused("the server failed; reload the page".into()))
+        Ok(m.lock().unwrap_or_else(std::sync::PoisonError::into_inner))
     }
 
     /// The verified hashes of a schedule's files (per condition, once).
@@ -138,8 +139,9 @@ impl Study {
     }
 
     /// Starts a session for a study link's parameters, or finds the one its participant has
-    /// (by [`ServeOptions::participant_parameter`]). Returns the token.
-    pub fn start(&self, link: BTreeMap<String, String>) -> Result<String, StudyError> {
+    /// (by [`ServeOptions::participant_parameter`]). Returns the token, and whether the
+    /// session existed (a resume, which the resume policy may refuse).
+    pub fn start(&self, link: BTreeMap<String, String>) -> Result<(String, bool), StudyError> {
         let _one_at_a_time = self.lock(&self.starting)?;
         let key = self
             .options
@@ -151,7 +153,7 @@ impl Study {
         if let Some(key) = &key
             && let Some(token) = self.db.session_of_link(key)?
         {
-            return Ok(token);
+            return Ok((token, true));
         }
         let now = unix_now();
         let slot = self.db.free_slot(now, self.options.slot_timeout_s)?;
@@ -173,7 +175,7 @@ impl Study {
             consent: None,
         };
         self.db.insert_session(&row, key.as_deref())?;
-        Ok(token)
+        Ok((token, false))
     }
 
     /// A session's runner, rebuilt from the database when not in memory (a restarted
@@ -196,11 +198,15 @@ impl Study {
             .with_stimulus_hashes(self.hashes_for(&row.schedule)?)
             .with_answered_questionnaires(answered);
         let epoch = time::OffsetDateTime::now_utc();
-        Ok(Driven::new(Runner::new(
-            session,
-            store,
-            ManualClock::new(epoch),
-        )))
+        let mut runner = Runner::new(session, store, ManualClock::new(epoch));
+        // A session that ended without its trials stays ended after a restart.
+        if matches!(
+            row.state,
+            SessionState::Declined | SessionState::PreloadFailed
+        ) {
+            let _ = runner.handle(crate::runner::Event::Withdraw);
+        }
+        Ok(Driven::new(runner))
     }
 
     /// Runs `f` on session `token`'s runner (`resuming`: a page load, which the resume policy
@@ -241,6 +247,11 @@ impl Study {
         };
         let applied = f(driven);
         let view = self.view(&row, driven)?;
+        // A finished or closed session leaves memory (it is rebuilt from the database if its
+        // page asks again).
+        if matches!(view.screen, ScreenView::End | ScreenView::Closed) {
+            live.remove(token);
+        }
         applied?;
         Ok(view)
     }

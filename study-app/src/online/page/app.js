@@ -68,7 +68,8 @@ async function send(event) {
     if (result && result.status < 500) {
       localStorage.removeItem(outboxKey);
       if (result.status === 200) return result.data;
-      if (result.status === 409) return (await call('GET', `/api/sessions/${token}`)).data;
+      // The page was behind: the session's screen comes with the refusal.
+      if (result.status === 409 && result.data.view) return result.data.view;
       return failed(result.data.error || `error ${result.status}`);
     }
     await new Promise((r) => setTimeout(r, wait));
@@ -88,7 +89,14 @@ function button(label, action, hint) {
 
 // A screen whose only action is its button (or Enter).
 function buttonScreen(nodes, label) {
-  const go = async () => { keyHandler = null; draw(await send({ event: 'continue' })); };
+  // Once: a double click or Enter twice must not skip the next screen.
+  let sent = false;
+  const go = async () => {
+    if (sent) return;
+    sent = true;
+    keyHandler = null;
+    draw(await send({ event: 'continue' }));
+  };
   show(...nodes, button(label, go, study.texts.enter_hint));
   onKey((e) => { if (keyName(e) === 'enter') { e.preventDefault(); go(); } });
 }
@@ -162,7 +170,10 @@ function questionnaire(view) {
     return el('div', { class: 'field' }, el('label', { id, for: `${id}-input` }, prompt), widget,
       problem ? el('div', { class: 'problem' }, problem[1]) : '');
   });
+  let sent = false;
   const go = async () => {
+    if (sent) return;
+    sent = true;
     draw(await send({ event: 'questionnaire', index: view.index, entries }));
   };
   show(el('h1', {}, q.title), ...fields, button(t.continue_label, go));
@@ -229,6 +240,7 @@ function frameLog(stimulus) {
   return {
     watch(video) {
       if (!('requestVideoFrameCallback' in video) || !stimulus.fps) return;
+      this.watched = true;
       const onFrame = (now, meta) => {
         const frame = Math.round(meta.mediaTime * stimulus.fps);
         if (frame < last) wrapped = true;
@@ -248,8 +260,10 @@ function frameLog(stimulus) {
       });
     },
     other: null,
+    watched: false,
     report(onset) {
-      if (!stimulus || !stimulus.clip) return null;
+      // Nothing measured (no requestVideoFrameCallback, no frame rate): no figures at all.
+      if (!stimulus || !stimulus.clip || !this.watched) return null;
       const log = [...seen.entries()].sort((a, b) => a[0] - b[0])
         .map(([frame, at]) => [frame, at - onset, (1000 * frame) / stimulus.fps]);
       const [firstFrame, firstAt] = log.length ? [log[0][0], log[0][1] + onset] : [null, null];
@@ -260,7 +274,14 @@ function frameLog(stimulus) {
   };
 }
 
+// Each drawn trial's number: a trial drawn again (a stale reply) retires the earlier one's
+// timers, which then send nothing.
+let generation = 0;
+
 function trial(view) {
+  generation += 1;
+  const mine = generation;
+  const current = () => mine === generation;
   const t = study.texts;
   const timeline = study.timeline;
   const questions = study.questions;
@@ -322,8 +343,9 @@ function trial(view) {
   happenings = [];
   trialStart = performance.now();
   const log = frameLog(view.stimuli[0]);
+  let sequentialStart = null;
   const finish = async (end) => {
-    if (ended) return;
+    if (ended || !current()) return;
     ended = true;
     keyHandler = null;
     const frames = log.report(onset);
@@ -364,6 +386,8 @@ function trial(view) {
     if (!key || onset === null || ended) return;
     e.preventDefault();
     if (key === 'enter') { if (canContinue()) finish({ kind: 'continue', at_ms: since() }); return; }
+    // Escape asks for the experimenter in the lab; online there is none.
+    if (key === 'escape') return;
     const found = keyAnswer(key);
     inputs.push({ kind: 'key', key, at_ms: since() });
     if (found) mark(found[0], found[1]);
@@ -398,7 +422,9 @@ function trial(view) {
       const a = view.stimuli[0];
       stage.replaceChildren(labelled(stimuli[0], 0));
       await new Promise((r) => requestAnimationFrame(() => r()));
+      if (stimuli[0].tagName === 'VIDEO') log.watch(stimuli[0]);
       play(stimuli[0]);
+      sequentialStart = performance.now();
       await wait(a.clip && a.fps ? a.frames / a.fps : timeline.stimulus_s || 0);
       if (stimuli[0].tagName === 'VIDEO') stimuli[0].pause();
       stage.replaceChildren();
@@ -414,12 +440,14 @@ function trial(view) {
       stimuli.forEach(play);
     }
     onset = performance.now();
-    if (stimuli[0] && stimuli[0].tagName === 'VIDEO') log.watch(stimuli[0]);
+    if (sequentialStart === null && stimuli[0] && stimuli[0].tagName === 'VIDEO') log.watch(stimuli[0]);
     if (pairSide && stimuli[1].tagName === 'VIDEO') log.watchOther(stimuli[1]);
+    // One after the other: the pair's onset difference is how long after a began b appeared.
+    if (sequentialStart !== null) log.other = onset;
     panel.style.visibility = 'visible';
     document.body.dataset.phase = 'answer';
     if (timeline.stimulus_s !== null && !view.stimuli.some((s) => s.clip)) {
-      setTimeout(() => { if (!ended) stage.replaceChildren(); }, 1000 * timeline.stimulus_s);
+      setTimeout(() => { if (!ended && current()) stage.replaceChildren(); }, 1000 * timeline.stimulus_s);
     }
     if (timeline.timeout_s !== null) setTimeout(() => finish({ kind: 'timeout' }), 1000 * timeline.timeout_s);
   })();
@@ -480,6 +508,8 @@ async function boot() {
     if (started.status !== 200) return failed(started.data.error || `error ${started.status}`);
     token = started.data.token;
     localStorage.setItem(linkKey, token);
+    // An event left from another session never reaches this one.
+    localStorage.removeItem(outboxKey);
     view = started.data;
   }
   reportEnvironment();
