@@ -648,3 +648,52 @@ fn odd_page_events_do_no_harm() {
     assert_eq!(after["screen"], "closed", "{after}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_session_on_its_last_questionnaire_is_exported_once_it_has_answered() {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/examples");
+    let protocol = protocols::load(&examples.join("style-questionnaires.toml")).unwrap();
+    let after = protocol
+        .questionnaires
+        .iter()
+        .position(|q| q.when == protocols::questionnaire::When::After)
+        .unwrap();
+    let (dir, base) = common::study("after", &protocol, "https://x.test/?cc={code}");
+    let client = Client::new(&base);
+    let study: Value = serde_json::from_str(&client.get("/api/study").1).unwrap();
+    let (_, mut view) = client.post(
+        "/api/sessions",
+        &json!({ "link": { "PROLIFIC_PID": "late" } }),
+    );
+    let token = view["token"].as_str().unwrap().to_owned();
+    let events = format!("/api/sessions/{token}/events");
+    // Up to the `after` questionnaire, every trial stored.
+    while !(view["screen"] == "questionnaire" && view["index"] == after) {
+        let (status, next) = client.post(&events, &page_event(&study, &view));
+        assert_eq!(status, 200, "{next}");
+        view = next;
+    }
+    assert_eq!(view["stored"], view["trials"]);
+    let db = study_app::online::db::Database::open(&dir.join("study.sqlite"), &protocol).unwrap();
+    let results = dir.join("results");
+    let first = study_app::online::export::export(&db, &protocol, &results).unwrap();
+    assert_eq!(
+        (first.sessions, first.waiting),
+        (0, 1),
+        "it waits for its last page"
+    );
+    complete(&client, &study, &token, view);
+    let second = study_app::online::export::export(&db, &protocol, &results).unwrap();
+    assert_eq!((second.sessions, second.waiting), (1, 0));
+    let answers = std::fs::read_to_string(
+        results
+            .join(&protocol.study.id)
+            .join("sub-W0001/sub-W0001_ses-1_questionnaire.csv"),
+    )
+    .unwrap();
+    assert!(
+        answers.contains(&protocol.questionnaires[after].id),
+        "{answers}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -96,11 +96,12 @@ pub fn export(protocol: &Protocol, db: &Path, out: &Path) -> Result<(), String> 
     let db = super::db::Database::open(db, protocol).map_err(|e| e.to_string())?;
     let exported = super::export::export(&db, protocol, out)?;
     println!(
-        "exported {} sessions ({} rows) into {}; {} without consent; online sessions: {}",
+        "exported {} sessions ({} rows) into {}; {} without consent; {} still on their last questionnaires (export again later); online sessions: {}",
         exported.sessions,
         exported.rows,
         out.join(&protocol.study.id).display(),
         exported.empty,
+        exported.waiting,
         exported.table.display()
     );
     Ok(())

@@ -25,6 +25,9 @@ pub struct Exported {
     pub rows: usize,
     /// Sessions with nothing to export (declined before the consent).
     pub empty: usize,
+    /// Sessions whose trials are all stored but whose participant is still answering the
+    /// last questionnaires: exported by a later export.
+    pub waiting: usize,
     pub table: PathBuf,
 }
 
@@ -84,6 +87,13 @@ pub fn export(db: &Database, protocol: &Protocol, results: &Path) -> Result<Expo
         let trials = db.trials(&token).map_err(|e| e.to_string())?;
         let questionnaires = db.questionnaires(&token).map_err(|e| e.to_string())?;
         let complete = trials.len() >= row.schedule.trials.len();
+        // Every trial stored but still active: the participant is on the `after`
+        // questionnaires, and a complete session is never reopened, so it waits for the next
+        // export (a session that returns is exported as it is).
+        if complete && row.state == super::db::SessionState::Active {
+            exported.waiting += 1;
+            continue;
+        }
         // Exported whole already: left alone (a complete session is never reopened).
         if complete
             && storage::recorded_rows(results, &protocol.study.id, &row.participant_id, "1")
