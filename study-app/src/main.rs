@@ -17,7 +17,9 @@ use protocols::{Protocol, load, schedule};
         study-app check --protocol protocols/miencap/protocol.toml\n  \
         study-app plan --participants 24 --seed 7   # conditions and trial orders, one line each\n  \
         study-app plan --participants 2 --json      # full schedules as JSON\n  \
-        study-app simulate --participants 24 --seed 7 --out results   # simulated sessions"
+        study-app simulate --participants 24 --seed 7 --out results   # simulated sessions\n  \
+        study-app serve --stimuli stimuli/miencap --db miencap.sqlite   # the study online\n  \
+        study-app export --db miencap.sqlite --out results              # its sessions as lab results"
 )]
 struct Cli {
     /// Protocol file; defaults to the built-in reference study (MienCap).

@@ -5,67 +5,12 @@
 //! conditions.
 #![allow(clippy::unwrap_used)] // Test code: a failed unwrap is a failed test.
 
-use std::path::{Path, PathBuf};
+// The study server's test helpers (stand-in stimuli, a server on a free port), shared with
+// study-app's own online tests.
+#[path = "../../study-app/tests/common/mod.rs"]
+mod common;
 
 use serde_json::{Value, json};
-
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mien-online-e2e-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// Stand-in stimuli (16² PNGs, 8-frame clips) for the first `slots` schedules, with their
-/// manifest.
-fn stand_ins(dir: &Path, protocol: &protocols::Protocol, slots: u32) {
-    let mut stimuli: Vec<protocols::manifest::StimulusEntry> = Vec::new();
-    for slot in 0..slots {
-        for trial in protocols::schedule(protocol, protocol.randomization.seed, slot)
-            .unwrap()
-            .trials
-        {
-            if stimuli.iter().any(|s| s.file == trial.stim_file) {
-                continue;
-            }
-            let path = dir.join(&trial.stim_file);
-            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-            let clip = trial.stim_file.ends_with(".mp4");
-            if clip {
-                let frames = vec![vec![90u8; 32 * 32 * 3]; 8];
-                let mp4 = stimuli_gen::video::encode_mp4(&frames, 32, 24.0, None).unwrap();
-                std::fs::write(&path, mp4).unwrap();
-            } else {
-                image::RgbaImage::from_pixel(16, 16, image::Rgba([200, 180, 160, 255]))
-                    .save(&path)
-                    .unwrap();
-            }
-            stimuli.push(protocols::manifest::StimulusEntry {
-                stimulus_id: trial.stimulus_id.clone(),
-                labels: trial.levels.clone(),
-                file: trial.stim_file.clone(),
-                sha256: protocols::hex_sha256(&std::fs::read(&path).unwrap()),
-                frames: if clip { 8 } else { 1 },
-                fps: clip.then_some(24.0),
-                duration_s: clip.then_some(8.0 / 24.0),
-                apex_frame: None,
-                audio: None,
-            });
-        }
-    }
-    let manifest = protocols::manifest::Manifest {
-        generator: None,
-        format_version: 1,
-        study_id: protocol.study.id.clone(),
-        protocol_sha256: protocol.sha256.clone(),
-        stimuli,
-    };
-    std::fs::write(
-        dir.join("manifest.json"),
-        serde_json::to_string(&manifest).unwrap(),
-    )
-    .unwrap();
-}
 
 /// One participant's session through the API: every screen's button, each trial's questions
 /// answered (varying with the participant and the trial) and Continue.
@@ -117,31 +62,8 @@ fn take_part(agent: &ureq::Agent, base: &str, study: &Value, participant: usize)
 #[test]
 fn online_sessions_exported_are_reported_like_lab_sessions() {
     let protocol = protocols::miencap().unwrap();
-    let dir = temp("report");
-    stand_ins(&dir.join("stimuli"), &protocol, 4);
-    let options = study_app::online::ServeOptions {
-        seed: protocol.randomization.seed,
-        stimuli: dir.join("stimuli"),
-        database: dir.join("study.sqlite"),
-        completion_url: None,
-        completed_code: "DONE".into(),
-        declined_code: "NO".into(),
-        failed_code: "FAILED".into(),
-        preload_code: "SLOW".into(),
-        participant_parameter: Some("PROLIFIC_PID".into()),
-        resume: study_app::online::ResumePolicy::Allow,
-        slot_timeout_s: 1800.0,
-        admin_token: "t".repeat(32),
-    };
-    let study = study_app::online::Study::open(protocol.clone(), options).unwrap();
-    let (sender, receiver) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        study_app::online::serve(study, "127.0.0.1:0".parse().unwrap(), |bound| {
-            sender.send(bound).unwrap();
-        })
-        .unwrap();
-    });
-    let base = format!("http://{}", receiver.recv().unwrap());
+    // Stand-ins for the first two slots cover both conditions' files.
+    let (dir, base) = common::study("report", &protocol, "https://x.test/?cc={code}");
     let agent = ureq::Agent::new_with_defaults();
     let study: Value = agent
         .get(format!("{base}/api/study"))

@@ -416,17 +416,7 @@ fn created_unix(utc: &str) -> f64 {
 
 /// The completion address: `{code}` and each `{PARAMETER}` of the link, percent-encoded.
 pub fn completion_address(url: &str, code: &str, link: &BTreeMap<String, String>) -> String {
-    let encode = |text: &str| -> String {
-        text.bytes()
-            .map(|b| {
-                if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
-                    (b as char).to_string()
-                } else {
-                    format!("%{b:02X}")
-                }
-            })
-            .collect()
-    };
+    let encode = super::view::percent_encoded;
     let mut out = url.replace("{code}", &encode(code));
     for (name, value) in link {
         out = out.replace(&format!("{{{name}}}"), &encode(value));

@@ -118,18 +118,23 @@ pub struct SessionView {
 /// The address of a stimulus file (relative to the stimulus folder): each path segment
 /// percent-encoded under `/media/`.
 pub fn media_url(file: &str) -> String {
-    let mut url = String::from("/media");
-    for segment in file.split('/') {
-        url.push('/');
-        for b in segment.bytes() {
+    file.split('/')
+        .map(|segment| format!("/{}", percent_encoded(segment)))
+        .fold(String::from("/media"), |url, part| url + &part)
+}
+
+/// `text` with every byte but RFC 3986's unreserved characters percent-encoded (a URL path
+/// segment or query value).
+pub fn percent_encoded(text: &str) -> String {
+    text.bytes()
+        .map(|b| {
             if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
-                url.push(b as char);
+                (b as char).to_string()
             } else {
-                url.push_str(&format!("%{b:02X}"));
+                format!("%{b:02X}")
             }
-        }
-    }
-    url
+        })
+        .collect()
 }
 
 /// The screen of `session` (closed once `withdrawn`); `frames_of` gives a stimulus file's
